@@ -1,0 +1,231 @@
+r"""Split probit likelihood for preference GPs with primary and simulated comparisons.
+
+The prior-knowledge-informed likelihood of [Theiner2025prior]_ (eq. 9) gives each
+comparison ``l = (i, j)`` (``i`` preferred over ``j``) the probability
+
+.. math::
+
+    P(\xi_i \succ \xi_j) = \Phi\left(\frac{g_i - g_j}{\sqrt{2}\, s_l}\right),
+    \qquad s_l = \begin{cases} 1 & \text{primary comparison} \\
+    \beta & \text{simulated comparison.}\end{cases}
+
+As in BoTorch's :class:`~botorch.models.likelihoods.pairwise.PairwiseProbitLikelihood`
+the primary noise ``sigma`` is fixed at one and the kernel's outputscale carries the
+signal-to-noise ratio, so ``sigma_sim = beta * sigma`` is exactly the paper's modified
+likelihood.
+
+Unlike BoTorch's probit likelihood, nothing is clamped: ``log Phi``, its gradient and
+its Hessian are evaluated stably for any ``z`` (``log_ndtr`` and the inverse Mills
+ratio via ``erfcx``), so confidently satisfied comparisons keep informing the
+hyperparameters.
+
+.. [Theiner2025prior]
+    L. Theiner, S. Hirt, A. Steinke and R. Findeisen. Exploiting Prior Knowledge in
+    Preferential Learning of Individualized Autonomous Vehicle Driving Styles. 2025.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from botorch.models.likelihoods.pairwise import PairwiseLikelihood
+from botorch.utils.probability.utils import standard_normal_log_hazard
+from gpytorch.constraints import Interval, Positive
+from gpytorch.priors import LogNormalPrior, Prior
+from torch import Tensor
+
+# Below this z the direct evaluation of ``lambda(z) + z`` cancels catastrophically;
+# the asymptotic series of the inverse Mills ratio is exact to double precision there.
+_ASYMPTOTIC_Z = -100.0
+
+
+def inverse_mills_ratio(z: Tensor) -> Tensor:
+    r"""``lambda(z) = phi(z) / Phi(z)``, stable for any ``z``.
+
+    Args:
+        z: A tensor of any shape.
+
+    Returns:
+        A tensor of the same shape, ``phi(z) / Phi(z)``.
+    """
+    return standard_normal_log_hazard(-z).exp()
+
+
+def probit_curvature(z: Tensor) -> Tensor:
+    r"""Second derivative of ``-log Phi(z)``: ``lambda(z) * (lambda(z) + z)``.
+
+    It lies in ``(0, 1)``; for very negative ``z`` the difference ``lambda + z`` is
+    taken from the asymptotic expansion ``1/x - 2/x^3 + 10/x^5 - 74/x^7`` with
+    ``x = -z`` instead of a cancelling subtraction.
+
+    Args:
+        z: A tensor of any shape.
+
+    Returns:
+        A tensor of the same shape.
+    """
+    lam = inverse_mills_ratio(z)
+    x = (-z).clamp(min=-_ASYMPTOTIC_Z)  # only used where z < _ASYMPTOTIC_Z
+    inv_x2 = x.reciprocal().square()
+    tail = (1.0 - inv_x2 * (2.0 - inv_x2 * (10.0 - 74.0 * inv_x2))) / x
+    lam_plus_z = torch.where(z < _ASYMPTOTIC_Z, tail, lam + z)
+    return lam * lam_plus_z
+
+
+class SplitProbitLikelihood(PairwiseLikelihood):
+    r"""Probit likelihood with noise scale ``1`` for primary and ``beta`` for simulated
+    comparisons [Theiner2025prior]_.
+
+    The mask of simulated comparisons is held by the likelihood (the model sets it
+    whenever its training data change) and lines up with the rows of the comparison
+    matrix ``D`` passed to every method.
+
+    Example:
+        >>> lik = SplitProbitLikelihood(beta=10.0)
+        >>> lik.simulated = torch.tensor([False, True])
+        >>> D = torch.tensor([[1.0, -1.0, 0.0], [0.0, 1.0, -1.0]], dtype=torch.float64)
+        >>> lik.log_p(torch.zeros(3, dtype=torch.float64), D).shape
+        torch.Size([2])
+    """
+
+    def __init__(
+        self,
+        beta: float = 10.0,
+        learn_beta: bool = False,
+        beta_prior: Prior | None = None,
+        beta_constraint: Interval | None = None,
+    ) -> None:
+        r"""
+        Args:
+            beta: Ratio ``sigma_sim / sigma`` of the simulated comparisons' probit noise
+                to the primary one's; must be positive.
+            learn_beta: If True, ``beta`` is a hyperparameter fitted together with the
+                kernel's by evidence maximization. If False it stays fixed.
+            beta_prior: Prior on ``beta`` when it is learned. Defaults to
+                ``LogNormalPrior(log(10), 1)``: the paper's ``sigma_sim >> sigma``
+                with ``beta = 10`` as its median and a factor ``e`` as one standard
+                deviation in log space.
+            beta_constraint: Constraint on ``beta``; defaults to ``Positive()``.
+        """
+        super().__init__()
+        beta_value = float(beta)
+        if not math.isfinite(beta_value) or beta_value <= 0:
+            raise ValueError(f"beta must be a positive finite number, got {beta!r}.")
+        self.learn_beta = learn_beta
+        self.register_parameter(
+            "raw_beta",
+            torch.nn.Parameter(torch.zeros((), dtype=torch.float64), requires_grad=learn_beta),
+        )
+        self.register_constraint(
+            "raw_beta", Positive() if beta_constraint is None else beta_constraint
+        )
+        if learn_beta:
+            prior = LogNormalPrior(math.log(10.0), 1.0) if beta_prior is None else beta_prior
+            self.register_prior("beta_prior", prior, _beta_param, _beta_closure)
+        self.beta = beta_value
+        self.simulated: Tensor | None = None
+
+    @property
+    def beta(self) -> Tensor:
+        r"""The ratio ``sigma_sim / sigma`` (a 0-dim tensor)."""
+        return self.raw_beta_constraint.transform(self.raw_beta)
+
+    @beta.setter
+    def beta(self, value: float | Tensor) -> None:
+        value = torch.as_tensor(value, dtype=self.raw_beta.dtype, device=self.raw_beta.device)
+        if not torch.isfinite(value).all() or (value <= 0).any():
+            raise ValueError(f"beta must be a positive finite number, got {value}.")
+        with torch.no_grad():
+            self.raw_beta.copy_(self.raw_beta_constraint.inverse_transform(value))
+
+    def noise_scale(self, m: int, reference: Tensor) -> Tensor:
+        r"""Per-comparison probit noise scale ``s_l``.
+
+        Args:
+            m: Number of comparisons (rows of ``D``).
+            reference: A tensor whose dtype and device the result takes.
+
+        Returns:
+            A ``(batch_shape x) m`` tensor: ``1`` for primary, ``beta`` for simulated.
+        """
+        one = torch.ones((), dtype=reference.dtype, device=reference.device)
+        if self.simulated is None:
+            return one.expand(m)
+        if self.simulated.shape[-1] != m:
+            raise ValueError(
+                f"The likelihood's simulated mask covers {self.simulated.shape[-1]} "
+                f"comparisons but D has {m} rows."
+            )
+        beta = self.beta.to(reference)
+        return torch.where(self.simulated.to(reference.device), beta, one)
+
+    def _z_and_scale(self, utility: Tensor, D: Tensor) -> tuple[Tensor, Tensor]:
+        scale = self.noise_scale(D.shape[-2], utility)
+        diff = (D.to(utility) @ utility.unsqueeze(-1)).squeeze(-1)
+        return diff / (math.sqrt(2.0) * scale), scale
+
+    def p(self, utility: Tensor, D: Tensor) -> Tensor:
+        r"""Probability of each comparison.
+
+        Args:
+            utility: A ``(batch_shape x) n`` tensor of latent utilities.
+            D: A ``(batch_shape x) m x n`` comparison matrix, ``+1`` at the winner and
+                ``-1`` at the loser of each row.
+
+        Returns:
+            A ``(batch_shape x) m`` tensor of probabilities.
+        """
+        z, _ = self._z_and_scale(utility, D)
+        return torch.special.ndtr(z)
+
+    def log_p(self, utility: Tensor, D: Tensor) -> Tensor:
+        r"""Log probability of each comparison, ``log Phi(z_l)``, without saturation.
+
+        Args:
+            utility: A ``(batch_shape x) n`` tensor of latent utilities.
+            D: A ``(batch_shape x) m x n`` comparison matrix.
+
+        Returns:
+            A ``(batch_shape x) m`` tensor.
+        """
+        z, _ = self._z_and_scale(utility, D)
+        return torch.special.log_ndtr(z)
+
+    def negative_log_gradient_sum(self, utility: Tensor, D: Tensor) -> Tensor:
+        r"""Gradient of ``-sum_l log Phi(z_l)`` with respect to the utilities.
+
+        Args:
+            utility: A ``(batch_shape x) n`` tensor of latent utilities.
+            D: A ``(batch_shape x) m x n`` comparison matrix.
+
+        Returns:
+            A ``(batch_shape x) n`` tensor.
+        """
+        z, scale = self._z_and_scale(utility, D)
+        dz_du = 1.0 / (math.sqrt(2.0) * scale)
+        weight = -inverse_mills_ratio(z) * dz_du
+        return (weight.unsqueeze(-2) @ D.to(utility)).squeeze(-2)
+
+    def negative_log_hessian_sum(self, utility: Tensor, D: Tensor) -> Tensor:
+        r"""Hessian of ``-sum_l log Phi(z_l)`` with respect to the utilities.
+
+        Args:
+            utility: A ``(batch_shape x) n`` tensor of latent utilities.
+            D: A ``(batch_shape x) m x n`` comparison matrix.
+
+        Returns:
+            A ``(batch_shape x) n x n`` positive semi-definite tensor.
+        """
+        z, scale = self._z_and_scale(utility, D)
+        weight = probit_curvature(z) / (2.0 * scale.square())
+        D = D.to(utility)
+        return (D.transpose(-1, -2) * weight.unsqueeze(-2)) @ D
+
+
+def _beta_param(module: SplitProbitLikelihood) -> Tensor:
+    return module.beta
+
+
+def _beta_closure(module: SplitProbitLikelihood, value: Tensor) -> None:
+    module.beta = value

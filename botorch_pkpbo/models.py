@@ -1,0 +1,357 @@
+r"""Prior-knowledge-informed preference GP [Theiner2025prior]_.
+
+:class:`PriorInformedPairwiseGP` is BoTorch's :class:`~botorch.models.PairwiseGP`
+with a :class:`~botorch_pkpbo.likelihoods.SplitProbitLikelihood`: comparisons of the
+passenger (the primary decision maker) have probit noise ``sigma``, comparisons of
+the virtual decision maker ``beta * sigma``. It is a drop-in replacement: fit it with
+``PairwiseLaplaceMarginalLogLikelihood`` and ``fit_gpytorch_mll``, optimize EUBO on
+it with ``optimize_acqf``.
+
+Differences from ``PairwiseGP`` beyond the likelihood:
+
+* bad data raise (shapes, out-of-range or self comparisons, NaN/inf points, a mask of
+  the wrong length or dtype, and comparisons that duplicate consolidation would turn
+  into ``(i, i)``); merging points that are close but not identical warns;
+* the MAP utilities come from a deterministic damped Newton search
+  (:func:`~botorch_pkpbo.laplace.find_map_utility`), warm-started from the previous
+  MAP (also across ``condition_on_observations``), instead of ``fsolve`` seeded by
+  NumPy's global generator, so a fit is repeatable after ``torch.manual_seed``.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any
+
+import torch
+from botorch.exceptions.warnings import InputDataWarning
+from botorch.models.pairwise_gp import PairwiseGP
+from botorch.models.transforms.input import InputTransform
+from botorch.utils.datasets import RankingDataset
+from gpytorch.constraints import GreaterThan, Interval
+from gpytorch.kernels import RBFKernel, ScaleKernel
+from gpytorch.priors import GammaPrior, LogNormalPrior, Prior
+from torch import Tensor
+
+from botorch_pkpbo.laplace import find_map_utility
+from botorch_pkpbo.likelihoods import SplitProbitLikelihood
+from botorch_pkpbo.validation import (
+    check_comparisons,
+    check_consolidated_comparisons,
+    check_datapoints,
+    check_simulated_mask,
+)
+
+
+class PriorInformedPairwiseGP(PairwiseGP):
+    r"""Preference GP over primary and simulated comparisons [Theiner2025prior]_.
+
+    With no simulated comparisons, or with ``beta == 1``, the posterior equals
+    ``PairwiseGP``'s wherever BoTorch's clamp of ``|z| <= 3`` is inactive at the MAP;
+    beyond that, this model does not saturate.
+
+    Example:
+        >>> X = torch.rand(4, 2, dtype=torch.float64)
+        >>> C = torch.tensor([[0, 1], [2, 3], [0, 3]])
+        >>> sim = torch.tensor([False, True, True])
+        >>> model = PriorInformedPairwiseGP(X, C, simulated=sim, beta=10.0)
+    """
+
+    def __init__(
+        self,
+        datapoints: Tensor | None,
+        comparisons: Tensor | None,
+        simulated: Tensor | None = None,
+        beta: float = 10.0,
+        learn_beta: bool = False,
+        beta_prior: Prior | None = None,
+        covar_module: ScaleKernel | None = None,
+        input_transform: InputTransform | None = None,
+        **kwargs: Any,
+    ) -> None:
+        r"""
+        Args:
+            datapoints: A ``batch_shape x n x d`` tensor of training inputs, or
+                ``None`` for a prior-only model.
+            comparisons: A ``batch_shape x m x 2`` long tensor, winner first, or
+                ``None``.
+            simulated: A bool tensor with ``m`` entries (or ``batch_shape x m``),
+                True where a comparison comes from the virtual decision maker.
+                ``None`` means every comparison is primary.
+            beta: Ratio ``sigma_sim / sigma`` (> 0). The initial value if learned.
+            learn_beta: Fit ``beta`` by evidence maximization with the kernel.
+            beta_prior: Prior on ``beta`` when learned (see
+                :class:`~botorch_pkpbo.likelihoods.SplitProbitLikelihood`).
+            covar_module: A ``ScaleKernel``; defaults to
+                :func:`default_covar_module`.
+            input_transform: An input transform, e.g. ``Normalize(d, bounds=...)``.
+            **kwargs: Passed to ``PairwiseGP`` (``jitter``, ``xtol``,
+                ``consolidate_rtol``, ``consolidate_atol``, ``maxfev``; ``maxfev``
+                caps the Newton steps of the MAP search).
+        """
+        if covar_module is None and torch.is_tensor(datapoints):
+            covar_module = default_covar_module(
+                dim=1 if datapoints.ndim == 1 else datapoints.shape[-1],
+                batch_shape=datapoints.shape[:-2],
+            )
+        likelihood = SplitProbitLikelihood(
+            beta=beta, learn_beta=learn_beta, beta_prior=beta_prior
+        )
+        if comparisons is not None and torch.is_tensor(comparisons) and comparisons.ndim >= 2:
+            likelihood.simulated = check_simulated_mask(simulated, comparisons.shape[-2])
+        elif simulated is not None:
+            raise ValueError("simulated was given without comparisons.")
+        super().__init__(
+            datapoints,
+            comparisons,
+            likelihood=likelihood,
+            covar_module=covar_module,
+            input_transform=input_transform,
+            **kwargs,
+        )
+
+    # ------------------------------------------------------------------ data
+    @property
+    def simulated(self) -> Tensor | None:
+        r"""The ``m`` bool mask of simulated comparisons (``None`` without data)."""
+        return self.likelihood.simulated
+
+    def set_train_data(
+        self,
+        datapoints: Tensor | None = None,
+        comparisons: Tensor | None = None,
+        simulated: Tensor | None = None,
+        strict: bool = False,
+        update_model: bool = True,
+    ) -> None:
+        r"""Set and validate datapoints, comparisons and the simulated mask.
+
+        Args:
+            datapoints: A ``batch_shape x n x d`` tensor (untransformed).
+            comparisons: A ``batch_shape x m x 2`` tensor, winner first.
+            simulated: The mask over the ``m`` comparisons. If ``None``, the current
+                mask is kept when ``m`` is unchanged and extended with ``False``
+                (primary) when comparisons were appended, as
+                ``condition_on_observations`` does.
+            strict: As in ``PairwiseGP.set_train_data``.
+            update_model: Recompute the MAP utilities.
+        """
+        if datapoints is None or comparisons is None:
+            return
+        if torch.is_tensor(datapoints) and datapoints.ndim == 1:
+            datapoints = datapoints.unsqueeze(-1)
+        is_new_data = (
+            datapoints is not self.unconsolidated_datapoints
+            or comparisons is not self.unconsolidated_comparisons
+        )
+        if is_new_data:
+            check_datapoints(datapoints)
+            comparisons = check_comparisons(
+                comparisons, datapoints.shape[-2], datapoints.shape[:-2]
+            )
+            self.likelihood.simulated = self._resolve_mask(simulated, comparisons)
+            self._check_consolidation(datapoints, comparisons)
+        elif simulated is not None:
+            self.likelihood.simulated = check_simulated_mask(simulated, comparisons.shape[-2])
+        super().set_train_data(
+            datapoints, comparisons, strict=strict, update_model=update_model
+        )
+
+    def _resolve_mask(self, simulated: Tensor | None, comparisons: Tensor) -> Tensor:
+        m = comparisons.shape[-2]
+        if simulated is not None:
+            return check_simulated_mask(simulated, m).to(comparisons.device)
+        current = self.likelihood.simulated
+        if current is None:
+            return torch.zeros(m, dtype=torch.bool, device=comparisons.device)
+        if current.shape[-1] > m:
+            raise ValueError(
+                f"{m} comparisons given but the model's simulated mask has "
+                f"{current.shape[-1]} entries; pass `simulated` explicitly."
+            )
+        pad = torch.zeros(
+            *current.shape[:-1], m - current.shape[-1], dtype=torch.bool, device=current.device
+        )
+        return torch.cat([current, pad], dim=-1)
+
+    def _check_consolidation(self, datapoints: Tensor, comparisons: Tensor) -> None:
+        if datapoints.ndim > 2 or comparisons.ndim > 2:
+            return  # PairwiseGP does not consolidate in batch mode
+        self._consolidate_duplicates(datapoints, comparisons)
+        check_consolidated_comparisons(datapoints, comparisons, self.consolidated_indices)
+        kept = self.consolidated_datapoints[self.consolidated_indices]
+        if not torch.equal(kept, datapoints):
+            n_moved = (kept != datapoints).any(dim=-1).sum().item()
+            warnings.warn(
+                f"{n_moved} datapoint(s) lie within consolidate_atol="
+                f"{self._consolidate_atol} / rtol={self._consolidate_rtol} of another "
+                "datapoint but are not identical; they were merged into it.",
+                InputDataWarning,
+                stacklevel=4,
+            )
+
+    # ------------------------------------------------------------- MAP search
+    def _update(self, datapoints: Tensor, **kwargs: Any) -> None:
+        r"""Recompute the covariance and the MAP utilities (damped Newton).
+
+        Args:
+            datapoints: Transformed, consolidated ``batch_shape x n x d`` datapoints.
+        """
+        self._update_covar(datapoints)
+        prior_mean = self._prior_mean(datapoints).detach()
+        prior_mean = prior_mean.expand(*self.batch_shape, self.n)
+        f = find_map_utility(
+            x0=self._warm_start(prior_mean),
+            prior_mean=prior_mean,
+            covar=self.covar.detach(),
+            covar_chol=self.covar_chol.detach(),
+            D=self.D,
+            likelihood=self.likelihood,
+            xtol=1e-9 if self._xtol is None else self._xtol,
+            max_iter=100 if self._maxfev is None else self._maxfev,
+        )
+        self._x0 = f.clone()
+        self.likelihood_hess = self.likelihood.negative_log_hessian_sum(utility=f, D=self.D)
+        self.pred_cov_fac_need_update = True
+        self.hlcov_eye = torch.empty(*self.likelihood_hess.shape[:-2], self.n, self.n)
+        # Two Newton steps at the optimum attach the implicit-function gradients
+        # of the utilities w.r.t. the hyperparameters, as PairwiseGP does.
+        self.utility = self._util_newton_updates(
+            dp=datapoints, x0=f.clone().requires_grad_(True), max_iter=2
+        )
+
+    def _warm_start(self, prior_mean: Tensor) -> Tensor:
+        previous = self._x0
+        if not torch.is_tensor(previous) or previous.shape[:-1] != prior_mean.shape[:-1]:
+            return prior_mean.clone()
+        n_old = min(previous.shape[-1], self.n)
+        x0 = prior_mean.clone()
+        x0[..., :n_old] = previous[..., :n_old].to(x0)
+        return x0
+
+    # ------------------------------------------------------- BoTorch interface
+    def condition_on_observations(
+        self, X: Tensor, Y: Tensor, simulated: Tensor | None = None, **kwargs: Any
+    ) -> PriorInformedPairwiseGP:
+        r"""Condition on new comparisons, keeping the simulated flags of the old ones.
+
+        Args:
+            X: A ``batch_shape x n' x d`` tensor of new datapoints.
+            Y: A ``batch_shape x m' x 2`` tensor of comparisons into ``X``.
+            simulated: Optional ``m'`` mask for the new comparisons; by default they
+                are primary.
+
+        Returns:
+            A new model conditioned on the old and the new comparisons, its MAP
+            search warm-started from this model's.
+        """
+        new_model = super().condition_on_observations(X, Y)
+        if simulated is not None:
+            old = self.simulated if self.simulated is not None else torch.zeros(0, dtype=torch.bool)
+            new_model.set_train_data(
+                new_model.unconsolidated_datapoints,
+                new_model.unconsolidated_comparisons,
+                simulated=torch.cat([old.to(simulated.device), simulated], dim=-1),
+            )
+        return new_model
+
+    @classmethod
+    def construct_inputs(
+        cls, training_data: RankingDataset, simulated: Tensor | None = None
+    ) -> dict[str, Tensor]:
+        r"""Model keyword arguments from a BoTorch ``RankingDataset``.
+
+        Args:
+            training_data: A ``RankingDataset`` of datapoints and rankings.
+            simulated: Optional bool mask over the dataset's comparisons.
+
+        Returns:
+            A dict with ``datapoints``, ``comparisons`` and ``simulated``.
+        """
+        inputs = super().construct_inputs(training_data)
+        inputs["simulated"] = simulated
+        return inputs
+
+    @classmethod
+    def from_comparison_sets(
+        cls,
+        datapoints: Tensor,
+        comparisons: Tensor,
+        simulated_datapoints: Tensor,
+        simulated_comparisons: Tensor,
+        **kwargs: Any,
+    ) -> PriorInformedPairwiseGP:
+        r"""Build the model from a primary and a simulated data set.
+
+        Identical datapoints (exact equality) of the two sets are merged, so a
+        passenger's ride at a grid point of the prior shares its latent utility.
+
+        Args:
+            datapoints: ``n x d`` primary datapoints (may have ``n = 0``).
+            comparisons: ``m x 2`` primary comparisons into ``datapoints``.
+            simulated_datapoints: ``n_sim x d`` datapoints of the virtual DM.
+            simulated_comparisons: ``m_sim x 2`` comparisons into those.
+            **kwargs: Passed to the constructor (``beta``, ``learn_beta``, ...).
+
+        Returns:
+            A ``PriorInformedPairwiseGP`` with the primary comparisons first.
+        """
+        for X, C in ((datapoints, comparisons), (simulated_datapoints, simulated_comparisons)):
+            check_datapoints(X)
+            check_comparisons(C, X.shape[-2], torch.Size())
+        if datapoints.shape[-1] != simulated_datapoints.shape[-1]:
+            raise ValueError(
+                f"primary datapoints have d={datapoints.shape[-1]} but simulated ones "
+                f"have d={simulated_datapoints.shape[-1]}."
+            )
+        stacked = torch.cat([datapoints, simulated_datapoints.to(datapoints)], dim=-2)
+        unique, inverse = torch.unique(stacked, dim=0, return_inverse=True)
+        n = datapoints.shape[-2]
+        all_comparisons = torch.cat(
+            [inverse[comparisons.long()], inverse[simulated_comparisons.long() + n]], dim=0
+        )
+        mask = torch.cat(
+            [
+                torch.zeros(len(comparisons), dtype=torch.bool),
+                torch.ones(len(simulated_comparisons), dtype=torch.bool),
+            ]
+        )
+        return cls(unique, all_comparisons, simulated=mask, **kwargs)
+
+
+def default_covar_module(dim: int, batch_shape: torch.Size = torch.Size()) -> ScaleKernel:
+    r"""``PairwiseGP``'s default kernel with a smooth prior on the outputscale.
+
+    The RBF kernel, its ``Gamma(2.4, 2.7)`` lengthscale prior and the outputscale's
+    ``[0.005, 200]`` interval are BoTorch's. BoTorch's ``SmoothedBoxPrior(0.01, 100)``
+    on the outputscale is replaced by ``LogNormalPrior(log(10), 1.5)``: without the
+    clamp of BoTorch's probit, consistent comparisons keep rewarding a larger
+    outputscale, the evidence maximum lands on the box prior's steep wall at 100 and
+    L-BFGS-B stops with ``ABNORMAL`` (``fit_gpytorch_mll`` then raises). The
+    log-normal keeps the maximum in the interior, with median 10 (a utility standard
+    deviation of about 3 probit noise units) and a 95% range of about [0.5, 190].
+
+    Args:
+        dim: Input dimension ``d`` (one lengthscale per dimension).
+        batch_shape: Batch shape of the kernel.
+
+    Returns:
+        A float64 ``ScaleKernel(RBFKernel)``.
+    """
+    lengthscale_prior = GammaPrior(concentration=2.4, rate=2.7)
+    lengthscale_mode = (lengthscale_prior.concentration - 1) / lengthscale_prior.rate
+    return ScaleKernel(
+        RBFKernel(
+            batch_shape=batch_shape,
+            ard_num_dims=dim,
+            lengthscale_prior=lengthscale_prior,
+            lengthscale_constraint=GreaterThan(
+                lower_bound=1e-4, transform=None, initial_value=lengthscale_mode
+            ),
+            dtype=torch.float64,
+        ),
+        outputscale_prior=LogNormalPrior(loc=math.log(10.0), scale=1.5),
+        outputscale_constraint=Interval(lower_bound=0.005, upper_bound=200.0, initial_value=1.0),
+        dtype=torch.float64,
+    )

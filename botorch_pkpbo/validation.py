@@ -1,0 +1,123 @@
+r"""Checks of preference data that name the problem instead of failing later.
+
+BoTorch's :class:`~botorch.models.PairwiseGP` accepts malformed comparisons silently
+(an ``(i, i)`` row becomes a lone ``-1`` in ``D`` and lowers that point's utility).
+These checks run before any data reach the model.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+
+def check_datapoints(datapoints: Tensor) -> None:
+    r"""Raise if ``datapoints`` is not a finite floating ``batch_shape x n x d`` tensor.
+
+    Args:
+        datapoints: The candidate tensor of training inputs.
+    """
+    if not torch.is_tensor(datapoints):
+        raise TypeError(f"datapoints must be a torch.Tensor, got {type(datapoints).__name__}.")
+    if datapoints.ndim < 2:
+        raise ValueError(
+            f"datapoints must be `batch_shape x n x d`, got shape {tuple(datapoints.shape)}."
+        )
+    if not datapoints.is_floating_point():
+        raise TypeError(f"datapoints must be a floating tensor, got {datapoints.dtype}.")
+    bad = ~torch.isfinite(datapoints).all(dim=-1)
+    if bad.any():
+        rows = bad.nonzero()[:, -1].unique().tolist()
+        raise ValueError(f"datapoints contain NaN or inf in row(s) {rows[:10]}.")
+
+
+def check_comparisons(comparisons: Tensor, n: int, batch_shape: torch.Size) -> Tensor:
+    r"""Raise if ``comparisons`` is not a valid ``batch_shape x m x 2`` index tensor.
+
+    Args:
+        comparisons: Winner-first index pairs into the ``n`` datapoints.
+        n: Number of datapoints.
+        batch_shape: Batch shape of the datapoints.
+
+    Returns:
+        The comparisons as a ``long`` tensor.
+    """
+    if not torch.is_tensor(comparisons):
+        raise TypeError(
+            f"comparisons must be a torch.Tensor, got {type(comparisons).__name__}."
+        )
+    if comparisons.ndim < 2 or comparisons.shape[-1] != 2:
+        raise ValueError(
+            f"comparisons must be `batch_shape x m x 2`, got shape {tuple(comparisons.shape)}."
+        )
+    if comparisons.shape[:-2] != batch_shape:
+        raise ValueError(
+            f"comparisons have batch shape {tuple(comparisons.shape[:-2])} but datapoints "
+            f"have batch shape {tuple(batch_shape)}."
+        )
+    if comparisons.is_floating_point():
+        if not torch.isfinite(comparisons).all() or (comparisons != comparisons.round()).any():
+            raise ValueError("comparisons must hold integer indices.")
+    long = comparisons.long()
+    if long.numel() and (long.min() < 0 or long.max() >= n):
+        raise IndexError(
+            f"comparison indices must lie in [0, {n - 1}] for {n} datapoints; "
+            f"got range [{long.min().item()}, {long.max().item()}]."
+        )
+    self_rows = (long[..., 0] == long[..., 1]).nonzero()
+    if len(self_rows):
+        row = self_rows[0, -1].item()
+        raise ValueError(
+            f"comparison {row} compares datapoint {long[..., row, 0].flatten()[0].item()} "
+            f"with itself ({len(self_rows)} self-comparison(s) in total); a point cannot be "
+            "preferred over itself."
+        )
+    return long
+
+
+def check_simulated_mask(simulated: Tensor | None, m: int) -> Tensor | None:
+    r"""Raise unless ``simulated`` is ``None`` or a bool tensor whose last dim is ``m``.
+
+    Args:
+        simulated: Candidate mask over comparisons.
+        m: Number of comparisons.
+
+    Returns:
+        The mask, unchanged.
+    """
+    if simulated is None:
+        return None
+    if not torch.is_tensor(simulated) or simulated.dtype != torch.bool:
+        kind = simulated.dtype if torch.is_tensor(simulated) else type(simulated).__name__
+        raise TypeError(f"simulated must be a bool tensor over comparisons, got {kind}.")
+    if simulated.ndim < 1 or simulated.shape[-1] != m:
+        raise ValueError(
+            f"simulated has shape {tuple(simulated.shape)} but there are {m} comparisons; "
+            "it must have one entry per comparison."
+        )
+    return simulated
+
+
+def check_consolidated_comparisons(
+    datapoints: Tensor, comparisons: Tensor, consolidated_indices: Tensor
+) -> None:
+    r"""Raise if merging near-duplicate datapoints turned a comparison into ``(i, i)``.
+
+    Args:
+        datapoints: The ``n x d`` datapoints before consolidation.
+        comparisons: The ``m x 2`` comparisons before consolidation.
+        consolidated_indices: The ``n`` new index of every original datapoint.
+    """
+    merged = consolidated_indices[comparisons]
+    collapsed = (merged[:, 0] == merged[:, 1]).nonzero().flatten()
+    if len(collapsed) == 0:
+        return
+    row = collapsed[0].item()
+    i, j = comparisons[row].tolist()
+    distance = (datapoints[i] - datapoints[j]).abs().max().item()
+    raise ValueError(
+        f"comparison {row} between datapoints {i} and {j} (max abs difference "
+        f"{distance:.3g}) would be merged into a self-comparison by duplicate "
+        f"consolidation ({len(collapsed)} such comparison(s)). Query distinguishable "
+        "points, drop the comparison, or lower `consolidate_atol`/`consolidate_rtol`."
+    )

@@ -1,0 +1,135 @@
+import math
+
+import mpmath
+import pytest
+import torch
+from botorch.models.likelihoods.pairwise import PairwiseProbitLikelihood
+
+from botorch_pkpbo.likelihoods import SplitProbitLikelihood, inverse_mills_ratio, probit_curvature
+
+
+def comparison_matrix(comparisons, n):
+    D = torch.zeros(len(comparisons), n, dtype=torch.float64)
+    D[torch.arange(len(comparisons)), comparisons[:, 0]] = 1.0
+    D[torch.arange(len(comparisons)), comparisons[:, 1]] = -1.0
+    return D
+
+
+@pytest.fixture
+def problem():
+    n = 6
+    comparisons = torch.tensor([[0, 1], [2, 3], [4, 5], [1, 2], [5, 0], [3, 4]])
+    simulated = torch.tensor([False, True, False, True, True, False])
+    return comparison_matrix(comparisons, n), simulated
+
+
+@pytest.mark.parametrize("spread", [0.5, 4.0, 30.0])
+def test_gradient_and_hessian_match_autograd(problem, spread):
+    D, simulated = problem
+    lik = SplitProbitLikelihood(beta=3.0)
+    lik.simulated = simulated
+    utility = spread * torch.tensor([1.0, -2.0, 0.5, 3.0, -1.0, 2.0], dtype=torch.float64)
+    z = (D @ utility) / (math.sqrt(2) * lik.noise_scale(len(D), utility))
+    if spread >= 30:
+        assert z.abs().max() > 5  # the regime BoTorch clamps
+
+    def nll(u):
+        return -lik.log_p(u, D).sum()
+
+    grad = torch.autograd.functional.jacobian(nll, utility)
+    hess = torch.autograd.functional.hessian(nll, utility)
+    torch.testing.assert_close(lik.negative_log_gradient_sum(utility, D), grad, atol=1e-10, rtol=1e-8)
+    torch.testing.assert_close(lik.negative_log_hessian_sum(utility, D), hess, atol=1e-10, rtol=1e-7)
+
+
+def test_hessian_far_in_the_tail_matches_mpmath(problem):
+    # torch's autograd of log_ndtr loses digits at |z| ~ 1e3; exact arithmetic does not
+    D, simulated = problem
+    lik = SplitProbitLikelihood(beta=3.0)
+    lik.simulated = simulated
+    utility = 300 * torch.tensor([1.0, -2.0, 0.5, 3.0, -1.0, 2.0], dtype=torch.float64)
+    scale = lik.noise_scale(len(D), utility)
+    z = (D @ utility) / (math.sqrt(2) * scale)
+    mpmath.mp.dps = 60
+    weights = []
+    for zl, sl in zip(z.tolist(), scale.tolist()):
+        lam = mpmath.npdf(zl) / mpmath.ncdf(zl)
+        weights.append(float(lam * (lam + zl)) / (2 * sl**2))
+    expected = D.T @ torch.diag(torch.tensor(weights, dtype=torch.float64)) @ D
+    torch.testing.assert_close(lik.negative_log_hessian_sum(utility, D), expected, rtol=1e-10, atol=1e-300)
+    grad = torch.autograd.functional.jacobian(lambda u: -lik.log_p(u, D).sum(), utility)
+    torch.testing.assert_close(lik.negative_log_gradient_sum(utility, D), grad)
+
+
+def test_batched_gradient_matches_autograd(problem):
+    D, simulated = problem
+    lik = SplitProbitLikelihood(beta=2.0)
+    lik.simulated = simulated
+    utility = 5 * torch.randn(3, 6, dtype=torch.float64)
+    grads = lik.negative_log_gradient_sum(utility, D.expand(3, -1, -1))
+    for b in range(3):
+        expected = torch.autograd.functional.jacobian(lambda u: -lik.log_p(u, D).sum(), utility[b])
+        torch.testing.assert_close(grads[b], expected)
+
+
+@pytest.mark.parametrize("z", [-1e6, -1e3, -150.0, -99.0, -40.0, -8.0, -1.0, 0.0, 2.0, 7.0, 30.0])
+def test_inverse_mills_ratio_and_curvature_against_mpmath(z):
+    mpmath.mp.dps = 60
+    zz = mpmath.mpf(z)
+    lam = mpmath.npdf(zz) / mpmath.ncdf(zz)
+    t = torch.tensor([z], dtype=torch.float64)
+    assert inverse_mills_ratio(t).item() == pytest.approx(float(lam), rel=1e-12, abs=1e-300)
+    assert probit_curvature(t).item() == pytest.approx(float(lam * (lam + zz)), rel=1e-10, abs=1e-300)
+
+
+def test_no_saturation_beyond_botorch_clamp():
+    D = comparison_matrix(torch.tensor([[0, 1]]), 2)
+    lik = SplitProbitLikelihood()
+    values = [lik.log_p(torch.tensor([0.0, d], dtype=torch.float64), D).item() for d in (5.0, 10.0, 20.0)]
+    assert values[0] > values[1] > values[2]  # BoTorch's clamp makes these equal
+    grad = lik.negative_log_gradient_sum(torch.tensor([0.0, 20.0], dtype=torch.float64), D)
+    assert grad[0].item() < -5  # still pulls the winner up
+
+
+def test_matches_botorch_probit_inside_clamp(problem):
+    D, _ = problem
+    utility = torch.tensor([0.3, -0.8, 0.5, 1.1, -0.4, 0.9], dtype=torch.float64)
+    ours, theirs = SplitProbitLikelihood(), PairwiseProbitLikelihood()
+    torch.testing.assert_close(ours.p(utility, D), theirs.p(utility, D))
+    torch.testing.assert_close(
+        ours.negative_log_gradient_sum(utility, D), theirs.negative_log_gradient_sum(utility, D)
+    )
+    torch.testing.assert_close(
+        ours.negative_log_hessian_sum(utility, D), theirs.negative_log_hessian_sum(utility, D)
+    )
+
+
+def test_simulated_comparisons_use_beta(problem):
+    D, simulated = problem
+    lik = SplitProbitLikelihood(beta=7.0)
+    lik.simulated = simulated
+    scale = lik.noise_scale(len(D), D)
+    assert torch.equal(scale, torch.where(simulated, 7.0, 1.0).double())
+
+
+@pytest.mark.parametrize("beta", [0.0, -1.0, float("nan"), float("inf")])
+def test_invalid_beta_raises(beta):
+    with pytest.raises(ValueError, match="beta"):
+        SplitProbitLikelihood(beta=beta)
+
+
+def test_mask_length_mismatch_raises(problem):
+    D, _ = problem
+    lik = SplitProbitLikelihood()
+    lik.simulated = torch.tensor([True, False])
+    with pytest.raises(ValueError, match="simulated mask"):
+        lik.log_p(torch.zeros(6, dtype=torch.float64), D)
+
+
+def test_learned_beta_has_prior_and_gradient():
+    lik = SplitProbitLikelihood(beta=10.0, learn_beta=True)
+    assert lik.raw_beta.requires_grad
+    assert [name for name, *_ in lik.named_priors()] == ["beta_prior"]
+    assert lik.beta.item() == pytest.approx(10.0)
+    fixed = SplitProbitLikelihood(beta=10.0)
+    assert not fixed.raw_beta.requires_grad and list(fixed.named_priors()) == []

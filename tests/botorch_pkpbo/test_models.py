@@ -1,0 +1,257 @@
+import copy
+import math
+
+import pytest
+import torch
+from botorch.acquisition.input_constructors import get_acqf_input_constructor
+from botorch.acquisition.preference import (
+    AnalyticExpectedUtilityOfBestOption,
+    qExpectedUtilityOfBestOption,
+)
+from botorch.exceptions.warnings import InputDataWarning
+from botorch.fit import fit_gpytorch_mll
+from botorch.models import PairwiseGP
+from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
+from botorch.models.transforms.input import Normalize
+from botorch.optim import optimize_acqf
+from botorch.utils.containers import DenseContainer, SliceContainer
+from botorch.utils.datasets import RankingDataset
+
+from botorch_pkpbo import PriorInformedPairwiseGP, SplitProbitLikelihood
+
+from .helpers import random_problem
+
+
+def set_hypers(model, lengthscale, outputscale):
+    model.covar_module.base_kernel.lengthscale = lengthscale
+    model.covar_module.outputscale = outputscale
+    model.set_train_data(model.unconsolidated_datapoints, model.unconsolidated_comparisons)
+
+
+def max_abs_z(model):
+    return ((model.D @ model.utility.unsqueeze(-1)) / math.sqrt(2)).abs().max().item()
+
+
+def assert_same_posterior(a, b, X):
+    pa, pb = a.posterior(X), b.posterior(X)
+    torch.testing.assert_close(pa.mean, pb.mean, atol=1e-8, rtol=0)
+    torch.testing.assert_close(pa.covariance_matrix, pb.covariance_matrix, atol=1e-8, rtol=0)
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("with_beta_one", [False, True])
+def test_equals_pairwise_gp_where_clamp_inactive(seed, with_beta_one):
+    X, C, _ = random_problem(n=15, d=3, m=25, seed=seed)
+    g = torch.Generator().manual_seed(seed)
+    lengthscale = 0.3 + torch.rand(3, generator=g, dtype=torch.float64)
+    outputscale = 0.2 + 0.8 * torch.rand((), generator=g, dtype=torch.float64)
+    theirs = PairwiseGP(X, C)
+    kwargs = {"simulated": torch.rand(len(C), generator=g) < 0.5, "beta": 1.0} if with_beta_one else {}
+    ours = PriorInformedPairwiseGP(X, C, covar_module=copy.deepcopy(theirs.covar_module), **kwargs)
+    set_hypers(theirs, lengthscale, outputscale)
+    set_hypers(ours, lengthscale, outputscale)
+    assert max_abs_z(ours) < 3
+    assert_same_posterior(theirs, ours, torch.rand(7, 3, dtype=torch.float64))
+
+
+def test_equals_pairwise_gp_in_batch_mode():
+    problems = [random_problem(n=10, d=2, m=14, seed=s) for s in (1, 2)]
+    X = torch.stack([p[0] for p in problems])
+    C = torch.stack([p[1] for p in problems])
+    theirs = PairwiseGP(X, C)
+    ours = PriorInformedPairwiseGP(X, C, covar_module=copy.deepcopy(theirs.covar_module))
+    for model in (theirs, ours):
+        set_hypers(model, torch.tensor([0.5, 0.7], dtype=torch.float64), torch.tensor(0.5, dtype=torch.float64))
+    assert max_abs_z(ours) < 3
+    assert_same_posterior(theirs, ours, torch.rand(2, 5, 2, dtype=torch.float64))
+
+
+def test_large_beta_removes_simulated_influence():
+    X, C, _ = random_problem(n=20, d=2, m=30, seed=3)
+    primary, sim = C[:8], C[8:].flip(-1)  # simulated comparisons all contradict
+    mask = torch.cat([torch.zeros(8, dtype=torch.bool), torch.ones(22, dtype=torch.bool)])
+    reference = PriorInformedPairwiseGP(X, primary)
+    Xt = torch.rand(6, 2, dtype=torch.float64)
+    gaps = []
+    for beta in (1.0, 1e2, 1e4, 1e6):
+        model = PriorInformedPairwiseGP(
+            X, torch.cat([primary, sim]), simulated=mask, beta=beta,
+            covar_module=copy.deepcopy(reference.covar_module),
+        )
+        gaps.append((model.posterior(Xt).mean - reference.posterior(Xt).mean).abs().max().item())
+    assert gaps == sorted(gaps, reverse=True)
+    assert gaps[-1] < 1e-5 < gaps[0]
+
+
+def fitted_beta(flip_simulated: bool) -> float:
+    X, C, _ = random_problem(n=30, d=2, m=60, seed=4)
+    sim = C[20:].flip(-1) if flip_simulated else C[20:]
+    mask = torch.cat([torch.zeros(20, dtype=torch.bool), torch.ones(40, dtype=torch.bool)])
+    model = PriorInformedPairwiseGP(X, torch.cat([C[:20], sim]), simulated=mask, beta=10.0, learn_beta=True)
+    fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
+    return model.likelihood.beta.item()
+
+
+def test_learned_beta_grows_when_simulated_comparisons_contradict():
+    agreeing, contradicting = fitted_beta(False), fitted_beta(True)
+    # beta is identified relative to the outputscale; the contrast is what must show
+    assert contradicting > 3.0 * agreeing
+
+
+def test_fit_is_reproducible_after_seeding():
+    X, C, _ = random_problem(n=25, d=3, m=40, seed=5)
+    results = []
+    for _ in range(2):
+        torch.manual_seed(7)
+        model = PriorInformedPairwiseGP(X, C, simulated=torch.arange(40) >= 10)
+        fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
+        results.append(model.utility.detach())
+    assert torch.equal(results[0], results[1])
+
+
+# ---------------------------------------------------------------- bad input
+@pytest.fixture
+def data():
+    X, C, _ = random_problem(n=8, d=2, m=6, seed=0)
+    return X, C
+
+
+@pytest.mark.parametrize(
+    "mutate, error, match",
+    [
+        (lambda X, C: (X[:, :, None], C, {}), ValueError, "batch shape"),
+        (lambda X, C: (X, C[:, :1], {}), ValueError, "m x 2"),
+        (lambda X, C: (X, torch.cat([C, torch.tensor([[0, 8]])]), {}), IndexError, r"\[0, 7\]"),
+        (lambda X, C: (X, torch.cat([C, torch.tensor([[-1, 2]])]), {}), IndexError, "indices"),
+        (lambda X, C: (X, torch.cat([C, torch.tensor([[3, 3]])]), {}), ValueError, "itself"),
+        (lambda X, C: (X.index_put((torch.tensor([2]),), torch.tensor(float("nan"), dtype=torch.float64)), C, {}), ValueError, r"NaN or inf in row\(s\) \[2\]"),
+        (lambda X, C: (X.index_put((torch.tensor([1]),), torch.tensor(float("inf"), dtype=torch.float64)), C, {}), ValueError, "NaN or inf"),
+        (lambda X, C: (X, C, {"simulated": torch.ones(5, dtype=torch.bool)}), ValueError, "one entry per comparison"),
+        (lambda X, C: (X, C, {"simulated": torch.ones(6)}), TypeError, "bool tensor"),
+        (lambda X, C: (X, C, {"beta": 0.0}), ValueError, "beta"),
+        (lambda X, C: (X, C, {"beta": -2.0}), ValueError, "beta"),
+        (lambda X, C: (X, C + 0.5, {}), ValueError, "integer"),
+    ],
+)
+def test_bad_input_raises_clear_error(data, mutate, error, match):
+    X, C, kwargs = mutate(*data)
+    with pytest.raises(error, match=match):
+        PriorInformedPairwiseGP(X, C, **kwargs)
+
+
+def test_near_duplicate_pair_raises_instead_of_silent_self_comparison(data):
+    X, C = data
+    X_new = torch.cat([X, X[:1] + 1e-6])  # within PairwiseGP's consolidate_atol=1e-4
+    C_new = torch.cat([C, torch.tensor([[8, 0]])])
+    botorch = PairwiseGP(X_new, C_new)  # BoTorch merges silently ...
+    assert (botorch.comparisons[:, 0] == botorch.comparisons[:, 1]).any()
+    with pytest.raises(ValueError, match="self-comparison by duplicate consolidation"):
+        PriorInformedPairwiseGP(X_new, C_new)
+    # ... and lowering the tolerance keeps the points apart, explicitly
+    model = PriorInformedPairwiseGP(X_new, C_new, consolidate_atol=0.0)
+    assert model.datapoints.shape[0] == 9
+
+
+def test_near_duplicate_merge_warns(data):
+    X, C = data
+    X_new = torch.cat([X, X[:1] + 1e-6])
+    C_new = torch.cat([C, torch.tensor([[8, 3]])])
+    with pytest.warns(InputDataWarning, match="merged"):
+        model = PriorInformedPairwiseGP(X_new, C_new)
+    assert model.datapoints.shape[0] == 8
+
+
+def test_exact_duplicates_merge_silently(data, recwarn):
+    X, C = data
+    model = PriorInformedPairwiseGP(torch.cat([X, X[:1]]), torch.cat([C, torch.tensor([[8, 3]])]))
+    assert model.datapoints.shape[0] == 8
+    assert not [w for w in recwarn if issubclass(w.category, InputDataWarning)]
+
+
+# ------------------------------------------------------- BoTorch interplay
+def fitted_model(d=3, n_sim=40, n_primary=6):
+    X, C, _ = random_problem(n=30, d=d, m=n_sim + n_primary, seed=11)
+    mask = torch.arange(len(C)) >= n_primary
+    bounds = torch.stack([torch.zeros(d), torch.ones(d)]).double()
+    model = PriorInformedPairwiseGP(X, C, simulated=mask, input_transform=Normalize(d, bounds=bounds))
+    fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
+    return model, bounds
+
+
+@pytest.mark.parametrize("acqf_cls", [AnalyticExpectedUtilityOfBestOption, qExpectedUtilityOfBestOption])
+def test_eubo_optimize_acqf_round_trip(acqf_cls):
+    model, bounds = fitted_model()
+    acqf = acqf_cls(**get_acqf_input_constructor(acqf_cls)(model=model))
+    candidates, value = optimize_acqf(acqf, bounds=bounds, q=2, num_restarts=4, raw_samples=64)
+    assert candidates.shape == (2, 3) and torch.isfinite(value)
+    assert ((candidates >= 0) & (candidates <= 1)).all()
+    n_before = model.datapoints.shape[0]
+    updated = model.condition_on_observations(candidates, torch.tensor([[0, 1]]))
+    assert updated.datapoints.shape[0] == n_before + 2
+    assert updated.simulated.tolist() == model.simulated.tolist() + [False]
+
+
+def test_condition_on_observations_with_explicit_flags():
+    model, _ = fitted_model()
+    X_new = torch.rand(2, 3, dtype=torch.float64)
+    updated = model.condition_on_observations(X_new, torch.tensor([[1, 0]]), simulated=torch.tensor([True]))
+    assert updated.simulated[-1].item() is True
+    assert model.simulated.shape[0] == updated.simulated.shape[0] - 1
+
+
+def test_construct_inputs_from_ranking_dataset():
+    values = torch.rand(5, 2, dtype=torch.float64)
+    indices = torch.tensor([[0, 1], [2, 3], [4, 0]])
+    ranking = torch.tensor([[0, 1], [1, 0], [0, 1]])
+    dataset = RankingDataset(
+        X=SliceContainer(values=values, indices=indices, event_shape=torch.Size([4])),
+        Y=DenseContainer(values=ranking, event_shape=torch.Size([2])),
+        feature_names=["a", "b"],
+        outcome_names=["rank"],
+    )
+    mask = torch.tensor([False, True, True])
+    inputs = PriorInformedPairwiseGP.construct_inputs(dataset, simulated=mask)
+    model = PriorInformedPairwiseGP(**inputs)
+    assert torch.equal(model.simulated, mask)
+    assert model.comparisons.tolist() == PairwiseGP.construct_inputs(dataset)["comparisons"].tolist()
+
+
+def test_state_dict_round_trip():
+    model, _ = fitted_model()
+    clone = PriorInformedPairwiseGP(
+        model.unconsolidated_datapoints, model.unconsolidated_comparisons,
+        simulated=model.simulated, input_transform=Normalize(3, bounds=model.input_transform.bounds),
+    )
+    clone.load_state_dict(model.state_dict())
+    X = torch.rand(4, 3, dtype=torch.float64)
+    assert_same_posterior(model, clone, X)
+
+
+def test_learned_beta_state_dict_round_trip():
+    X, C, _ = random_problem(n=12, d=2, m=20, seed=2)
+    mask = torch.arange(20) >= 5
+    model = PriorInformedPairwiseGP(X, C, simulated=mask, learn_beta=True)
+    model.likelihood.beta = 4.2
+    clone = PriorInformedPairwiseGP(X, C, simulated=mask, learn_beta=True)
+    clone.load_state_dict(model.state_dict())
+    assert clone.likelihood.beta.item() == pytest.approx(4.2)
+
+
+def test_from_comparison_sets_merges_identical_points():
+    X_sim, C_sim, _ = random_problem(n=10, d=2, m=12, seed=6)
+    X = torch.cat([X_sim[:1], torch.rand(1, 2, dtype=torch.float64)])  # ride 0 is grid point 0
+    C = torch.tensor([[1, 0]])
+    model = PriorInformedPairwiseGP.from_comparison_sets(X, C, X_sim, C_sim, beta=5.0)
+    assert model.datapoints.shape[0] == 11
+    assert model.simulated.sum().item() == 12 and not model.simulated[0]
+    assert model.likelihood.beta.item() == pytest.approx(5.0)
+    assert isinstance(model.likelihood, SplitProbitLikelihood)
+    winner, loser = model.comparisons[0].tolist()
+    torch.testing.assert_close(model.datapoints[winner], X[1])
+    torch.testing.assert_close(model.datapoints[loser], X_sim[0])
+
+
+def test_prior_only_model_predicts():
+    model = PriorInformedPairwiseGP(None, None)
+    post = model.posterior(torch.rand(3, 2, dtype=torch.float64))
+    assert post.mean.shape == (3, 1)
