@@ -26,12 +26,15 @@ from typing import Any
 
 import torch
 from botorch.exceptions.warnings import InputDataWarning
-from botorch.models.pairwise_gp import PairwiseGP
+from botorch.models.pairwise_gp import PairwiseGP, _scaled_psd_safe_cholesky
 from botorch.models.transforms.input import InputTransform
 from botorch.utils.datasets import RankingDataset
+from gpytorch import settings
 from gpytorch.constraints import GreaterThan, Interval
+from gpytorch.distributions import MultivariateNormal
 from gpytorch.kernels import RBFKernel, ScaleKernel
 from gpytorch.priors import GammaPrior, LogNormalPrior, Prior
+from linear_operator.operators import RootLinearOperator
 from torch import Tensor
 
 from botorch_pkpbo.laplace import find_map_utility
@@ -215,11 +218,58 @@ class PriorInformedPairwiseGP(PairwiseGP):
         self.likelihood_hess = self.likelihood.negative_log_hessian_sum(utility=f, D=self.D)
         self.pred_cov_fac_need_update = True
         self.hlcov_eye = torch.empty(*self.likelihood_hess.shape[:-2], self.n, self.n)
-        # Two Newton steps at the optimum attach the implicit-function gradients
-        # of the utilities w.r.t. the hyperparameters, as PairwiseGP does.
+        # One Newton step at the (tightly converged) optimum attaches the exact
+        # implicit-function gradient of the utilities w.r.t. the hyperparameters;
+        # PairwiseGP takes two because fsolve stops at xtol=1e-6.
         self.utility = self._util_newton_updates(
-            dp=datapoints, x0=f.clone().requires_grad_(True), max_iter=2
+            dp=datapoints, x0=f.clone().requires_grad_(True), max_iter=1
         )
+
+    def _update_utility_derived_values(self) -> None:
+        r"""Also cache ``K^{-1} (f - mu)`` and ``(K + W^{-1})^{-1}`` for predictions.
+
+        ``PairwiseGP.forward`` solves ``(W K + I) p = W k`` for every test batch (an
+        ``n x n`` LU per batch element, e.g. 256 raw samples of ``optimize_acqf``);
+        with the factor cached a prediction costs two matrix products.
+        """
+        super()._update_utility_derived_values()
+        transformed = self.transform_inputs(self.datapoints)
+        centred = (self.utility.detach() - self._prior_mean(transformed)).unsqueeze(-1)
+        self._posterior_weights = torch.cholesky_solve(centred, self.covar_chol.detach())
+        self._posterior_precision = torch.linalg.solve(
+            self.hlcov_eye.detach(), self.likelihood_hess.detach()
+        )
+
+    def forward(self, datapoints: Tensor) -> MultivariateNormal:
+        r"""Prior, training or posterior distribution at ``datapoints``.
+
+        Training and prior modes are ``PairwiseGP``'s. The posterior is the same
+        Laplace predictive distribution, ``mu_* = k_*^T K^{-1} f`` and
+        ``Sigma_* = k(x_*, x_*) - k_*^T (K + W^{-1})^{-1} k_*`` [Theiner2025prior]_,
+        computed from factors cached once per fit.
+
+        Args:
+            datapoints: A ``batch_shape x q x d`` tensor.
+
+        Returns:
+            A ``MultivariateNormal`` over the ``q`` points.
+        """
+        if self.training or settings.prior_mode.on() or self._has_no_data():
+            return super().forward(datapoints)
+        transformed_dp = self.transform_inputs(self.datapoints)
+        if self.utility is None:
+            self._update(transformed_dp)
+        if self.pred_cov_fac_need_update:
+            self._update_utility_derived_values()
+        X_new = self.transform_inputs(datapoints).to(transformed_dp)
+        X, X_new = self._transform_batch_shape(transformed_dp, X_new)
+        covar_new_train = self._calc_covar(X_new, X)
+        mean = (covar_new_train @ self._posterior_weights).squeeze(-1) + self._prior_mean(X_new)
+        reduction = covar_new_train @ self._posterior_precision @ covar_new_train.transpose(-1, -2)
+        covar = self._calc_covar(X_new, X_new) - reduction
+        scale = self.covar_module.outputscale.unsqueeze(-1).unsqueeze(-1).detach()
+        root = _scaled_psd_safe_cholesky(matrix=covar, scale=scale, jitter=self._jitter)
+        return MultivariateNormal(mean=mean, covariance_matrix=RootLinearOperator(root))
 
     def _warm_start(self, prior_mean: Tensor) -> Tensor:
         previous = self._x0

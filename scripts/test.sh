@@ -4,4 +4,4 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 .venv/bin/python -m pytest "$@"
-.venv/bin/python -m sphinx -W --keep-going -q -b html docs docs/_build/html
+.venv/bin/python -m sphinx -E -W --keep-going -q -b html docs docs/_build/html

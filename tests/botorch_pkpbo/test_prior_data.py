@@ -1,0 +1,63 @@
+import itertools
+
+import numpy as np
+import pytest
+
+from botorch_pkpbo.prior_data import grid, select_pairs
+
+
+def test_grid_covers_box_corners_and_size():
+    points = grid([[-3.0, -1.0, 0.0], [1.0, 1.0, 2.0]], points_per_dim=5)
+    assert points.shape == (125, 3)
+    assert points.min(0).tolist() == [-3.0, -1.0, 0.0]
+    assert points.max(0).tolist() == [1.0, 1.0, 2.0]
+    assert len(np.unique(points, axis=0)) == 125
+
+
+@pytest.mark.parametrize("bad", [[[0.0, 0.0]], [[1.0], [0.0]], [[0.0], [np.nan]]])
+def test_grid_rejects_bad_bounds(bad):
+    with pytest.raises(ValueError, match="bounds"):
+        grid(bad)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_largest_difference_matches_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    points = grid([[0.0, 0.0], [1.0, 1.0]], points_per_dim=5)
+    u = rng.normal(size=len(points))
+    n_pairs = 3**2
+    pairs = select_pairs(u, n_pairs)
+    assert pairs.shape == (n_pairs, 2) and pairs.dtype == np.int64
+    assert len({tuple(p) for p in pairs}) == n_pairs
+    assert (u[pairs[:, 0]] > u[pairs[:, 1]]).all()
+    all_diffs = sorted((abs(u[i] - u[j]) for i, j in itertools.combinations(range(len(u)), 2)), reverse=True)
+    np.testing.assert_allclose(np.sort(u[pairs[:, 0]] - u[pairs[:, 1]])[::-1], all_diffs[:n_pairs])
+
+
+def test_largest_difference_with_ties_still_distinct():
+    u = np.array([1.0, 1.0, 1.0, 0.0, 0.0])
+    pairs = select_pairs(u, 6)
+    assert len({tuple(p) for p in pairs}) == 6
+    assert (u[pairs[:, 0]] > u[pairs[:, 1]]).all()
+
+
+def test_spread_covers_utility_range():
+    u = np.linspace(0, 1, 101)
+    pairs = select_pairs(u, 20, strategy="spread")
+    assert len({tuple(p) for p in pairs}) == 20
+    assert (u[pairs[:, 0]] > u[pairs[:, 1]]).all()
+    assert u[pairs[:, 0]].min() < 0.3 and u[pairs[:, 0]].max() == 1.0
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"utilities": [1.0, np.nan], "n_pairs": 1}, "NaN"),
+        ({"utilities": [1.0, 2.0], "n_pairs": 2}, r"\[1, 1\]"),
+        ({"utilities": [1.0, 2.0, 3.0], "n_pairs": 1, "strategy": "best"}, "unknown strategy"),
+        ({"utilities": [[1.0, 2.0]], "n_pairs": 1}, "one-dimensional"),
+    ],
+)
+def test_select_pairs_errors(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        select_pairs(**kwargs)
