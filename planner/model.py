@@ -1,0 +1,70 @@
+r"""Curvilinear kinematic vehicle model in the spatial domain [Theiner2025prior]_.
+
+State ``x = [v, d, chi]`` (speed, lateral offset, heading deviation), input
+``u = [a_x, kappa]`` (longitudinal acceleration, path curvature). In time,
+``v' = a_x``, ``d' = v sin(chi)``, ``chi' = v kappa - s' kappa_ref`` with the progress
+rate ``s' = v cos(chi) / (1 - kappa_ref d)``. Dividing by ``s'`` gives the spatial
+model ``dx/ds``, discretized with explicit Euler over steps ``h``.
+
+**Speed in energy form.** Explicit Euler on ``dv/ds = a_x / s'`` has a ``1/v`` that
+an optimizer can exploit: slowing to 1-4 m/s at one node makes turning cheap, and one
+5 m step later ``v`` jumps back to 27 m/s. We therefore apply explicit Euler to the
+kinetic energy ``E = v^2 / 2``, whose spatial derivative
+``dE/ds = a_x (1 - kappa_ref d) / cos(chi)`` has no ``1/v``:
+``v_{k+1}^2 = v_k^2 + 2 h a_x (1 - kappa_ref d) / cos(chi)``. Changing speed now costs
+the distance it physically takes, and the Euler lap time agrees with a trapezoidal
+recount of the same solution (tested within 1% over the box corners). ``d`` and
+``chi`` use plain explicit Euler as in the paper. The optimal control problems carry
+``q = v^2`` as their speed variable, so that every step is explicit,
+``x_{k+1} = F(x_k, u_k)``.
+
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+
+STATE_NAMES = ("v", "d", "chi")
+INPUT_NAMES = ("a_x", "kappa")
+
+
+class SpatialKinematicModel:
+    r"""The discrete spatial model; methods accept CasADi or NumPy values."""
+
+    n_x = len(STATE_NAMES)
+    n_u = len(INPUT_NAMES)
+
+    @staticmethod
+    def path_factor(d: Any, kappa_ref: Any) -> Any:
+        r"""``1 - kappa_ref * d``, positive away from the singularity."""
+        return 1 - kappa_ref * d
+
+    def time_per_length(self, q: Any, d: Any, chi: Any, kappa_ref: Any) -> Any:
+        r"""``1 / s' = (1 - kappa_ref d) / (v cos chi)`` (s/m) with ``v = sqrt(q)``."""
+        return self.path_factor(d, kappa_ref) / (ca.sqrt(q) * ca.cos(chi))
+
+    def step(self, q: Any, d: Any, chi: Any, a_x: Any, kappa: Any, kappa_ref: Any, h: Any) -> tuple[Any, Any, Any]:
+        r"""One explicit Euler step of length ``h`` (speed in energy form).
+
+        Args:
+            q: Squared speed ``v^2`` at the start of the step.
+            d, chi: Lateral offset and heading deviation at the start of the step.
+            a_x, kappa: Inputs held over the step.
+            kappa_ref: Reference curvature at the start of the step.
+            h: Step length (m).
+
+        Returns:
+            ``(q_next, d_next, chi_next)``.
+        """
+        factor = self.path_factor(d, kappa_ref)
+        q_next = q + 2 * h * a_x * factor / ca.cos(chi)
+        d_next = d + h * factor * ca.tan(chi)
+        chi_next = chi + h * (kappa * factor / ca.cos(chi) - kappa_ref)
+        return q_next, d_next, chi_next
+
+    @staticmethod
+    def lateral_acceleration(q: Any, kappa: Any) -> Any:
+        r"""``a_y = v^2 kappa`` (m/s^2) from ``q = v^2``."""
+        return q * kappa

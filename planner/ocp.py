@@ -1,0 +1,220 @@
+r"""The parameterized optimal control problems, built once with ``theta`` as a parameter.
+
+Stage cost ``dt_k + w^T phi_k dt_k`` with ``w = 10**theta`` and
+``phi = [a_x,pos^2, a_x,neg^2, a_y^2, j_x^2, j_y^2]`` [Theiner2025prior]_. The
+longitudinal acceleration is split as ``a_x = a_pos - a_neg`` with both ``>= 0``, so
+the cost is smooth (a ``fmax`` kink made Ipopt take 600-1000 iterations at some
+corners). Jerks are forward differences ``j_k = (a_{k+1} - a_k) / dt_k``, so
+``j^2 dt = (a_{k+1} - a_k)^2 / dt``.
+
+Constraints: dynamics (:mod:`planner.model`), friction ellipse
+``(a_x / a_x,max)^2 + (a_y / a_y,max)^2 <= 1``, ``v_min <= v <= v_max``, road bounds
+intersected with ``kappa_ref d <= 1 - margin``, ``|chi| <= chi_max``,
+``|kappa| <= kappa_max``, ``0 <= a_pos, a_neg <= a_x,max``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import numpy.typing as npt
+
+from planner.limits import Limits
+from planner.model import SpatialKinematicModel
+from planner.track import Track, TrackError
+
+Array = npt.NDArray[np.float64]
+N_VARS = 6  # per node: q = v^2, d, chi, a_pos, a_neg, kappa
+IPOPT_OPTIONS = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "print_time": False,
+    "ipopt.linear_solver": "mumps",
+    "ipopt.tol": 1e-8,
+    "ipopt.max_iter": 1000,
+}
+
+
+@dataclass(frozen=True)
+class Grid:
+    r"""The spatial grid of an OCP and the track data on it."""
+
+    s: Array
+    h: float
+    kappa_ref: Array
+    d_min: Array
+    d_max: Array
+
+
+def make_grid(track: Track, step_m: float, limits: Limits, n_extra: int = 0) -> Grid:
+    r"""Equal steps of about ``step_m`` around the track, with tightened lateral bounds.
+
+    Args:
+        track: The track.
+        step_m: Desired step (m); the actual step divides the lap length evenly.
+        limits: For the singularity margin.
+        n_extra: Extra nodes past the lap end (for receding horizons that wrap).
+
+    Returns:
+        The grid of ``N + n_extra`` nodes (``N`` per lap).
+    """
+    if not (math.isfinite(step_m) and 0 < step_m <= track.length_m / 10):
+        raise ValueError(f"step_m must lie in (0, {track.length_m / 10:.1f}] m, got {step_m}.")
+    n = int(round(track.length_m / step_m))
+    h = track.length_m / n
+    s = np.arange(n + n_extra) * h
+    kappa_ref = track.kappa_ref(s)
+    d_min, d_max = track.d_bounds(s)
+    limit = (1 - limits.singularity_margin) / np.where(kappa_ref == 0, np.inf, kappa_ref)
+    d_max = np.where(kappa_ref > 0, np.minimum(d_max, limit), d_max)
+    d_min = np.where(kappa_ref < 0, np.maximum(d_min, limit), d_min)
+    if np.any(d_min >= d_max):
+        k = int(np.argmax(d_min >= d_max))
+        raise TrackError(
+            f"no admissible lateral position at s = {s[k]:.1f} m (road bounds and the "
+            "curvature singularity margin leave no room)."
+        )
+    return Grid(s=s, h=h, kappa_ref=kappa_ref, d_min=d_min, d_max=d_max)
+
+
+def safe_speed(grid: Grid, limits: Limits, brake_share: float = 1.0) -> Array:
+    r"""Highest speed per node from which every later bend can still be taken.
+
+    The bend limit ``sqrt(a_y,max / |kappa_ref|)`` (capped at ``v_max``) is propagated
+    backwards with ``brake_share * a_x,max`` of braking, twice around the loop so
+    the lap end sees the start's bends.
+
+    Args:
+        grid: The grid (one lap).
+        limits: Acceleration and speed limits.
+        brake_share: Share of the braking limit used.
+
+    Returns:
+        ``N`` speeds (m/s).
+    """
+    bend = np.sqrt(limits.a_y_max / np.maximum(np.abs(grid.kappa_ref), 1e-9))
+    v = np.minimum(bend, limits.v_max)
+    n = v.size
+    for k in range(2 * n - 1, -1, -1):
+        nxt = v[(k + 1) % n]
+        v[k % n] = min(v[k % n], math.sqrt(nxt**2 + 2 * brake_share * limits.a_x_max * grid.h))
+    return v
+
+
+def speed_profile_guess(grid: Grid, limits: Limits) -> Array:
+    r"""A feasible periodic initial guess: quasi-steady speeds at 60% lateral and 50%
+    longitudinal use of the limits, driven on the reference path.
+
+    Args:
+        grid: The lap grid.
+        limits: The limits.
+
+    Returns:
+        A ``6 x N`` array ``[q = v^2, d, chi, a_pos, a_neg, kappa]``.
+    """
+    reduced = Limits(**{**limits.__dict__, "a_y_max": 0.6 * limits.a_y_max})
+    v = 0.98 * safe_speed(grid, reduced, brake_share=0.5)
+    n = v.size
+    for k in range(2 * n):  # forward pass: acceleration limit
+        prev = v[(k - 1) % n]
+        v[k % n] = min(v[k % n], math.sqrt(prev**2 + 2 * 0.5 * limits.a_x_max * grid.h))
+    a_x = (np.roll(v, -1) ** 2 - v**2) / (2 * grid.h)
+    guess = np.zeros((N_VARS, n))
+    guess[0] = np.maximum(v, limits.v_min) ** 2
+    guess[3], guess[4] = np.maximum(a_x, 0), np.maximum(-a_x, 0)
+    guess[5] = grid.kappa_ref
+    return guess
+
+
+def stage_cost(w: ca.SX, dt: ca.SX, a_pos: ca.SX, a_neg: ca.SX, a_y: ca.SX) -> ca.SX:
+    r"""Time plus the acceleration features: ``dt (1 + w0 a_pos^2 + w1 a_neg^2 + w2 a_y^2)``."""
+    return dt * (1 + w[0] * a_pos**2 + w[1] * a_neg**2 + w[2] * a_y**2)
+
+
+def jerk_cost(w: ca.SX, dt: ca.SX, delta_a_x: ca.SX, delta_a_y: ca.SX) -> ca.SX:
+    r"""``w3 j_x^2 dt + w4 j_y^2 dt`` with ``j = delta_a / dt``."""
+    return (w[3] * delta_a_x**2 + w[4] * delta_a_y**2) / dt
+
+
+def weights(theta: ca.SX) -> ca.SX:
+    r"""``w = 10**theta``."""
+    return ca.exp(math.log(10.0) * theta)
+
+
+class LapOCP:
+    r"""A full lap as one periodic NLP over ``N`` nodes (node ``N`` is node ``0``).
+
+    Args:
+        track: The track.
+        step_m: Spatial step (m).
+        limits: The limits.
+        model: The vehicle model.
+        solver_options: Ipopt options merged over :data:`IPOPT_OPTIONS`.
+    """
+
+    def __init__(
+        self, track: Track, step_m: float = 5.0, limits: Limits = Limits(),
+        model: SpatialKinematicModel = SpatialKinematicModel(),
+        solver_options: dict | None = None,
+    ) -> None:
+        self.track, self.limits, self.model = track, limits, model
+        self.grid = make_grid(track, step_m, limits)
+        self.n = self.grid.s.size
+        self.solver = ca.nlpsol("lap", "ipopt", self._nlp(), {**IPOPT_OPTIONS, **(solver_options or {})})
+        self.lbx, self.ubx = self._variable_bounds()
+        self.lbg = np.concatenate([np.zeros(3 * self.n), np.full(self.n, -np.inf)])
+        self.ubg = np.concatenate([np.zeros(3 * self.n), np.ones(self.n)])
+        self.initial_guess = speed_profile_guess(self.grid, limits)
+
+    def _nlp(self) -> dict:
+        g, m, lim = self.grid, self.model, self.limits
+        X = ca.SX.sym("X", N_VARS, self.n)
+        theta = ca.SX.sym("theta", 5)
+        w = weights(theta)
+        q, d, chi, a_pos, a_neg, kappa = (X[i, :] for i in range(N_VARS))
+        kr = ca.DM(g.kappa_ref).T
+        a_x, a_y = a_pos - a_neg, m.lateral_acceleration(q, kappa)
+
+        def nxt(row):
+            return ca.horzcat(row[:, 1:], row[:, :1])
+
+        q_next, d_next, chi_next = m.step(q, d, chi, a_x, kappa, kr, g.h)
+        dt = g.h * m.time_per_length(q, d, chi, kr)
+        cost = ca.sum2(stage_cost(w, dt, a_pos, a_neg, a_y) + jerk_cost(w, dt, nxt(a_x) - a_x, nxt(a_y) - a_y))
+        dynamics = ca.vertcat((nxt(q) - q_next).T, (nxt(d) - d_next).T, (nxt(chi) - chi_next).T)
+        friction = ((a_x / lim.a_x_max) ** 2 + (a_y / lim.a_y_max) ** 2).T
+        return {"x": ca.vec(X), "p": theta, "f": cost, "g": ca.vertcat(dynamics, friction)}
+
+    def _variable_bounds(self) -> tuple[Array, Array]:
+        lim, g = self.limits, self.grid
+        lower = np.stack([
+            np.full(self.n, lim.v_min**2), g.d_min, np.full(self.n, -lim.chi_max),
+            np.zeros(self.n), np.zeros(self.n), np.full(self.n, -lim.kappa_max),
+        ])
+        upper = np.stack([
+            np.full(self.n, lim.v_max**2), g.d_max, np.full(self.n, lim.chi_max),
+            np.full(self.n, lim.a_x_max), np.full(self.n, lim.a_x_max), np.full(self.n, lim.kappa_max),
+        ])
+        return lower.ravel(order="F"), upper.ravel(order="F")
+
+    def solve(self, theta: Array, x0: Array | None = None) -> tuple[Array, dict]:
+        r"""Solve for one ``theta``.
+
+        Args:
+            theta: The 5 weight exponents.
+            x0: Optional ``6 x N`` initial guess; defaults to :func:`speed_profile_guess`,
+                so that a solution depends on ``theta`` only.
+
+        Returns:
+            ``(X, stats)``: the ``6 x N`` solution (first row ``q = v^2``) and
+            Ipopt's statistics.
+        """
+        guess = self.initial_guess if x0 is None else x0
+        result = self.solver(
+            x0=guess.ravel(order="F"), p=theta, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg
+        )
+        X = np.asarray(result["x"]).reshape(N_VARS, self.n, order="F")
+        return X, self.solver.stats()

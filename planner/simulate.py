@@ -1,0 +1,163 @@
+r"""Driving a lap: one periodic NLP, or closed loop in receding horizon."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.horizon import HorizonOCP
+from planner.limits import DEFAULT_THETA_BOUNDS, Limits, check_theta
+from planner.model import SpatialKinematicModel
+from planner.ocp import LapOCP, safe_speed
+from planner.track import Track
+from planner.trajectory import PlannerError, Trajectory
+
+Array = npt.NDArray[np.float64]
+SOLVERS = ("ipopt", "fatrop")
+
+
+class LapPlanner:
+    r"""The black box ``theta -> Trajectory`` on one track.
+
+    The lap NLP is built once at construction (``theta`` is a CasADi parameter); a
+    receding-horizon problem is built on the first :meth:`closed_loop` call per
+    horizon length.
+
+    Args:
+        track: The track.
+        step_m: Spatial step (m).
+        limits: Vehicle limits.
+        solver: ``"ipopt"`` (with MUMPS, as in the paper) or ``"fatrop"``. FATROP is
+            used for the receding-horizon windows (staged problems); a window it
+            does not converge on is re-solved by Ipopt (counted in the closed-loop
+            trajectory's ``fallback_windows``). The periodic lap NLP is not staged
+            and always uses Ipopt.
+        theta_bounds: ``2 x 5`` box that ``theta`` must lie in.
+
+    Example:
+        >>> planner = LapPlanner(Track.handling_course(), step_m=10.0)
+        >>> lap = planner.solve(np.array([-1.0, -1.0, -1.0, -2.0, -2.0]))
+        >>> round(lap.lap_time_s) > 0
+        True
+    """
+
+    def __init__(
+        self, track: Track, step_m: float = 5.0, limits: Limits = Limits(), solver: str = "ipopt",
+        theta_bounds: Array = DEFAULT_THETA_BOUNDS,
+    ) -> None:
+        if solver not in SOLVERS:
+            raise ValueError(f"unknown solver {solver!r}; available: {', '.join(SOLVERS)}.")
+        self.track, self.step_m, self.limits, self.solver = track, step_m, limits, solver
+        self.theta_bounds = np.asarray(theta_bounds, dtype=np.float64)
+        self.model = SpatialKinematicModel()
+        self.lap_ocp = LapOCP(track, step_m, limits, self.model)
+        self.grid = self.lap_ocp.grid
+        self._horizons: dict[int, HorizonOCP] = {}
+
+    def cache_key(self) -> str:
+        r"""Identifies the planner's configuration (track, step, limits, solver)."""
+        return f"{self.track.cache_key()}-{self.step_m:g}-{hash(self.limits) & 0xFFFFFFFF:08x}-{self.solver}"
+
+    def solve(self, theta: npt.ArrayLike, allow_failure: bool = False) -> Trajectory:
+        r"""Plan a full lap as one periodic NLP.
+
+        Args:
+            theta: The 5 weight exponents (inside ``theta_bounds``).
+            allow_failure: Return a failed result (``success=False``) instead of
+                raising :class:`PlannerError`.
+
+        Returns:
+            The lap.
+        """
+        theta = check_theta(theta, self.theta_bounds)
+        start = time.perf_counter()
+        X, stats = self.lap_ocp.solve(theta)
+        elapsed = time.perf_counter() - start
+        q, d, chi, a_pos, a_neg, kappa = X
+        trajectory = Trajectory.from_nodes(
+            self.grid.s, np.sqrt(q), d, chi, a_pos - a_neg, kappa, self.grid.kappa_ref, self.grid.h,
+            theta=theta, status=stats["return_status"], success=bool(stats["success"]),
+            iterations=int(stats["iter_count"]), solve_time_s=elapsed,
+        )
+        return self._checked(trajectory, allow_failure)
+
+    def closed_loop(self, theta: npt.ArrayLike, horizon_m: float = 200.0, allow_failure: bool = False) -> Trajectory:
+        r"""Drive one lap in receding horizon.
+
+        The vehicle starts from the periodic lap solution's state at ``s = 0`` (a
+        flying lap). At every node the window of ``horizon_m`` ahead is solved from
+        the current state, warm-started from the shifted previous window, and its
+        first input is applied.
+
+        Args:
+            theta: The 5 weight exponents.
+            horizon_m: Look-ahead (m); at least 200 m by default so the vehicle can
+                brake from ``v_max`` within the window.
+            allow_failure: Return a failed result instead of raising.
+
+        Returns:
+            The driven lap (``iterations`` summed over all windows).
+        """
+        theta = check_theta(theta, self.theta_bounds)
+        start_time = time.perf_counter()
+        reference = self.solve(theta, allow_failure=allow_failure)
+        grid, n = self.grid, self.grid.s.size
+        H = max(2, int(math.ceil(horizon_m / grid.h)))
+        ocp = self._horizon(H)
+        v_safe = safe_speed(grid, self.limits)
+        ref = reference.df
+        dt_last = float(reference.lap_time_s - ref.t.iloc[-1])
+        state = np.array([ref.v.iloc[0] ** 2, ref.d.iloc[0], ref.chi.iloc[0], ref.a_x.iloc[-1], ref.a_y.iloc[-1], dt_last])
+        guess = self._reference_window(reference, H)
+        lam_x = lam_g = None
+        rows, iterations, status, success, fallbacks = [], 0, "Solve_Succeeded", True, 0
+        for k in range(n):
+            idx = (k + np.arange(H + 1)) % n
+            lbx, ubx = ocp.bounds(state, grid.d_min[idx], grid.d_max[idx], v_safe[idx[-1]])
+            params = np.concatenate([theta, grid.kappa_ref[idx[:-1]]])
+            w, lam_x, lam_g, stats = ocp.solve(params, lbx, ubx, guess, lam_x, lam_g)
+            iterations += int(stats.get("iter_count", 0))
+            fallbacks += int(stats.get("fallback", False))
+            if not stats["success"] and success:
+                success, status = False, f"{stats['return_status']} at s = {grid.s[k]:.0f} m"
+            q, d, chi, _, _, _, a_pos, a_neg, kappa = w[:9]
+            rows.append((math.sqrt(q), d, chi, a_pos - a_neg, kappa))
+            state = w[9:15]  # the model is exact here: the next state is the predicted one
+            guess, lam_x, lam_g = ocp.shift(w), ocp.shift(lam_x), ocp.shift_constraints(lam_g)
+        v, d, chi, a_x, kappa = np.array(rows).T
+        trajectory = Trajectory.from_nodes(
+            grid.s, v, d, chi, a_x, kappa, grid.kappa_ref, grid.h, theta=theta, status=status,
+            success=success, iterations=iterations, solve_time_s=time.perf_counter() - start_time,
+        )
+        trajectory.fallback_windows = fallbacks
+        return self._checked(trajectory, allow_failure)
+
+    def _horizon(self, H: int) -> HorizonOCP:
+        if H not in self._horizons:
+            self._horizons[H] = HorizonOCP(H, self.grid.h, self.limits, self.model, solver=self.solver)
+        return self._horizons[H]
+
+    def _reference_window(self, reference: Trajectory, H: int) -> Array:
+        r"""The first window's initial guess, taken from the periodic lap solution."""
+        df, n = reference.df, len(reference.df)
+        dt = np.diff(np.append(df.t.to_numpy(), reference.lap_time_s))
+        w = []
+        for k in range(H + 1):
+            row, prev = df.iloc[k % n], df.iloc[(k - 1) % n]
+            w += [row.v**2, row.d, row.chi, prev.a_x, prev.a_y, dt[(k - 1) % n]]
+            if k < H:
+                w += [max(row.a_x, 0.0), max(-row.a_x, 0.0), row.kappa]
+        return np.array(w)
+
+    @staticmethod
+    def _checked(trajectory: Trajectory, allow_failure: bool) -> Trajectory:
+        if not trajectory.success and not allow_failure:
+            raise PlannerError(
+                f"planner did not converge for theta = {np.round(trajectory.theta, 4).tolist()}: "
+                f"{trajectory.status}",
+                status=trajectory.status, theta=trajectory.theta, trajectory=trajectory,
+            )
+        return trajectory
