@@ -25,9 +25,16 @@ from __future__ import annotations
 from typing import Any
 
 import casadi as ca
+import numpy as np
 
 STATE_NAMES = ("v", "d", "chi")
 INPUT_NAMES = ("a_x", "kappa")
+
+
+def _lib(*values: Any) -> Any:
+    r"""CasADi for symbolic arguments, NumPy for numbers and arrays."""
+    symbolic = any(isinstance(v, (ca.SX, ca.MX, ca.DM)) for v in values)
+    return ca if symbolic else np
 
 
 class SpatialKinematicModel:
@@ -43,7 +50,8 @@ class SpatialKinematicModel:
 
     def time_per_length(self, q: Any, d: Any, chi: Any, kappa_ref: Any) -> Any:
         r"""``1 / s' = (1 - kappa_ref d) / (v cos chi)`` (s/m) with ``v = sqrt(q)``."""
-        return self.path_factor(d, kappa_ref) / (ca.sqrt(q) * ca.cos(chi))
+        lib = _lib(q, d, chi, kappa_ref)
+        return self.path_factor(d, kappa_ref) / (lib.sqrt(q) * lib.cos(chi))
 
     def step(self, q: Any, d: Any, chi: Any, a_x: Any, kappa: Any, kappa_ref: Any, h: Any) -> tuple[Any, Any, Any]:
         r"""One explicit Euler step of length ``h`` (speed in energy form).
@@ -58,10 +66,11 @@ class SpatialKinematicModel:
         Returns:
             ``(q_next, d_next, chi_next)``.
         """
+        lib = _lib(q, d, chi, a_x, kappa, kappa_ref)
         factor = self.path_factor(d, kappa_ref)
-        q_next = q + 2 * h * a_x * factor / ca.cos(chi)
-        d_next = d + h * factor * ca.tan(chi)
-        chi_next = chi + h * (kappa * factor / ca.cos(chi) - kappa_ref)
+        q_next = q + 2 * h * a_x * factor / lib.cos(chi)
+        d_next = d + h * factor * lib.tan(chi)
+        chi_next = chi + h * (kappa * factor / lib.cos(chi) - kappa_ref)
         return q_next, d_next, chi_next
 
     @staticmethod

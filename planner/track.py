@@ -151,7 +151,7 @@ class Track:
 
     @classmethod
     def from_csv(
-        cls, path: str | Path, step_m: float = 1.0, smoothing_m: float = 8.0,
+        cls, path: str | Path, step_m: float = 1.0, smoothing_m: float = 6.0,
         footprint: VehicleFootprint = VehicleFootprint(),
     ) -> Track:
         r"""Load a closed centreline in the race-track CSV format.
@@ -159,10 +159,13 @@ class Track:
         The file has the columns ``x_m, y_m, w_tr_right_m, w_tr_left_m`` (the header
         may start with ``#``); the loop closes from the last point back to the first.
         Raw three-point curvature of such data is noisy, so the centreline is
-        resampled at ``step_m``, smoothed by a periodic Gaussian of ``smoothing_m``,
-        and its curvature is the derivative of the unwrapped heading (computed
-        spectrally), which integrates to exactly ``2 pi`` times the turning number.
-        Widths are re-derived for the smoothed line: the smoothed point's offset
+        resampled at ``step_m``, smoothed by a periodic Gaussian of ``smoothing_m``
+        (standard deviation) and resampled evenly again; its curvature is the
+        wrapped heading change per step, so ``sum(kappa) * step`` is exactly ``2 pi``
+        times the turning number. Gaussian smoothing pulls the line towards the
+        inside of tight bends (by about ``R (1 - exp(-sigma^2 / 2 R^2))``, 1.1 m for
+        a 15 m hairpin at the default 6 m); the road edges do not move, because the
+        widths are re-derived for the smoothed line: the smoothed point's offset
         from the raw one along the raw normal is added to one side and taken from
         the other.
 
@@ -192,13 +195,16 @@ class Track:
             raise TrackError(f"{path}: the centreline crosses itself (segments {crossing[0]} and {crossing[1]}).")
         n = max(MIN_POINTS, int(round(s[-1] / step_m)))
         xr, yr, wr, wl = resample_closed([x, y, w_right, w_left], s, s[-1], n)
-        sigma = smoothing_m / (s[-1] / n)
-        xs, ys = periodic_gaussian_smooth(xr, sigma), periodic_gaussian_smooth(yr, sigma)
         step = s[-1] / n
+        xs = periodic_gaussian_smooth(xr, smoothing_m / step)
+        ys = periodic_gaussian_smooth(yr, smoothing_m / step)
         psi_raw = np.arctan2(periodic_derivative(yr, step), periodic_derivative(xr, step))
         offset = -(xs - xr) * np.sin(psi_raw) + (ys - yr) * np.cos(psi_raw)
+        # smoothing changes the spacing slightly: resample evenly before the curvature
+        s_smooth = cumulative_length(xs, ys)
+        xs, ys, wl, wr = resample_closed([xs, ys, wl - offset, wr + offset], s_smooth, s_smooth[-1], n)
         kappa = _heading_curvature(xs, ys)
-        return cls(xs, ys, kappa, wl - offset, wr + offset, name=Path(path).stem, footprint=footprint)
+        return cls(xs, ys, kappa, wl, wr, name=Path(path).stem, footprint=footprint)
 
     def to_csv(self, path: str | Path) -> None:
         r"""Write the path in the race-track CSV format read by :meth:`from_csv`."""
@@ -211,15 +217,17 @@ class Track:
 
 
 def _heading_curvature(x: Array, y: Array) -> Array:
-    r"""Curvature as d(heading)/ds of a closed, equally sampled curve."""
-    seg = np.hypot(np.diff(np.append(x, x[0])), np.diff(np.append(y, y[0])))
-    psi = np.unwrap(np.arctan2(np.diff(np.append(y, y[0])), np.diff(np.append(x, x[0]))))
-    turn = np.append(np.diff(psi), 0.0)
-    turn[-1] = (psi[0] + 2 * np.pi * round((psi[-1] - psi[0]) / (2 * np.pi))) - psi[-1]
-    turn[-1] = np.angle(np.exp(1j * (psi[0] - psi[-1])))  # closing turn, wrapped
-    ds_vertex = 0.5 * (seg + np.roll(seg, 1))
-    kappa_vertex = np.roll(turn, 1) / ds_vertex  # turn at each vertex
-    return kappa_vertex
+    r"""Curvature at the vertices of a closed, equally spaced polyline.
+
+    The turn at vertex ``i`` is the wrapped heading change between the segments into
+    and out of it; the turns of a closed loop sum to exactly ``2 pi`` times its
+    turning number, and so does ``sum(kappa) * step``.
+    """
+    dx, dy = np.diff(np.append(x, x[0])), np.diff(np.append(y, y[0]))
+    heading = np.arctan2(dy, dx)
+    turn = np.angle(np.exp(1j * (heading - np.roll(heading, 1))))
+    step = np.hypot(dx, dy).sum() / x.size
+    return turn / step
 
 
 def _read_centreline(path: Path) -> pd.DataFrame:
