@@ -3,7 +3,8 @@ r"""The receding-horizon problem: ``H`` stages from the vehicle's current state.
 Same stage cost, model and constraints as :class:`planner.ocp.LapOCP`, over a window of
 ``H`` steps ahead of the vehicle, in *staged* form so that a structure-exploiting
 solver (FATROP) can use it as well as Ipopt: the state ``x = [q, d, chi, a_x^-, a_y^-,
-dt^-]`` carries ``q = v^2`` and the previous step's accelerations and time step, so the
+dt^-]`` carries ``q = v^2`` and the previous step's accelerations (``a_y`` as the
+step mean used in the cost) and time step, so the
 jerk term ``(a_k - a_k^-)^2 / dt^-`` is a function of stage ``k`` alone and every
 constraint is ``x_{k+1} = F(x_k, u_k)`` or a path constraint of one stage. The carried
 time step has a positive lower bound: without it FATROP's objective ran to ``-4e9`` at
@@ -83,9 +84,12 @@ class HorizonOCP:
             )
             x_next = w_all[self._stage(k + 1):self._stage(k + 1) + N_X]
             a_x, a_y = a_pos - a_neg, m.lateral_acceleration(q, kappa)
+            q_next, d_next, chi_next = m.step(q, d, chi, a_x, kappa, kr[k], self.h)
+            a_y_step = m.step_lateral_acceleration(q, q_next, kappa)
             dt = self.h * m.time_per_length(q, d, chi, kr[k])
-            cost += stage_cost(w, dt, a_pos, a_neg, a_y) + jerk_cost(w, dt_prev, a_x - ax_prev, a_y - ay_prev)
-            F = ca.vertcat(*m.step(q, d, chi, a_x, kappa, kr[k], self.h), a_x, a_y, dt)
+            cost += stage_cost(w, dt, a_pos, a_neg, a_y_step)
+            cost += jerk_cost(w, dt_prev, a_x - ax_prev, a_y_step - ay_prev)
+            F = ca.vertcat(q_next, d_next, chi_next, a_x, a_y_step, dt)
             g.append(x_next - F)
             is_equality += [True] * N_X
             g.append((a_x / lim.a_x_max) ** 2 + (a_y / lim.a_y_max) ** 2)

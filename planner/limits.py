@@ -24,6 +24,10 @@ class Limits:
         a_y_max: Lateral acceleration limit of the friction ellipse (m/s^2).
         v_max: Speed limit (m/s).
         v_min: Lowest admissible speed (m/s); the strict ``0 < v`` of the paper.
+            18 km/h by default: with heavy lateral weights the optimum crawls through
+            the hairpins, and below about 5 m/s a 5 m step cannot resolve the speed
+            change (Euler lap time vs the mean-speed recount over the 32 box corners:
+            2.1% at 3 m/s, 0.9% at 4 m/s, 0.57% at 5 m/s).
         kappa_max: Largest path curvature the vehicle can steer (1/m).
         chi_max: Largest heading deviation from the reference path (rad); keeps
             ``|chi| < pi/2`` with a margin.
@@ -33,7 +37,7 @@ class Limits:
     a_x_max: float = 4.0
     a_y_max: float = 5.0
     v_max: float = 36.0
-    v_min: float = 1.0
+    v_min: float = 5.0
     kappa_max: float = 0.2
     chi_max: float = math.pi / 3
     singularity_margin: float = 0.1

@@ -75,5 +75,18 @@ class SpatialKinematicModel:
 
     @staticmethod
     def lateral_acceleration(q: Any, kappa: Any) -> Any:
-        r"""``a_y = v^2 kappa`` (m/s^2) from ``q = v^2``."""
+        r"""``a_y = v^2 kappa`` (m/s^2) from ``q = v^2``, at a node."""
         return q * kappa
+
+    @staticmethod
+    def step_lateral_acceleration(q: Any, q_next: Any, kappa: Any) -> Any:
+        r"""Mean lateral acceleration over a step, ``kappa (q_k + q_{k+1}) / 2``.
+
+        ``q`` is linear in ``s`` over an energy-form Euler step, so this is the exact
+        mean of ``v^2 kappa`` over the step. The comfort cost uses it instead of the
+        node value ``v_k^2 kappa_k``: with the node value, a solution could brake to
+        ``v_min`` at one node, turn by up to ``h kappa_max`` (1 rad at 5 m) almost for
+        free, and be back at speed one step later (measured: Euler lap time 22% above
+        the mean-speed recount at the box corner ``theta = [-3, -3, 1, -3, 1]``).
+        """
+        return 0.5 * kappa * (q + q_next)

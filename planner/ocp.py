@@ -1,7 +1,10 @@
 r"""The parameterized optimal control problems, built once with ``theta`` as a parameter.
 
 Stage cost ``dt_k + w^T phi_k dt_k`` with ``w = 10**theta`` and
-``phi = [a_x,pos^2, a_x,neg^2, a_y^2, j_x^2, j_y^2]`` [Theiner2025prior]_. The
+``phi = [a_x,pos^2, a_x,neg^2, a_y^2, j_x^2, j_y^2]`` [Theiner2025prior]_; in the cost
+``a_y`` is the step's mean lateral acceleration
+(:meth:`planner.model.SpatialKinematicModel.step_lateral_acceleration`), in the
+friction ellipse the node value ``v_k^2 kappa_k``. The
 longitudinal acceleration is split as ``a_x = a_pos - a_neg`` with both ``>= 0``, so
 the cost is smooth (a ``fmax`` kink made Ipopt take 600-1000 iterations at some
 corners). Jerks are forward differences ``j_k = (a_{k+1} - a_k) / dt_k``, so
@@ -176,14 +179,19 @@ class LapOCP:
         w = weights(theta)
         q, d, chi, a_pos, a_neg, kappa = (X[i, :] for i in range(N_VARS))
         kr = ca.DM(g.kappa_ref).T
-        a_x, a_y = a_pos - a_neg, m.lateral_acceleration(q, kappa)
+        a_x = a_pos - a_neg
 
         def nxt(row):
             return ca.horzcat(row[:, 1:], row[:, :1])
 
         q_next, d_next, chi_next = m.step(q, d, chi, a_x, kappa, kr, g.h)
+        a_y = m.lateral_acceleration(q, kappa)
+        a_y_step = m.step_lateral_acceleration(q, q_next, kappa)
         dt = g.h * m.time_per_length(q, d, chi, kr)
-        cost = ca.sum2(stage_cost(w, dt, a_pos, a_neg, a_y) + jerk_cost(w, dt, nxt(a_x) - a_x, nxt(a_y) - a_y))
+        cost = ca.sum2(
+            stage_cost(w, dt, a_pos, a_neg, a_y_step)
+            + jerk_cost(w, dt, nxt(a_x) - a_x, nxt(a_y_step) - a_y_step)
+        )
         dynamics = ca.vertcat((nxt(q) - q_next).T, (nxt(d) - d_next).T, (nxt(chi) - chi_next).T)
         friction = ((a_x / lim.a_x_max) ** 2 + (a_y / lim.a_y_max) ** 2).T
         return {"x": ca.vec(X), "p": theta, "f": cost, "g": ca.vertcat(dynamics, friction)}

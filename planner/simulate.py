@@ -110,7 +110,8 @@ class LapPlanner:
         v_safe = safe_speed(grid, self.limits)
         ref = reference.df
         dt_last = float(reference.lap_time_s - ref.t.iloc[-1])
-        state = np.array([ref.v.iloc[0] ** 2, ref.d.iloc[0], ref.chi.iloc[0], ref.a_x.iloc[-1], ref.a_y.iloc[-1], dt_last])
+        a_y_last_step = ref.kappa.iloc[-1] * 0.5 * (ref.v.iloc[-1] ** 2 + ref.v.iloc[0] ** 2)
+        state = np.array([ref.v.iloc[0] ** 2, ref.d.iloc[0], ref.chi.iloc[0], ref.a_x.iloc[-1], a_y_last_step, dt_last])
         guess = self._reference_window(reference, H)
         lam_x = lam_g = None
         rows, iterations, status, success, fallbacks = [], 0, "Solve_Succeeded", True, 0
@@ -147,7 +148,8 @@ class LapPlanner:
         w = []
         for k in range(H + 1):
             row, prev = df.iloc[k % n], df.iloc[(k - 1) % n]
-            w += [row.v**2, row.d, row.chi, prev.a_x, prev.a_y, dt[(k - 1) % n]]
+            a_y_prev_step = prev.kappa * 0.5 * (prev.v**2 + row.v**2)
+            w += [row.v**2, row.d, row.chi, prev.a_x, a_y_prev_step, dt[(k - 1) % n]]
             if k < H:
                 w += [max(row.a_x, 0.0), max(-row.a_x, 0.0), row.kappa]
         return np.array(w)

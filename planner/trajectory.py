@@ -85,10 +85,19 @@ class Trajectory:
         return cls(df=df, lap_time_s=float(dt.sum()), kappa_ref=np.asarray(kappa_ref), step_m=h, **meta)
 
     def trapezoidal_lap_time(self) -> float:
-        r"""The lap time recounted with the trapezoidal rule over ``1/s'`` (closed lap)."""
+        r"""The lap time recounted from the mean speed of every step.
+
+        Each step takes ``h (1 - kappa_ref d_k) / (cos(chi_k) (v_k + v_{k+1}) / 2)``:
+        the trapezoidal rule on the speed, exact when the speed changes at a
+        constant rate in time. The Euler sum ``h (1 - kappa_ref d_k) / (v_k cos chi_k)``
+        charges the whole step at ``v_k``; the two disagree when a solution exploits
+        the discretization (slow at one node, fast at the next). The node after the
+        last is the first (a closed lap).
+        """
         df = self.df
-        rate = (1 - self.kappa_ref * df.d.to_numpy()) / (df.v.to_numpy() * np.cos(df.chi.to_numpy()))
-        return float(0.5 * self.step_m * (rate + np.roll(rate, -1)).sum())
+        v, d, chi = df.v.to_numpy(), df.d.to_numpy(), df.chi.to_numpy()
+        mean_speed = 0.5 * (v + np.roll(v, -1))
+        return float(np.sum(self.step_m * (1 - self.kappa_ref * d) / (mean_speed * np.cos(chi))))
 
     def summary(self) -> dict[str, float]:
         r"""Lap time, peak and RMS accelerations and jerks (time-weighted RMS)."""

@@ -37,9 +37,20 @@ def test_every_box_corner_solves_within_constraints(planner, corner_laps):
         assert_constraints_hold(planner, lap)
 
 
-def test_euler_lap_time_agrees_with_trapezoidal_recount(corner_laps):
-    deviation = [abs(lap.lap_time_s / lap.trapezoidal_lap_time() - 1) for lap in corner_laps]
+def test_euler_lap_time_agrees_with_mean_speed_recount_at_5m_steps():
+    # the planner's default step; at 10 m the discretization error alone reaches 1.6%
+    planner = LapPlanner(Track.handling_course(), step_m=5.0)
+    deviation = [abs(lap.lap_time_s / lap.trapezoidal_lap_time() - 1) for lap in map(planner.solve, CORNERS)]
     assert max(deviation) < 0.01
+
+
+def test_recount_detects_a_speed_jump():
+    planner = LapPlanner(Track.handling_course(), step_m=STEP)
+    lap = planner.solve(np.full(5, -1.0))
+    honest = lap.lap_time_s / lap.trapezoidal_lap_time() - 1
+    lap.df.loc[10, "v"] = 2.0  # slow at one node, back at speed at the next
+    lap.lap_time_s = float((lap.step_m * (1 - lap.kappa_ref * lap.df.d) / (lap.df.v * np.cos(lap.df.chi))).sum())
+    assert lap.lap_time_s / lap.trapezoidal_lap_time() - 1 > honest + 0.01
 
 
 def test_lap_closes_through_the_dynamics(planner, corner_laps):

@@ -1,0 +1,121 @@
+r"""Planner benchmark on the built-in handling course (5 m steps by default).
+
+Measures, in one run:
+
+* full-lap (periodic NLP, Ipopt) solve time over the 32 box corners and 100 random
+  thetas: median, failures, and the largest Euler vs trapezoidal lap-time deviation;
+* closed-loop lap wall time (200 m horizon) with Ipopt and with FATROP (Ipopt
+  fallback), median over a few thetas, and their ratio;
+* trajectory-bank throughput with 1 and 2 worker processes, and optionally the full
+  5^5 = 3125-theta bank with 2 workers (``--full-bank``).
+
+Timings on a shared 2-core machine are noisy: medians, and ratios measured in the
+same run. Writes ``benchmarks/results/bench_planner.json``.
+
+Run: ``python benchmarks/bench_planner.py [--full-bank]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from botorch_pkpbo.prior_data import grid
+from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Track
+from planner.bank import PlannerConfig, TrajectoryBank
+
+RESULTS = Path(__file__).resolve().parent / "results" / "bench_planner.json"
+
+
+def box_thetas(n_random: int, seed: int = 0) -> np.ndarray:
+    corners = np.array(list(itertools.product(*DEFAULT_THETA_BOUNDS.T)))
+    rng = np.random.default_rng(seed)
+    random = rng.uniform(DEFAULT_THETA_BOUNDS[0], DEFAULT_THETA_BOUNDS[1], size=(n_random, 5))
+    return np.vstack([corners, random])
+
+
+def full_laps(planner: LapPlanner, thetas: np.ndarray) -> dict:
+    times, failures, deviation, iterations = [], [], [], []
+    for theta in tqdm(thetas, desc="full laps"):
+        lap = planner.solve(theta, allow_failure=True)
+        times.append(lap.solve_time_s)
+        iterations.append(lap.iterations)
+        if not lap.success:
+            failures.append({"theta": theta.tolist(), "status": lap.status})
+        else:
+            deviation.append(abs(lap.lap_time_s / lap.trapezoidal_lap_time() - 1))
+    return {
+        "n_thetas": len(thetas), "median_solve_s": statistics.median(times),
+        "p90_solve_s": float(np.percentile(times, 90)), "median_iterations": statistics.median(iterations),
+        "failures": len(failures), "failed": failures,
+        "max_euler_vs_trapezoid_deviation": max(deviation) if deviation else None,
+    }
+
+
+def closed_loops(track: Track, step_m: float, thetas: np.ndarray) -> dict:
+    out = {}
+    for solver in ("ipopt", "fatrop"):
+        planner = LapPlanner(track, step_m, solver=solver)
+        planner.closed_loop(thetas[0], allow_failure=True)  # builds the window solver
+        times, failures, fallbacks = [], 0, 0
+        for theta in tqdm(thetas, desc=f"closed loop ({solver})"):
+            start = time.perf_counter()
+            lap = planner.closed_loop(theta, allow_failure=True)
+            times.append(time.perf_counter() - start)
+            failures += not lap.success
+            fallbacks += lap.fallback_windows
+        out[solver] = {"median_lap_wall_s": statistics.median(times), "failures": failures,
+                       "fallback_windows": fallbacks, "thetas": len(thetas)}
+    out["fatrop_over_ipopt_ratio"] = out["fatrop"]["median_lap_wall_s"] / out["ipopt"]["median_lap_wall_s"]
+    return out
+
+
+def bank_throughput(track: Track, step_m: float, thetas: np.ndarray, workers: int) -> dict:
+    with tempfile.TemporaryDirectory() as folder:
+        bank = TrajectoryBank(PlannerConfig(track, step_m), folder)
+        start = time.perf_counter()
+        summary = bank.build(thetas, workers=workers)
+        elapsed = time.perf_counter() - start
+    return {"workers": workers, "thetas": len(thetas), "wall_s": elapsed,
+            "thetas_per_s": len(thetas) / elapsed, "failures": int((~summary.success).sum())}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--step", type=float, default=5.0)
+    parser.add_argument("--random", type=int, default=100)
+    parser.add_argument("--closed-loop-thetas", type=int, default=3)
+    parser.add_argument("--bank-thetas", type=int, default=48)
+    parser.add_argument("--full-bank", action="store_true", help="also build the 3125-theta grid bank")
+    parser.add_argument("--output", type=Path, default=RESULTS)
+    args = parser.parse_args()
+    track = Track.handling_course()
+    planner = LapPlanner(track, args.step)
+    thetas = box_thetas(args.random)
+    result = {"settings": {"step_m": args.step, "track": track.name, "length_m": track.length_m,
+                           "random_thetas": args.random, "horizon_m": 200.0}}
+    result["full_lap"] = full_laps(planner, thetas)
+    result["closed_loop"] = closed_loops(track, args.step, thetas[32:32 + args.closed_loop_thetas])
+    full_grid = grid(DEFAULT_THETA_BOUNDS, 5)
+    # a random subset of the 5^5 grid itself: its extremes solve slower than random thetas
+    bank_thetas = full_grid[np.random.default_rng(1).choice(len(full_grid), args.bank_thetas, replace=False)]
+    result["bank"] = [bank_throughput(track, args.step, bank_thetas, w) for w in (1, 2)]
+    result["bank_speedup_2_over_1"] = result["bank"][1]["thetas_per_s"] / result["bank"][0]["thetas_per_s"]
+    result["bank_3125_extrapolated_from_grid_subset_s"] = 3125 / result["bank"][1]["thetas_per_s"]
+    if args.full_bank:
+        result["bank_3125"] = bank_throughput(track, args.step, full_grid, 2)
+    print(json.dumps(result, indent=2))
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(json.dumps(result, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

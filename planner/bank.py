@@ -1,0 +1,216 @@
+r"""The trajectory bank: many thetas solved in parallel, cached on disk, resumable.
+
+Every ``theta`` is solved in a worker process through any
+:class:`concurrent.futures.Executor` (a local process pool by default, or a
+``dask.distributed`` cluster through ``Client.get_executor()``). Each result is
+written as its own Parquet file (a failure as a small JSON record) under a folder
+keyed by the planner's configuration (track, step, limits, solver), named by a hash
+of ``theta``. A build that is interrupted resumes without recomputing finished
+thetas; a failed solve is recorded, never fatal.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing
+import os
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+from tqdm.auto import tqdm
+
+from planner.limits import Limits
+from planner.simulate import LapPlanner
+from planner.track import Track
+from planner.trajectory import Trajectory
+
+Array = npt.NDArray[np.float64]
+_PLANNERS: dict[str, LapPlanner] = {}
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    r"""What a worker needs to build its own :class:`LapPlanner` (picklable)."""
+
+    track: Track
+    step_m: float = 5.0
+    limits: Limits = Limits()
+    solver: str = "ipopt"
+
+    def key(self) -> str:
+        text = f"{self.track.cache_key()}|{self.step_m!r}|{self.limits!r}|{self.solver}"
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def planner(self) -> LapPlanner:
+        return LapPlanner(self.track, self.step_m, self.limits, self.solver)
+
+
+def theta_key(theta: Array) -> str:
+    r"""File stem of a ``theta`` (hash of its values rounded to 1e-12)."""
+    rounded = np.round(np.asarray(theta, dtype=np.float64), 12) + 0.0  # no -0.0
+    return hashlib.sha1(rounded.tobytes()).hexdigest()[:20]
+
+
+def solve_in_worker(config: PlannerConfig, theta: Array) -> Trajectory:
+    r"""Solve one ``theta`` with the worker process's planner (built once per process)."""
+    key = config.key()
+    if key not in _PLANNERS:
+        _PLANNERS[key] = config.planner()
+    return _PLANNERS[key].solve(theta, allow_failure=True)
+
+
+class TrajectoryBank:
+    r"""Solved laps for a planner configuration, stored under ``cache_dir``.
+
+    Args:
+        config: The planner configuration.
+        cache_dir: Root folder of the cache.
+
+    Example:
+        >>> bank = TrajectoryBank(PlannerConfig(Track.handling_course()), "cache/bank")
+        >>> summary = bank.build(thetas, workers=2)  # doctest: +SKIP
+    """
+
+    def __init__(self, config: PlannerConfig, cache_dir: str | Path) -> None:
+        self.config = config
+        self.folder = Path(cache_dir) / config.key()
+        self.folder.mkdir(parents=True, exist_ok=True)
+
+    def _paths(self, theta: Array) -> tuple[Path, Path]:
+        stem = theta_key(theta)
+        return self.folder / f"{stem}.parquet", self.folder / f"{stem}.failed.json"
+
+    def is_done(self, theta: Array) -> bool:
+        r"""Whether ``theta`` has a stored result (success or recorded failure)."""
+        ok, failed = self._paths(theta)
+        return ok.exists() or failed.exists()
+
+    def build(
+        self, thetas: npt.ArrayLike, executor: Executor | None = None, workers: int | None = None,
+        progress: bool = True,
+    ) -> pd.DataFrame:
+        r"""Solve every ``theta`` not yet stored and return the summary of all.
+
+        Args:
+            thetas: ``n x 5`` weight exponents.
+            executor: Any ``concurrent.futures.Executor``; by default a process pool
+                of ``workers`` (default: all cores) spawned processes.
+            workers: Size of the default pool.
+            progress: Show a tqdm progress bar.
+
+        Returns:
+            :meth:`summary` of ``thetas``.
+        """
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=np.float64))
+        todo = [theta for theta in _unique_rows(thetas) if not self.is_done(theta)]
+        if todo:
+            own = executor is None
+            if own:
+                context = multiprocessing.get_context("spawn")
+                executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=context)
+            try:
+                futures: dict[Future, Array] = {
+                    executor.submit(solve_in_worker, self.config, theta): theta for theta in todo
+                }
+                bar = tqdm(total=len(thetas), initial=len(thetas) - len(todo), disable=not progress,
+                           desc="trajectory bank", unit="theta")
+                for future in as_completed(futures):
+                    self._store(futures[future], future)
+                    bar.update()
+                bar.close()
+            finally:
+                if own:
+                    executor.shutdown(cancel_futures=True)
+        return self.summary(thetas)
+
+    def _store(self, theta: Array, future: Future) -> None:
+        ok, failed = self._paths(theta)
+        try:
+            trajectory = future.result()
+        except Exception as exc:  # a crashed worker is a failure of this theta
+            _atomic_write_text(failed, json.dumps({"theta": theta.tolist(), "status": f"error: {exc!r}"}))
+            return
+        if trajectory.success:
+            _write_trajectory(ok, trajectory)
+        else:
+            record = {"theta": theta.tolist(), "status": trajectory.status}
+            _atomic_write_text(failed, json.dumps(record))
+
+    def load(self, theta: npt.ArrayLike) -> Trajectory | None:
+        r"""The stored trajectory of ``theta``, ``None`` for a recorded failure.
+
+        Raises:
+            KeyError: If ``theta`` was never solved.
+        """
+        theta = np.asarray(theta, dtype=np.float64)
+        ok, failed = self._paths(theta)
+        if ok.exists():
+            return _read_trajectory(ok)
+        if failed.exists():
+            return None
+        raise KeyError(f"theta {theta.tolist()} is not in the bank at {self.folder}.")
+
+    def summary(self, thetas: npt.ArrayLike) -> pd.DataFrame:
+        r"""One row per ``theta``: ``theta_0..4``, ``success``, ``status``, ``lap_time_s``."""
+        rows = []
+        for theta in np.atleast_2d(np.asarray(thetas, dtype=np.float64)):
+            ok, failed = self._paths(theta)
+            row = {f"theta_{i}": value for i, value in enumerate(theta)}
+            if ok.exists():
+                meta = _read_meta(ok)
+                row.update(success=True, status=meta["status"], lap_time_s=meta["lap_time_s"])
+            elif failed.exists():
+                row.update(success=False, status=json.loads(failed.read_text())["status"], lap_time_s=np.nan)
+            else:
+                row.update(success=False, status="not solved", lap_time_s=np.nan)
+            rows.append(row)
+        return pd.DataFrame(rows)
+
+
+def _unique_rows(thetas: Array) -> list[Array]:
+    seen, out = set(), []
+    for theta in thetas:
+        key = theta_key(theta)
+        if key not in seen:
+            seen.add(key)
+            out.append(theta)
+    return out
+
+
+_META_FIELDS = ("lap_time_s", "status", "success", "iterations", "solve_time_s", "step_m", "fallback_windows")
+
+
+def _write_trajectory(path: Path, trajectory: Trajectory) -> None:
+    table = pa.Table.from_pandas(trajectory.df.assign(kappa_ref=trajectory.kappa_ref), preserve_index=False)
+    meta = {field: getattr(trajectory, field) for field in _META_FIELDS}
+    meta["theta"] = trajectory.theta.tolist()
+    table = table.replace_schema_metadata({**(table.schema.metadata or {}), b"pkpbo": json.dumps(meta).encode()})
+    tmp = path.with_suffix(".tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+
+
+def _read_meta(path: Path) -> dict:
+    return json.loads(pq.read_schema(path).metadata[b"pkpbo"])
+
+
+def _read_trajectory(path: Path) -> Trajectory:
+    table = pq.read_table(path)
+    meta = json.loads(table.schema.metadata[b"pkpbo"])
+    df = table.to_pandas()
+    kappa_ref = df.pop("kappa_ref").to_numpy()
+    theta = np.asarray(meta.pop("theta"))
+    return Trajectory(df=df, theta=theta, kappa_ref=kappa_ref, **meta)
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)

@@ -1,0 +1,87 @@
+import json
+from concurrent.futures import Future, ThreadPoolExecutor
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from planner import Limits, Track
+from planner.bank import PlannerConfig, TrajectoryBank, solve_in_worker, theta_key
+
+THETAS = np.array([[-2.0, -2.0, -1.0, -2.0, -2.0], [-1.0, -1.0, 0.0, -1.0, -1.0], [0.0, 0.0, 0.0, 0.0, 0.0]])
+
+
+@pytest.fixture(scope="module")
+def config():
+    return PlannerConfig(Track.handling_course(), step_m=10.0)
+
+
+class CountingExecutor(ThreadPoolExecutor):
+    """A thread pool that counts what it is asked to compute."""
+
+    def __init__(self):
+        super().__init__(max_workers=1)
+        self.submitted = []
+
+    def submit(self, fn, *args, **kwargs):
+        self.submitted.append(args[1])
+        return super().submit(fn, *args, **kwargs)
+
+
+def test_build_stores_and_resumes(config, tmp_path):
+    bank = TrajectoryBank(config, tmp_path)
+    first = CountingExecutor()
+    summary = bank.build(THETAS[:2], executor=first, progress=False)
+    assert summary.success.all() and len(first.submitted) == 2
+    second = CountingExecutor()
+    summary = bank.build(THETAS, executor=second, progress=False)  # "interrupted" after two
+    assert len(second.submitted) == 1 and summary.success.all()
+    stored = bank.load(THETAS[1])
+    direct = solve_in_worker(config, THETAS[1])
+    pd.testing.assert_frame_equal(stored.df, direct.df)
+    assert stored.lap_time_s == pytest.approx(direct.lap_time_s)
+    assert stored.trapezoidal_lap_time() == pytest.approx(direct.trapezoidal_lap_time())
+
+
+def test_failures_are_recorded_not_fatal(tmp_path):
+    config = PlannerConfig(Track.handling_course(), step_m=10.0, limits=Limits(kappa_max=0.01))
+    bank = TrajectoryBank(config, tmp_path)
+    summary = bank.build(THETAS[:1], executor=ThreadPoolExecutor(1), progress=False)
+    assert not summary.success.any() and summary.status.iloc[0] != "not solved"
+    assert bank.load(THETAS[0]) is None
+    record = json.loads((bank.folder / f"{theta_key(THETAS[0])}.failed.json").read_text())
+    assert record["theta"] == THETAS[0].tolist()
+
+
+def test_worker_exception_is_recorded(config, tmp_path):
+    bank = TrajectoryBank(config, tmp_path)
+    future = Future()
+    future.set_exception(RuntimeError("worker died"))
+    bank._store(THETAS[2], future)
+    assert bank.load(THETAS[2]) is None
+    assert "worker died" in bank.summary(THETAS[2:]).status.iloc[0]
+
+
+def test_unknown_theta_raises(config, tmp_path):
+    with pytest.raises(KeyError, match="not in the bank"):
+        TrajectoryBank(config, tmp_path).load(THETAS[0])
+
+
+def test_cache_key_depends_on_configuration(config):
+    other = PlannerConfig(config.track, step_m=5.0)
+    assert config.key() != other.key()
+    assert theta_key(np.zeros(5)) == theta_key(-np.zeros(5))
+
+
+def test_default_process_pool(config, tmp_path):
+    summary = TrajectoryBank(config, tmp_path).build(THETAS[:2], workers=2, progress=False)
+    assert summary.success.all()
+
+
+def test_dask_local_cluster(config, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            summary = TrajectoryBank(config, tmp_path).build(THETAS, executor=client.get_executor(), progress=False)
+    assert summary.success.all()
+    assert summary.lap_time_s.notna().all()
