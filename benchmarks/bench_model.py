@@ -40,7 +40,7 @@ from tqdm import tqdm
 
 from botorch_pkpbo import PriorInformedPairwiseGP
 from botorch_pkpbo.acquisition import next_pair
-from botorch_pkpbo.prior_data import grid, select_pairs
+from botorch_pkpbo.prior_data import PriorData, grid, select_pairs
 
 D = 5
 BOUNDS = torch.tensor([[0.0] * D, [1.0] * D], dtype=torch.float64)
@@ -52,10 +52,10 @@ def utility(X: torch.Tensor) -> torch.Tensor:
 
 
 def simulated_data() -> tuple[torch.Tensor, torch.Tensor]:
-    points = torch.from_numpy(grid(BOUNDS.numpy(), 5))
-    pairs = select_pairs(utility(points + 0.1).numpy(), 3**D)
-    used, inverse = np.unique(pairs, return_inverse=True)
-    return points[used], torch.from_numpy(inverse.reshape(pairs.shape))
+    points = grid(BOUNDS.numpy(), 5)
+    utilities = utility(torch.from_numpy(points) + 0.1).numpy()
+    prior = PriorData.from_pairs(points, utilities, select_pairs(utilities, 3**D))
+    return prior.datapoints, prior.comparisons
 
 
 def primary_data(n_pairs: int, seed: int) -> tuple[torch.Tensor, torch.Tensor]:

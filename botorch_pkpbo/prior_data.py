@@ -8,10 +8,20 @@ takes the ``3**n_p`` pairs with the largest utility difference.
 
 from __future__ import annotations
 
+import hashlib
 import itertools
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
+import torch
+from torch import Tensor
+
+if TYPE_CHECKING:
+    from botorch_pkpbo.decision_makers import VirtualDecisionMaker
 
 PAIR_STRATEGIES = ("largest_difference", "spread")
 
@@ -105,3 +115,86 @@ def _spread_pairs(u: npt.NDArray[np.float64], n_pairs: int) -> npt.NDArray[np.in
     winner_ranks = np.unique(np.linspace(gap, u.size - 1, n_pairs).round().astype(int))
     pairs = np.stack([ranks[winner_ranks], ranks[winner_ranks - gap]], axis=1)
     return pairs.astype(np.int64)
+
+
+@dataclass
+class PriorData:
+    r"""The virtual decision maker's comparisons, ready for ``PriorInformedPairwiseGP``.
+
+    Attributes:
+        datapoints: ``n x d`` float64 tensor of the grid points used by a pair.
+        comparisons: ``m x 2`` long tensor into ``datapoints``, winner first.
+        grid: ``N x d`` array of all grid points.
+        utilities: ``N`` virtual-DM utilities of the grid points.
+        pairs: ``m x 2`` indices into ``grid``, winner first.
+    """
+
+    datapoints: Tensor
+    comparisons: Tensor
+    grid: npt.NDArray[np.float64]
+    utilities: npt.NDArray[np.float64]
+    pairs: npt.NDArray[np.int64]
+
+    @property
+    def simulated(self) -> Tensor:
+        r"""An all-True mask over the comparisons."""
+        return torch.ones(len(self.comparisons), dtype=torch.bool)
+
+    def save(self, path: str | Path) -> None:
+        r"""Write the grid, utilities and pairs to an ``.npz`` file."""
+        np.savez(path, grid=self.grid, utilities=self.utilities, pairs=self.pairs)
+
+    @classmethod
+    def from_pairs(cls, grid_points: npt.NDArray, utilities: npt.NDArray, pairs: npt.NDArray) -> PriorData:
+        r"""Keep only the grid points used by a pair and re-index the comparisons."""
+        used, inverse = np.unique(pairs, return_inverse=True)
+        return cls(
+            datapoints=torch.as_tensor(grid_points[used], dtype=torch.float64),
+            comparisons=torch.as_tensor(inverse.reshape(pairs.shape), dtype=torch.long),
+            grid=np.asarray(grid_points), utilities=np.asarray(utilities), pairs=np.asarray(pairs),
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> PriorData:
+        r"""Read what :meth:`save` wrote."""
+        with np.load(path) as data:
+            return cls.from_pairs(data["grid"], data["utilities"], data["pairs"])
+
+
+def build_prior(
+    decision_maker: VirtualDecisionMaker, bounds: npt.ArrayLike, points_per_dim: int = 5,
+    n_pairs: int | None = None, strategy: str = "largest_difference",
+    cache_dir: str | Path | None = None, cache_key: str | None = None,
+) -> PriorData:
+    r"""Grid, utilities and selected comparisons of a virtual decision maker.
+
+    Args:
+        decision_maker: Scores thetas (its ``trajectory_fn`` is typically a trajectory
+            bank built over the same grid).
+        bounds: ``2 x d`` box of theta.
+        points_per_dim: Grid points per dimension.
+        n_pairs: Number of comparisons; ``3**d`` by default, as in the paper.
+        strategy: Pair selection strategy (:func:`select_pairs`).
+        cache_dir: If given, the result is cached there as ``.npz``.
+        cache_key: Identifies the decision maker (its driver model and trajectory
+            source) in the cache; required with ``cache_dir``.
+
+    Returns:
+        The prior data.
+    """
+    points = grid(bounds, points_per_dim)
+    n_pairs = 3 ** points.shape[1] if n_pairs is None else n_pairs
+    path = None
+    if cache_dir is not None:
+        if not cache_key:
+            raise ValueError("cache_key is required with cache_dir: it identifies the decision maker.")
+        spec = json.dumps([cache_key, np.asarray(bounds).tolist(), points_per_dim, n_pairs, strategy])
+        path = Path(cache_dir) / f"prior-{hashlib.sha256(spec.encode()).hexdigest()[:16]}.npz"
+        if path.exists():
+            return PriorData.load(path)
+    utilities = np.asarray(decision_maker.utility(points), dtype=np.float64)
+    data = PriorData.from_pairs(points, utilities, select_pairs(utilities, n_pairs, strategy))
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        data.save(path)
+    return data

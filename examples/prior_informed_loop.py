@@ -26,7 +26,7 @@ from tqdm import tqdm
 
 from botorch_pkpbo import PriorInformedPairwiseGP
 from botorch_pkpbo.acquisition import next_pair
-from botorch_pkpbo.prior_data import grid, select_pairs
+from botorch_pkpbo.prior_data import PriorData, grid, select_pairs
 
 D = 5
 BOUNDS = torch.tensor([[0.0] * D, [1.0] * D], dtype=torch.float64)
@@ -42,10 +42,10 @@ def utility(X: torch.Tensor, optimum: torch.Tensor = X_STAR) -> torch.Tensor:
 
 def simulated_prior() -> tuple[torch.Tensor, torch.Tensor]:
     """The virtual DM's 243 comparisons on a 5^5 grid (largest utility difference)."""
-    points = torch.from_numpy(grid(BOUNDS.numpy(), points_per_dim=5))
-    pairs = select_pairs(utility(points, X_STAR + SHIFT).numpy(), n_pairs=3**D)
-    used, inverse = np.unique(pairs, return_inverse=True)
-    return points[used], torch.from_numpy(inverse.reshape(pairs.shape))
+    points = grid(BOUNDS.numpy(), points_per_dim=5)
+    utilities = utility(torch.from_numpy(points), X_STAR + SHIFT).numpy()
+    prior = PriorData.from_pairs(points, utilities, select_pairs(utilities, n_pairs=3**D))
+    return prior.datapoints, prior.comparisons
 
 
 def answer(pair: torch.Tensor) -> torch.Tensor:

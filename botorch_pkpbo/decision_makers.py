@@ -1,0 +1,146 @@
+r"""Decision makers that compare planner parameterizations by a driver model.
+
+The virtual decision maker of [Theiner2025prior]_ (step 2) scores ``theta`` by the log
+likelihood of the trajectory it produces under a :class:`~botorch_pkpbo.driver_model.DriverModel`
+and always prefers the higher score. A :class:`SimulatedPassenger` follows the same
+principle with another driver model, optionally answering with probit noise (real
+passengers are inconsistent), and counts its queries.
+
+Trajectories come from any callable ``theta -> trajectory`` (a planner's ``solve``, or
+a trajectory bank's ``load``), so this module never imports a planner. A trajectory is
+anything with a ``df`` table (or a table itself) with columns ``s`` and ``v``.
+
+**Failed solves.** If the callable raises one of ``failure_exceptions`` (by default
+``RuntimeError``, of which the planner's ``PlannerError`` is one), returns ``None`` or
+returns a result whose ``success`` is False, the utility is ``failed_utility``
+(``-inf`` by default: the worst, so a failed ride always loses) and a
+:class:`FailedTrajectoryWarning` names the ``theta``. The loop goes on.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from botorch_pkpbo.driver_model import DriverModel
+
+Array = npt.NDArray[np.float64]
+
+
+class FailedTrajectoryWarning(UserWarning):
+    r"""A theta whose trajectory could not be computed was given the worst utility."""
+
+
+def speed_table(result: Any) -> pd.DataFrame | None:
+    r"""The ``s, v`` table of a trajectory-like result, ``None`` if it failed."""
+    if result is None or getattr(result, "success", True) is False:
+        return None
+    table = result if isinstance(result, pd.DataFrame) else result.df
+    return table
+
+
+class VirtualDecisionMaker:
+    r"""Scores ``theta`` by the driver model's log likelihood of its trajectory.
+
+    Args:
+        driver_model: The fitted driver model.
+        trajectory_fn: ``theta -> trajectory`` (``theta`` is a 1-D NumPy array).
+        failed_utility: Utility of a theta whose trajectory failed.
+        failure_exceptions: Exceptions of ``trajectory_fn`` that mean a failed solve.
+    """
+
+    def __init__(
+        self, driver_model: DriverModel, trajectory_fn: Callable[[Array], Any],
+        failed_utility: float = -math.inf,
+        failure_exceptions: tuple[type[BaseException], ...] = (RuntimeError,),
+    ) -> None:
+        self.driver_model = driver_model
+        self.trajectory_fn = trajectory_fn
+        self.failed_utility = failed_utility
+        self.failure_exceptions = failure_exceptions
+        self._cache: dict[bytes, float] = {}
+
+    def _single_utility(self, theta: Array) -> float:
+        key = np.round(theta, 12).tobytes()
+        if key not in self._cache:
+            try:
+                table = speed_table(self.trajectory_fn(theta))
+            except self.failure_exceptions as exc:
+                table, reason = None, str(exc)
+            else:
+                reason = "no successful trajectory"
+            if table is None:
+                warnings.warn(
+                    f"theta {np.round(theta, 4).tolist()}: {reason}; utility set to {self.failed_utility}.",
+                    FailedTrajectoryWarning, stacklevel=3,
+                )
+                self._cache[key] = self.failed_utility
+            else:
+                self._cache[key] = self.driver_model.log_likelihood(table.s.to_numpy(), table.v.to_numpy())
+        return self._cache[key]
+
+    def utility(self, theta: npt.ArrayLike) -> float | Array:
+        r"""Utility of one ``theta`` (``d``) or of each row of ``n x d`` thetas.
+
+        Utilities are cached per ``theta``.
+        """
+        theta = np.asarray(theta, dtype=np.float64)
+        if theta.ndim == 1:
+            return self._single_utility(theta)
+        if theta.ndim != 2:
+            raise ValueError(f"theta must be d or n x d, got shape {theta.shape}.")
+        return np.array([self._single_utility(row) for row in theta])
+
+    def prefer(self, theta_a: npt.ArrayLike, theta_b: npt.ArrayLike) -> bool | npt.NDArray[np.bool_]:
+        r"""True where ``theta_a`` is preferred: the higher utility (ties go to ``a``)."""
+        return np.asarray(self.utility(theta_a) >= self.utility(theta_b)) if np.ndim(theta_a) == 2 else bool(
+            self.utility(theta_a) >= self.utility(theta_b)
+        )
+
+
+class SimulatedPassenger(VirtualDecisionMaker):
+    r"""A primary decision maker simulated from its own driver model.
+
+    With ``noise_std = 0`` it always prefers the higher utility; otherwise it prefers
+    ``a`` with probability ``Phi((u_a - u_b) / (sqrt(2) noise_std))``, the probit model
+    the preference GP assumes. ``n_queries`` counts the pairs it has been asked.
+
+    Args:
+        driver_model: The passenger's driver model.
+        trajectory_fn: ``theta -> trajectory``.
+        noise_std: Probit noise of the answers (utility units).
+        seed: Seed of the answer noise.
+        **kwargs: ``failed_utility`` and ``failure_exceptions`` as for
+            :class:`VirtualDecisionMaker`.
+    """
+
+    def __init__(
+        self, driver_model: DriverModel, trajectory_fn: Callable[[Array], Any],
+        noise_std: float = 0.0, seed: int = 0, **kwargs: Any,
+    ) -> None:
+        super().__init__(driver_model, trajectory_fn, **kwargs)
+        if not (math.isfinite(noise_std) and noise_std >= 0):
+            raise ValueError(f"noise_std must be finite and >= 0, got {noise_std}.")
+        self.noise_std = noise_std
+        self.rng = np.random.default_rng(seed)
+        self.n_queries = 0
+
+    def prefer(self, theta_a: npt.ArrayLike, theta_b: npt.ArrayLike) -> bool | npt.NDArray[np.bool_]:
+        r"""The passenger's answer(s); counts one query per pair."""
+        u_a, u_b = np.asarray(self.utility(theta_a)), np.asarray(self.utility(theta_b))
+        self.n_queries += int(u_a.size)
+        if self.noise_std == 0:
+            answer = u_a >= u_b
+        else:
+            with np.errstate(invalid="ignore"):
+                z = (u_a - u_b) / (math.sqrt(2) * self.noise_std)
+            z = np.where(np.isnan(z), 0.0, z)  # both failed: a coin flip
+            probability = 0.5 * (1 + np.vectorize(math.erf)(z / math.sqrt(2)))
+            answer = self.rng.random(u_a.shape) < probability
+        return bool(answer) if answer.ndim == 0 else answer
