@@ -182,7 +182,7 @@ class DriverModel:
         n_laps = Y.shape[0]
         scaling = _Standardization(float(Y.mean()), float(Y.std()))
         Yn = torch.as_tensor((Y - scaling.mean) / scaling.std)
-        x = torch.as_tensor(s_grid).unsqueeze(-1)
+        x = torch.tensor(s_grid, dtype=torch.float64).unsqueeze(-1)
         y_mean = Yn.mean(0)
         within = Yn.var(0, unbiased=True).mean() if n_laps > 1 else torch.tensor(0.05)
         speed_gp = _fit(_GridGP(x, y_mean, FixedNoiseGaussianLikelihood(

@@ -143,6 +143,19 @@ class TrajectoryBank:
             record = {"theta": theta.tolist(), "status": trajectory.status}
             _atomic_write_text(failed, json.dumps(record))
 
+    def trajectory(self, theta: npt.ArrayLike) -> Trajectory | None:
+        r"""The stored trajectory of ``theta``, solving (in this process) and storing it
+        first if it is not in the bank; ``None`` if the solve failed."""
+        theta = np.asarray(theta, dtype=np.float64)
+        if not self.is_done(theta):
+            future: Future = Future()
+            try:
+                future.set_result(solve_in_worker(self.config, theta))
+            except Exception as exc:  # stored as a failure, like a crashed worker
+                future.set_exception(exc)
+            self._store(theta, future)
+        return self.load(theta)
+
     def load(self, theta: npt.ArrayLike) -> Trajectory | None:
         r"""The stored trajectory of ``theta``, ``None`` for a recorded failure.
 

@@ -85,3 +85,11 @@ def test_dask_local_cluster(config, tmp_path):
             summary = TrajectoryBank(config, tmp_path).build(THETAS, executor=client.get_executor(), progress=False)
     assert summary.success.all()
     assert summary.lap_time_s.notna().all()
+
+
+def test_trajectory_solves_missing_thetas_once(config, tmp_path):
+    bank = TrajectoryBank(config, tmp_path)
+    first = bank.trajectory(THETAS[0])
+    assert bank.is_done(THETAS[0]) and first.success
+    second = bank.trajectory(THETAS[0])
+    pd.testing.assert_frame_equal(first.df, second.df)

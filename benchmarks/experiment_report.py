@@ -1,0 +1,181 @@
+r"""Regret bookkeeping, the summary table and the paper's Figs. 3-6 from tidy run data.
+
+**Regret** = best achievable utility - utility of the queried theta. The best
+achievable utility is the grid-plus-refinement maximum of the passenger's utility,
+raised to any better utility a run found, so regret is never negative. **Simple
+regret** after ``k`` planner evaluations = regret of the best theta queried so far;
+PBO iteration ``i`` is ``2 i`` evaluations (GLISp queries one theta per comparison).
+A query is **uncomfortable** if its regret exceeds the regret of the median grid
+theta (a uniform grid stands in for a random theta); the threshold is the same for
+all methods.
+"""
+
+from __future__ import annotations
+
+import json
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+COLORS = {"pk_pbo": "tab:red", "standard_pbo": "black", "glisp": "tab:cyan",
+          "pk_pbo_fixed_beta": "tab:red", "pk_pbo_learned_beta": "tab:orange"}
+THETA_COLUMNS = [f"theta_{i}" for i in range(5)]
+
+
+def add_regret(runs: pd.DataFrame, best_utility: float) -> tuple[pd.DataFrame, float]:
+    r"""Regret columns, with the best utility raised to the best one found."""
+    best = max(best_utility, float(runs.utility.max()))
+    return runs.assign(regret=best - runs.utility), best
+
+
+def simple_regret(runs: pd.DataFrame, iterations: int) -> pd.DataFrame:
+    r"""Simple regret per method, trial and PBO iteration ``0..iterations`` (0 is NaN)."""
+    queries = runs[runs.kind == "query"]
+    rows = []
+    for (method, trial), group in queries.groupby(["method", "trial"]):
+        by_eval = group.sort_values("evaluation")
+        best_so_far = np.minimum.accumulate(by_eval.regret.to_numpy())
+        evaluations = by_eval.evaluation.to_numpy()
+        for i in range(iterations + 1):
+            seen = evaluations <= 2 * i
+            value = best_so_far[seen].min() if seen.any() else np.nan
+            rows.append({"method": method, "trial": trial, "iteration": i, "simple_regret": value})
+    return pd.DataFrame(rows)
+
+
+def _list(values: pd.Series) -> list[float | None]:
+    return [None if not np.isfinite(v) else float(v) for v in values]
+
+
+def summarize(runs: pd.DataFrame, best_utility: float, threshold: float, iterations: int, command: str) -> dict:
+    r"""The ``summary.json`` content (see the experiment issue for the shape)."""
+    runs, best = add_regret(runs, best_utility)
+    curves = simple_regret(runs, iterations)
+    summary: dict = {"command": command, "best_utility": best, "uncomfortable_regret_threshold": threshold,
+                     "iterations": iterations}
+    for method, group in curves.groupby("method"):
+        stats = group.groupby("iteration").simple_regret
+        queries = runs[(runs.method == method) & (runs.kind == "query")]
+        recs = runs[(runs.method == method) & (runs.kind == "recommendation")]
+        summary[method] = {
+            "simple_regret_median": _list(stats.median()), "simple_regret_min": _list(stats.min()),
+            "simple_regret_max": _list(stats.max()),
+            "recommendation_regret_median": _list(recs.groupby("iteration").regret.median().reindex(range(iterations + 1))),
+            "uncomfortable_share": float((queries.regret > threshold).mean()),
+            "wall_time_s": float(runs[runs.method == method].groupby("trial").wall_time_s.first().sum()),
+            "wall_time_per_trial_median_s": float(runs[runs.method == method].groupby("trial").wall_time_s.first().median()),
+            "trials": int(group.trial.nunique()),
+        }
+    if "pk_pbo" in summary and "standard_pbo" in summary:
+        target = summary["pk_pbo"]["simple_regret_median"][1]
+        reached = [i for i, v in enumerate(summary["standard_pbo"]["simple_regret_median"]) if v is not None and v <= target]
+        summary["std_iterations_to_reach_pk_iteration1"] = reached[0] if reached else None
+    return summary
+
+
+def markdown_table(summary: dict, methods: list[str]) -> str:
+    r"""Simple regret at iterations 1, 10, 25, 50 (median [min, max]) and the rest."""
+    its = [i for i in (1, 10, 25, 50) if i <= summary["iterations"]]
+    head = "| method | " + " | ".join(f"simple regret @ {i}" for i in its) + " | uncomfortable share | wall time (s) |"
+    lines = [head, "|" + "---|" * (len(its) + 3)]
+    for m in methods:
+        s = summary[m]
+        cells = [f"{s['simple_regret_median'][i]:.4g} [{s['simple_regret_min'][i]:.4g}, {s['simple_regret_max'][i]:.4g}]" for i in its]
+        lines.append(f"| {m} | " + " | ".join(cells) + f" | {s['uncomfortable_share']:.2f} | {s['wall_time_s']:.0f} |")
+    if "std_iterations_to_reach_pk_iteration1" in summary:
+        lines.append("")
+        lines.append(f"Standard PBO first reaches PK-PBO's iteration-1 simple regret at iteration "
+                     f"{summary['std_iterations_to_reach_pk_iteration1']} (median over trials; None = never).")
+    lines.append(f"\nUncomfortable: regret above {summary['uncomfortable_regret_threshold']:.4g} "
+                 "(the regret of the median grid theta). Command: `" + summary["command"] + "`")
+    return "\n".join(lines) + "\n"
+
+
+def fig3_regret_one_run(runs: pd.DataFrame, trial: int = 0):
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for method in ("pk_pbo", "standard_pbo"):
+        q = runs[(runs.method == method) & (runs.trial == trial) & (runs.kind == "query")]
+        if q.empty:
+            continue
+        color = COLORS[method]
+        won, lost = q[q.won], q[~q.won]
+        ax.scatter(won.iteration, won.regret, marker="+", color=color, s=40, label=f"{method}: preferred")
+        ax.scatter(lost.iteration, lost.regret, marker="o", facecolors="none", edgecolors=color, s=20,
+                   label=f"{method}: less preferred")
+        ax.plot(q.groupby("iteration").regret.min().cummin(), color=color, label=f"{method}: simple regret")
+    ax.set_yscale("symlog")
+    ax.set_xlabel("PBO iteration")
+    ax.set_ylabel("regret")
+    ax.legend(fontsize="small")
+    ax.set_title(f"Regret of every query, trial {trial}")
+    fig.tight_layout()
+    return fig
+
+
+def fig4_simple_regret(curves: pd.DataFrame):
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for method, group in curves.groupby("method"):
+        stats = group[group.iteration > 0].groupby("iteration").simple_regret.agg(["mean", "min", "max"])
+        x = 2 * stats.index.to_numpy()
+        ax.errorbar(x, stats["mean"], yerr=[stats["mean"] - stats["min"], stats["max"] - stats["mean"]],
+                    color=COLORS.get(method), label=method, capsize=2, linewidth=1.2, elinewidth=0.6)
+    ax.set_yscale("symlog")
+    ax.set_xlabel("planner evaluations (PBO: 2 per iteration; GLISp: 1 per comparison)")
+    ax.set_ylabel("simple regret (mean, min-max over trials)")
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def fig5_queried_styles(runs: pd.DataFrame, trajectory, limits):
+    fig, (left, right) = plt.subplots(1, 2, figsize=(13, 4.5), gridspec_kw={"width_ratios": [2, 1]})
+    for method in ("standard_pbo", "pk_pbo"):
+        q = runs[(runs.method == method) & (runs.kind == "query")]
+        for theta in q[THETA_COLUMNS].to_numpy():
+            lap = trajectory(theta)
+            if lap is None:
+                continue
+            left.plot(lap.df.s, lap.df.v * 3.6, color=COLORS[method], alpha=0.15, linewidth=0.6)
+            right.scatter(lap.df.a_y / limits.a_y_max, lap.df.a_x / limits.a_x_max, s=1, color=COLORS[method], alpha=0.1)
+        left.plot([], [], color=COLORS[method], label=method)
+    left.set_xlabel("s [m]")
+    left.set_ylabel("speed [km/h]")
+    left.legend()
+    right.set_xlabel(r"$a_y/a_{y,\max}$")
+    right.set_ylabel(r"$a_x/a_{x,\max}$")
+    right.set_aspect("equal")
+    fig.suptitle("Queried driving styles, all trials (PK-PBO red, standard black)")
+    fig.tight_layout()
+    return fig
+
+
+def fig6_final_laps(runs: pd.DataFrame, trajectory, passenger_model, dm_model, trial: int = 0):
+    fig, ax = plt.subplots(figsize=(11, 4.2))
+    final = runs[(runs.kind == "recommendation") & (runs.trial == trial)]
+    final = final[final.iteration == final.iteration.max()]
+    lap = None
+    for _, row in final.iterrows():
+        lap = trajectory(row[THETA_COLUMNS].to_numpy(dtype=float))
+        if lap is not None and row.method in ("pk_pbo", "standard_pbo"):
+            ax.plot(lap.df.s, lap.df.v * 3.6, color=COLORS[row.method], label=f"{row.method} (final)")
+    if lap is not None:
+        s = lap.df.s.to_numpy()
+        for model, color, label in ((passenger_model, "tab:green", "passenger driver model"),
+                                    (dm_model, "0.5", "virtual DM driver model")):
+            mean, var = model.predict(s)
+            ax.fill_between(s, (mean - 2 * np.sqrt(var)) * 3.6, (mean + 2 * np.sqrt(var)) * 3.6,
+                            color=color, alpha=0.3, label=f"{label} (2 sigma)")
+    ax.set_xlabel("s [m]")
+    ax.set_ylabel("speed [km/h]")
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    return fig
+
+
+def write_summary(summary: dict, methods: list[str], folder) -> None:
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (folder / "summary.md").write_text(markdown_table(summary, methods))

@@ -1,0 +1,93 @@
+r"""One trial of one method: PK-PBO, standard PBO or GLISp, logged as tidy rows.
+
+Every row is one planner evaluation (a queried ride) or one recommendation:
+``method, trial, iteration, evaluation, kind (query | recommendation), side (a | b),
+won, utility, theta_0..theta_4``. Regret is derived later from the utilities
+(:mod:`experiment_report`), once the best achievable utility is final.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+import pandas as pd
+from tqdm.auto import tqdm
+
+from botorch_pkpbo.loop import PBOLoop
+
+PBO_METHODS = ("pk_pbo", "standard_pbo")
+
+
+def _row(setup, method, trial, iteration, evaluation, kind, side, won, theta):
+    full = setup.space.full(theta)
+    row = {"method": method, "trial": trial, "iteration": iteration, "evaluation": evaluation,
+           "kind": kind, "side": side, "won": won, "utility": float(setup.passenger.utility(theta))}
+    row.update({f"theta_{i}": value for i, value in enumerate(full)})
+    return row
+
+
+def run_pbo(setup, method: str, trial: int, prior_informed: bool, beta: float | None = None,
+            learn_beta: bool | None = None, progress: bool = True) -> pd.DataFrame:
+    r"""``iterations`` EUBO queries of the passenger, with or without the prior."""
+    cfg = setup.config
+    loop = PBOLoop(
+        setup.space.bounds, prior=setup.prior if prior_informed else None,
+        beta=cfg.beta if beta is None else beta, learn_beta=cfg.learn_beta if learn_beta is None else learn_beta,
+        seed=1000 * cfg.seed + trial, num_restarts=cfg.num_restarts, raw_samples=cfg.raw_samples,
+    )
+    rows, start = [], time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", module="botorch")  # PairwiseGP's fit retries, NumericalWarning
+        warnings.filterwarnings("ignore", module="linear_operator")
+        for it in tqdm(range(1, cfg.iterations + 1), desc=f"{method} trial {trial}", leave=False, disable=not progress):
+            a, b = loop.ask()
+            a_wins = bool(setup.passenger.prefer(a, b))
+            loop.tell("a" if a_wins else "b")
+            rows.append(_row(setup, method, trial, it, 2 * it - 1, "query", "a", a_wins, a))
+            rows.append(_row(setup, method, trial, it, 2 * it, "query", "b", not a_wins, b))
+            recommendation, _ = loop.best()
+            rows.append(_row(setup, method, trial, it, 2 * it, "recommendation", "", False, recommendation))
+    table = pd.DataFrame(rows)
+    table["wall_time_s"] = time.perf_counter() - start
+    return table
+
+
+def run_glisp(setup, trial: int, progress: bool = True) -> pd.DataFrame:
+    r"""GLISp (Bemporad and Piga, 2021): each new theta against the best so far, with the
+    same budget of planner evaluations as ``iterations`` PBO pairs."""
+    from glis.solvers import GLISp  # the bench extra: glis==2.0.2 with pyDOE==0.3.8, pyswarm==0.6
+
+    cfg = setup.config
+    np.random.seed(1000 * cfg.seed + trial)  # GLISp's initial design uses NumPy's global generator
+    lower, upper = setup.space.bounds
+    evaluations = 2 * cfg.iterations
+    seen: dict[bytes, int] = {}
+    rows, start = [], time.perf_counter()
+    bar = tqdm(total=evaluations, desc=f"glisp trial {trial}", leave=False, disable=not progress)
+
+    def record(theta: np.ndarray) -> None:
+        key = np.asarray(theta, dtype=np.float64).tobytes()
+        if key not in seen and len(seen) < evaluations:
+            seen[key] = len(rows)
+            evaluation = len(seen)
+            rows.append(_row(setup, "glisp", trial, (evaluation + 1) // 2, evaluation, "query", "", False, theta))
+            bar.update()
+
+    def preference(x: np.ndarray, y: np.ndarray) -> int:
+        record(y)
+        record(x)
+        x_wins = bool(setup.passenger.prefer(x, y))
+        if np.asarray(x, dtype=np.float64).tobytes() in seen:
+            rows[seen[np.asarray(x, dtype=np.float64).tobytes()]]["won"] = x_wins
+        return -1 if x_wins else 1
+
+    solver = GLISp(bounds=(lower, upper), n_initial_random=2 * len(lower), display=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        solver.solve(preference, max_prefs=evaluations - 1)
+    bar.close()
+    table = pd.DataFrame(rows)
+    table["wall_time_s"] = time.perf_counter() - start
+    return table

@@ -1,0 +1,167 @@
+r"""Everything a simulation study needs before the first query (cached on disk).
+
+Track, synthetic demonstration laps, the passenger's and the virtual DM's driver
+models, the trajectory bank over the grid, the prior comparisons, the best achievable
+utility of the passenger and the "uncomfortable" threshold.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import warnings
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import minimize
+
+from botorch_pkpbo.decision_makers import SimulatedPassenger, VirtualDecisionMaker
+from botorch_pkpbo.driver_model import DriverModel
+from botorch_pkpbo.prior_data import PriorData, grid, select_pairs
+from planner import DEFAULT_THETA_BOUNDS, Track
+from planner.bank import PlannerConfig, TrajectoryBank
+from planner.demonstrations import STYLES, synthetic_laps
+
+Array = npt.NDArray[np.float64]
+CACHE = Path(__file__).resolve().parent / "results" / "cache"
+
+
+@dataclass
+class StudyConfig:
+    r"""One passenger, one virtual DM and the loop settings (JSON-serializable)."""
+
+    passenger_style: str = "brisk"
+    dm_styles: list[str] = field(default_factory=lambda: ["relaxed", "smooth", "sporty", "racing"])
+    track: str | None = None  # centreline CSV; None = built-in handling course
+    step_m: float = 5.0
+    points_per_dim: int = 5
+    free_dims: list[int] = field(default_factory=lambda: [0, 1, 2, 3, 4])
+    fixed_theta: float = -1.5  # value of the dimensions that are not free
+    iterations: int = 50
+    trials: int = 5
+    beta: float = 10.0
+    learn_beta: bool = False
+    pair_strategy: str = "largest_difference"
+    passenger_noise: float = 0.0
+    refine_starts: int = 3
+    refine_evaluations: int = 60
+    num_restarts: int = 8
+    raw_samples: int = 256
+    seed: int = 0
+
+    def key(self, *fields: str) -> str:
+        values = asdict(self) if not fields else {f: getattr(self, f) for f in fields}
+        return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:12]
+
+
+class ThetaSpace:
+    r"""The free dimensions of ``theta`` (the PBO space) inside the planner's box."""
+
+    def __init__(self, free_dims: list[int], fixed_value: float) -> None:
+        self.free = list(free_dims)
+        self.fixed_value = fixed_value
+        self.bounds = DEFAULT_THETA_BOUNDS[:, self.free]
+
+    def full(self, theta: Array) -> Array:
+        out = np.full(DEFAULT_THETA_BOUNDS.shape[1], self.fixed_value)
+        out[self.free] = theta
+        return out
+
+
+@dataclass
+class StudySetup:
+    config: StudyConfig
+    track: Track
+    space: ThetaSpace
+    bank: TrajectoryBank
+    laps: object
+    passenger_model: DriverModel
+    dm_model: DriverModel
+    passenger: SimulatedPassenger
+    virtual_dm: VirtualDecisionMaker
+    prior: PriorData
+    grid_utilities: Array  # the passenger's utilities of the grid points
+    best_utility: float
+    uncomfortable_threshold: float
+
+    def trajectory(self, theta: Array):
+        return self.bank.trajectory(self.space.full(theta))
+
+    def regret(self, utility: Array) -> Array:
+        return np.maximum(self.best_utility - np.asarray(utility), 0.0)
+
+
+def load_track(path: str | None) -> Track:
+    return Track.handling_course() if path is None else Track.from_csv(path)
+
+
+def build_setup(config: StudyConfig, workers: int | None = None, cache: Path = CACHE) -> StudySetup:
+    r"""Build (or load from ``cache``) everything but the PBO runs."""
+    for style in [config.passenger_style, *config.dm_styles]:
+        if style not in STYLES:
+            raise ValueError(f"unknown style {style!r}; choose from {list(STYLES)}.")
+    warnings.filterwarnings("ignore", module="linear_operator")
+    track = load_track(config.track)
+    space = ThetaSpace(config.free_dims, config.fixed_theta)
+    laps = synthetic_laps(track, seed=config.seed)
+    passenger_model = DriverModel.fit(laps, styles=[config.passenger_style])
+    dm_model = DriverModel.fit(laps, styles=config.dm_styles)
+    bank = TrajectoryBank(PlannerConfig(track, config.step_m), cache / "bank")
+    points = grid(space.bounds, config.points_per_dim)
+    bank.build(np.array([space.full(p) for p in points]), workers=workers)
+    fn = lambda theta: bank.trajectory(space.full(theta))  # noqa: E731
+    probe = VirtualDecisionMaker(passenger_model, fn)
+    grid_key = config.key("track", "step_m", "points_per_dim", "free_dims", "fixed_theta", "seed")
+    grid_u = cached_utilities(probe, points, cache / f"grid_u-{config.passenger_style}-{grid_key}.npy")
+    worst = float(np.min(grid_u[np.isfinite(grid_u)]))
+    passenger = SimulatedPassenger(passenger_model, fn, noise_std=config.passenger_noise,
+                                   seed=config.seed, failed_utility=worst)
+    dm = VirtualDecisionMaker(dm_model, fn)
+    dm_u = cached_utilities(dm, points, cache / f"grid_u-{'+'.join(sorted(config.dm_styles))}-{grid_key}.npy")
+    dm.failed_utility = float(np.min(dm_u[np.isfinite(dm_u)]))
+    dm_u = np.where(np.isfinite(dm_u), dm_u, dm.failed_utility)
+    n_pairs = 3 ** len(space.free)
+    prior = PriorData.from_pairs(points, dm_u, select_pairs(dm_u, n_pairs, config.pair_strategy))
+    best = best_achievable_utility(config, space, points, np.where(np.isfinite(grid_u), grid_u, worst), passenger, cache)
+    threshold = best - float(np.median(grid_u))  # regret of the median grid (random-like) theta
+    return StudySetup(config, track, space, bank, laps, passenger_model, dm_model, passenger, dm,
+                      prior, grid_u, best, threshold)
+
+
+def cached_utilities(decision_maker: VirtualDecisionMaker, points: Array, path: Path) -> Array:
+    r"""A decision maker's utilities of the grid points, cached as ``.npy``."""
+    if path.exists():
+        return np.load(path)
+    utilities = np.asarray(decision_maker.utility(points), dtype=np.float64)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.save(path, utilities)
+    return utilities
+
+
+def best_achievable_utility(
+    config: StudyConfig, space: ThetaSpace, points: Array, utilities: Array,
+    passenger: VirtualDecisionMaker, cache: Path,
+) -> float:
+    r"""Max of the passenger's utility: the grid, then Nelder-Mead from the best grid
+    points (clipped to the box; cached as JSON). Runs raise it to any better utility
+    they find (see :func:`experiment_report.summarize`)."""
+    key = config.key("passenger_style", "track", "step_m", "points_per_dim", "free_dims",
+                     "fixed_theta", "refine_starts", "refine_evaluations", "seed")
+    path = cache / f"best_utility-{key}.json"
+    if path.exists():
+        return float(json.loads(path.read_text())["best_utility"])
+    lower, upper = space.bounds
+
+    def negative(theta: Array) -> float:
+        return -float(passenger.utility(np.clip(theta, lower, upper)))
+
+    best = float(utilities.max())
+    for start in points[np.argsort(-utilities)[: config.refine_starts]]:
+        result = minimize(negative, start, method="Nelder-Mead",
+                          options={"maxfev": config.refine_evaluations, "xatol": 1e-3, "fatol": 1e-3})
+        best = max(best, -float(result.fun))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"best_utility": best, "grid_best": float(utilities.max()), "config": asdict(config)}))
+    return best

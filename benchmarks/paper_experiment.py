@@ -1,0 +1,181 @@
+r"""The paper's simulation study: PK-PBO vs standard PBO vs GLISp, and beyond.
+
+Studies (``--study``):
+
+* ``paper`` (default): the passenger is one synthetic style, the virtual DM is built
+  from the other four; PK-PBO (243 prior comparisons, ``largest_difference``), standard
+  PBO (BoTorch's ``PairwiseGP``, one random first pair) and GLISp, ``--trials`` trials
+  of ``--iterations`` PBO iterations (GLISp gets the same planner evaluations).
+* ``misleading``: the quickest passenger with a virtual DM of the comfortable styles,
+  PK-PBO with fixed and with learned beta vs standard PBO.
+* ``loo``: every style as the passenger, the virtual DM from the other four.
+* ``ablation``: beta in {1, 3, 10, 30, learned} x pair selection {largest_difference,
+  spread}.
+
+Tidy data first (``runs/*.csv``, one file per method and trial, so an interrupted
+study resumes with the finished ones), then ``queries.csv`` with regret,
+``summary.json``, ``summary.md`` and the figures. ``torch.set_num_threads(1)``: more
+threads made PairwiseGP fits far slower on a 2-core machine.
+
+Run: ``python benchmarks/paper_experiment.py --quick`` (about 5 minutes) or without
+``--quick`` for the full study (the trajectory bank is cached in
+``benchmarks/results/cache``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import pandas as pd
+import torch
+from tqdm.auto import tqdm
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import experiment_report as report
+    from experiment_runs import run_glisp, run_pbo
+    from experiment_setup import CACHE, StudyConfig, build_setup
+else:
+    from benchmarks import experiment_report as report
+    from benchmarks.experiment_runs import run_glisp, run_pbo
+    from benchmarks.experiment_setup import CACHE, StudyConfig, build_setup
+
+RESULTS = Path(__file__).resolve().parent / "results"
+QUICK = {"trials": 1, "iterations": 15, "step_m": 10.0, "points_per_dim": 3, "refine_starts": 1,
+         "refine_evaluations": 20, "num_restarts": 4, "raw_samples": 128}
+
+
+def method_runner(name: str, **kwargs):
+    if name == "glisp":
+        return lambda setup, trial: run_glisp(setup, trial)
+    prior_informed = name != "standard_pbo"
+    return lambda setup, trial: run_pbo(setup, name, trial, prior_informed, **kwargs)
+
+
+def run_study(config: StudyConfig, methods: dict, folder: Path, command: str, workers: int | None,
+              cache: Path = CACHE, figures: bool = True) -> dict:
+    r"""Run (or resume) every method x trial, then write the summary and figures."""
+    folder.mkdir(parents=True, exist_ok=True)
+    stored = folder / "config.json"
+    if stored.exists() and json.loads(stored.read_text()) != asdict(config):
+        raise SystemExit(f"{folder} holds runs of another configuration; delete it or choose --output.")
+    stored.write_text(json.dumps(asdict(config), indent=2))
+    setup = build_setup(config, workers=workers, cache=cache)
+    runs = []
+    jobs = [(name, trial) for name in methods for trial in range(config.trials)]
+    for name, trial in tqdm(jobs, desc=f"{folder.name}: runs"):
+        path = folder / "runs" / f"{name}-trial{trial}.csv"
+        if not path.exists():
+            path.parent.mkdir(exist_ok=True)
+            table = methods[name](setup, trial).assign(method=name)
+            table.to_csv(path.with_suffix(".tmp"), index=False)
+            path.with_suffix(".tmp").replace(path)
+        runs.append(pd.read_csv(path))
+    runs = pd.concat(runs, ignore_index=True)
+    with_regret, _ = report.add_regret(runs, setup.best_utility)
+    with_regret.to_csv(folder / "queries.csv", index=False)
+    summary = report.summarize(runs, setup.best_utility, setup.uncomfortable_threshold, config.iterations, command)
+    summary["config"] = asdict(config)
+    report.write_summary(summary, list(methods), folder)
+    if figures:
+        write_figures(with_regret, setup, config, folder)
+    return summary
+
+
+def write_figures(runs: pd.DataFrame, setup, config: StudyConfig, folder: Path) -> None:
+    from planner import Limits
+
+    def trajectory(theta):
+        return setup.bank.trajectory(theta)
+
+    curves = report.simple_regret(runs, config.iterations)
+    curves.to_csv(folder / "simple_regret.csv", index=False)
+    report.fig3_regret_one_run(runs).savefig(folder / "fig3_regret_one_run.png", dpi=110)
+    report.fig4_simple_regret(curves).savefig(folder / "fig4_simple_regret.png", dpi=110)
+    report.fig5_queried_styles(runs, trajectory, Limits()).savefig(folder / "fig5_queried_styles.png", dpi=110)
+    report.fig6_final_laps(runs, trajectory, setup.passenger_model, setup.dm_model).savefig(
+        folder / "fig6_final_laps.png", dpi=110)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     epilog="example: python benchmarks/paper_experiment.py --quick")
+    parser.add_argument("--study", choices=["paper", "misleading", "loo", "ablation"], default="paper")
+    parser.add_argument("--quick", action="store_true", help="1 trial, 15 iterations, 10 m steps, 3^5 grid")
+    parser.add_argument("--trials", type=int)
+    parser.add_argument("--iterations", type=int)
+    parser.add_argument("--track", type=str, help="centreline CSV (x_m,y_m,w_tr_right_m,w_tr_left_m)")
+    parser.add_argument("--passenger", type=str, help="passenger style (paper study)")
+    parser.add_argument("--workers", type=int, default=None, help="trajectory-bank worker processes")
+    parser.add_argument("--output", type=Path, help="results folder")
+    parser.add_argument("--no-figures", action="store_true")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    command = "python benchmarks/paper_experiment.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    config = StudyConfig(track=args.track)
+    if args.quick:
+        config = replace(config, **QUICK)
+    overrides = {k: v for k, v in (("trials", args.trials), ("iterations", args.iterations)) if v is not None}
+    config = replace(config, **overrides)
+    if args.passenger:
+        config = replace(config, passenger_style=args.passenger,
+                         dm_styles=[s for s in ("relaxed", "smooth", "brisk", "sporty", "racing") if s != args.passenger])
+    suffix = "-quick" if args.quick else ""
+    figures = not args.no_figures
+    if args.study == "paper":
+        folder = args.output or RESULTS / f"paper_experiment{suffix}"
+        methods = {name: method_runner(name) for name in ("pk_pbo", "standard_pbo", "glisp")}
+        summary = run_study(config, methods, folder, command, args.workers, figures=figures)
+        print(report.markdown_table(summary, list(methods)))
+        return summary
+    if args.study == "misleading":
+        config = replace(config, passenger_style="racing", dm_styles=["relaxed", "smooth", "brisk"])
+        folder = args.output or RESULTS / f"misleading_prior{suffix}"
+        methods = {"pk_pbo_fixed_beta": method_runner("pk_pbo_fixed_beta", learn_beta=False),
+                   "pk_pbo_learned_beta": method_runner("pk_pbo_learned_beta", learn_beta=True),
+                   "standard_pbo": method_runner("standard_pbo")}
+        summary = run_study(config, methods, folder, command, args.workers, figures=False)
+        print(report.markdown_table(summary, list(methods)))
+        return summary
+    if args.study == "loo":
+        styles = ("relaxed", "smooth", "brisk", "sporty", "racing")
+        out = {}
+        for style in styles:
+            cfg = replace(config, passenger_style=style, dm_styles=[s for s in styles if s != style])
+            folder = (args.output or RESULTS / f"loo{suffix}") / style
+            methods = {name: method_runner(name) for name in ("pk_pbo", "standard_pbo")}
+            out[style] = run_study(cfg, methods, folder, command, args.workers, figures=False)
+            print(style, "\n", report.markdown_table(out[style], list(methods)))
+        return out
+    folder = args.output or RESULTS / f"ablation{suffix}"
+    methods = {}
+    for strategy in ("largest_difference", "spread"):
+        for beta in (1.0, 3.0, 10.0, 30.0, "learned"):
+            name = f"beta_{beta if beta == 'learned' else int(beta)}-{strategy}"
+            kwargs = {"learn_beta": True} if beta == "learned" else {"beta": beta, "learn_beta": False}
+            methods[name] = _ablation_runner(name, strategy, **kwargs)
+    summary = run_study(config, methods, folder, command, args.workers, figures=False)
+    print(report.markdown_table(summary, list(methods)))
+    return summary
+
+
+def _ablation_runner(name: str, strategy: str, **kwargs):
+    def run(setup, trial):
+        if strategy != setup.config.pair_strategy:
+            from botorch_pkpbo.prior_data import PriorData, select_pairs
+
+            prior = setup.prior
+            utilities = setup.virtual_dm.utility(prior.grid)
+            setup = replace(setup, prior=PriorData.from_pairs(prior.grid, utilities,
+                                                              select_pairs(utilities, len(prior.pairs), strategy)))
+        return run_pbo(setup, name, trial, prior_informed=True, **kwargs)
+    return run
+
+
+if __name__ == "__main__":
+    main()

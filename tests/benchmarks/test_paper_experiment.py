@@ -1,0 +1,76 @@
+import numpy as np
+import pandas as pd
+import pytest
+
+from benchmarks import experiment_report as report
+from benchmarks.experiment_setup import StudyConfig
+from benchmarks.paper_experiment import method_runner, run_study
+
+TINY = StudyConfig(free_dims=[2, 3], points_per_dim=3, iterations=3, trials=1, step_m=10.0,
+                   refine_starts=1, refine_evaluations=6, num_restarts=2, raw_samples=32)
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("study")
+    cache = tmp_path_factory.mktemp("cache")
+    methods = {name: method_runner(name) for name in ("pk_pbo", "standard_pbo", "glisp")}
+    summary = run_study(TINY, methods, folder, "test", workers=1, cache=cache)
+    return folder, cache, summary
+
+
+def test_tiny_end_to_end_writes_data_and_figures(tiny_study):
+    folder, _, summary = tiny_study
+    for name in ("queries.csv", "summary.json", "summary.md", "simple_regret.csv", "fig3_regret_one_run.png",
+                 "fig4_simple_regret.png", "fig5_queried_styles.png", "fig6_final_laps.png"):
+        assert (folder / name).stat().st_size > 0, name
+    queries = pd.read_csv(folder / "queries.csv")
+    assert (queries.regret >= 0).all()
+    assert set(queries.method) == {"pk_pbo", "standard_pbo", "glisp"}
+    pbo = queries[(queries.method == "pk_pbo") & (queries.kind == "query")]
+    assert len(pbo) == 2 * TINY.iterations and pbo.groupby("iteration").won.sum().eq(1).all()
+    assert len(queries[queries.method == "glisp"]) == 2 * TINY.iterations
+    for method in ("pk_pbo", "standard_pbo", "glisp"):
+        curve = summary[method]["simple_regret_median"]
+        assert len(curve) == TINY.iterations + 1 and curve[0] is None
+        assert all(a >= b for a, b in zip(curve[1:], curve[2:]))  # simple regret never rises
+    assert np.allclose(queries[queries.kind == "query"][["theta_0", "theta_1", "theta_4"]], TINY.fixed_theta)
+
+
+def test_resume_recomputes_only_missing_runs(tiny_study):
+    folder, cache, _ = tiny_study
+    (folder / "runs" / "glisp-trial0.csv").unlink()
+    calls = []
+
+    def counting(name):
+        inner = method_runner(name)
+        return lambda setup, trial: calls.append(name) or inner(setup, trial)
+
+    run_study(TINY, {n: counting(n) for n in ("pk_pbo", "standard_pbo", "glisp")}, folder, "test",
+              workers=1, cache=cache, figures=False)
+    assert calls == ["glisp"]
+
+
+def test_other_configuration_is_refused(tiny_study):
+    folder, cache, _ = tiny_study
+    other = StudyConfig(**{**TINY.__dict__, "iterations": 4})
+    with pytest.raises(SystemExit, match="another configuration"):
+        run_study(other, {}, folder, "test", workers=1, cache=cache)
+
+
+def test_regret_bookkeeping_on_known_utilities():
+    # two methods, best achievable 10 from the search, but a run finds 12
+    rows = []
+    for method, utilities in (("pk_pbo", [9, 11, 12, 5]), ("standard_pbo", [1, 2, 3, 4])):
+        for k, u in enumerate(utilities, start=1):
+            rows.append({"method": method, "trial": 0, "iteration": (k + 1) // 2, "evaluation": k,
+                         "kind": "query", "side": "ab"[(k + 1) % 2], "won": k % 2 == 1, "utility": u,
+                         "wall_time_s": 1.0})
+    runs = pd.DataFrame(rows)
+    summary = report.summarize(runs, best_utility=10.0, threshold=6.0, iterations=2, command="x")
+    assert summary["best_utility"] == 12.0
+    assert summary["pk_pbo"]["simple_regret_median"] == [None, 1.0, 0.0]
+    assert summary["standard_pbo"]["simple_regret_median"] == [None, 10.0, 8.0]
+    assert summary["standard_pbo"]["uncomfortable_share"] == 1.0
+    assert summary["pk_pbo"]["uncomfortable_share"] == 0.25
+    assert summary["std_iterations_to_reach_pk_iteration1"] is None

@@ -1,0 +1,243 @@
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from botorch_pkpbo.prior_data import PriorData, grid, select_pairs
+from botorch_pkpbo.session import (
+    AnswerError,
+    ConcurrentAnswerError,
+    PreferenceSession,
+    PriorMismatchError,
+    SessionError,
+    SessionFileError,
+)
+
+BOUNDS = np.array([[0.0, 0.0], [1.0, 1.0]])
+
+
+def utility(theta):
+    return -float(((np.asarray(theta) - 0.3) ** 2).sum())
+
+
+def answer_for(pair):
+    return "a" if utility(pair[0]) >= utility(pair[1]) else "b"
+
+
+@pytest.fixture
+def prior_file(tmp_path):
+    points = grid(BOUNDS, 4)
+    u = np.array([utility(p + 0.05) for p in points])
+    path = tmp_path / "prior.npz"
+    PriorData.from_pairs(points, u, select_pairs(u, 9)).save(path)
+    return path
+
+
+def new_session(tmp_path, prior_file, name="s.pkpbo", **kwargs):
+    return PreferenceSession.create(tmp_path / name, BOUNDS, prior=prior_file, seed=2, num_restarts=2,
+                                    raw_samples=32, **kwargs)
+
+
+def test_reopen_equals_continue(tmp_path, prior_file):
+    session = new_session(tmp_path, prior_file)
+    for _ in range(3):
+        session.tell(answer_for(session.ask()))
+    continued = session.ask()
+    session.close()
+    reopened = PreferenceSession.open(tmp_path / "s.pkpbo")
+    assert reopened.n_answers == 3
+    np.testing.assert_array_equal(reopened.ask()[0], continued[0])
+    # and a session replayed from scratch asks the same next pair as one that never closed
+    other = new_session(tmp_path, prior_file, name="t.pkpbo")
+    for _ in range(3):
+        other.tell(answer_for(other.ask()))
+    other.tell(answer_for(other.ask()))
+    reopened.tell(answer_for(reopened.ask()))
+    np.testing.assert_allclose(other.ask()[0], reopened.ask()[0])
+
+
+def test_none_answer_is_recorded_but_adds_no_comparison(tmp_path, prior_file):
+    session = new_session(tmp_path, prior_file)
+    session.ask()
+    session.tell("none")
+    assert session.n_answers == 1 and len(session._loop.C) == 0
+    assert session.history().answer.tolist() == ["none"]
+
+
+def test_undo_withdraws_last_answer_and_pending_pair(tmp_path, prior_file):
+    session = new_session(tmp_path, prior_file)
+    first = session.ask()
+    session.tell("b")
+    session.ask()
+    session.undo()
+    assert session.n_answers == 0 and session.pending is None
+    np.testing.assert_allclose(session.ask()[0], first[0])  # the same pair is asked again
+    history = session.history()
+    assert history.undone.tolist() == [True, True, False]
+    session.close()
+    with pytest.raises(AnswerError, match="nothing to undo"):
+        fresh = new_session(tmp_path, prior_file, name="u.pkpbo")
+        fresh.undo()
+
+
+def test_bad_input_changes_nothing(tmp_path, prior_file):
+    session = new_session(tmp_path, prior_file)
+    with pytest.raises(AnswerError, match="no pending pair"):
+        session.tell("a")
+    session.ask()
+    with pytest.raises(AnswerError, match="unknown winner"):
+        session.tell("left")
+    with pytest.raises(SessionError, match="outside the bounds"):
+        PreferenceSession.create(tmp_path / "x.pkpbo", BOUNDS, prior=None).record([0.5, 1.5], [0.2, 0.2], "a")
+    with pytest.raises(AnswerError, match="pending"):
+        session.record([0.5, 0.5], [0.2, 0.2], "a")
+    assert session.n_answers == 0 and len(session.history()) == 1
+    with pytest.raises(SessionFileError, match="already exists"):
+        new_session(tmp_path, prior_file)
+
+
+def test_file_errors(tmp_path, prior_file):
+    with pytest.raises(SessionFileError, match="not found"):
+        PreferenceSession.open(tmp_path / "missing.pkpbo")
+    (tmp_path / "text.pkpbo").write_text("hello")
+    with pytest.raises(SessionFileError, match="not SQLite"):
+        PreferenceSession.open(tmp_path / "text.pkpbo")
+    other = sqlite3.connect(tmp_path / "other.db")
+    other.execute("CREATE TABLE t (x)")
+    other.commit()
+    other.close()
+    with pytest.raises(SessionFileError, match="corrupted or not a session"):
+        PreferenceSession.open(tmp_path / "other.db")
+    new_session(tmp_path, prior_file).close()
+    path = tmp_path / "s.pkpbo"
+    db = sqlite3.connect(path)
+    db.execute("UPDATE meta SET value = '99' WHERE key = 'schema_version'")
+    db.commit()
+    db.close()
+    with pytest.raises(SessionFileError, match="schema version 99"):
+        PreferenceSession.open(path)
+
+
+def test_corrupted_file(tmp_path, prior_file):
+    new_session(tmp_path, prior_file).close()
+    path = tmp_path / "s.pkpbo"
+    data = bytearray(path.read_bytes())
+    data[100:4000] = os.urandom(3900)
+    path.write_bytes(bytes(data))
+    with pytest.raises(SessionFileError):
+        PreferenceSession.open(path)
+
+
+def test_prior_hash_mismatch(tmp_path, prior_file):
+    new_session(tmp_path, prior_file).close()
+    points = grid(BOUNDS, 3)
+    u = -points.sum(1)
+    PriorData.from_pairs(points, u, select_pairs(u, 3)).save(prior_file)
+    with pytest.raises(PriorMismatchError, match="changed since"):
+        PreferenceSession.open(tmp_path / "s.pkpbo")
+    prior_file.unlink()
+    with pytest.raises(PriorMismatchError, match="missing"):
+        PreferenceSession.open(tmp_path / "s.pkpbo")
+
+
+def test_two_writers_one_wins(tmp_path, prior_file):
+    first = new_session(tmp_path, prior_file)
+    first.ask()
+    second = PreferenceSession.open(tmp_path / "s.pkpbo")
+    assert second.pending is not None
+    first.tell("a")
+    with pytest.raises(ConcurrentAnswerError, match="already answered"):
+        second.tell("b")
+    answers = PreferenceSession.open(tmp_path / "s.pkpbo").history().answer.tolist()
+    assert answers == ["a"]
+
+
+CHILD = textwrap.dedent(
+    """
+    import sys, time
+    import numpy as np
+    from botorch_pkpbo.session import PreferenceSession, SessionError
+    session = PreferenceSession.open(sys.argv[1])
+    mode = sys.argv[2]
+    if mode == "ask":
+        session.ask()
+        print("asked", flush=True)
+        time.sleep(60)
+    elif mode == "record":
+        for i in range(100000):
+            session.record(np.random.rand(2), np.random.rand(2), "ab"[i % 2])
+            print("committed", i + 1, flush=True)
+    elif mode == "race":
+        print("ready", flush=True)
+        while not __import__("os").path.exists(sys.argv[3]):
+            time.sleep(0.001)
+        try:
+            session.tell(sys.argv[4])
+            print("won", flush=True)
+        except SessionError as exc:
+            print("lost", type(exc).__name__, flush=True)
+    """
+)
+
+
+def child(tmp_path, *args):
+    script = tmp_path / "child.py"
+    script.write_text(CHILD)
+    return subprocess.Popen([sys.executable, str(script), *map(str, args)], stdout=subprocess.PIPE, text=True)
+
+
+def test_sigkill_between_ask_and_tell_keeps_the_pending_pair(tmp_path, prior_file):
+    session = new_session(tmp_path, prior_file)
+    session.tell(answer_for(session.ask()))
+    session.close()
+    proc = child(tmp_path, tmp_path / "s.pkpbo", "ask")
+    assert proc.stdout.readline().strip() == "asked"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    reopened = PreferenceSession.open(tmp_path / "s.pkpbo")
+    assert reopened.n_answers == 1 and reopened.pending is not None
+    reopened.tell("a")
+    assert reopened.n_answers == 2
+
+
+def test_sigkill_during_writes_loses_no_committed_answer(tmp_path):
+    PreferenceSession.create(tmp_path / "s.pkpbo", BOUNDS).close()
+    for delay in (0.05, 0.3, 0.7):
+        with PreferenceSession.open(tmp_path / "s.pkpbo") as before:
+            n_before = before.n_answers
+        proc = child(tmp_path, tmp_path / "s.pkpbo", "record")
+        first = proc.stdout.readline()  # writing has started
+        time.sleep(delay)
+        proc.send_signal(signal.SIGKILL)
+        out, _ = proc.communicate()
+        committed = [int(line.split()[1]) for line in (first + out).splitlines() if line.startswith("committed")]
+        db = sqlite3.connect(tmp_path / "s.pkpbo")
+        assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        half = db.execute("SELECT COUNT(*) FROM queries WHERE (answer IS NULL) != (answered_at IS NULL)").fetchone()[0]
+        db.close()
+        assert half == 0
+        session = PreferenceSession.open(tmp_path / "s.pkpbo")
+        # every answer whose record() returned is there; at most the one in flight besides
+        assert committed and n_before + committed[-1] <= session.n_answers <= n_before + committed[-1] + 1
+        session.close()
+
+
+def test_two_processes_race_one_wins(tmp_path, prior_file):
+    session = new_session(tmp_path, prior_file)
+    session.ask()
+    session.close()
+    go = tmp_path / "go"
+    procs = [child(tmp_path, tmp_path / "s.pkpbo", "race", go, w) for w in ("a", "b")]
+    assert [p.stdout.readline().strip() for p in procs] == ["ready", "ready"]  # both see the pending pair
+    go.write_text("")
+    results = sorted(p.communicate(timeout=60)[0].strip() for p in procs)
+    assert results == ["lost ConcurrentAnswerError", "won"]
+    answers = PreferenceSession.open(tmp_path / "s.pkpbo").history().answer.dropna().tolist()
+    assert len(answers) == 1
