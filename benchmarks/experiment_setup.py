@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -136,7 +137,9 @@ def cached_utilities(decision_maker: VirtualDecisionMaker, points: Array, path: 
         return np.load(path)
     utilities = np.asarray(decision_maker.utility(points), dtype=np.float64)
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.save(path, utilities)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp.npy")
+    np.save(tmp, utilities)
+    os.replace(tmp, path)  # studies may run in parallel on one cache
     return utilities
 
 
@@ -163,5 +166,7 @@ def best_achievable_utility(
                           options={"maxfev": config.refine_evaluations, "xatol": 1e-3, "fatol": 1e-3})
         best = max(best, -float(result.fun))
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"best_utility": best, "grid_best": float(utilities.max()), "config": asdict(config)}))
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps({"best_utility": best, "grid_best": float(utilities.max()), "config": asdict(config)}))
+    os.replace(tmp, path)
     return best

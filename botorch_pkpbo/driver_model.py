@@ -207,7 +207,7 @@ class DriverModel:
     # -------------------------------------------------------------- prediction
     def _latent(self, s: Array, full: bool) -> tuple[Tensor, Tensor]:
         gp = self._speed_gp
-        xs = torch.as_tensor(s, dtype=torch.float64).unsqueeze(-1)
+        xs = torch.tensor(s, dtype=torch.float64).unsqueeze(-1)
         with torch.no_grad():
             k_sx = gp.covar_module(xs, gp.train_inputs[0]).to_dense()
             mean = gp.mean_module(xs) + (k_sx @ self._speed_alpha).squeeze(-1)
@@ -220,7 +220,7 @@ class DriverModel:
 
     def noise_variance(self, s: npt.ArrayLike) -> Array:
         r"""Input-dependent noise variance ``r(s)`` of a single lap (m^2/s^2)."""
-        s = torch.as_tensor(_checked_positions(s))
+        s = torch.tensor(_checked_positions(s), dtype=torch.float64)
         return (self._log_noise(s).exp() * self._scaling.std**2).numpy()
 
     def predict(self, s: npt.ArrayLike) -> tuple[Array, Array]:
@@ -244,7 +244,7 @@ class DriverModel:
         s = _checked_positions(s)
         mean, cov_f = self._latent(s, full=True)
         scale = self._scaling
-        st = torch.as_tensor(s)
+        st = torch.tensor(s, dtype=torch.float64)
         noise = self._noise_covariance(st, self._log_noise(st).exp()).numpy()
         cov = (cov_f.numpy() + noise) * scale.std**2
         return mean.numpy() * scale.std + scale.mean, 0.5 * (cov + cov.T)

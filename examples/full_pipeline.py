@@ -1,0 +1,64 @@
+r"""The full pipeline: laps -> driver model -> virtual DM -> prior -> PK-PBO.
+
+1. Demonstration laps (here the synthetic ones; use ``botorch_pkpbo.laps.load_laps``
+   for recordings).
+2. A heteroscedastic GP driver model of four styles (the virtual DM's) and one of the
+   fifth (the simulated passenger's).
+3. A trajectory bank over a theta grid and the virtual DM's utilities of it.
+4. The prior comparisons (the pairs with the largest utility difference).
+5. Prior-informed PBO querying the simulated passenger.
+
+Run: ``python examples/full_pipeline.py`` (``--fast`` for a small grid, 10 m steps and
+three iterations).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import warnings
+
+import numpy as np
+
+from botorch_pkpbo.decision_makers import SimulatedPassenger, VirtualDecisionMaker
+from botorch_pkpbo.driver_model import DriverModel
+from botorch_pkpbo.loop import PBOLoop
+from botorch_pkpbo.prior_data import build_prior, grid
+from planner import DEFAULT_THETA_BOUNDS, Track
+from planner.bank import PlannerConfig, TrajectoryBank
+from planner.demonstrations import synthetic_laps
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--fast", action="store_true")
+    args = parser.parse_args()
+    warnings.filterwarnings("ignore", module="linear_operator")
+    points_per_dim, step_m, iterations = (2, 10.0, 3) if args.fast else (4, 5.0, 15)
+
+    track = Track.handling_course()
+    laps = synthetic_laps(track, seed=0)                                   # 1. laps (synthetic!)
+    virtual_model = DriverModel.fit(laps, styles=["relaxed", "smooth", "sporty", "racing"])  # 2.
+    passenger_model = DriverModel.fit(laps, styles=["brisk"])
+
+    with tempfile.TemporaryDirectory() as cache:                           # 3. trajectory bank
+        bank = TrajectoryBank(PlannerConfig(track, step_m), cache)
+        virtual_dm = VirtualDecisionMaker(virtual_model, bank.trajectory)
+        bank.build(grid(DEFAULT_THETA_BOUNDS, points_per_dim), workers=2)
+        prior = build_prior(virtual_dm, DEFAULT_THETA_BOUNDS, points_per_dim,
+                            n_pairs=min(243, 3 * points_per_dim**5))      # 4. prior comparisons
+        print(f"prior: {len(prior.comparisons)} comparisons among {len(prior.datapoints)} grid points")
+
+        passenger = SimulatedPassenger(passenger_model, bank.trajectory)
+        loop = PBOLoop(DEFAULT_THETA_BOUNDS, prior=prior, beta=10.0, seed=0, num_restarts=4, raw_samples=64)
+        for iteration in range(1, iterations + 1):                         # 5. PK-PBO
+            theta_a, theta_b = loop.ask()
+            loop.tell("a" if passenger.prefer(theta_a, theta_b) else "b")
+            best = max(passenger.utility(theta_a), passenger.utility(theta_b))
+            print(f"iteration {iteration:2d}: passenger utility of the better ride {best:10.1f}")
+        theta, _ = loop.best()
+        print(f"learned theta: {np.round(theta, 3).tolist()}, passenger utility {passenger.utility(theta):.1f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+r"""The ``pkpbo`` command line: composes the planner and the preference model."""

@@ -1,0 +1,5 @@
+import sys
+
+from pkpbo.cli import main
+
+sys.exit(main())

@@ -1,0 +1,281 @@
+r"""``pkpbo``: trajectory banks, priors, passenger sessions and the paper's experiment.
+
+Every command has ``--help`` with an example. Errors a user can fix print one line
+(``pkpbo: error: ...``) and exit with status 2; no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from botorch_pkpbo.laps import LapDataError
+from botorch_pkpbo.session import PreferenceSession, SessionError
+from planner import DEFAULT_THETA_BOUNDS, LapPlanner, PlannerError, Track, TrackError
+
+USER_ERRORS = (SessionError, TrackError, LapDataError, PlannerError, ValueError, FileNotFoundError)
+DEFAULT_CACHE = Path("pkpbo-cache")
+
+
+class UserError(Exception):
+    r"""A mistake on the command line, reported in one line."""
+
+
+def _track(path: str | None) -> Track:
+    return Track.handling_course() if path is None else Track.from_csv(path)
+
+
+def _executor(scheduler: str | None):
+    if scheduler is None:
+        return None
+    try:
+        from distributed import Client
+    except ImportError as exc:  # pragma: no cover - the bench extra installs it
+        raise UserError("--scheduler needs dask.distributed: pip install 'dask[distributed]'.") from exc
+    return Client(scheduler).get_executor()
+
+
+def _grid_bank(args):
+    from botorch_pkpbo.prior_data import grid
+    from planner.bank import PlannerConfig, TrajectoryBank
+
+    track = _track(args.track)
+    bank = TrajectoryBank(PlannerConfig(track, args.step), args.cache / "bank")
+    points = grid(DEFAULT_THETA_BOUNDS, args.grid)
+    summary = bank.build(points, executor=_executor(args.scheduler), workers=args.workers)
+    return track, bank, points, summary
+
+
+# ------------------------------------------------------------------ commands
+def cmd_bank_build(args) -> int:
+    _, bank, points, summary = _grid_bank(args)
+    failed = int((~summary.success).sum())
+    print(f"bank {bank.folder}: {len(points)} thetas, {failed} failed, median lap time {summary.lap_time_s.median():.1f} s")
+    return 0
+
+
+def cmd_prior_build(args) -> int:
+    from botorch_pkpbo.decision_makers import VirtualDecisionMaker
+    from botorch_pkpbo.driver_model import DriverModel
+    from botorch_pkpbo.laps import load_laps
+    from botorch_pkpbo.prior_data import build_prior
+    from planner.demonstrations import synthetic_laps
+
+    track, bank, _, _ = _grid_bank(args)
+    if args.laps is None:
+        laps = synthetic_laps(track, seed=args.seed)
+        source = "synthetic laps"
+    else:
+        laps = load_laps(args.laps, length_m=track.length_m)
+        source = str(args.laps)
+    styles = args.styles.split(",") if args.styles else None
+    warnings.filterwarnings("ignore", module="linear_operator")
+    model = DriverModel.fit(laps, styles=styles)
+    dm = VirtualDecisionMaker(model, bank.trajectory)
+    prior = build_prior(dm, DEFAULT_THETA_BOUNDS, args.grid, args.pairs, args.strategy)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    prior.save(args.out)
+    print(f"prior {args.out}: {len(prior.comparisons)} comparisons among {len(prior.datapoints)} grid points "
+          f"({args.strategy}); driver model of {', '.join(model.styles)} from {source}")
+    return 0
+
+
+def cmd_session_new(args) -> int:
+    metadata = {"track": None if args.track is None else str(Path(args.track).resolve()), "step_m": args.step}
+    _track(args.track)  # fail now, not at the first ride
+    session = PreferenceSession.create(args.file, DEFAULT_THETA_BOUNDS, prior=args.prior, beta=args.beta,
+                                       seed=args.seed, metadata=metadata)
+    kind = "prior-informed" if args.prior else "standard"
+    print(f"created {args.file} ({kind} PBO, beta {args.beta}, seed {args.seed}); next: pkpbo session ask {args.file}")
+    session.close()
+    return 0
+
+
+def _planner(session: PreferenceSession) -> tuple[Track, LapPlanner]:
+    meta = session.config["metadata"]
+    track = _track(meta.get("track"))
+    return track, LapPlanner(track, step_m=meta.get("step_m", 5.0))
+
+
+def cmd_session_ask(args) -> int:
+    from pkpbo.rides import ride_report, write_pair
+
+    with PreferenceSession.open(args.file) as session:
+        print(f"fitting the model to {session.n_answers} answer(s) and choosing the next pair ...", file=sys.stderr)
+        theta_a, theta_b = session.ask()
+        track, planner = _planner(session)
+        laps = {"a": planner.solve(theta_a), "b": planner.solve(theta_b)}
+        folder = args.out or args.file.parent / f"{args.file.stem}-rides" / f"query{session.n_answers + 1:03d}"
+        png = write_pair(folder, track, laps)
+        print(ride_report("a", theta_a, laps["a"]))
+        print(ride_report("b", theta_b, laps["b"]))
+        print(f"plots: {png}; trajectories: {folder / 'ride_a.csv'}, {folder / 'ride_b.csv'}")
+        print(f"after both rides: pkpbo session answer {args.file} a|b|none")
+    return 0
+
+
+def cmd_session_answer(args) -> int:
+    with PreferenceSession.open(args.file) as session:
+        if session.pending is None:
+            raise UserError(f"no pending pair in {args.file}; run: pkpbo session ask {args.file}")
+        winner = args.winner
+        if args.simulate:
+            winner = _simulated_answer(session, args.simulate)
+            print(f"simulated passenger ({args.simulate}, synthetic) prefers ride {winner}")
+        session.tell(winner)
+        print(f"recorded answer {winner!r} ({session.n_answers} answer(s) so far)")
+    return 0
+
+
+def _simulated_answer(session: PreferenceSession, style: str) -> str:
+    from botorch_pkpbo.decision_makers import SimulatedPassenger
+    from botorch_pkpbo.driver_model import DriverModel
+    from planner.demonstrations import STYLES, synthetic_laps
+
+    if style not in STYLES:
+        raise UserError(f"unknown style {style!r}; choose from {', '.join(STYLES)}.")
+    track, planner = _planner(session)
+    warnings.filterwarnings("ignore", module="linear_operator")
+    model = DriverModel.fit(synthetic_laps(track, styles=[style]))
+    passenger = SimulatedPassenger(model, planner.solve)
+    theta_a, theta_b = session.pending
+    return "a" if passenger.prefer(theta_a, theta_b) else "b"
+
+
+def cmd_session_undo(args) -> int:
+    with PreferenceSession.open(args.file) as session:
+        session.undo()
+        print(f"withdrew the last answer ({session.n_answers} answer(s) remain)")
+    return 0
+
+
+def cmd_session_status(args) -> int:
+    with PreferenceSession.open(args.file) as session:
+        cfg = session.config
+        history = session.history()
+        print(f"{args.file}: {session.n_answers} answer(s), {int(history.undone.sum())} undone, "
+              f"prior {cfg['prior_ref'] or 'none'}, beta {cfg['beta']}, seed {cfg['seed']}")
+        if session.pending is not None:
+            a, b = session.pending
+            print(f"pending pair: a = {np.round(a, 3).tolist()}, b = {np.round(b, 3).tolist()}")
+    return 0
+
+
+def cmd_session_best(args) -> int:
+    with PreferenceSession.open(args.file) as session:
+        theta, value = session.best()
+        print(json.dumps({"theta": theta.tolist(), "posterior_mean": value, "answers": session.n_answers}))
+    return 0
+
+
+def cmd_session_export(args) -> int:
+    with PreferenceSession.open(args.file) as session:
+        args.out.mkdir(parents=True, exist_ok=True)
+        session.history().to_csv(args.out / "history.csv", index=False)
+        result = {"answers": session.n_answers, "config": session.config}
+        try:
+            theta, value = session.best()
+            result.update(theta=theta.tolist(), posterior_mean=value)
+        except SessionError as exc:
+            result.update(theta=None, note=str(exc))
+        (args.out / "learned_theta.json").write_text(json.dumps(result, indent=2))
+        print(f"wrote {args.out / 'learned_theta.json'} and {args.out / 'history.csv'}")
+    return 0
+
+
+def cmd_experiment(args) -> int:
+    from benchmarks.paper_experiment import main as experiment
+
+    experiment(args.rest)
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from benchmarks.paper_experiment import main as experiment
+
+    experiment(["--quick", *(["--output", str(args.output)] if args.output else [])])
+    return 0
+
+
+# -------------------------------------------------------------------- parser
+def _bank_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--track", help="centreline CSV (x_m,y_m,w_tr_right_m,w_tr_left_m); default: built-in course")
+    p.add_argument("--step", type=float, default=5.0, help="planner step in m (default 5)")
+    p.add_argument("--grid", type=int, default=5, help="grid points per theta dimension (default 5)")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores)")
+    p.add_argument("--scheduler", help="dask.distributed scheduler address, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="cache folder (default ./pkpbo-cache)")
+
+
+def parser() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(prog="pkpbo", description=__doc__.split("\n\n")[0],
+                                  epilog="example: pkpbo session new alice.pkpbo --prior prior.npz")
+    sub = top.add_subparsers(dest="command", required=True)
+
+    def command(group, name, func, help_, example):
+        p = group.add_parser(name, help=help_, description=help_, epilog=f"example: {example}")
+        p.set_defaults(func=func)
+        return p
+
+    bank = sub.add_parser("bank", help="trajectory banks").add_subparsers(dest="bank_command", required=True)
+    _bank_options(command(bank, "build", cmd_bank_build, "solve the theta grid (resumable, cached)",
+                          "pkpbo bank build --grid 5 --workers 2"))
+    prior = sub.add_parser("prior", help="prior comparisons").add_subparsers(dest="prior_command", required=True)
+    p = command(prior, "build", cmd_prior_build, "driver model + virtual DM + prior comparisons",
+                "pkpbo prior build --out prior.npz --styles relaxed,smooth,sporty,racing")
+    _bank_options(p)
+    p.add_argument("--out", type=Path, required=True, help="prior file to write (.npz)")
+    p.add_argument("--laps", type=Path, help="laps file (CSV/Parquet: lap,style,s,v); default: synthetic laps")
+    p.add_argument("--styles", help="comma-separated styles for the driver model (default: all)")
+    p.add_argument("--pairs", type=int, default=None, help="number of comparisons (default 3^5 = 243)")
+    p.add_argument("--strategy", default="largest_difference", choices=["largest_difference", "spread"])
+    p.add_argument("--seed", type=int, default=0, help="seed of the synthetic laps")
+
+    session = sub.add_parser("session", help="passenger sessions").add_subparsers(dest="session_command", required=True)
+    p = command(session, "new", cmd_session_new, "create a session file", "pkpbo session new alice.pkpbo --prior prior.npz")
+    p.add_argument("file", type=Path)
+    p.add_argument("--prior", type=Path, help="prior file from `pkpbo prior build` (default: standard PBO)")
+    p.add_argument("--beta", type=float, default=10.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--track", help="centreline CSV of the rides (default: built-in course)")
+    p.add_argument("--step", type=float, default=5.0)
+    p = command(session, "ask", cmd_session_ask, "next pair: numbers, PNG and trajectories", "pkpbo session ask alice.pkpbo")
+    p.add_argument("file", type=Path)
+    p.add_argument("--out", type=Path, help="folder for pair.png and ride_a/b.csv")
+    p = command(session, "answer", cmd_session_answer, "record which ride the passenger preferred",
+                "pkpbo session answer alice.pkpbo b")
+    p.add_argument("file", type=Path)
+    p.add_argument("winner", nargs="?", choices=["a", "b", "none"], default=None)
+    p.add_argument("--simulate", metavar="STYLE", help="let a simulated passenger of a synthetic style answer")
+    for name, func, help_ in (("undo", cmd_session_undo, "withdraw the last answer"),
+                              ("status", cmd_session_status, "answers so far and the pending pair"),
+                              ("best", cmd_session_best, "theta maximizing the posterior mean")):
+        command(session, name, func, help_, f"pkpbo session {name} alice.pkpbo").add_argument("file", type=Path)
+    p = command(session, "export", cmd_session_export, "write the learned theta and the history",
+                "pkpbo session export alice.pkpbo --out alice-result")
+    p.add_argument("file", type=Path)
+    p.add_argument("--out", type=Path, required=True)
+
+    p = command(sub, "experiment", cmd_experiment, "the paper's simulation study (see its --help)",
+                "pkpbo experiment --quick")
+    p.add_argument("rest", nargs=argparse.REMAINDER)
+    p = command(sub, "demo", cmd_demo, "the end-to-end demo (quick experiment)", "pkpbo demo")
+    p.add_argument("--output", type=Path)
+    return top
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    if args.command == "session" and args.session_command == "answer" and (args.winner is None) == (args.simulate is None):
+        print("pkpbo: error: give the winner (a, b or none) or --simulate STYLE, not both or neither.", file=sys.stderr)
+        return 2
+    try:
+        return args.func(args)
+    except (UserError, *USER_ERRORS) as exc:
+        print(f"pkpbo: error: {exc}", file=sys.stderr)
+        return 2

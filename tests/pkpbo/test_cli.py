@@ -1,0 +1,81 @@
+import json
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from pkpbo.cli import main
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    return tmp_path_factory.mktemp("cli")
+
+
+@pytest.fixture(scope="module")
+def prior(workdir):
+    out = workdir / "prior.npz"
+    code = main(["prior", "build", "--out", str(out), "--grid", "2", "--step", "10", "--workers", "1",
+                 "--styles", "relaxed,smooth,sporty,racing", "--pairs", "20", "--cache", str(workdir / "cache")])
+    assert code == 0 and out.exists()
+    return out
+
+
+def test_session_walkthrough(workdir, prior, capsys):
+    file = workdir / "alice.pkpbo"
+    assert main(["session", "new", str(file), "--prior", str(prior), "--step", "10"]) == 0
+    assert main(["session", "ask", str(file), "--out", str(workdir / "q1")]) == 0
+    out = capsys.readouterr().out
+    assert "ride a: theta" in out and "lap time" in out and "rms" in out
+    assert (workdir / "q1" / "pair.png").stat().st_size > 0
+    ride = pd.read_csv(workdir / "q1" / "ride_a.csv")
+    assert {"s", "t", "v", "a_x", "a_y", "j_x", "j_y"} <= set(ride.columns)
+    assert main(["session", "answer", str(file), "--simulate", "brisk"]) == 0
+    assert "simulated passenger" in capsys.readouterr().out
+    assert main(["session", "status", str(file)]) == 0
+    assert "1 answer(s)" in capsys.readouterr().out
+    assert main(["session", "best", str(file)]) == 0
+    best = json.loads(capsys.readouterr().out)
+    assert len(best["theta"]) == 5 and best["answers"] == 1
+    assert main(["session", "undo", str(file)]) == 0
+    assert main(["session", "export", str(file), "--out", str(workdir / "result")]) == 0
+    exported = json.loads((workdir / "result" / "learned_theta.json").read_text())
+    assert exported["answers"] == 0
+    assert len(pd.read_csv(workdir / "result" / "history.csv")) == 1
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["session", "ask", "missing.pkpbo"], "session file not found"),
+        (["session", "answer", "missing.pkpbo", "a"], "session file not found"),
+        (["session", "answer", "x.pkpbo"], "give the winner"),
+        (["session", "new", "x.pkpbo", "--track", "no_such_track.csv"], "track file not found"),
+        (["prior", "build", "--out", "p.npz", "--laps", "no_laps.csv", "--grid", "2", "--step", "10",
+          "--workers", "1"], "laps file not found"),
+    ],
+)
+def test_user_errors_are_one_line(argv, message, capsys, tmp_path, monkeypatch, workdir):
+    monkeypatch.chdir(tmp_path)
+    if argv[0] == "prior":
+        argv = [*argv, "--cache", str(workdir / "cache")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and err.startswith("pkpbo: error:") and "\n" not in err
+
+
+def test_answer_without_pending_pair(workdir, prior, capsys):
+    file = workdir / "bob.pkpbo"
+    main(["session", "new", str(file), "--prior", str(prior), "--step", "10"])
+    assert main(["session", "answer", str(file), "a"]) == 2
+    assert "no pending pair" in capsys.readouterr().err
+
+
+def test_console_script_help_and_exit_codes(tmp_path):
+    for argv in (["--help"], ["session", "ask", "--help"], ["bank", "build", "--help"]):
+        result = subprocess.run([sys.executable, "-m", "pkpbo", *argv], capture_output=True, text=True)
+        assert result.returncode == 0 and "example:" in result.stdout
+    result = subprocess.run([sys.executable, "-m", "pkpbo", "session", "status", str(tmp_path / "none.pkpbo")],
+                            capture_output=True, text=True)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
