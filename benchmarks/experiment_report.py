@@ -70,8 +70,10 @@ def summarize(runs: pd.DataFrame, best_utility: float, threshold: float, iterati
             "wall_time_per_trial_median_s": float(runs[runs.method == method].groupby("trial").wall_time_s.first().median()),
             "trials": int(group.trial.nunique()),
         }
-    if "pk_pbo" in summary and "standard_pbo" in summary:
-        target = summary["pk_pbo"]["simple_regret_median"][1]
+    reference = next((m for m in ("pk_pbo", "pk_pbo_fixed_beta") if m in summary), None)
+    if reference is not None and "standard_pbo" in summary:
+        summary["pk_reference_method"] = reference
+        target = summary[reference]["simple_regret_median"][1]
         reached = [i for i, v in enumerate(summary["standard_pbo"]["simple_regret_median"]) if v is not None and v <= target]
         summary["std_iterations_to_reach_pk_iteration1"] = reached[0] if reached else None
     return summary

@@ -109,7 +109,11 @@ def cmd_session_ask(args) -> int:
         print(f"fitting the model to {session.n_answers} answer(s) and choosing the next pair ...", file=sys.stderr)
         theta_a, theta_b = session.ask()
         track, planner = _planner(session)
-        laps = {"a": planner.solve(theta_a), "b": planner.solve(theta_b)}
+        try:
+            laps = {"a": planner.solve(theta_a), "b": planner.solve(theta_b)}
+        except PlannerError as exc:
+            raise UserError(f"{exc}. The pair stays pending: skip it with "
+                            f"`pkpbo session answer {args.file} none`.") from exc
         folder = args.out or args.file.parent / f"{args.file.stem}-rides" / f"query{session.n_answers + 1:03d}"
         png = write_pair(folder, track, laps)
         print(ride_report("a", theta_a, laps["a"]))
