@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
+from scipy.special import ndtr
 
 from botorch_pkpbo.driver_model import DriverModel
 
@@ -99,9 +100,8 @@ class VirtualDecisionMaker:
 
     def prefer(self, theta_a: npt.ArrayLike, theta_b: npt.ArrayLike) -> bool | npt.NDArray[np.bool_]:
         r"""True where ``theta_a`` is preferred: the higher utility (ties go to ``a``)."""
-        return np.asarray(self.utility(theta_a) >= self.utility(theta_b)) if np.ndim(theta_a) == 2 else bool(
-            self.utility(theta_a) >= self.utility(theta_b)
-        )
+        answer = np.asarray(self.utility(theta_a)) >= np.asarray(self.utility(theta_b))
+        return bool(answer) if answer.ndim == 0 else answer
 
 
 class SimulatedPassenger(VirtualDecisionMaker):
@@ -141,6 +141,5 @@ class SimulatedPassenger(VirtualDecisionMaker):
             with np.errstate(invalid="ignore"):
                 z = (u_a - u_b) / (math.sqrt(2) * self.noise_std)
             z = np.where(np.isnan(z), 0.0, z)  # both failed: a coin flip
-            probability = 0.5 * (1 + np.vectorize(math.erf)(z / math.sqrt(2)))
-            answer = self.rng.random(u_a.shape) < probability
+            answer = self.rng.random(u_a.shape) < ndtr(z)
         return bool(answer) if answer.ndim == 0 else answer

@@ -91,15 +91,15 @@ class Track:
         return -(self._periodic(self.w_right, s) - c), self._periodic(self.w_left, s) - c
 
     def heading(self, s: npt.ArrayLike) -> Array:
-        r"""Heading of the reference path (rad), unwrapped along ``s``."""
-        psi = np.unwrap(np.arctan2(np.gradient(self.y), np.gradient(self.x)))
-        return self._periodic(psi - 2 * np.pi * self.turning_number * self.s / self.length_m, s) + (
-            2 * np.pi * self.turning_number * np.mod(np.asarray(s, dtype=np.float64), self.length_m) / self.length_m
-        )
+        r"""Heading of the reference path (rad, wrapped to ``(-pi, pi]``) at ``s``."""
+        psi = np.arctan2(np.gradient(self.y), np.gradient(self.x))
+        return np.arctan2(self._periodic(np.sin(psi), s), self._periodic(np.cos(psi), s))
 
     @property
     def turning_number(self) -> int:
-        return int(round(np.trapezoid(np.append(self.kappa, self.kappa[0]), np.append(self.s, self.length_m)) / (2 * np.pi)))
+        r"""Net turns of the closed path (+1 counter-clockwise, -1 clockwise)."""
+        step = self.length_m / self.s.size
+        return int(round(float(np.sum(self.kappa)) * step / (2 * np.pi)))
 
     def xy(self, s: npt.ArrayLike, d: npt.ArrayLike = 0.0) -> tuple[Array, Array]:
         r"""Cartesian position of the point at arc length ``s`` and offset ``d``."""
