@@ -81,10 +81,21 @@ def run_study(config: StudyConfig, methods: dict, folder: Path, command: str, wo
     with_regret.to_csv(folder / "queries.csv", index=False)
     summary = report.summarize(runs, setup.best_utility, setup.uncomfortable_threshold, config.iterations, command)
     summary["config"] = asdict(config)
+    summary["git_commit"] = _git_commit()
     report.write_summary(summary, list(methods), folder)
     if figures:
         write_figures(with_regret, setup, config, folder)
     return summary
+
+
+def _git_commit() -> str | None:
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent)
+    except OSError:
+        return None
+    return out.stdout.strip() or None
 
 
 def write_figures(runs: pd.DataFrame, setup, config: StudyConfig, folder: Path) -> None:

@@ -61,7 +61,13 @@ def find_map_utility(
     xtol: float = 1e-9,
     max_iter: int = 100,
 ) -> Tensor:
-    r"""Minimize ``S(f)`` by damped Newton steps ``(I + K W) delta = K grad``.
+    r"""Minimize ``S(f)`` by damped Newton steps ``delta = (K^{-1} + W)^{-1} grad``.
+
+    The step is computed as ``L B^{-1} L^T grad`` with ``K = L L^T`` and
+    ``B = I + L^T W L``, which is symmetric with eigenvalues ``>= 1`` and so has a
+    stable Cholesky factor however large ``W`` gets (nearly noiseless comparisons);
+    the unsymmetric ``(I + K W)`` that ``PairwiseGP`` solves becomes ill-conditioned
+    there and its steps can turn to NaN.
 
     Args:
         x0: ``batch_shape x n`` starting utilities.
@@ -80,14 +86,15 @@ def find_map_utility(
         f = x0.clone()
         eye = torch.eye(f.shape[-1], dtype=f.dtype, device=f.device)
         objective = negative_log_posterior(f, prior_mean, covar_chol, D, likelihood)
+        L, Lt = covar_chol, covar_chol.transpose(-1, -2)
         for _ in range(max_iter):
             grad = likelihood.negative_log_gradient_sum(f, D) + torch.cholesky_solve(
                 (f - prior_mean).unsqueeze(-1), covar_chol
             ).squeeze(-1)
             hess_lik = likelihood.negative_log_hessian_sum(f, D)
-            delta = torch.linalg.solve(
-                eye + covar @ hess_lik, (covar @ grad.unsqueeze(-1))
-            ).squeeze(-1)
+            B = eye + Lt @ hess_lik @ L
+            B_chol = torch.linalg.cholesky(0.5 * (B + B.transpose(-1, -2)))
+            delta = (L @ torch.cholesky_solve(Lt @ grad.unsqueeze(-1), B_chol)).squeeze(-1)
             step, objective = _armijo_step(
                 f, delta, grad, objective, prior_mean, covar_chol, D, likelihood
             )

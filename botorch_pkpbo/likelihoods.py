@@ -31,7 +31,7 @@ import math
 import torch
 from botorch.models.likelihoods.pairwise import PairwiseLikelihood
 from botorch.utils.probability.utils import standard_normal_log_hazard
-from gpytorch.constraints import Interval, Positive
+from gpytorch.constraints import GreaterThan, Interval, Positive
 from gpytorch.priors import LogNormalPrior, Prior
 from torch import Tensor
 
@@ -106,20 +106,30 @@ class SplitProbitLikelihood(PairwiseLikelihood):
                 ``LogNormalPrior(log(10), 1)``: the paper's ``sigma_sim >> sigma``
                 with ``beta = 10`` as its median and a factor ``e`` as one standard
                 deviation in log space.
-            beta_constraint: Constraint on ``beta``; defaults to ``Positive()``.
+            beta_constraint: Constraint on ``beta``; ``Positive()`` for a fixed beta and
+                ``GreaterThan(1.0)`` for a learned one by default: a learned ``beta`` never trusts the simulation more than the
+                passenger (the paper's ``sigma_sim >= sigma``). Measured with a
+                misleading prior and a positive-only constraint, the evidence drove
+                ``beta`` below 1 after a few answers, with the outputscale at its
+                bound, so the simulated comparisons overruled the passenger's.
         """
         super().__init__()
         beta_value = float(beta)
         if not math.isfinite(beta_value) or beta_value <= 0:
             raise ValueError(f"beta must be a positive finite number, got {beta!r}.")
+        if beta_constraint is None:
+            beta_constraint = GreaterThan(1.0) if learn_beta else Positive()
+        if beta_value <= beta_constraint.lower_bound.item():
+            raise ValueError(
+                f"beta = {beta_value} must exceed the lower bound {beta_constraint.lower_bound.item()} of "
+                "its constraint (a learned beta defaults to GreaterThan(1.0))."
+            )
         self.learn_beta = learn_beta
         self.register_parameter(
             "raw_beta",
             torch.nn.Parameter(torch.zeros((), dtype=torch.float64), requires_grad=learn_beta),
         )
-        self.register_constraint(
-            "raw_beta", Positive() if beta_constraint is None else beta_constraint
-        )
+        self.register_constraint("raw_beta", beta_constraint)
         if learn_beta:
             prior = LogNormalPrior(math.log(10.0), 1.0) if beta_prior is None else beta_prior
             self.register_prior("beta_prior", prior, _beta_param, _beta_closure)
@@ -134,8 +144,9 @@ class SplitProbitLikelihood(PairwiseLikelihood):
     @beta.setter
     def beta(self, value: float | Tensor) -> None:
         value = torch.as_tensor(value, dtype=self.raw_beta.dtype, device=self.raw_beta.device)
-        if not torch.isfinite(value).all() or (value <= 0).any():
-            raise ValueError(f"beta must be a positive finite number, got {value}.")
+        lower = self.raw_beta_constraint.lower_bound.item()
+        if not torch.isfinite(value).all() or (value <= max(lower, 0.0)).any():
+            raise ValueError(f"beta must be a finite number above {max(lower, 0.0)}, got {value}.")
         with torch.no_grad():
             self.raw_beta.copy_(self.raw_beta_constraint.inverse_transform(value))
 
@@ -254,4 +265,6 @@ def _beta_param(module: SplitProbitLikelihood) -> Tensor:
 
 
 def _beta_closure(module: SplitProbitLikelihood, value: Tensor) -> None:
-    module.beta = value
+    # BoTorch's fit retries set parameters to prior samples; keep them admissible
+    lower = module.raw_beta_constraint.lower_bound.item()
+    module.beta = value.clamp_min(lower + 1e-6)

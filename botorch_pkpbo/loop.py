@@ -16,6 +16,8 @@ import numpy as np
 import numpy.typing as npt
 import torch
 from botorch.acquisition import PosteriorMean
+from botorch.exceptions.errors import ModelFittingError
+from botorch.exceptions.warnings import OptimizationWarning
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import PairwiseGP
 from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
@@ -126,7 +128,13 @@ class PBOLoop:
                 )
             with warnings.catch_warnings():
                 warnings.filterwarnings("ignore", module="linear_operator")
-                fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
+                try:
+                    fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
+                except ModelFittingError as exc:
+                    # A passenger session must go on: keep the hyperparameters the fit
+                    # restored and say so, rather than stop the loop.
+                    warnings.warn(f"hyperparameter fit failed ({exc}); using the model's current "
+                                  "hyperparameters for this iteration.", OptimizationWarning, stacklevel=2)
             self._model = model
         return self._model
 

@@ -133,3 +133,12 @@ def test_learned_beta_has_prior_and_gradient():
     assert lik.beta.item() == pytest.approx(10.0)
     fixed = SplitProbitLikelihood(beta=10.0)
     assert not fixed.raw_beta.requires_grad and list(fixed.named_priors()) == []
+
+
+def test_learned_beta_is_kept_above_one():
+    lik = SplitProbitLikelihood(beta=10.0, learn_beta=True)
+    with pytest.raises(ValueError, match="above 1"):
+        lik.beta = 0.5
+    with pytest.raises(ValueError, match="lower bound"):
+        SplitProbitLikelihood(beta=0.8, learn_beta=True)
+    assert SplitProbitLikelihood(beta=0.8).beta.item() == pytest.approx(0.8)  # fixed: any positive value
