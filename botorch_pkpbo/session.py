@@ -79,10 +79,6 @@ class PreferenceSession:
     def __init__(self, path: Path, connection: sqlite3.Connection, config: dict[str, Any], prior: PriorData | None) -> None:
         self.path, self._db, self.config, self.prior = path, connection, config, prior
         self.bounds = np.asarray(config["bounds"], dtype=np.float64)
-        self._loop = PBOLoop(
-            self.bounds, prior=prior, beta=config["beta"], learn_beta=config["learn_beta"], seed=config["seed"],
-            num_restarts=config["num_restarts"], raw_samples=config["raw_samples"],
-        )
         self._replay()
 
     # ------------------------------------------------------------ lifecycle

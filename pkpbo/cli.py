@@ -7,6 +7,7 @@ Every command has ``--help`` with an example. Errors a user can fix print one li
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import warnings
@@ -30,14 +31,18 @@ def _track(path: str | None) -> Track:
     return Track.handling_course() if path is None else Track.from_csv(path)
 
 
+@contextlib.contextmanager
 def _executor(scheduler: str | None):
+    r"""``None`` (the bank's local pool) or a Dask cluster's executor, closed afterwards."""
     if scheduler is None:
-        return None
+        yield None
+        return
     try:
         from distributed import Client
     except ImportError as exc:  # pragma: no cover - the bench extra installs it
         raise UserError("--scheduler needs dask.distributed: pip install 'dask[distributed]'.") from exc
-    return Client(scheduler).get_executor()
+    with Client(scheduler) as client:
+        yield client.get_executor()
 
 
 def _grid_bank(args):
@@ -47,7 +52,8 @@ def _grid_bank(args):
     track = _track(args.track)
     bank = TrajectoryBank(PlannerConfig(track, args.step), args.cache / "bank")
     points = grid(DEFAULT_THETA_BOUNDS, args.grid)
-    summary = bank.build(points, executor=_executor(args.scheduler), workers=args.workers)
+    with _executor(args.scheduler) as executor:
+        summary = bank.build(points, executor=executor, workers=args.workers)
     return track, bank, points, summary
 
 

@@ -79,3 +79,12 @@ def test_console_script_help_and_exit_codes(tmp_path):
     result = subprocess.run([sys.executable, "-m", "pkpbo", "session", "status", str(tmp_path / "none.pkpbo")],
                             capture_output=True, text=True)
     assert result.returncode == 2 and "Traceback" not in result.stderr
+
+
+def test_bank_build_on_a_dask_scheduler(tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        code = main(["bank", "build", "--grid", "2", "--step", "10", "--scheduler", cluster.scheduler_address,
+                     "--cache", str(tmp_path)])
+    assert code == 0
+    assert "32 thetas, 0 failed" in capsys.readouterr().out
