@@ -180,10 +180,9 @@ def _ablation_runner(name: str, strategy: str, **kwargs):
         if strategy != setup.config.pair_strategy:
             from botorch_pkpbo.prior_data import PriorData, select_pairs
 
-            prior = setup.prior
-            utilities = setup.virtual_dm.utility(prior.grid)
-            setup = replace(setup, prior=PriorData.from_pairs(prior.grid, utilities,
-                                                              select_pairs(utilities, len(prior.pairs), strategy)))
+            prior = setup.prior  # its utilities are the virtual DM's of the whole grid
+            pairs = select_pairs(prior.utilities, len(prior.pairs), strategy)
+            setup = replace(setup, prior=PriorData.from_pairs(prior.grid, prior.utilities, pairs))
         return run_pbo(setup, name, trial, prior_informed=True, **kwargs)
     return run
 
