@@ -34,7 +34,10 @@ class LapPlanner:
             used for the receding-horizon windows (staged problems); a window it
             does not converge on is re-solved by Ipopt (counted in the closed-loop
             trajectory's ``fallback_windows``). The periodic lap NLP is not staged
-            and always uses Ipopt.
+            and always uses Ipopt. FATROP is **not faster here**: on the 200 m
+            windows it needs the Ipopt fallback often (measured with
+            ``benchmarks/bench_planner.py``: 164 fallbacks over three laps, 4.6x
+            Ipopt's wall time); it is kept for comparison, Ipopt is the default.
         theta_bounds: ``2 x 5`` box that ``theta`` must lie in.
 
     Example:
