@@ -44,8 +44,8 @@ def gg_diagram(ax: Axes, laps: Sequence[Trajectory], limits: Limits = Limits(), 
 def track_map(ax: Axes, track: Track, lap: Trajectory | None = None) -> Axes:
     r"""The road (edges in grey) and, if given, the lap's line coloured by speed."""
     s = np.append(track.s, track.length_m)
-    d_min, d_max = track.d_bounds(s)
-    for edge in (-track._periodic(track.w_right, s), track._periodic(track.w_left, s)):
+    right, left = track.widths(s)
+    for edge in (-right, left):
         ax.plot(*track.xy(s, edge), color="0.6", linewidth=0.8)
     if lap is not None:
         x, y = track.xy(lap.df.s.to_numpy(), lap.df.d.to_numpy())

@@ -85,10 +85,15 @@ class Track:
         r"""Curvature of the reference path at arc lengths ``s`` (periodic)."""
         return self._periodic(self.kappa, s)
 
+    def widths(self, s: npt.ArrayLike) -> tuple[Array, Array]:
+        r"""Road widths ``(right, left)`` of the reference path at ``s`` (m)."""
+        return self._periodic(self.w_right, s), self._periodic(self.w_left, s)
+
     def d_bounds(self, s: npt.ArrayLike) -> tuple[Array, Array]:
         r"""Lateral bounds ``(d_min, d_max)``: road widths less the vehicle clearance."""
         c = self.footprint.clearance_m
-        return -(self._periodic(self.w_right, s) - c), self._periodic(self.w_left, s) - c
+        right, left = self.widths(s)
+        return -(right - c), left - c
 
     def heading(self, s: npt.ArrayLike) -> Array:
         r"""Heading of the reference path (rad, wrapped to ``(-pi, pi]``) at ``s``."""
