@@ -79,8 +79,10 @@ def run_glisp(setup, trial: int, progress: bool = True) -> pd.DataFrame:
         record(y)
         record(x)
         x_wins = bool(setup.passenger.prefer(x, y))
-        if np.asarray(x, dtype=np.float64).tobytes() in seen:
-            rows[seen[np.asarray(x, dtype=np.float64).tobytes()]]["won"] = x_wins
+        for theta, won in ((x, x_wins), (y, not x_wins)):
+            key = np.asarray(theta, dtype=np.float64).tobytes()
+            if key in seen:
+                rows[seen[key]]["won"] = won  # whether it won its latest comparison
         return -1 if x_wins else 1
 
     solver = GLISp(bounds=(lower, upper), n_initial_random=2 * len(lower), display=0)
