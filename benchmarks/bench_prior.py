@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from botorch_pkpbo.decision_makers import VirtualDecisionMaker
-from botorch_pkpbo.driver_model import DriverModel
+from planner.decision_makers import VirtualDecisionMaker
+from planner.driver_model import DriverModel
 from botorch_pkpbo.prior_data import build_prior, grid
 from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Track
 from planner.bank import PlannerConfig, TrajectoryBank

@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from botorch_pkpbo.driver_model import DriverModel  # noqa: E402
+from planner.driver_model import DriverModel  # noqa: E402
 from planner import Track  # noqa: E402
 from planner.demonstrations import STYLES, synthetic_laps  # noqa: E402
 from planner.plotting import track_map  # noqa: E402

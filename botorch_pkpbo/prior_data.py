@@ -13,17 +13,20 @@ import itertools
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
 import torch
 from torch import Tensor
 
-if TYPE_CHECKING:
-    from botorch_pkpbo.decision_makers import VirtualDecisionMaker
-
 PAIR_STRATEGIES = ("largest_difference", "spread")
+
+
+class UtilityModel(Protocol):
+    r"""Anything that scores thetas: ``utility(n x d array) -> n utilities``."""
+
+    def utility(self, theta: npt.ArrayLike) -> float | npt.NDArray[np.float64]: ...
 
 
 def grid(bounds: npt.ArrayLike, points_per_dim: int = 5) -> npt.NDArray[np.float64]:
@@ -162,15 +165,15 @@ class PriorData:
 
 
 def build_prior(
-    decision_maker: VirtualDecisionMaker, bounds: npt.ArrayLike, points_per_dim: int = 5,
+    decision_maker: UtilityModel, bounds: npt.ArrayLike, points_per_dim: int = 5,
     n_pairs: int | None = None, strategy: str = "largest_difference",
     cache_dir: str | Path | None = None, cache_key: str | None = None,
 ) -> PriorData:
     r"""Grid, utilities and selected comparisons of a virtual decision maker.
 
     Args:
-        decision_maker: Scores thetas (its ``trajectory_fn`` is typically a trajectory
-            bank built over the same grid).
+        decision_maker: Scores thetas (e.g. ``planner.decision_makers.VirtualDecisionMaker``,
+            whose trajectories typically come from a bank built over the same grid).
         bounds: ``2 x d`` box of theta.
         points_per_dim: Grid points per dimension.
         n_pairs: Number of comparisons; ``3**d`` by default, as in the paper.

@@ -1,25 +1,21 @@
 r"""Durable preference sessions: a passenger's answers are never lost.
 
 A :class:`PreferenceSession` is a :class:`~botorch_pkpbo.loop.PBOLoop` whose every asked
-pair and every answer is committed to an SQLite file (stdlib ``sqlite3``, WAL journal,
-``synchronous=FULL``) before the call returns. Reopening the file replays the
-committed answers, which restores exactly the same model state: the next pair is the
-same as if the session had never been closed. A crash or a flat battery between
-``ask`` and ``tell`` leaves the pair pending; a crash during ``tell`` leaves either
-the whole answer or none of it.
+pair and every answer is committed to an SQLite file
+(:class:`~botorch_pkpbo.session_store.SessionStore`) before the call returns. Reopening
+the file replays the committed answers (:meth:`PBOLoop.restore`), which restores exactly
+the same model state: the next pair is the same as if the session had never been
+closed. A crash or a flat battery between ``ask`` and ``tell`` leaves the pair pending;
+a crash during ``tell`` leaves either the whole answer or none of it.
 
-Tables: ``meta`` (schema version and configuration: theta bounds, beta, seed, prior
-file and its SHA-256, library version, free-form metadata) and ``queries`` (one row
-per asked pair: both thetas, time asked, the answer ``a``/``b``/``none``, time
-answered, and an ``undone`` flag; nothing is ever deleted).
+The configuration stored with a session holds its :class:`~botorch_pkpbo.settings.PBOSettings`
+(``asdict``), the prior file and its SHA-256, the library version and free-form metadata.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 import sqlite3
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -27,13 +23,13 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from botorch_pkpbo import __version__
 from botorch_pkpbo.loop import WINNERS, LoopError, PBOLoop
 from botorch_pkpbo.prior_data import PriorData
+from botorch_pkpbo.session_store import SessionStore, StoreError, now
+from botorch_pkpbo.settings import PBOSettings, SettingsError
+from botorch_pkpbo.version import __version__
 
 Array = npt.NDArray[np.float64]
-SCHEMA_VERSION = 1
-_SQLITE_HEADER = b"SQLite format 3\x00"
 
 
 class SessionError(Exception):
@@ -56,10 +52,6 @@ class ConcurrentAnswerError(AnswerError):
     r"""Another process answered or changed this session first."""
 
 
-def _now() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
-
-
 def file_sha256(path: str | Path) -> str:
     r"""SHA-256 of a file's bytes."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
@@ -76,31 +68,31 @@ class PreferenceSession:
         >>> session.tell("b")                                            # doctest: +SKIP
     """
 
-    def __init__(self, path: Path, connection: sqlite3.Connection, config: dict[str, Any], prior: PriorData | None) -> None:
-        self.path, self._db, self.config, self.prior = path, connection, config, prior
-        self.bounds = np.asarray(config["bounds"], dtype=np.float64)
+    def __init__(self, store: SessionStore, config: dict[str, Any], prior: PriorData | None) -> None:
+        self.path, self._store, self.config, self.prior = store.path, store, config, prior
+        self.settings = PBOSettings.from_dict(config["settings"])
+        self.bounds = self.settings.bounds_array
+        self._loop = PBOLoop(self.settings, prior)
         self._replay()
 
     # ------------------------------------------------------------ lifecycle
     @classmethod
     def create(
-        cls, path: str | Path, bounds: npt.ArrayLike, prior: str | Path | None = None, beta: float = 10.0,
-        seed: int = 0, learn_beta: bool = False, num_restarts: int = 8, raw_samples: int = 256,
-        metadata: dict[str, Any] | None = None,
+        cls, path: str | Path, bounds: npt.ArrayLike | None = None, prior: str | Path | None = None,
+        settings: PBOSettings | None = None, metadata: dict[str, Any] | None = None, **options: Any,
     ) -> PreferenceSession:
         r"""Create a new session file.
 
         Args:
             path: The session file to create (must not exist).
-            bounds: ``2 x d`` box of theta.
+            bounds: ``2 x d`` box of theta (or give ``settings``).
             prior: An ``.npz`` file written by :meth:`PriorData.save`
                 (``pkpbo prior build``); ``None`` for standard PBO.
-            beta: ``sigma_sim / sigma`` of the prior comparisons.
-            seed: Seed of the loop (same answers + same seed = same pairs).
-            learn_beta: Fit ``beta`` by evidence maximization.
-            num_restarts: ``optimize_acqf`` restarts.
-            raw_samples: ``optimize_acqf`` raw samples.
+            settings: The loop's settings; built from ``bounds`` and ``options`` if
+                not given.
             metadata: Free-form JSON-serializable data (e.g. the planner's settings).
+            **options: :class:`~botorch_pkpbo.settings.PBOSettings` fields (``beta``,
+                ``seed``, ``learn_beta``, ``num_restarts``, ``raw_samples``, ...).
 
         Returns:
             The open session.
@@ -108,34 +100,30 @@ class PreferenceSession:
         path = Path(path)
         if path.exists():
             raise SessionFileError(f"{path} already exists; open it with PreferenceSession.open (or `pkpbo session status`).")
-        bounds = np.asarray(bounds, dtype=np.float64)
-        if bounds.ndim != 2 or bounds.shape[0] != 2 or not np.all(bounds[0] < bounds[1]):
-            raise SessionError(f"bounds must be 2 x d with lower < upper, got {bounds.tolist()}.")
+        try:
+            if settings is None:
+                if bounds is None:
+                    raise SessionError("give the bounds of theta or PBO settings.")
+                settings = PBOSettings(bounds=np.asarray(bounds, dtype=np.float64).tolist(), **options)
+            elif bounds is not None or options:
+                raise SessionError("give either settings or bounds and options, not both.")
+        except (SettingsError, TypeError) as exc:
+            raise SessionError(str(exc)) from exc
         prior_data, prior_ref, prior_hash = None, None, None
         if prior is not None:
             prior_ref = str(Path(prior).resolve())
             prior_data = _load_prior(Path(prior_ref))
             prior_hash = file_sha256(prior_ref)
-            _check_inside(prior_data.grid, bounds, "prior grid point")
+            _check_inside(prior_data.grid, settings.bounds_array, "prior grid point")
         config = {
-            "bounds": bounds.tolist(), "beta": float(beta), "learn_beta": bool(learn_beta), "seed": int(seed),
-            "prior_ref": prior_ref, "prior_sha256": prior_hash, "library_version": __version__,
-            "num_restarts": int(num_restarts), "raw_samples": int(raw_samples),
-            "created_at": _now(), "metadata": metadata or {},
+            "settings": settings.asdict(), "prior_ref": prior_ref, "prior_sha256": prior_hash,
+            "library_version": __version__, "created_at": now(), "metadata": metadata or {},
         }
-        PBOLoop(bounds, prior=prior_data, beta=beta)  # validates before anything is written
-        db = _connect(path)
-        with db:
-            db.executescript(
-                """CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-                CREATE TABLE queries (
-                    id INTEGER PRIMARY KEY, asked_at TEXT NOT NULL, theta_a TEXT NOT NULL,
-                    theta_b TEXT NOT NULL, answer TEXT CHECK (answer IN ('a', 'b', 'none')),
-                    answered_at TEXT, undone INTEGER NOT NULL DEFAULT 0);"""
-            )
-            db.executemany("INSERT INTO meta VALUES (?, ?)",
-                           [("schema_version", str(SCHEMA_VERSION)), ("config", json.dumps(config))])
-        return cls(path, db, config, prior_data)
+        try:
+            PBOLoop(settings, prior=prior_data)  # validates before anything is written
+        except LoopError as exc:
+            raise SessionError(str(exc)) from exc
+        return cls(SessionStore.create(path, config), config, prior_data)
 
     @classmethod
     def open(cls, path: str | Path) -> PreferenceSession:
@@ -143,24 +131,10 @@ class PreferenceSession:
         path = Path(path)
         if not path.is_file():
             raise SessionFileError(f"session file not found: {path}")
-        with open(path, "rb") as f:
-            if f.read(16) != _SQLITE_HEADER:
-                raise SessionFileError(f"{path} is not a session file (not SQLite).")
         try:
-            db = _connect(path)
-            rows = dict(db.execute("SELECT key, value FROM meta").fetchall())
-            db.execute("SELECT id, theta_a, theta_b, answer, undone FROM queries LIMIT 1").fetchall()
-        except sqlite3.DatabaseError as exc:
-            raise SessionFileError(f"{path} is corrupted or not a session file ({exc}).") from exc
-        if "schema_version" not in rows or "config" not in rows:
-            raise SessionFileError(f"{path} is not a session file (no session metadata).")
-        version = int(rows["schema_version"])
-        if version > SCHEMA_VERSION:
-            raise SessionFileError(
-                f"{path} has schema version {version}; this library (version {__version__}) reads up to "
-                f"{SCHEMA_VERSION}. Upgrade botorch-pkpbo."
-            )
-        config = json.loads(rows["config"])
+            store, config = SessionStore.open(path, __version__)
+        except StoreError as exc:
+            raise SessionFileError(str(exc)) from exc
         prior = None
         if config["prior_ref"] is not None:
             ref = Path(config["prior_ref"])
@@ -172,11 +146,11 @@ class PreferenceSession:
                     "restore the original file or start a new session."
                 )
             prior = _load_prior(ref)
-        return cls(path, db, config, prior)
+        return cls(store, config, prior)
 
     def close(self) -> None:
         r"""Close the database connection."""
-        self._db.close()
+        self._store.close()
 
     def __enter__(self) -> PreferenceSession:
         return self
@@ -185,25 +159,11 @@ class PreferenceSession:
         self.close()
 
     # --------------------------------------------------------------- replay
-    def _rows(self, where: str = "1") -> list[tuple]:
-        return self._db.execute(
-            f"SELECT id, theta_a, theta_b, answer FROM queries WHERE undone = 0 AND {where} ORDER BY id"
-        ).fetchall()
-
     def _replay(self) -> None:
-        loop = PBOLoop(
-            self.bounds, prior=self.prior, beta=self.config["beta"], learn_beta=self.config["learn_beta"],
-            seed=self.config["seed"], num_restarts=self.config["num_restarts"],
-            raw_samples=self.config["raw_samples"],
-        )
-        for _, theta_a, theta_b, answer in self._rows("answer IS NOT NULL"):
-            if answer != "none":
-                loop.add_comparison(np.array(json.loads(theta_a)), np.array(json.loads(theta_b)), answer)
-            loop.n_answers += 1
-        pending = self._rows("answer IS NULL")
-        loop.pending = None if not pending else (np.array(json.loads(pending[-1][1])), np.array(json.loads(pending[-1][2])))
+        answered = [(np.array(a), np.array(b), answer) for _, a, b, answer in self._store.active_rows(answered=True)]
+        pending = self._store.active_rows(answered=False)
         self._pending_id = pending[-1][0] if pending else None
-        self._loop = loop
+        self._loop.restore(answered, None if not pending else (pending[-1][1], pending[-1][2]))
 
     # ------------------------------------------------------------- ask/tell
     @property
@@ -217,23 +177,11 @@ class PreferenceSession:
         if self._loop.pending is not None:
             return self._loop.pending
         theta_a, theta_b = self._loop.ask()
-        db = self._db
-        try:
-            db.execute("BEGIN IMMEDIATE")
-            if db.execute("SELECT COUNT(*) FROM queries WHERE undone = 0 AND answer IS NULL").fetchone()[0]:
-                db.execute("ROLLBACK")
-                self._replay()
-                return self._loop.pending
-            cursor = db.execute(
-                "INSERT INTO queries (asked_at, theta_a, theta_b) VALUES (?, ?, ?)",
-                (_now(), json.dumps(theta_a.tolist()), json.dumps(theta_b.tolist())),
-            )
-            db.execute("COMMIT")
-        except BaseException:
-            if db.in_transaction:
-                db.execute("ROLLBACK")
-            raise
-        self._pending_id = cursor.lastrowid
+        query_id = self._store.insert_pending(theta_a.tolist(), theta_b.tolist())
+        if query_id is None:  # another process asked meanwhile: its pair stands
+            self._replay()
+            return self._loop.pending
+        self._pending_id = query_id
         return theta_a, theta_b
 
     def tell(self, winner: str) -> None:
@@ -247,23 +195,14 @@ class PreferenceSession:
             raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
         if self._pending_id is None:
             raise AnswerError("no pending pair to answer; ask for one first.")
-        db = self._db
         try:
-            db.execute("BEGIN IMMEDIATE")
-            updated = db.execute(
-                "UPDATE queries SET answer = ?, answered_at = ? WHERE id = ? AND answer IS NULL AND undone = 0",
-                (winner, _now(), self._pending_id),
-            ).rowcount
-            if updated != 1:
-                db.execute("ROLLBACK")
-                self._replay()
-                raise ConcurrentAnswerError("this pair was already answered (or undone) by another process; "
-                                            "nothing was recorded. Ask again.")
-            db.execute("COMMIT")
+            updated = self._store.answer(self._pending_id, winner)
         except sqlite3.OperationalError as exc:
-            if db.in_transaction:
-                db.execute("ROLLBACK")
             raise ConcurrentAnswerError(f"the session file is busy ({exc}); nothing was recorded.") from exc
+        if not updated:
+            self._replay()
+            raise ConcurrentAnswerError("this pair was already answered (or undone) by another process; "
+                                        "nothing was recorded. Ask again.")
         self._loop.tell(winner)
         self._pending_id = None
 
@@ -282,23 +221,14 @@ class PreferenceSession:
         self._replay()
         if self._loop.pending is not None:
             raise AnswerError("a pair is pending; answer it (or undo) before recording another comparison.")
-        with self._db:
-            self._db.execute(
-                "INSERT INTO queries (asked_at, theta_a, theta_b, answer, answered_at) VALUES (?, ?, ?, ?, ?)",
-                (_now(), json.dumps(theta_a.tolist()), json.dumps(theta_b.tolist()), winner, _now()),
-            )
+        self._store.insert_answered(theta_a.tolist(), theta_b.tolist(), winner)
         self._replay()
 
     def undo(self) -> None:
         r"""Withdraw the last answer (kept in the file, flagged ``undone``); a pending
         pair is withdrawn with it, since the next pair depends on the answers."""
-        with self._db:
-            last = self._db.execute(
-                "SELECT id FROM queries WHERE undone = 0 AND answer IS NOT NULL ORDER BY id DESC LIMIT 1"
-            ).fetchone()
-            if last is None:
-                raise AnswerError("nothing to undo: no answer has been recorded.")
-            self._db.execute("UPDATE queries SET undone = 1 WHERE undone = 0 AND (id >= ? OR answer IS NULL)", (last[0],))
+        if not self._store.undo_last():
+            raise AnswerError("nothing to undo: no answer has been recorded.")
         self._replay()
 
     # -------------------------------------------------------------- results
@@ -311,16 +241,13 @@ class PreferenceSession:
 
     def history(self) -> pd.DataFrame:
         r"""Every asked pair: ``id, asked_at, theta_a_*, theta_b_*, answer, answered_at, undone``."""
-        rows = self._db.execute(
-            "SELECT id, asked_at, theta_a, theta_b, answer, answered_at, undone FROM queries ORDER BY id"
-        ).fetchall()
         d = self.bounds.shape[1]
         records = []
-        for id_, asked, a, b, answer, answered, undone in rows:
+        for id_, asked, a, b, answer, answered, undone in self._store.all_rows():
             record = {"id": id_, "asked_at": asked}
-            record.update({f"theta_a_{i}": v for i, v in enumerate(json.loads(a))})
-            record.update({f"theta_b_{i}": v for i, v in enumerate(json.loads(b))})
-            record.update(answer=answer, answered_at=answered, undone=bool(undone))
+            record.update({f"theta_a_{i}": v for i, v in enumerate(a)})
+            record.update({f"theta_b_{i}": v for i, v in enumerate(b)})
+            record.update(answer=answer, answered_at=answered, undone=undone)
             records.append(record)
         columns = ["id", "asked_at", *[f"theta_a_{i}" for i in range(d)], *[f"theta_b_{i}" for i in range(d)],
                    "answer", "answered_at", "undone"]
@@ -330,13 +257,6 @@ class PreferenceSession:
     def pending(self) -> tuple[Array, Array] | None:
         r"""The pair awaiting an answer, if any."""
         return self._loop.pending
-
-
-def _connect(path: Path) -> sqlite3.Connection:
-    db = sqlite3.connect(path, timeout=5.0, isolation_level=None)  # explicit transactions
-    db.execute("PRAGMA journal_mode=WAL")
-    db.execute("PRAGMA synchronous=FULL")
-    return db
 
 
 def _load_prior(path: Path) -> PriorData:

@@ -1,6 +1,6 @@
 r"""The full pipeline: laps -> driver model -> virtual DM -> prior -> PK-PBO.
 
-1. Demonstration laps (here the synthetic ones; use ``botorch_pkpbo.laps.load_laps``
+1. Demonstration laps (here the synthetic ones; use ``planner.laps.load_laps``
    for recordings).
 2. A heteroscedastic GP driver model of four styles (the virtual DM's) and one of the
    fifth (the simulated passenger's).
@@ -20,13 +20,13 @@ import warnings
 
 import numpy as np
 
-from botorch_pkpbo.decision_makers import SimulatedPassenger, VirtualDecisionMaker
-from botorch_pkpbo.driver_model import DriverModel
-from botorch_pkpbo.loop import PBOLoop
-from botorch_pkpbo.prior_data import build_prior, grid
-from planner import DEFAULT_THETA_BOUNDS, Track
-from planner.bank import PlannerConfig, TrajectoryBank
-from planner.demonstrations import synthetic_laps
+from pathlib import Path
+
+from botorch_pkpbo import PBOLoop, PBOSettings
+from pkpbo import PlannerSpec, ThetaSpace, demonstration_laps, grid_bank, prior_from_laps
+from planner import DEFAULT_THETA_BOUNDS
+from planner.decision_makers import SimulatedPassenger
+from planner.driver_model import DriverModel
 
 
 def main() -> None:
@@ -36,21 +36,20 @@ def main() -> None:
     warnings.filterwarnings("ignore", module="linear_operator")
     points_per_dim, step_m, iterations = (2, 10.0, 3) if args.fast else (4, 5.0, 15)
 
-    track = Track.handling_course()
-    laps = synthetic_laps(track, seed=0)                                   # 1. laps (synthetic!)
-    virtual_model = DriverModel.fit(laps, styles=["relaxed", "smooth", "sporty", "racing"])  # 2.
+    spec, space = PlannerSpec(track=None, step_m=step_m), ThetaSpace(range(5), fixed_value=0.0)
+    track = spec.load_track()
+    laps = demonstration_laps(track, seed=0)                               # 1. laps (synthetic!)
     passenger_model = DriverModel.fit(laps, styles=["brisk"])
 
-    with tempfile.TemporaryDirectory() as cache:                           # 3. trajectory bank
-        bank = TrajectoryBank(PlannerConfig(track, step_m), cache)
-        virtual_dm = VirtualDecisionMaker(virtual_model, bank.trajectory)
-        bank.build(grid(DEFAULT_THETA_BOUNDS, points_per_dim), workers=2)
-        prior = build_prior(virtual_dm, DEFAULT_THETA_BOUNDS, points_per_dim,
-                            n_pairs=min(243, 3 * points_per_dim**5))      # 4. prior comparisons
+    with tempfile.TemporaryDirectory() as cache:
+        bank, _ = grid_bank(spec, space, points_per_dim, Path(cache), workers=2, track=track)  # 3. bank
+        prior, _ = prior_from_laps(laps, ["relaxed", "smooth", "sporty", "racing"], bank, space,  # 2. + 4.
+                                   points_per_dim, n_pairs=min(243, 3 * points_per_dim**5))
         print(f"prior: {len(prior.comparisons)} comparisons among {len(prior.datapoints)} grid points")
 
         passenger = SimulatedPassenger(passenger_model, bank.trajectory)
-        loop = PBOLoop(DEFAULT_THETA_BOUNDS, prior=prior, beta=10.0, seed=0, num_restarts=4, raw_samples=64)
+        settings = PBOSettings(bounds=DEFAULT_THETA_BOUNDS.tolist(), beta=10.0, seed=0, num_restarts=4, raw_samples=64)
+        loop = PBOLoop(settings, prior=prior)
         for iteration in range(1, iterations + 1):                         # 5. PK-PBO
             theta_a, theta_b = loop.ask()
             loop.tell("a" if passenger.prefer(theta_a, theta_b) else "b")

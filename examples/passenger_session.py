@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from botorch_pkpbo.decision_makers import SimulatedPassenger
-from botorch_pkpbo.driver_model import DriverModel
+from planner.decision_makers import SimulatedPassenger
+from planner.driver_model import DriverModel
 from botorch_pkpbo.session import PreferenceSession
 from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Track
 from planner.demonstrations import synthetic_laps

@@ -7,83 +7,63 @@ Every command has ``--help`` with an example. Errors a user can fix print one li
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
+import logging
 import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from botorch_pkpbo.laps import LapDataError
 from botorch_pkpbo.session import PreferenceSession, SessionError
+from botorch_pkpbo.settings import SettingsError
+from pkpbo.pipeline import (
+    DEFAULT_CACHE,
+    MissingExtraError,
+    PlannerSpec,
+    ThetaSpace,
+    dask_executor,
+    demonstration_laps,
+    grid_bank,
+    prior_from_laps,
+)
 from planner import DEFAULT_THETA_BOUNDS, LapPlanner, PlannerError, Track, TrackError
+from planner.laps import LapDataError
 
-USER_ERRORS = (SessionError, TrackError, LapDataError, PlannerError, ValueError, FileNotFoundError)
-DEFAULT_CACHE = Path("pkpbo-cache")
+USER_ERRORS = (SessionError, SettingsError, TrackError, LapDataError, PlannerError, MissingExtraError,
+               ValueError, FileNotFoundError)
+ALL_DIMS = ThetaSpace(range(DEFAULT_THETA_BOUNDS.shape[1]), fixed_value=0.0)
 
 
 class UserError(Exception):
     r"""A mistake on the command line, reported in one line."""
 
 
-def _track(path: str | None) -> Track:
-    return Track.handling_course() if path is None else Track.from_csv(path)
-
-
-@contextlib.contextmanager
-def _executor(scheduler: str | None):
-    r"""``None`` (the bank's local pool) or a Dask cluster's executor, closed afterwards."""
-    if scheduler is None:
-        yield None
-        return
-    try:
-        from distributed import Client
-    except ImportError as exc:  # pragma: no cover - the bench extra installs it
-        raise UserError("--scheduler needs dask.distributed: pip install 'dask[distributed]'.") from exc
-    with Client(scheduler) as client:
-        yield client.get_executor()
-
-
-def _grid_bank(args):
-    from botorch_pkpbo.prior_data import grid
-    from planner.bank import PlannerConfig, TrajectoryBank
-
-    track = _track(args.track)
-    bank = TrajectoryBank(PlannerConfig(track, args.step), args.cache / "bank")
-    points = grid(DEFAULT_THETA_BOUNDS, args.grid)
-    with _executor(args.scheduler) as executor:
-        summary = bank.build(points, executor=executor, workers=args.workers)
-    return track, bank, points, summary
+def _grid_bank(args, spec: PlannerSpec, track: Track):
+    with dask_executor(args.scheduler) as executor:
+        bank, points = grid_bank(spec, ALL_DIMS, args.grid, args.cache, workers=args.workers,
+                                 executor=executor, track=track)
+    return bank, points
 
 
 # ------------------------------------------------------------------ commands
 def cmd_bank_build(args) -> int:
-    _, bank, points, summary = _grid_bank(args)
+    spec = PlannerSpec.from_user(args.track, args.step)
+    bank, points = _grid_bank(args, spec, spec.load_track())
+    summary = bank.summary(points)
     failed = int((~summary.success).sum())
     print(f"bank {bank.folder}: {len(points)} thetas, {failed} failed, median lap time {summary.lap_time_s.median():.1f} s")
     return 0
 
 
 def cmd_prior_build(args) -> int:
-    from botorch_pkpbo.decision_makers import VirtualDecisionMaker
-    from botorch_pkpbo.driver_model import DriverModel
-    from botorch_pkpbo.laps import load_laps
-    from botorch_pkpbo.prior_data import build_prior
-    from planner.demonstrations import synthetic_laps
-
-    track, bank, _, _ = _grid_bank(args)
-    if args.laps is None:
-        laps = synthetic_laps(track, seed=args.seed)
-        source = "synthetic laps"
-    else:
-        laps = load_laps(args.laps, length_m=track.length_m)
-        source = str(args.laps)
+    spec = PlannerSpec.from_user(args.track, args.step)
+    track = spec.load_track()
+    laps = demonstration_laps(track, args.laps, seed=args.seed)  # checked before the bank is solved
+    source = "synthetic laps" if args.laps is None else str(args.laps)
     styles = args.styles.split(",") if args.styles else None
-    warnings.filterwarnings("ignore", module="linear_operator")
-    model = DriverModel.fit(laps, styles=styles)
-    dm = VirtualDecisionMaker(model, bank.trajectory)
-    prior = build_prior(dm, DEFAULT_THETA_BOUNDS, args.grid, args.pairs, args.strategy)
+    bank, _ = _grid_bank(args, spec, track)
+    prior, model = prior_from_laps(laps, styles, bank, ALL_DIMS, args.grid, args.pairs, args.strategy)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     prior.save(args.out)
     print(f"prior {args.out}: {len(prior.comparisons)} comparisons among {len(prior.datapoints)} grid points "
@@ -92,10 +72,9 @@ def cmd_prior_build(args) -> int:
 
 
 def cmd_session_new(args) -> int:
-    metadata = {"track": None if args.track is None else str(Path(args.track).resolve()), "step_m": args.step}
-    _track(args.track)  # fail now, not at the first ride
+    spec = PlannerSpec.from_user(args.track, args.step)  # fail now, not at the first ride
     session = PreferenceSession.create(args.file, DEFAULT_THETA_BOUNDS, prior=args.prior, beta=args.beta,
-                                       seed=args.seed, metadata=metadata)
+                                       seed=args.seed, metadata={"planner": spec.asdict()})
     kind = "prior-informed" if args.prior else "standard"
     print(f"created {args.file} ({kind} PBO, beta {args.beta}, seed {args.seed}); next: pkpbo session ask {args.file}")
     session.close()
@@ -104,8 +83,10 @@ def cmd_session_new(args) -> int:
 
 def _planner(session: PreferenceSession) -> tuple[Track, LapPlanner]:
     meta = session.config["metadata"]
-    track = _track(meta.get("track"))
-    return track, LapPlanner(track, step_m=meta.get("step_m", 5.0))
+    # sessions made before the planner spec was nested stored its fields flat
+    spec = PlannerSpec(**meta.get("planner", {k: meta[k] for k in ("track", "step_m") if k in meta}))
+    track = spec.load_track()
+    return track, spec.planner(track)
 
 
 def cmd_session_ask(args) -> int:
@@ -143,14 +124,13 @@ def cmd_session_answer(args) -> int:
 
 
 def _simulated_answer(session: PreferenceSession, style: str) -> str:
-    from botorch_pkpbo.decision_makers import SimulatedPassenger
-    from botorch_pkpbo.driver_model import DriverModel
+    from planner.decision_makers import SimulatedPassenger
     from planner.demonstrations import STYLES, synthetic_laps
+    from planner.driver_model import DriverModel
 
     if style not in STYLES:
         raise UserError(f"unknown style {style!r}; choose from {', '.join(STYLES)}.")
     track, planner = _planner(session)
-    warnings.filterwarnings("ignore", module="linear_operator")
     model = DriverModel.fit(synthetic_laps(track, styles=[style]))
     passenger = SimulatedPassenger(model, planner.solve)
     theta_a, theta_b = session.pending
@@ -166,10 +146,9 @@ def cmd_session_undo(args) -> int:
 
 def cmd_session_status(args) -> int:
     with PreferenceSession.open(args.file) as session:
-        cfg = session.config
-        history = session.history()
+        history, settings = session.history(), session.settings
         print(f"{args.file}: {session.n_answers} answer(s), {int(history.undone.sum())} undone, "
-              f"prior {cfg['prior_ref'] or 'none'}, beta {cfg['beta']}, seed {cfg['seed']}")
+              f"prior {session.config['prior_ref'] or 'none'}, beta {settings.beta}, seed {settings.seed}")
         if session.pending is not None:
             a, b = session.pending
             print(f"pending pair: a = {np.round(a, 3).tolist()}, b = {np.round(b, 3).tolist()}")
@@ -199,16 +178,16 @@ def cmd_session_export(args) -> int:
 
 
 def cmd_experiment(args) -> int:
-    from benchmarks.paper_experiment import main as experiment
+    from pkpbo.study.experiment import main as experiment
 
     experiment(args.rest)
     return 0
 
 
 def cmd_demo(args) -> int:
-    from benchmarks.paper_experiment import main as experiment
+    from pkpbo.study.experiment import main as experiment
 
-    experiment(["--quick", *(["--output", str(args.output)] if args.output else [])])
+    experiment(["--quick", *(["--output", str(args.output)] if args.output else [])], prog="pkpbo demo")
     return 0
 
 
@@ -284,8 +263,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "session" and args.session_command == "answer" and (args.winner is None) == (args.simulate is None):
         print("pkpbo: error: give the winner (a, b or none) or --simulate STYLE, not both or neither.", file=sys.stderr)
         return 2
+    logging.basicConfig(level=logging.WARNING, format="pkpbo: %(message)s")
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            # GPyTorch's jitter retries are expected in these fits; a user cannot act on them.
+            warnings.filterwarnings("ignore", module="linear_operator")
+            return args.func(args)
     except (UserError, *USER_ERRORS) as exc:
         print(f"pkpbo: error: {exc}", file=sys.stderr)
         return 2

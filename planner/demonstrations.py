@@ -38,6 +38,7 @@ import pandas as pd
 from scipy import sparse
 
 from planner.geometry import periodic_gaussian_smooth
+from planner.laps import OPTIONAL, REQUIRED, validate_laps
 from planner.track import Track
 
 Array = npt.NDArray[np.float64]
@@ -195,11 +196,10 @@ def synthetic_laps(
             field /= field.std()
             v = v_nominal * np.exp(sigma * field + 0.01 * rng.standard_normal())
             d_lap = d + 0.15 * periodic_gaussian_smooth(rng.standard_normal(n), 60.0 / h) * np.sqrt(60.0 / h)
-            frames.append(pd.DataFrame({
-                "lap": lap_id, "style": name, "s": s, "v": v,
-                "a_x": v * np.gradient(v, h, edge_order=2), "a_y": v**2 * kappa, "d": d_lap,
-            }))
+            columns = {"lap": lap_id, "style": name, "s": s, "v": v,
+                       "a_x": v * np.gradient(v, h, edge_order=2), "a_y": v**2 * kappa, "d": d_lap}
+            frames.append(pd.DataFrame({c: columns[c] for c in (*REQUIRED, *OPTIONAL)}))  # the laps table
             lap_id += 1
-    laps = pd.concat(frames, ignore_index=True)
+    laps = validate_laps(pd.concat(frames, ignore_index=True))
     laps.attrs.update(length_m=track.length_m, synthetic=True)
     return laps

@@ -10,9 +10,10 @@ import numpy as np
 #: ``2 x 5`` box of ``theta`` (lower row, upper row); weights are ``w = 10**theta`` for
 #: ``[a_x,pos^2, a_x,neg^2, a_y^2, j_x^2, j_y^2]``. It spans near time-optimal
 #: (``theta = -3``) to very cautious (``theta = 1``) driving.
-DEFAULT_THETA_BOUNDS = np.array([[-3.0] * 5, [1.0] * 5])
-
 FEATURE_NAMES = ("a_x_pos", "a_x_neg", "a_y", "j_x", "j_y")
+#: Number of cost weights (one per feature).
+N_WEIGHTS = len(FEATURE_NAMES)
+DEFAULT_THETA_BOUNDS = np.array([[-3.0] * N_WEIGHTS, [1.0] * N_WEIGHTS])
 
 
 @dataclass(frozen=True)

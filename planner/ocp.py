@@ -25,20 +25,13 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
-from planner.limits import Limits
+from planner.constraints import NODE_VARIABLES, friction_ellipse, node_bounds
+from planner.limits import N_WEIGHTS, Limits
 from planner.model import SpatialKinematicModel
 from planner.track import Track, TrackError
 
 Array = npt.NDArray[np.float64]
-N_VARS = 6  # per node: q = v^2, d, chi, a_pos, a_neg, kappa
-IPOPT_OPTIONS = {
-    "ipopt.print_level": 0,
-    "ipopt.sb": "yes",
-    "print_time": False,
-    "ipopt.linear_solver": "mumps",
-    "ipopt.tol": 1e-8,
-    "ipopt.max_iter": 1000,
-}
+N_VARS = len(NODE_VARIABLES)
 
 
 @dataclass(frozen=True)
@@ -125,11 +118,10 @@ def speed_profile_guess(grid: Grid, limits: Limits) -> Array:
         prev = v[(k - 1) % n]
         v[k % n] = min(v[k % n], math.sqrt(prev**2 + 2 * 0.5 * limits.a_x_max * grid.h))
     a_x = (np.roll(v, -1) ** 2 - v**2) / (2 * grid.h)
-    guess = np.zeros((N_VARS, n))
-    guess[0] = np.maximum(v, limits.v_min) ** 2
-    guess[3], guess[4] = np.maximum(a_x, 0), np.maximum(-a_x, 0)
-    guess[5] = grid.kappa_ref
-    return guess
+    guess = dict.fromkeys(NODE_VARIABLES, np.zeros(n))
+    guess.update(q=np.maximum(v, limits.v_min) ** 2, a_pos=np.maximum(a_x, 0), a_neg=np.maximum(-a_x, 0),
+                 kappa=grid.kappa_ref)
+    return np.stack([guess[name] for name in NODE_VARIABLES])
 
 
 def stage_cost(w: ca.SX, dt: ca.SX, a_pos: ca.SX, a_neg: ca.SX, a_y: ca.SX) -> ca.SX:
@@ -150,34 +142,36 @@ def weights(theta: ca.SX) -> ca.SX:
 class LapOCP:
     r"""A full lap as one periodic NLP over ``N`` nodes (node ``N`` is node ``0``).
 
+    The problem only: variables (a ``6 x N`` matrix, rows :data:`NODE_VARIABLES`),
+    cost, constraints, bounds and the initial guess; :class:`planner.solver.NLPSolver`
+    solves it.
+
     Args:
         track: The track.
         step_m: Spatial step (m).
         limits: The limits.
         model: The vehicle model.
-        solver_options: Ipopt options merged over :data:`IPOPT_OPTIONS`.
     """
 
     def __init__(
         self, track: Track, step_m: float = 5.0, limits: Limits = Limits(),
         model: SpatialKinematicModel = SpatialKinematicModel(),
-        solver_options: dict | None = None,
     ) -> None:
         self.track, self.limits, self.model = track, limits, model
         self.grid = make_grid(track, step_m, limits)
         self.n = self.grid.s.size
-        self.solver = ca.nlpsol("lap", "ipopt", self._nlp(), {**IPOPT_OPTIONS, **(solver_options or {})})
+        self.nlp = self._nlp()
         self.lbx, self.ubx = self._variable_bounds()
         self.lbg = np.concatenate([np.zeros(3 * self.n), np.full(self.n, -np.inf)])
         self.ubg = np.concatenate([np.zeros(3 * self.n), np.ones(self.n)])
         self.initial_guess = speed_profile_guess(self.grid, limits)
 
     def _nlp(self) -> dict:
-        g, m, lim = self.grid, self.model, self.limits
+        g, m = self.grid, self.model
         X = ca.SX.sym("X", N_VARS, self.n)
-        theta = ca.SX.sym("theta", 5)
+        theta = ca.SX.sym("theta", N_WEIGHTS)
         w = weights(theta)
-        q, d, chi, a_pos, a_neg, kappa = (X[i, :] for i in range(N_VARS))
+        q, d, chi, a_pos, a_neg, kappa = (X[NODE_VARIABLES.index(name), :] for name in NODE_VARIABLES)
         kr = ca.DM(g.kappa_ref).T
         a_x = a_pos - a_neg
 
@@ -193,36 +187,17 @@ class LapOCP:
             + jerk_cost(w, dt, nxt(a_x) - a_x, nxt(a_y_step) - a_y_step)
         )
         dynamics = ca.vertcat((nxt(q) - q_next).T, (nxt(d) - d_next).T, (nxt(chi) - chi_next).T)
-        friction = ((a_x / lim.a_x_max) ** 2 + (a_y / lim.a_y_max) ** 2).T
+        friction = friction_ellipse(a_x, a_y, self.limits).T
         return {"x": ca.vec(X), "p": theta, "f": cost, "g": ca.vertcat(dynamics, friction)}
 
     def _variable_bounds(self) -> tuple[Array, Array]:
-        lim, g = self.limits, self.grid
-        lower = np.stack([
-            np.full(self.n, lim.v_min**2), g.d_min, np.full(self.n, -lim.chi_max),
-            np.zeros(self.n), np.zeros(self.n), np.full(self.n, -lim.kappa_max),
-        ])
-        upper = np.stack([
-            np.full(self.n, lim.v_max**2), g.d_max, np.full(self.n, lim.chi_max),
-            np.full(self.n, lim.a_x_max), np.full(self.n, lim.a_x_max), np.full(self.n, lim.kappa_max),
-        ])
+        bounds = {name: (np.full(self.n, lo), np.full(self.n, hi)) for name, (lo, hi) in node_bounds(self.limits).items()}
+        bounds["d"] = (self.grid.d_min, self.grid.d_max)
+        lower = np.stack([bounds[name][0] for name in NODE_VARIABLES])
+        upper = np.stack([bounds[name][1] for name in NODE_VARIABLES])
         return lower.ravel(order="F"), upper.ravel(order="F")
 
-    def solve(self, theta: Array, x0: Array | None = None) -> tuple[Array, dict]:
-        r"""Solve for one ``theta``.
-
-        Args:
-            theta: The 5 weight exponents.
-            x0: Optional ``6 x N`` initial guess; defaults to :func:`speed_profile_guess`,
-                so that a solution depends on ``theta`` only.
-
-        Returns:
-            ``(X, stats)``: the ``6 x N`` solution (first row ``q = v^2``) and
-            Ipopt's statistics.
-        """
-        guess = self.initial_guess if x0 is None else x0
-        result = self.solver(
-            x0=guess.ravel(order="F"), p=theta, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg
-        )
-        X = np.asarray(result["x"]).reshape(N_VARS, self.n, order="F")
-        return X, self.solver.stats()
+    def nodes(self, x: Array) -> dict[str, Array]:
+        r"""The flat decision vector as ``name -> N`` values (rows :data:`NODE_VARIABLES`)."""
+        X = np.asarray(x).reshape(N_VARS, self.n, order="F")
+        return dict(zip(NODE_VARIABLES, X))

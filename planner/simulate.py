@@ -12,11 +12,11 @@ from planner.horizon import HorizonOCP
 from planner.limits import DEFAULT_THETA_BOUNDS, Limits, check_theta
 from planner.model import SpatialKinematicModel
 from planner.ocp import LapOCP, safe_speed
+from planner.solver import FATROP_OPTIONS, IPOPT_OPTIONS, IPOPT_WINDOW_OPTIONS, SOLVERS, NLPSolver
 from planner.track import Track
 from planner.trajectory import PlannerError, Trajectory
 
 Array = npt.NDArray[np.float64]
-SOLVERS = ("ipopt", "fatrop")
 
 
 class LapPlanner:
@@ -57,12 +57,9 @@ class LapPlanner:
         self.theta_bounds = np.asarray(theta_bounds, dtype=np.float64)
         self.model = SpatialKinematicModel()
         self.lap_ocp = LapOCP(track, step_m, limits, self.model)
+        self.lap_solver = NLPSolver("lap", self.lap_ocp.nlp, "ipopt", IPOPT_OPTIONS)
         self.grid = self.lap_ocp.grid
-        self._horizons: dict[int, HorizonOCP] = {}
-
-    def cache_key(self) -> str:
-        r"""Identifies the planner's configuration (track, step, limits, solver)."""
-        return f"{self.track.cache_key()}-{self.step_m:g}-{hash(self.limits) & 0xFFFFFFFF:08x}-{self.solver}"
+        self._horizons: dict[int, tuple[HorizonOCP, NLPSolver]] = {}
 
     def solve(self, theta: npt.ArrayLike, allow_failure: bool = False) -> Trajectory:
         r"""Plan a full lap as one periodic NLP.
@@ -77,11 +74,15 @@ class LapPlanner:
         """
         theta = check_theta(theta, self.theta_bounds)
         start = time.perf_counter()
-        X, stats = self.lap_ocp.solve(theta)
+        ocp = self.lap_ocp
+        # Always from the same guess, so that a lap depends on theta only.
+        result, stats = self.lap_solver.solve(
+            ocp.initial_guess.ravel(order="F"), theta, ocp.lbx, ocp.ubx, ocp.lbg, ocp.ubg)
         elapsed = time.perf_counter() - start
-        q, d, chi, a_pos, a_neg, kappa = X
+        x = ocp.nodes(result["x"])
         trajectory = Trajectory.from_nodes(
-            self.grid.s, np.sqrt(q), d, chi, a_pos - a_neg, kappa, self.grid.kappa_ref, self.grid.h,
+            self.grid.s, np.sqrt(x["q"]), x["d"], x["chi"], x["a_pos"] - x["a_neg"], x["kappa"],
+            self.grid.kappa_ref, self.grid.h,
             theta=theta, status=stats["return_status"], success=bool(stats["success"]),
             iterations=int(stats["iter_count"]), solve_time_s=elapsed,
         )
@@ -109,7 +110,7 @@ class LapPlanner:
         reference = self.solve(theta, allow_failure=allow_failure)
         grid, n = self.grid, self.grid.s.size
         H = max(2, int(math.ceil(horizon_m / grid.h)))
-        ocp = self._horizon(H)
+        ocp, solver = self._horizon(H)
         v_safe = safe_speed(grid, self.limits)
         ref = reference.df
         dt_last = float(reference.lap_time_s - ref.t.iloc[-1])
@@ -122,14 +123,15 @@ class LapPlanner:
             idx = (k + np.arange(H + 1)) % n
             lbx, ubx = ocp.bounds(state, grid.d_min[idx], grid.d_max[idx], v_safe[idx[-1]])
             params = np.concatenate([theta, grid.kappa_ref[idx[:-1]]])
-            w, lam_x, lam_g, stats = ocp.solve(params, lbx, ubx, guess, lam_x, lam_g)
+            result, stats = solver.solve(guess, params, lbx, ubx, ocp.lbg, ocp.ubg, lam_x, lam_g)
+            w, lam_x, lam_g = result["x"], result["lam_x"], result["lam_g"]
             iterations += int(stats.get("iter_count", 0))
             fallbacks += int(stats.get("fallback", False))
             if not stats["success"] and success:
                 success, status = False, f"{stats['return_status']} at s = {grid.s[k]:.0f} m"
-            q, d, chi, _, _, _, a_pos, a_neg, kappa = w[:9]
-            rows.append((math.sqrt(q), d, chi, a_pos - a_neg, kappa))
-            state = w[9:15]  # the model is exact here: the next state is the predicted one
+            x, u = ocp.stage(w, 0)
+            rows.append((math.sqrt(x["q"]), x["d"], x["chi"], u["a_pos"] - u["a_neg"], u["kappa"]))
+            state = ocp.state_vector(w, 1)  # the model is exact here: the next state is the predicted one
             guess, lam_x, lam_g = ocp.shift(w), ocp.shift(lam_x), ocp.shift_constraints(lam_g)
         v, d, chi, a_x, kappa = np.array(rows).T
         trajectory = Trajectory.from_nodes(
@@ -139,9 +141,19 @@ class LapPlanner:
         trajectory.fallback_windows = fallbacks
         return self._checked(trajectory, allow_failure)
 
-    def _horizon(self, H: int) -> HorizonOCP:
+    def _horizon(self, H: int) -> tuple[HorizonOCP, NLPSolver]:
         if H not in self._horizons:
-            self._horizons[H] = HorizonOCP(H, self.grid.h, self.limits, self.model, solver=self.solver)
+            ocp = HorizonOCP(H, self.grid.h, self.limits, self.model)
+            ipopt = NLPSolver("window_ipopt", ocp.nlp, "ipopt", IPOPT_WINDOW_OPTIONS)
+            if self.solver == "ipopt":
+                solver = ipopt
+            else:
+                # FATROP stops (status 1) on some windows of the quickest thetas that
+                # Ipopt solves; such a window is re-solved by Ipopt from the same guess.
+                options = {**FATROP_OPTIONS, "structure_detection": "auto",
+                           "equality": [bool(e) for e in ocp.is_equality]}
+                solver = NLPSolver("window", ocp.nlp, "fatrop", options, fallback=ipopt)
+            self._horizons[H] = (ocp, solver)
         return self._horizons[H]
 
     def _reference_window(self, reference: Trajectory, H: int) -> Array:

@@ -241,3 +241,30 @@ def test_two_processes_race_one_wins(tmp_path, prior_file):
     assert results == ["lost ConcurrentAnswerError", "won"]
     answers = PreferenceSession.open(tmp_path / "s.pkpbo").history().answer.dropna().tolist()
     assert len(answers) == 1
+
+
+def test_schema_1_file_is_upgraded_on_open(tmp_path):
+    path = tmp_path / "old.pkpbo"
+    db = sqlite3.connect(path)
+    db.executescript(
+        """CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+        CREATE TABLE queries (id INTEGER PRIMARY KEY, asked_at TEXT NOT NULL, theta_a TEXT NOT NULL,
+            theta_b TEXT NOT NULL, answer TEXT CHECK (answer IN ('a', 'b', 'none')), answered_at TEXT,
+            undone INTEGER NOT NULL DEFAULT 0);"""
+    )
+    config = {"bounds": BOUNDS.tolist(), "beta": 3.0, "learn_beta": False, "seed": 7, "prior_ref": None,
+              "prior_sha256": None, "library_version": "0.1.0", "num_restarts": 2, "raw_samples": 32,
+              "created_at": "2026-01-01T00:00:00.000+00:00", "metadata": {}}
+    db.executemany("INSERT INTO meta VALUES (?, ?)", [("schema_version", "1"), ("config", json.dumps(config))])
+    db.execute("INSERT INTO queries (asked_at, theta_a, theta_b, answer, answered_at) VALUES ('t', '[0.1, 0.2]', "
+               "'[0.5, 0.5]', 'a', 't')")
+    db.commit()
+    db.close()
+    with PreferenceSession.open(path) as session:
+        assert session.n_answers == 1
+        assert session.settings.beta == 3.0 and session.settings.seed == 7
+    db = sqlite3.connect(path)
+    version, stored = (db.execute(f"SELECT value FROM meta WHERE key = '{k}'").fetchone()[0]
+                       for k in ("schema_version", "config"))
+    db.close()
+    assert version == "2" and json.loads(stored)["settings"]["raw_samples"] == 32

@@ -88,3 +88,20 @@ def test_bank_build_on_a_dask_scheduler(tmp_path, capsys):
                      "--cache", str(tmp_path)])
     assert code == 0
     assert "32 thetas, 0 failed" in capsys.readouterr().out
+
+
+def test_missing_extra_names_it(monkeypatch):
+    import builtins
+
+    from pkpbo.pipeline import MissingExtraError, require_extra
+
+    real_import = builtins.__import__
+
+    def no_glis(name, *args, **kwargs):
+        if name == "glis":
+            raise ImportError("No module named 'glis'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_glis)
+    with pytest.raises(MissingExtraError, match=r"pip install 'botorch-pkpbo\[bench\]'"):
+        require_extra("glis", "bench", "the GLISp baseline")

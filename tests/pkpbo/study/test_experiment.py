@@ -2,9 +2,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmarks import experiment_report as report
-from benchmarks.experiment_setup import StudyConfig
-from benchmarks.paper_experiment import method_runner, run_study
+from pkpbo.study import report
+from pkpbo.study.setup import StudyConfig
+from pkpbo.study.experiment import method_runner, run_study
 
 TINY = StudyConfig(free_dims=[2, 3], points_per_dim=3, iterations=3, trials=1, step_m=10.0,
                    refine_starts=1, refine_evaluations=6, num_restarts=2, raw_samples=32)

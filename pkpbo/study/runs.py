@@ -3,7 +3,7 @@ r"""One trial of one method: PK-PBO, standard PBO or GLISp, logged as tidy rows.
 Every row is one planner evaluation (a queried ride) or one recommendation:
 ``method, trial, iteration, evaluation, kind (query | recommendation), side (a | b),
 won, utility, theta_0..theta_4``. Regret is derived later from the utilities
-(:mod:`experiment_report`), once the best achievable utility is final.
+(:mod:`pkpbo.study.report`), once the best achievable utility is final.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from botorch_pkpbo.loop import PBOLoop
+from pkpbo.pipeline import require_extra
 
 PBO_METHODS = ("pk_pbo", "standard_pbo")
 
@@ -32,11 +33,8 @@ def run_pbo(setup, method: str, trial: int, prior_informed: bool, beta: float | 
             learn_beta: bool | None = None, progress: bool = True) -> pd.DataFrame:
     r"""``iterations`` EUBO queries of the passenger, with or without the prior."""
     cfg = setup.config
-    loop = PBOLoop(
-        setup.space.bounds, prior=setup.prior if prior_informed else None,
-        beta=cfg.beta if beta is None else beta, learn_beta=cfg.learn_beta if learn_beta is None else learn_beta,
-        seed=1000 * cfg.seed + trial, num_restarts=cfg.num_restarts, raw_samples=cfg.raw_samples,
-    )
+    overrides = {k: v for k, v in (("beta", beta), ("learn_beta", learn_beta)) if v is not None}
+    loop = PBOLoop(cfg.pbo_settings(trial, **overrides), prior=setup.prior if prior_informed else None)
     rows, start = [], time.perf_counter()
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", module="botorch")  # PairwiseGP's fit retries, NumericalWarning
@@ -57,7 +55,8 @@ def run_pbo(setup, method: str, trial: int, prior_informed: bool, beta: float | 
 def run_glisp(setup, trial: int, progress: bool = True) -> pd.DataFrame:
     r"""GLISp (Bemporad and Piga, 2021): each new theta against the best so far, with the
     same budget of planner evaluations as ``iterations`` PBO pairs."""
-    from glis.solvers import GLISp  # the bench extra: glis==2.0.2 with pyDOE==0.3.8, pyswarm==0.6
+    require_extra("glis", "bench", "the GLISp baseline")  # glis==2.0.2 with pyDOE==0.3.8, pyswarm==0.6
+    from glis.solvers import GLISp
 
     cfg = setup.config
     np.random.seed(1000 * cfg.seed + trial)  # GLISp's initial design uses NumPy's global generator

@@ -10,23 +10,24 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
+import pandas as pd
 from scipy.optimize import minimize
 
-from botorch_pkpbo.decision_makers import SimulatedPassenger, VirtualDecisionMaker
-from botorch_pkpbo.driver_model import DriverModel
-from botorch_pkpbo.prior_data import PriorData, grid, select_pairs
-from planner import DEFAULT_THETA_BOUNDS, Track
-from planner.bank import PlannerConfig, TrajectoryBank
-from planner.demonstrations import STYLES, synthetic_laps
+from botorch_pkpbo.prior_data import PriorData, select_pairs
+from botorch_pkpbo.settings import PBOSettings
+from pkpbo.pipeline import DEFAULT_CACHE, PlannerSpec, ThetaSpace, check_styles, grid_bank, virtual_decision_maker
+from planner import Track
+from planner.bank import TrajectoryBank
+from planner.decision_makers import SimulatedPassenger, VirtualDecisionMaker
+from planner.demonstrations import synthetic_laps
+from planner.driver_model import DriverModel
 
 Array = npt.NDArray[np.float64]
-CACHE = Path(__file__).resolve().parent / "results" / "cache"
 
 
 @dataclass
@@ -56,28 +57,32 @@ class StudyConfig:
         values = asdict(self) if not fields else {f: getattr(self, f) for f in fields}
         return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:12]
 
+    @property
+    def planner_spec(self) -> PlannerSpec:
+        r"""The planner configuration of the study."""
+        return PlannerSpec(self.track, self.step_m)
 
-class ThetaSpace:
-    r"""The free dimensions of ``theta`` (the PBO space) inside the planner's box."""
+    def pbo_settings(self, trial: int, **overrides: object) -> PBOSettings:
+        r"""The loop settings of one trial (``overrides``: PBOSettings fields)."""
+        values = {"beta": self.beta, "learn_beta": self.learn_beta, "num_restarts": self.num_restarts,
+                  "raw_samples": self.raw_samples, **overrides}
+        return PBOSettings(bounds=self.space.bounds.tolist(), seed=1000 * self.seed + trial, **values)
 
-    def __init__(self, free_dims: list[int], fixed_value: float) -> None:
-        self.free = list(free_dims)
-        self.fixed_value = fixed_value
-        self.bounds = DEFAULT_THETA_BOUNDS[:, self.free]
-
-    def full(self, theta: Array) -> Array:
-        out = np.full(DEFAULT_THETA_BOUNDS.shape[1], self.fixed_value)
-        out[self.free] = theta
-        return out
+    @property
+    def space(self) -> ThetaSpace:
+        r"""The PBO space."""
+        return ThetaSpace(self.free_dims, self.fixed_theta)
 
 
 @dataclass
 class StudySetup:
+    r"""Everything a study's runs need (see :func:`build_setup`)."""
+
     config: StudyConfig
     track: Track
     space: ThetaSpace
     bank: TrajectoryBank
-    laps: object
+    laps: pd.DataFrame
     passenger_model: DriverModel
     dm_model: DriverModel
     passenger: SimulatedPassenger
@@ -88,38 +93,31 @@ class StudySetup:
     uncomfortable_threshold: float
 
     def trajectory(self, theta: Array):
+        r"""The bank's lap of a point of the PBO space."""
         return self.bank.trajectory(self.space.full(theta))
 
     def regret(self, utility: Array) -> Array:
+        r"""Regret of utilities against the best achievable one (never negative)."""
         return np.maximum(self.best_utility - np.asarray(utility), 0.0)
 
 
-def load_track(path: str | None) -> Track:
-    return Track.handling_course() if path is None else Track.from_csv(path)
-
-
-def build_setup(config: StudyConfig, workers: int | None = None, cache: Path = CACHE) -> StudySetup:
+def build_setup(config: StudyConfig, workers: int | None = None, cache: Path = DEFAULT_CACHE) -> StudySetup:
     r"""Build (or load from ``cache``) everything but the PBO runs."""
-    for style in [config.passenger_style, *config.dm_styles]:
-        if style not in STYLES:
-            raise ValueError(f"unknown style {style!r}; choose from {list(STYLES)}.")
-    warnings.filterwarnings("ignore", module="linear_operator")
-    track = load_track(config.track)
-    space = ThetaSpace(config.free_dims, config.fixed_theta)
+    check_styles([config.passenger_style, *config.dm_styles])
+    spec, space = config.planner_spec, config.space
+    track = spec.load_track()
     laps = synthetic_laps(track, seed=config.seed)
     passenger_model = DriverModel.fit(laps, styles=[config.passenger_style])
     dm_model = DriverModel.fit(laps, styles=config.dm_styles)
-    bank = TrajectoryBank(PlannerConfig(track, config.step_m), cache / "bank")
-    points = grid(space.bounds, config.points_per_dim)
-    bank.build(np.array([space.full(p) for p in points]), workers=workers)
-    fn = lambda theta: bank.trajectory(space.full(theta))  # noqa: E731
-    probe = VirtualDecisionMaker(passenger_model, fn)
+    bank, points = grid_bank(spec, space, config.points_per_dim, cache, workers=workers, track=track)
+    probe = virtual_decision_maker(passenger_model, bank, space)
+    fn = probe.trajectory_fn
     grid_key = config.key("track", "step_m", "points_per_dim", "free_dims", "fixed_theta", "seed")
     grid_u = cached_utilities(probe, points, cache / f"grid_u-{config.passenger_style}-{grid_key}.npy")
     worst = float(np.min(grid_u[np.isfinite(grid_u)]))
     passenger = SimulatedPassenger(passenger_model, fn, noise_std=config.passenger_noise,
                                    seed=config.seed, failed_utility=worst)
-    dm = VirtualDecisionMaker(dm_model, fn)
+    dm = virtual_decision_maker(dm_model, bank, space)
     dm_u = cached_utilities(dm, points, cache / f"grid_u-{'+'.join(sorted(config.dm_styles))}-{grid_key}.npy")
     dm.failed_utility = float(np.min(dm_u[np.isfinite(dm_u)]))
     dm_u = np.where(np.isfinite(dm_u), dm_u, dm.failed_utility)

@@ -2,7 +2,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from botorch_pkpbo.laps import LapDataError, load_laps, resample_laps
+from planner.laps import LapDataError, load_laps, resample_laps
 
 
 def laps_table():

@@ -3,8 +3,8 @@ import pandas as pd
 import pytest
 from scipy.stats import multivariate_normal
 
-from botorch_pkpbo.driver_model import DriverModel
-from botorch_pkpbo.laps import LapDataError
+from planner.driver_model import DriverModel
+from planner.laps import LapDataError
 
 LENGTH = 400.0
 

@@ -1,0 +1,182 @@
+r"""The pipeline composer: track, theta space, driver models, trajectory bank, prior.
+
+The one place where the planner (``theta -> trajectory -> utility``) and the BoTorch
+plugin (comparisons -> model -> next pair) are put together; the CLI, the study and
+the examples call these functions instead of composing the steps themselves.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from collections.abc import Iterator, Sequence
+from concurrent.futures import Executor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from botorch_pkpbo.prior_data import PriorData, build_prior, grid
+from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Track
+from planner.bank import PlannerConfig, TrajectoryBank
+from planner.decision_makers import VirtualDecisionMaker
+from planner.demonstrations import STYLES, synthetic_laps
+from planner.driver_model import DriverModel
+from planner.laps import load_laps
+
+Array = npt.NDArray[np.float64]
+logger = logging.getLogger(__name__)
+DEFAULT_CACHE = Path("pkpbo-cache")
+
+
+class MissingExtraError(ImportError):
+    r"""An optional dependency is not installed; the message names the extra."""
+
+
+def require_extra(module: str, extra: str, purpose: str) -> None:
+    r"""Import ``module`` or raise :class:`MissingExtraError` naming ``extra``.
+
+    Args:
+        module: The module to import, e.g. ``"glis"``.
+        extra: The project's extra that installs it, e.g. ``"bench"``.
+        purpose: What needs it, for the message.
+    """
+    try:
+        __import__(module)
+    except ImportError as exc:
+        raise MissingExtraError(
+            f"{purpose} needs the '{extra}' extra ({module} is not importable: {exc}); "
+            f"install it with: pip install 'botorch-pkpbo[{extra}]'"
+        ) from exc
+
+
+def load_track(path: str | Path | None) -> Track:
+    r"""The built-in handling course (``None``) or a TUMFTM-style centreline CSV."""
+    return Track.handling_course() if path is None else Track.from_csv(path)
+
+
+@dataclass(frozen=True)
+class PlannerSpec:
+    r"""A planner configuration a person can write down: track file and step.
+
+    Stored with sessions (``asdict``) and embedded in study configurations.
+
+    Attributes:
+        track: Centreline CSV (absolute path), ``None`` for the built-in course.
+        step_m: Planner step (m).
+    """
+
+    track: str | None = None
+    step_m: float = 5.0
+
+    @classmethod
+    def from_user(cls, track: str | Path | None, step_m: float) -> PlannerSpec:
+        r"""Resolve the track path and check that the track loads."""
+        spec = cls(None if track is None else str(Path(track).resolve()), float(step_m))
+        spec.load_track()
+        return spec
+
+    def load_track(self) -> Track:
+        r"""The track."""
+        return load_track(self.track)
+
+    def config(self, track: Track | None = None) -> PlannerConfig:
+        r"""The planner package's (picklable) configuration."""
+        return PlannerConfig(track or self.load_track(), self.step_m)
+
+    def planner(self, track: Track | None = None) -> LapPlanner:
+        r"""A :class:`~planner.LapPlanner` for this specification."""
+        return self.config(track).planner()
+
+    def asdict(self) -> dict[str, Any]:
+        r"""JSON-serializable fields."""
+        return asdict(self)
+
+
+class ThetaSpace:
+    r"""The free dimensions of ``theta`` (the PBO space) inside the planner's box.
+
+    Args:
+        free_dims: Indices of the dimensions PBO optimizes.
+        fixed_value: Value of the other dimensions.
+    """
+
+    def __init__(self, free_dims: Sequence[int], fixed_value: float) -> None:
+        self.free = list(free_dims)
+        self.fixed_value = fixed_value
+        self.bounds = DEFAULT_THETA_BOUNDS[:, self.free]
+
+    def full(self, theta: Array) -> Array:
+        r"""The planner's full ``theta`` of a point of the free dimensions."""
+        out = np.full(DEFAULT_THETA_BOUNDS.shape[1], self.fixed_value)
+        out[self.free] = theta
+        return out
+
+
+@contextlib.contextmanager
+def dask_executor(scheduler: str | None) -> Iterator[Executor | None]:
+    r"""``None`` (the bank's local pool) or a Dask cluster's executor, closed afterwards."""
+    if scheduler is None:
+        yield None
+        return
+    require_extra("distributed", "bench", "a Dask scheduler")
+    from distributed import Client
+
+    with Client(scheduler) as client:
+        yield client.get_executor()
+
+
+def demonstration_laps(track: Track, laps_file: str | Path | None = None, seed: int = 0) -> pd.DataFrame:
+    r"""Recorded laps from ``laps_file`` (checked against the track), or synthetic ones."""
+    if laps_file is None:
+        return synthetic_laps(track, seed=seed)
+    return load_laps(laps_file, length_m=track.length_m)
+
+
+def check_styles(styles: Sequence[str], laps: pd.DataFrame | None = None) -> list[str]:
+    r"""The styles, checked against the laps' styles (or the synthetic ones)."""
+    known = list(STYLES) if laps is None else sorted(laps["style"].unique())
+    unknown = [s for s in styles if s not in known]
+    if unknown:
+        raise ValueError(f"unknown style(s) {unknown}; the laps have {known}.")
+    return list(styles)
+
+
+def grid_bank(
+    spec: PlannerSpec, space: ThetaSpace, points_per_dim: int, cache: Path, workers: int | None = None,
+    executor: Executor | None = None, track: Track | None = None,
+) -> tuple[TrajectoryBank, Array]:
+    r"""Build (or resume) the trajectory bank over the grid of the free dimensions.
+
+    Returns:
+        ``(bank, points)``: the bank and the ``N x d_free`` grid points.
+    """
+    bank = TrajectoryBank(spec.config(track), cache / "bank")
+    points = grid(space.bounds, points_per_dim)
+    bank.build(np.array([space.full(p) for p in points]), executor=executor, workers=workers)
+    return bank, points
+
+
+def virtual_decision_maker(model: DriverModel, bank: TrajectoryBank, space: ThetaSpace) -> VirtualDecisionMaker:
+    r"""A decision maker scoring points of the free dimensions by the bank's laps."""
+    return VirtualDecisionMaker(model, lambda theta: bank.trajectory(space.full(theta)))
+
+
+def prior_from_laps(
+    laps: pd.DataFrame, styles: Sequence[str] | None, bank: TrajectoryBank, space: ThetaSpace,
+    points_per_dim: int, n_pairs: int | None = None, strategy: str = "largest_difference",
+) -> tuple[PriorData, DriverModel]:
+    r"""Driver model of ``styles`` -> virtual DM over the bank -> prior comparisons.
+
+    Returns:
+        ``(prior, driver_model)``.
+    """
+    model = DriverModel.fit(laps, styles=None if styles is None else list(styles))
+    dm = virtual_decision_maker(model, bank, space)
+    prior = build_prior(dm, space.bounds, points_per_dim, n_pairs, strategy)
+    logger.info("prior: %d comparisons among %d grid points (%s)", len(prior.comparisons),
+                len(prior.datapoints), strategy)
+    return prior, model

@@ -1,0 +1,185 @@
+r"""The paper's simulation study: PK-PBO vs standard PBO vs GLISp, and beyond.
+
+Studies (``--study``):
+
+* ``paper`` (default): the passenger is one synthetic style, the virtual DM is built
+  from the other four; PK-PBO (243 prior comparisons, ``largest_difference``), standard
+  PBO (BoTorch's ``PairwiseGP``, one random first pair) and GLISp, ``--trials`` trials
+  of ``--iterations`` PBO iterations (GLISp gets the same planner evaluations).
+* ``misleading``: the quickest passenger with a virtual DM of the comfortable styles,
+  PK-PBO with fixed and with learned beta vs standard PBO.
+* ``loo``: every style as the passenger, the virtual DM from the other four.
+* ``ablation``: beta in {1, 3, 10, 30, learned} x pair selection {largest_difference,
+  spread}.
+
+Tidy data first (``runs/*.csv``, one file per method and trial, so an interrupted
+study resumes with the finished ones), then ``queries.csv`` with regret,
+``summary.json``, ``summary.md`` and the figures. ``torch.set_num_threads(1)``: more
+threads made PairwiseGP fits far slower on a 2-core machine.
+
+Run: ``pkpbo experiment --quick`` (about 1-5 minutes) or without ``--quick`` for the
+full study. Results go to ``--results`` (default ``./results``), the trajectory bank
+and utilities to ``--cache`` (default ``./pkpbo-cache``), both in the working
+directory; ``benchmarks/paper_experiment.py`` runs this with the repository's
+``benchmarks/results`` as the results folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import subprocess
+import sys
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import pandas as pd
+import torch
+from tqdm.auto import tqdm
+
+from botorch_pkpbo.prior_data import PriorData, select_pairs
+from pkpbo.pipeline import DEFAULT_CACHE
+from pkpbo.study import report
+from pkpbo.study.runs import run_glisp, run_pbo
+from pkpbo.study.setup import StudyConfig, build_setup
+
+DEFAULT_RESULTS = Path("results")
+QUICK = {"trials": 1, "iterations": 15, "step_m": 10.0, "points_per_dim": 3, "refine_starts": 1,
+         "refine_evaluations": 20, "num_restarts": 4, "raw_samples": 128}
+
+
+def method_runner(name: str, **kwargs):
+    if name == "glisp":
+        return lambda setup, trial: run_glisp(setup, trial)
+    prior_informed = name != "standard_pbo"
+    return lambda setup, trial: run_pbo(setup, name, trial, prior_informed, **kwargs)
+
+
+def run_study(config: StudyConfig, methods: dict, folder: Path, command: str, workers: int | None,
+              cache: Path = DEFAULT_CACHE, figures: bool = True) -> dict:
+    r"""Run (or resume) every method x trial, then write the summary and figures."""
+    folder.mkdir(parents=True, exist_ok=True)
+    stored = folder / "config.json"
+    if stored.exists() and json.loads(stored.read_text()) != asdict(config):
+        raise SystemExit(f"{folder} holds runs of another configuration; delete it or choose --output.")
+    stored.write_text(json.dumps(asdict(config), indent=2))
+    setup = build_setup(config, workers=workers, cache=cache)
+    runs = []
+    jobs = [(name, trial) for name in methods for trial in range(config.trials)]
+    for name, trial in tqdm(jobs, desc=f"{folder.name}: runs"):
+        path = folder / "runs" / f"{name}-trial{trial}.csv"
+        if not path.exists():
+            path.parent.mkdir(exist_ok=True)
+            table = methods[name](setup, trial).assign(method=name)
+            table.to_csv(path.with_suffix(".tmp"), index=False)
+            path.with_suffix(".tmp").replace(path)
+        runs.append(pd.read_csv(path))
+    runs = pd.concat(runs, ignore_index=True)
+    with_regret, _ = report.add_regret(runs, setup.best_utility)
+    with_regret.to_csv(folder / "queries.csv", index=False)
+    summary = report.summarize(runs, setup.best_utility, setup.uncomfortable_threshold, config.iterations, command)
+    summary["config"] = asdict(config)
+    summary["git_commit"] = _git_commit()
+    report.write_summary(summary, list(methods), folder)
+    if figures:
+        write_figures(with_regret, setup, config, folder)
+    return summary
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent)
+    except OSError:
+        return None
+    return out.stdout.strip() or None
+
+
+def write_figures(runs: pd.DataFrame, setup, config: StudyConfig, folder: Path) -> None:
+    from planner import Limits
+
+    def trajectory(theta):
+        return setup.bank.trajectory(theta)
+
+    curves = report.simple_regret(runs, config.iterations)
+    curves.to_csv(folder / "simple_regret.csv", index=False)
+    report.fig3_regret_one_run(runs).savefig(folder / "fig3_regret_one_run.png", dpi=110)
+    report.fig4_simple_regret(curves).savefig(folder / "fig4_simple_regret.png", dpi=110)
+    report.fig5_queried_styles(runs, trajectory, Limits()).savefig(folder / "fig5_queried_styles.png", dpi=110)
+    report.fig6_final_laps(runs, trajectory, setup.passenger_model, setup.dm_model).savefig(
+        folder / "fig6_final_laps.png", dpi=110)
+
+
+def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: str = "pkpbo experiment") -> dict:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0],
+                                     epilog=f"example: {prog} --quick")
+    parser.add_argument("--study", choices=["paper", "misleading", "loo", "ablation"], default="paper")
+    parser.add_argument("--quick", action="store_true", help="1 trial, 15 iterations, 10 m steps, 3^5 grid")
+    parser.add_argument("--trials", type=int)
+    parser.add_argument("--iterations", type=int)
+    parser.add_argument("--track", type=str, help="centreline CSV (x_m,y_m,w_tr_right_m,w_tr_left_m)")
+    parser.add_argument("--passenger", type=str, help="passenger style (paper study)")
+    parser.add_argument("--workers", type=int, default=None, help="trajectory-bank worker processes")
+    parser.add_argument("--output", type=Path, help="results folder of this study")
+    parser.add_argument("--results", type=Path, default=results, help=f"parent of the results folders (default {results})")
+    parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"cache folder (default {DEFAULT_CACHE})")
+    parser.add_argument("--no-figures", action="store_true")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    command = f"{prog} " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    config = StudyConfig(track=args.track)
+    if args.quick:
+        config = replace(config, **QUICK)
+    overrides = {k: v for k, v in (("trials", args.trials), ("iterations", args.iterations)) if v is not None}
+    config = replace(config, **overrides)
+    if args.passenger:
+        config = replace(config, passenger_style=args.passenger,
+                         dm_styles=[s for s in ("relaxed", "smooth", "brisk", "sporty", "racing") if s != args.passenger])
+    suffix = "-quick" if args.quick else ""
+    figures = not args.no_figures
+    if args.study == "paper":
+        folder = args.output or args.results / f"paper_experiment{suffix}"
+        methods = {name: method_runner(name) for name in ("pk_pbo", "standard_pbo", "glisp")}
+        summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=figures)
+        print(report.markdown_table(summary, list(methods)))
+        return summary
+    if args.study == "misleading":
+        config = replace(config, passenger_style="racing", dm_styles=["relaxed", "smooth", "brisk"])
+        folder = args.output or args.results / f"misleading_prior{suffix}"
+        methods = {"pk_pbo_fixed_beta": method_runner("pk_pbo_fixed_beta", learn_beta=False),
+                   "pk_pbo_learned_beta": method_runner("pk_pbo_learned_beta", learn_beta=True),
+                   "standard_pbo": method_runner("standard_pbo")}
+        summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=False)
+        print(report.markdown_table(summary, list(methods)))
+        return summary
+    if args.study == "loo":
+        styles = ("relaxed", "smooth", "brisk", "sporty", "racing")
+        out = {}
+        for style in styles:
+            cfg = replace(config, passenger_style=style, dm_styles=[s for s in styles if s != style])
+            folder = (args.output or args.results / f"loo{suffix}") / style
+            methods = {name: method_runner(name) for name in ("pk_pbo", "standard_pbo")}
+            out[style] = run_study(cfg, methods, folder, command, args.workers, args.cache, figures=False)
+            print(style, "\n", report.markdown_table(out[style], list(methods)))
+        return out
+    folder = args.output or args.results / f"ablation{suffix}"
+    methods = {}
+    for strategy in ("largest_difference", "spread"):
+        for beta in (1.0, 3.0, 10.0, 30.0, "learned"):
+            name = f"beta_{beta if beta == 'learned' else int(beta)}-{strategy}"
+            kwargs = {"learn_beta": True} if beta == "learned" else {"beta": beta, "learn_beta": False}
+            methods[name] = _ablation_runner(name, strategy, **kwargs)
+    summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=False)
+    print(report.markdown_table(summary, list(methods)))
+    return summary
+
+
+def _ablation_runner(name: str, strategy: str, **kwargs):
+    def run(setup, trial):
+        if strategy != setup.config.pair_strategy:
+            prior = setup.prior  # its utilities are the virtual DM's of the whole grid
+            pairs = select_pairs(prior.utilities, len(prior.pairs), strategy)
+            setup = replace(setup, prior=PriorData.from_pairs(prior.grid, prior.utilities, pairs))
+        return run_pbo(setup, name, trial, prior_informed=True, **kwargs)
+    return run
+

@@ -1,0 +1,85 @@
+r"""Solvers of the planner's problems, kept apart from the problem definitions.
+
+A problem (:class:`planner.ocp.LapOCP`, :class:`planner.horizon.HorizonOCP`) says what
+is optimized: variables, cost, constraints, bounds. An :class:`NLPSolver` says how: a
+CasADi ``nlpsol`` built from a problem's NLP with one solver's options, as
+``AcadosOcp`` and ``AcadosOcpSolver`` are kept apart in acados.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import numpy.typing as npt
+
+Array = npt.NDArray[np.float64]
+
+IPOPT_OPTIONS = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "print_time": False,
+    "ipopt.linear_solver": "mumps",
+    "ipopt.tol": 1e-8,
+    "ipopt.max_iter": 1000,
+}
+FATROP_OPTIONS = {"print_time": False, "fatrop": {"print_level": 0, "tol": 1e-7, "mu_init": 1e-3}}
+#: Receding-horizon windows are warm-started from the shifted previous window, primal and dual.
+IPOPT_WINDOW_OPTIONS = {
+    **IPOPT_OPTIONS, "ipopt.tol": 1e-7, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
+    "ipopt.warm_start_bound_push": 1e-8, "ipopt.warm_start_mult_bound_push": 1e-8,
+    "ipopt.warm_start_slack_bound_push": 1e-8,
+}
+SOLVERS = ("ipopt", "fatrop")
+
+
+class NLPSolver:
+    r"""A CasADi ``nlpsol`` for one NLP, optionally with a fallback solver.
+
+    Args:
+        name: Name of the CasADi function.
+        nlp: The problem's ``{"x", "p", "f", "g"}`` dict.
+        solver: ``"ipopt"`` or ``"fatrop"``.
+        options: The solver's options (complete: nothing is merged here).
+        fallback: A solver that re-solves a problem this one does not converge on,
+            from the same guess; its results carry ``stats["fallback"] = True``.
+    """
+
+    def __init__(
+        self, name: str, nlp: dict, solver: str, options: dict[str, Any], fallback: NLPSolver | None = None,
+    ) -> None:
+        if solver not in SOLVERS:
+            raise ValueError(f"unknown solver {solver!r}; use one of {', '.join(SOLVERS)}.")
+        self.name, self.solver_name, self.fallback = name, solver, fallback
+        self.function = ca.nlpsol(name, solver, nlp, options)
+
+    def solve(
+        self, x0: Array, p: Array, lbx: Array, ubx: Array, lbg: Array, ubg: Array,
+        lam_x0: Array | None = None, lam_g0: Array | None = None,
+    ) -> tuple[dict[str, Array], dict[str, Any]]:
+        r"""Solve once.
+
+        Args:
+            x0: Initial guess of the decision vector.
+            p: Parameters.
+            lbx: Lower variable bounds.
+            ubx: Upper variable bounds.
+            lbg: Lower constraint bounds.
+            ubg: Upper constraint bounds.
+            lam_x0: Optional initial multipliers of the variable bounds.
+            lam_g0: Optional initial multipliers of the constraints (with ``lam_x0``).
+
+        Returns:
+            ``(result, stats)``: ``x``, ``lam_x``, ``lam_g`` as flat arrays and the
+            solver's statistics.
+        """
+        args = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+        if lam_x0 is not None:
+            args.update(lam_x0=lam_x0, lam_g0=lam_g0)
+        raw = self.function(**args)
+        stats = self.function.stats()
+        if not stats["success"] and self.fallback is not None:
+            result, stats = self.fallback.solve(**args)
+            return result, {**stats, "fallback": True}
+        return {key: np.asarray(raw[key]).ravel() for key in ("x", "lam_x", "lam_g")}, stats

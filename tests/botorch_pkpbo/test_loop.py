@@ -1,0 +1,130 @@
+import numpy as np
+import pytest
+import torch
+from botorch.exceptions.warnings import OptimizationWarning
+
+from botorch_pkpbo import (
+    PBOLoop,
+    PBOSettings,
+    PriorData,
+    PriorInformedPairwiseGP,
+    SettingsError,
+    find_map_utility,
+    grid,
+    next_pair,
+    select_pairs,
+)
+from botorch_pkpbo.loop import LoopError
+
+BOUNDS = ((0.0, 0.0), (1.0, 1.0))
+
+
+def utility(theta):
+    return -float(((np.asarray(theta) - 0.3) ** 2).sum())
+
+
+def small_prior():
+    points = grid(np.array(BOUNDS), 4)
+    u = np.array([utility(p) for p in points])
+    return PriorData.from_pairs(points, u, select_pairs(u, 9))
+
+
+def settings(**kwargs):
+    return PBOSettings(bounds=BOUNDS, num_restarts=2, raw_samples=32, **kwargs)
+
+
+def answer(pair):
+    return "a" if utility(pair[0]) >= utility(pair[1]) else "b"
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"bounds": ((0.0,), (0.0,))}, "lower < upper"),
+    ({"bounds": ((0.0, float("nan")), (1.0, 1.0))}, "finite"),
+    ({"bounds": ((0.0, 0.0, 0.0),)}, "2 x d"),
+    ({"beta": 0.0}, "beta"),
+    ({"beta": float("nan")}, "beta"),
+    ({"num_restarts": 0}, "num_restarts"),
+    ({"seed": -1}, "seed"),
+])
+def test_settings_reject_bad_values(bad, match):
+    with pytest.raises(SettingsError, match=match):
+        PBOSettings(**{"bounds": BOUNDS, **bad})
+
+
+def test_settings_round_trip_and_unknown_keys():
+    s = settings(beta=3.0, seed=4)
+    assert PBOSettings.from_dict(s.asdict()) == s
+    with pytest.raises(SettingsError, match="unknown PBO setting"):
+        PBOSettings.from_dict({**s.asdict(), "betta": 2.0})
+
+
+def test_loop_is_deterministic_and_leaves_global_rng_alone():
+    torch.manual_seed(123)
+    np.random.seed(123)
+    expected_torch, expected_numpy = torch.rand(3), np.random.rand(3)
+    torch.manual_seed(123)
+    np.random.seed(123)
+    pairs = []
+    for _ in range(2):
+        loop = PBOLoop(settings(seed=5), small_prior())
+        for _ in range(2):
+            loop.tell(answer(loop.ask()))
+        pairs.append(loop.ask())
+    np.testing.assert_array_equal(pairs[0][0], pairs[1][0])
+    # the caller's generators are where they were: the loop seeds only inside its own blocks
+    assert torch.equal(torch.rand(3), expected_torch)
+    np.testing.assert_array_equal(np.random.rand(3), expected_numpy)
+
+
+def test_restore_equals_continue():
+    loop = PBOLoop(settings(seed=1), small_prior())
+    answers = []
+    for winner in ("a", "none", "b"):
+        a, b = loop.ask()
+        loop.tell(winner)
+        answers.append((a, b, winner))
+    pending = loop.ask()
+    other = PBOLoop(settings(seed=1), small_prior())
+    other.restore(answers, pending)
+    assert other.n_answers == 3 and len(other.C) == 2
+    np.testing.assert_array_equal(other.ask()[0], pending[0])
+    fresh = PBOLoop(settings(seed=1), small_prior())
+    fresh.restore(answers)
+    np.testing.assert_allclose(fresh.ask()[0], pending[0])
+    with pytest.raises(LoopError, match="winner"):
+        fresh.restore([(a, b, "left")])
+
+
+def test_standard_loop_has_no_model_before_an_answer_and_random_first_pair():
+    loop = PBOLoop(settings(seed=3))
+    with pytest.raises(LoopError, match="no model"):
+        loop.model()
+    a, b = loop.ask()
+    assert np.all((a >= 0) & (a <= 1)) and not np.allclose(a, b)
+    with pytest.raises(LoopError, match="winner"):
+        loop.tell("c")
+
+
+def test_next_pair_replaces_a_collapsed_pair(monkeypatch):
+    X = torch.rand(4, 2, dtype=torch.float64)
+    model = PriorInformedPairwiseGP(X, torch.tensor([[0, 1], [2, 3]]))
+    bounds = torch.tensor(BOUNDS, dtype=torch.float64)
+    same = torch.tensor([[0.4, 0.4], [0.4, 0.4]], dtype=torch.float64)
+    monkeypatch.setattr("botorch_pkpbo.acquisition.optimize_acqf", lambda *a, **k: (same, torch.tensor(0.0)))
+    pair = next_pair(model, bounds, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(pair[0], same[0])
+    assert (pair[0] - pair[1]).abs().max() > 1e-3
+    assert ((pair[1] >= 0) & (pair[1] <= 1)).all()
+    again = next_pair(model, bounds, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(again, pair)  # the fallback draw comes from the generator
+
+
+def test_map_search_warns_when_it_does_not_converge():
+    X = torch.rand(6, 2, dtype=torch.float64)
+    C = torch.tensor([[0, 1], [1, 2], [2, 3], [3, 4], [4, 5]])
+    model = PriorInformedPairwiseGP(X, C)
+    prior_mean = torch.zeros(model.n, dtype=torch.float64)
+    with pytest.warns(OptimizationWarning, match="MAP search stopped after 1 Newton steps"):
+        find_map_utility(x0=prior_mean, prior_mean=prior_mean, covar=model.covar.detach(),
+                         covar_chol=model.covar_chol.detach(), D=model.D, likelihood=model.likelihood,
+                         xtol=1e-30, max_iter=1)
