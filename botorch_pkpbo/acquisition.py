@@ -1,8 +1,13 @@
 r"""Choosing the next pair of a PBO loop with BoTorch's EUBO.
 
-A thin, documented wrapper around ``optimize_acqf(q=2)`` on
+Thin, documented wrappers around ``optimize_acqf`` on
 :class:`~botorch.acquisition.preference.AnalyticExpectedUtilityOfBestOption`
-[Theiner2025prior]_ that never returns a pair the preference GP could not tell apart.
+[Theiner2025prior]_ that never return a pair the preference GP could not tell apart:
+
+* :func:`next_pair`: both rides by EUBO (``q = 2``), as in the paper;
+* :func:`next_pair_against_incumbent`: the model's incumbent (its posterior-mean
+  argmax) against EUBO's best challenger (``q = 1`` with ``previous_winner``), so that
+  every pair, the first one included, contains what the model believes is best.
 """
 
 from __future__ import annotations
@@ -46,7 +51,40 @@ def next_pair(
     pair, _ = optimize_acqf(
         acqf, bounds=bounds, q=2, num_restarts=num_restarts, raw_samples=raw_samples
     )
-    if (pair[0] - pair[1]).abs().max() < DISTINCT_ATOL:
+    return _distinct(pair[0], pair[1], bounds, generator)
+
+
+def next_pair_against_incumbent(
+    model: PairwiseGP,
+    bounds: Tensor,
+    incumbent: Tensor,
+    num_restarts: int = 8,
+    raw_samples: int = 256,
+    generator: torch.Generator | None = None,
+) -> Tensor:
+    r"""The incumbent and the challenger maximizing EUBO against it.
+
+    Args:
+        model: A fitted ``PairwiseGP`` (or subclass).
+        bounds: A ``2 x d`` tensor of box bounds.
+        incumbent: A ``d`` tensor, e.g. the posterior-mean argmax.
+        num_restarts: Restarts of ``optimize_acqf``.
+        raw_samples: Raw samples of ``optimize_acqf``.
+        generator: Torch generator for the fallback draw (see :func:`next_pair`).
+
+    Returns:
+        A ``2 x d`` tensor ``[incumbent, challenger]``.
+    """
+    acqf = AnalyticExpectedUtilityOfBestOption(pref_model=model, previous_winner=incumbent.reshape(1, -1))
+    challenger, _ = optimize_acqf(
+        acqf, bounds=bounds, q=1, num_restarts=num_restarts, raw_samples=raw_samples
+    )
+    return _distinct(incumbent.reshape(-1).to(challenger), challenger[0], bounds, generator)
+
+
+def _distinct(first: Tensor, second: Tensor, bounds: Tensor, generator: torch.Generator | None) -> Tensor:
+    r"""``[first, second]``, with ``second`` replaced by a uniform draw if the two coincide."""
+    if (first - second).abs().max() < DISTINCT_ATOL:
         u = torch.rand(bounds.shape[-1], generator=generator, dtype=bounds.dtype)
-        pair = torch.stack([pair[0], bounds[0] + u * (bounds[1] - bounds[0])])
-    return pair.detach()
+        second = bounds[0] + u * (bounds[1] - bounds[0])
+    return torch.stack([first, second]).detach()

@@ -24,6 +24,7 @@ import warnings
 import torch
 from botorch.exceptions.warnings import OptimizationWarning
 from botorch.models.likelihoods.pairwise import PairwiseLikelihood
+from botorch.models.pairwise_gp import PairwiseGP
 from torch import Tensor
 
 _ARMIJO = 1e-4
@@ -133,3 +134,31 @@ def _armijo_step(
     # No decrease found: the iterate is optimal to machine precision; stay.
     step = torch.where(pending, torch.zeros_like(step), step)
     return step, new_obj
+
+
+def laplace_log_evidence(model: PairwiseGP) -> Tensor:
+    r"""Laplace approximation of ``log p(D | hyperparameters)`` of a fitted preference GP.
+
+    ``sum_l log Phi(z_l(f)) - 1/2 (f - mu)^T K^{-1} (f - mu) - 1/2 log det(I + K W)`` at the
+    MAP ``f`` [Chu2005preference]_: the evidence BoTorch's
+    ``PairwiseLaplaceMarginalLogLikelihood`` maximizes, without the hyperparameter
+    priors, so that two models' evidences of the same data can be compared.
+
+    Args:
+        model: A ``PairwiseGP`` (or subclass) with data, after its MAP search.
+
+    Returns:
+        A ``batch_shape`` tensor (detached).
+    """
+    with torch.no_grad():
+        f = model.utility.detach()
+        transformed = model.transform_inputs(model.datapoints)
+        centred = (f - model._prior_mean(transformed).detach()).unsqueeze(-1)
+        covar_chol = model.covar_chol.detach()
+        whitened = torch.linalg.solve_triangular(covar_chol, centred, upper=False)
+        W = model.likelihood.negative_log_hessian_sum(utility=f, D=model.D).detach()
+        Lt = covar_chol.transpose(-1, -2)
+        eye = torch.eye(f.shape[-1], dtype=f.dtype, device=f.device)
+        logdet = torch.linalg.slogdet(eye + Lt @ W @ covar_chol).logabsdet  # = log det(I + K W)
+        log_lik = model.likelihood.log_p(utility=f, D=model.D).sum(-1)
+        return log_lik - 0.5 * whitened.square().sum((-1, -2)) - 0.5 * logdet

@@ -135,6 +135,9 @@ class SplitProbitLikelihood(PairwiseLikelihood):
             self.register_prior("beta_prior", prior, _beta_param, _beta_closure)
         self.beta = beta_value
         self.simulated: Tensor | None = None
+        #: ``(batch_shape x) n`` prior-mean utilities ``m`` added to the (residual) utilities
+        #: in every comparison, set by the model; ``None`` means zero.
+        self.utility_offset: Tensor | None = None
 
     @property
     def beta(self) -> Tensor:
@@ -173,6 +176,11 @@ class SplitProbitLikelihood(PairwiseLikelihood):
 
     def _z_and_scale(self, utility: Tensor, D: Tensor) -> tuple[Tensor, Tensor]:
         scale = self.noise_scale(D.shape[-2], utility)
+        if self.utility_offset is not None:
+            if self.utility_offset.shape[-1] != utility.shape[-1]:
+                raise ValueError(f"The likelihood's utility offset has {self.utility_offset.shape[-1]} entries "
+                                 f"but there are {utility.shape[-1]} utilities.")
+            utility = utility + self.utility_offset.to(utility)
         diff = (D.to(utility) @ utility.unsqueeze(-1)).squeeze(-1)
         return diff / (math.sqrt(2.0) * scale), scale
 

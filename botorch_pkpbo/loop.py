@@ -1,11 +1,17 @@
 r"""An in-memory ask/tell PBO loop, standard or prior-informed [Theiner2025prior]_.
 
 Each :meth:`PBOLoop.ask` fits a fresh model to all answers so far (a deterministic
-function of the data: the same answers give the same next pair) and maximizes EUBO
-with :func:`~botorch_pkpbo.acquisition.next_pair`. With prior data the model is a
-:class:`~botorch_pkpbo.models.PriorInformedPairwiseGP`; without, it is BoTorch's
-:class:`~botorch.models.PairwiseGP` and the first pair is drawn at random, as in
-standard PBO. :class:`botorch_pkpbo.session.PreferenceSession` adds durable storage.
+function of the data: the same answers give the same next pair) and maximizes EUBO.
+With prior data the model is a :class:`~botorch_pkpbo.models.PriorInformedPairwiseGP`
+built as :class:`~botorch_pkpbo.settings.PBOSettings` says: the virtual DM's utilities
+as prior mean, its comparisons with noise ``beta`` (fixed, learned, or growing with
+the answers), and optionally evidence-based selection against the plain model. The
+pair is either both EUBO rides (:func:`~botorch_pkpbo.acquisition.next_pair`, the
+paper's) or the incumbent against EUBO's challenger
+(:func:`~botorch_pkpbo.acquisition.next_pair_against_incumbent`). Without prior data
+the model is BoTorch's :class:`~botorch.models.PairwiseGP` and the first pair is
+drawn at random, as in standard PBO. :class:`botorch_pkpbo.session.PreferenceSession`
+adds durable storage.
 
 Randomness is local to the loop: every fit and acquisition runs inside
 :func:`isolated_rng`, which seeds torch's and NumPy's generators from the loop's seed
@@ -16,7 +22,9 @@ and the step, and restores the caller's generator states afterwards (BoTorch's
 from __future__ import annotations
 
 import contextlib
+import copy
 import logging
+import math
 import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import replace
@@ -33,11 +41,14 @@ from botorch.models import PairwiseGP
 from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
 from botorch.models.transforms.input import Normalize
 from botorch.optim import optimize_acqf
+from gpytorch.priors import LogNormalPrior
 
-from botorch_pkpbo.acquisition import next_pair
+from botorch_pkpbo.acquisition import next_pair, next_pair_against_incumbent
+from botorch_pkpbo.laplace import laplace_log_evidence
 from botorch_pkpbo.models import PriorInformedPairwiseGP
 from botorch_pkpbo.prior_data import PriorData
 from botorch_pkpbo.settings import PBOSettings
+from botorch_pkpbo.utility_prior import UtilityPrior
 
 Array = npt.NDArray[np.float64]
 WINNERS = ("a", "b", "none")
@@ -92,12 +103,19 @@ class PBOLoop:
         self.d = settings.dim
         if prior is not None and prior.datapoints.shape[-1] != self.d:
             raise LoopError(f"prior has d={prior.datapoints.shape[-1]} but bounds have d={self.d}.")
+        if prior is not None and not settings.uses_prior():
+            raise LoopError("the settings use neither the prior mean nor the simulated comparisons; "
+                            "pass prior=None for standard PBO.")
         self.prior = prior
+        self._utility_prior_template: UtilityPrior | None = None
         self.X = torch.empty(0, self.d, dtype=torch.float64)
         self.C = torch.empty(0, 2, dtype=torch.long)
         self.pending: tuple[Array, Array] | None = None
         self.n_answers = 0
         self._model: PairwiseGP | None = None
+        self._best: tuple[Array, float] | None = None
+        #: Which model the last fit used: ``"prior"`` or ``"plain"`` (evidence selection).
+        self.selected_model: str | None = None
 
     @classmethod
     def from_options(cls, bounds: npt.ArrayLike, prior: PriorData | None = None, **options: Any) -> PBOLoop:
@@ -116,13 +134,24 @@ class PBOLoop:
                                dtype=torch.float64)
                 pair = self.bounds[0] + u * (self.bounds[1] - self.bounds[0])
             else:
-                model = self.model()
-                generator = torch.Generator().manual_seed(self.settings.seed * 100_003 + self.n_answers)
-                with isolated_rng(self._step_seed(_ASK)):
-                    pair = next_pair(model, self.bounds, self.settings.num_restarts,
-                                     self.settings.raw_samples, generator)
+                pair = self._acquire()
             self.pending = (pair[0].numpy().copy(), pair[1].numpy().copy())
         return self.pending
+
+    def _acquire(self) -> torch.Tensor:
+        s = self.settings
+        generator = torch.Generator().manual_seed(s.seed * 100_003 + self.n_answers)
+        against_incumbent = s.acquisition == "eubo_incumbent" or (
+            s.acquisition == "incumbent_first" and len(self.C) == 0)
+        if against_incumbent and self.prior is not None:
+            incumbent = torch.as_tensor(self.incumbent())
+            model = self.model()
+            with isolated_rng(self._step_seed(_ASK)):
+                return next_pair_against_incumbent(model, self.bounds, incumbent, s.num_restarts,
+                                                   s.raw_samples, generator)
+        model = self.model()
+        with isolated_rng(self._step_seed(_ASK)):
+            return next_pair(model, self.bounds, s.num_restarts, s.raw_samples, generator)
 
     def tell(self, winner: str) -> None:
         r"""Record the answer to the pending pair: ``"a"``, ``"b"`` or ``"none"``.
@@ -148,7 +177,7 @@ class PBOLoop:
         order = [0, 1] if winner == "a" else [1, 0]
         self.C = torch.cat([self.C, torch.tensor([order]) + len(self.X)])
         self.X = torch.cat([self.X, pair])
-        self._model = None
+        self._model, self._best = None, None
 
     def restore(self, answers: Sequence[Answer], pending: tuple[npt.ArrayLike, npt.ArrayLike] | None = None) -> None:
         r"""Replace the loop's state by recorded answers and an optional pending pair.
@@ -160,7 +189,7 @@ class PBOLoop:
         """
         self.X = torch.empty(0, self.d, dtype=torch.float64)
         self.C = torch.empty(0, 2, dtype=torch.long)
-        self._model = None
+        self._model, self._best = None, None
         for theta_a, theta_b, winner in answers:
             if winner not in WINNERS:
                 raise LoopError(f"winner must be one of {WINNERS}, got {winner!r}.")
@@ -179,36 +208,105 @@ class PBOLoop:
                 self._model = self._fitted_model()
         return self._model
 
-    def _fitted_model(self) -> PairwiseGP:
+    @property
+    def beta(self) -> float:
+        r"""The simulated comparisons' ``beta`` for the current number of comparisons."""
         s = self.settings
-        transform = Normalize(self.d, bounds=self.bounds)
+        growth = 1.0 + len(self.C) / s.beta_doubling_answers if s.beta_doubling_answers > 0 else 1.0
+        return s.beta * growth
+
+    def _utility_prior(self) -> UtilityPrior | None:
+        if not self.settings.prior_mean or self.prior is None:
+            return None
+        if self._utility_prior_template is None:  # the interpolation is solved once per loop
+            self._utility_prior_template = UtilityPrior.from_grid(
+                self.prior.grid, self.prior.utilities, self.settings.bounds_array)
+        return copy.deepcopy(self._utility_prior_template)  # a fresh scale each fit: results depend on data only
+
+    def _fitted_model(self) -> PairwiseGP:
         if self.prior is None:
-            model = PairwiseGP(self.X, self.C, input_transform=transform)
-        else:
-            model = PriorInformedPairwiseGP.from_comparison_sets(
-                self.X, self.C, self.prior.datapoints, self.prior.comparisons,
-                beta=s.beta, learn_beta=s.learn_beta, input_transform=transform,
-            )
-        try:
-            fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
-        except ModelFittingError as exc:
-            # A passenger session must go on: keep the hyperparameters the fit
-            # restored and say so, rather than stop the loop.
-            logger.warning("hyperparameter fit failed (%s); using the model's current hyperparameters.", exc)
-            warnings.warn(f"hyperparameter fit failed ({exc}); using the model's current "
-                          "hyperparameters for this iteration.", OptimizationWarning, stacklevel=3)
+            self.selected_model = "plain"
+            return _fit(PairwiseGP(self.X, self.C, input_transform=self._transform()))
+        model = self._prior_model()
+        self.selected_model = "prior"
+        if self.settings.model_selection == "evidence" and len(self.C) > 0:
+            plain = _fit(PriorInformedPairwiseGP(self.X, self.C, input_transform=self._transform()))
+            gain = self._evidence_given_prior(model) - float(laplace_log_evidence(plain))
+            logger.info("log p(D | prior) - log p(D) = %.3f after %d comparisons", gain, len(self.C))
+            if gain < 0:
+                self.selected_model = "plain"
+                return plain
         return model
 
+    def _transform(self) -> Normalize:
+        return Normalize(self.d, bounds=self.bounds)
+
+    def _prior_model(self) -> PriorInformedPairwiseGP:
+        s, prior = self.settings, self.prior
+        kwargs = {"input_transform": self._transform(), "utility_prior": self._utility_prior()}
+        if s.simulated_comparisons:
+            beta_prior = LogNormalPrior(math.log(self.beta), s.beta_prior_scale) if s.learn_beta else None
+            model = PriorInformedPairwiseGP.from_comparison_sets(
+                self.X, self.C, prior.datapoints, prior.comparisons, beta=self.beta,
+                learn_beta=s.learn_beta, beta_prior=beta_prior, **kwargs)
+        elif len(self.C) > 0:
+            model = PriorInformedPairwiseGP(self.X, self.C, **kwargs)
+        else:  # the prior mean alone, before the first answer: nothing to fit
+            return PriorInformedPairwiseGP(None, None, **kwargs)
+        return _fit(model)
+
+    def _evidence_given_prior(self, model: PriorInformedPairwiseGP) -> float:
+        r"""``log p(D | prior)``: with simulated comparisons ``log p(D, D_sim) - log p(D_sim)``
+        at the joint fit's hyperparameters; with the prior mean alone ``log p(D)``."""
+        evidence = float(laplace_log_evidence(model))
+        if not self.settings.simulated_comparisons:
+            return evidence
+        simulation_only = PriorInformedPairwiseGP(
+            self.prior.datapoints, self.prior.comparisons, simulated=self.prior.simulated,
+            beta=float(model.likelihood.beta), covar_module=copy.deepcopy(model.covar_module),
+            input_transform=self._transform(), utility_prior=copy.deepcopy(model.utility_prior))
+        return evidence - float(laplace_log_evidence(simulation_only))
+
+    def incumbent(self) -> Array:
+        r"""What the loop believes is best (see :meth:`best`)."""
+        return self.best()[0]
+
     def best(self) -> tuple[Array, float]:
-        r"""The ``theta`` maximizing the posterior mean utility, and that mean."""
-        model = self.model()
-        with isolated_rng(self._step_seed(_BEST)):
-            candidate, value = optimize_acqf(
-                PosteriorMean(model), bounds=self.bounds, q=1,
-                num_restarts=self.settings.num_restarts, raw_samples=self.settings.raw_samples,
-            )
-        return candidate[0].detach().numpy().copy(), float(value)
+        r"""The recommended ``theta`` and its posterior mean utility (cached).
+
+        Before the passenger's first comparison, a prior-informed loop recommends the
+        virtual DM's best grid point: a utility the DM computed, not an interpolation
+        of it. Afterwards: the ``theta`` maximizing the posterior mean.
+        """
+        if self._best is None:
+            model = self.model()
+            if len(self.C) == 0 and self.prior is not None:
+                theta = torch.as_tensor(self.prior.grid[int(np.argmax(self.prior.utilities))]).reshape(1, -1)
+                value = PosteriorMean(model)(theta.unsqueeze(0))
+                self._best = (theta[0].numpy().copy(), float(value))
+            else:
+                with isolated_rng(self._step_seed(_BEST)):
+                    candidate, value = optimize_acqf(
+                        PosteriorMean(model), bounds=self.bounds, q=1,
+                        num_restarts=self.settings.num_restarts, raw_samples=self.settings.raw_samples,
+                    )
+                self._best = (candidate[0].detach().numpy().copy(), float(value))
+        best, value = self._best
+        return best.copy(), value
 
     def with_settings(self, **changes: Any) -> PBOLoop:
         r"""A new, empty loop with some settings changed (same prior)."""
         return PBOLoop(replace(self.settings, **changes), self.prior)
+
+
+def _fit(model: PairwiseGP) -> PairwiseGP:
+    r"""Fit the hyperparameters; a failed fit keeps the restored ones, with a warning."""
+    try:
+        fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
+    except ModelFittingError as exc:
+        # A passenger session must go on: keep the hyperparameters the fit restored
+        # and say so, rather than stop the loop.
+        logger.warning("hyperparameter fit failed (%s); using the model's current hyperparameters.", exc)
+        warnings.warn(f"hyperparameter fit failed ({exc}); using the model's current "
+                      "hyperparameters for this iteration.", OptimizationWarning, stacklevel=3)
+    return model

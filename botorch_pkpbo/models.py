@@ -25,6 +25,7 @@ import warnings
 from typing import Any
 
 import torch
+from botorch.exceptions.errors import UnsupportedError
 from botorch.exceptions.warnings import InputDataWarning
 from botorch.models.pairwise_gp import PairwiseGP, _scaled_psd_safe_cholesky
 from botorch.models.transforms.input import InputTransform
@@ -39,6 +40,7 @@ from torch import Tensor
 
 from botorch_pkpbo.laplace import find_map_utility
 from botorch_pkpbo.likelihoods import SplitProbitLikelihood
+from botorch_pkpbo.utility_prior import UtilityPrior
 from botorch_pkpbo.validation import (
     check_comparisons,
     check_consolidated_comparisons,
@@ -71,6 +73,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
         beta_prior: Prior | None = None,
         covar_module: ScaleKernel | None = None,
         input_transform: InputTransform | None = None,
+        utility_prior: UtilityPrior | None = None,
         **kwargs: Any,
     ) -> None:
         r"""
@@ -89,6 +92,10 @@ class PriorInformedPairwiseGP(PairwiseGP):
             covar_module: A ``ScaleKernel``; defaults to
                 :func:`default_covar_module`.
             input_transform: An input transform, e.g. ``Normalize(d, bounds=...)``.
+            utility_prior: A numeric prior mean ``m(x)`` of the utility (on
+                transformed inputs), e.g. the virtual DM's utilities
+                (:class:`~botorch_pkpbo.utility_prior.UtilityPrior`); its scale is
+                fitted with the kernel. ``None``: zero mean, as ``PairwiseGP``.
             **kwargs: Passed to ``PairwiseGP`` (``jitter``, ``xtol``,
                 ``consolidate_rtol``, ``consolidate_atol``, ``maxfev``; ``maxfev``
                 caps the Newton steps of the MAP search).
@@ -98,6 +105,11 @@ class PriorInformedPairwiseGP(PairwiseGP):
                 dim=1 if datapoints.ndim == 1 else datapoints.shape[-1],
                 batch_shape=datapoints.shape[:-2],
             )
+        elif covar_module is None and utility_prior is not None:
+            covar_module = default_covar_module(dim=utility_prior.points.shape[-1])
+        # Held outside the module tree until Module.__init__ has run; installed before
+        # the first MAP search (PairwiseGP's __init__ ends with one).
+        object.__setattr__(self, "_pending_utility_prior", (utility_prior,))
         likelihood = SplitProbitLikelihood(
             beta=beta, learn_beta=learn_beta, beta_prior=beta_prior
         )
@@ -113,6 +125,12 @@ class PriorInformedPairwiseGP(PairwiseGP):
             input_transform=input_transform,
             **kwargs,
         )
+        if datapoints is None:
+            self._num_outputs = 1  # PairwiseGP sets it with the first data; BoTorch reads it earlier
+            if utility_prior is not None:
+                # A prior-only model (the prior mean before any comparison) is used by
+                # acquisition functions, which take dtype and device from datapoints.
+                self.consolidated_datapoints = torch.empty(0, utility_prior.points.shape[-1], dtype=torch.float64)
 
     # ------------------------------------------------------------------ data
     @property
@@ -204,6 +222,8 @@ class PriorInformedPairwiseGP(PairwiseGP):
         self._update_covar(datapoints)
         prior_mean = self._prior_mean(datapoints).detach()
         prior_mean = prior_mean.expand(*self.batch_shape, self.n)
+        offset = self._utility_offset(datapoints)
+        self.likelihood.utility_offset = None if offset is None else offset.detach()
         f = find_map_utility(
             x0=self._warm_start(prior_mean),
             prior_mean=prior_mean,
@@ -215,6 +235,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
             max_iter=100 if self._maxfev is None else self._maxfev,
         )
         self._x0 = f.clone()
+        self.likelihood.utility_offset = offset  # with its gradient, for the evidence
         self.likelihood_hess = self.likelihood.negative_log_hessian_sum(utility=f, D=self.D)
         self.pred_cov_fac_need_update = True
         self.hlcov_eye = torch.empty(*self.likelihood_hess.shape[:-2], self.n, self.n)
@@ -254,8 +275,14 @@ class PriorInformedPairwiseGP(PairwiseGP):
         Returns:
             A ``MultivariateNormal`` over the ``q`` points.
         """
-        if self.training or settings.prior_mode.on() or self._has_no_data():
+        if self.training:
             return super().forward(datapoints)
+        if settings.prior_mode.on() or self._has_no_data():
+            prior = super().forward(datapoints)
+            if self.utility_prior is None:
+                return prior
+            mean = prior.mean + self.utility_prior(self.transform_inputs(datapoints))
+            return MultivariateNormal(mean=mean, covariance_matrix=prior.lazy_covariance_matrix)
         transformed_dp = self.transform_inputs(self.datapoints)
         if self.utility is None:
             self._update(transformed_dp)
@@ -265,11 +292,34 @@ class PriorInformedPairwiseGP(PairwiseGP):
         X, X_new = self._transform_batch_shape(transformed_dp, X_new)
         covar_new_train = self._calc_covar(X_new, X)
         mean = (covar_new_train @ self._posterior_weights).squeeze(-1) + self._prior_mean(X_new)
+        if self.utility_prior is not None:
+            mean = mean + self.utility_prior(X_new)
         reduction = covar_new_train @ self._posterior_precision @ covar_new_train.transpose(-1, -2)
         covar = self._calc_covar(X_new, X_new) - reduction
         scale = self.covar_module.outputscale.unsqueeze(-1).unsqueeze(-1).detach()
         root = _scaled_psd_safe_cholesky(matrix=covar, scale=scale, jitter=self._jitter)
         return MultivariateNormal(mean=mean, covariance_matrix=RootLinearOperator(root))
+
+    def _set_transformed_inputs(self) -> None:
+        # BoTorch indexes train_inputs[0], which a model without data does not have.
+        if self.train_inputs:
+            super()._set_transformed_inputs()
+
+    @property
+    def utility_prior(self) -> UtilityPrior | None:
+        r"""The numeric prior mean ``m(x)``, if any (the MAP utilities are ``f - m``)."""
+        pending = self.__dict__.pop("_pending_utility_prior", None)
+        if pending is not None and pending[0] is not None:
+            self.utility_prior_module = pending[0]
+        return self._modules.get("utility_prior_module")
+
+    def _utility_offset(self, datapoints: Tensor) -> Tensor | None:
+        prior = self.utility_prior
+        if prior is None:
+            return None
+        if datapoints.ndim > 2:
+            raise UnsupportedError("a utility prior is supported for non-batched models only.")
+        return prior(datapoints)
 
     def _warm_start(self, prior_mean: Tensor) -> Tensor:
         previous = self._x0

@@ -15,6 +15,10 @@ import numpy as np
 import numpy.typing as npt
 
 
+ACQUISITIONS = ("eubo", "eubo_incumbent", "incumbent_first")
+MODEL_SELECTIONS = ("none", "evidence")
+
+
 class SettingsError(ValueError):
     r"""A setting that is out of range or unknown."""
 
@@ -33,6 +37,27 @@ class PBOSettings:
             and the seed.
         num_restarts: ``optimize_acqf`` restarts.
         raw_samples: ``optimize_acqf`` raw samples.
+        acquisition: ``"eubo"``: both rides by EUBO (``q = 2``, the paper's);
+            ``"eubo_incumbent"``: every pair is the incumbent against EUBO's best
+            challenger; ``"incumbent_first"``: only the first pair is, later pairs
+            are EUBO's. The incumbent is the posterior-mean argmax, and before any
+            answer the virtual DM's best grid point, so the first ride already uses
+            what the prior knows.
+        prior_mean: Use the virtual DM's utilities as the GP's prior mean
+            (:class:`~botorch_pkpbo.utility_prior.UtilityPrior`, its scale fitted).
+        simulated_comparisons: Use the virtual DM's comparisons (split probit
+            likelihood, noise ``beta``), as in the paper.
+        beta_doubling_answers: If positive, the simulated comparisons' ``beta``
+            grows as ``beta (1 + n / beta_doubling_answers)`` with the number ``n``
+            of the passenger's comparisons, so the prior fades with evidence;
+            ``0``: fixed.
+        beta_prior_scale: Standard deviation in log space of the log-normal prior
+            on a learned ``beta`` (median ``beta``); larger lets the evidence
+            down-weight the simulation more.
+        model_selection: ``"evidence"``: after each answer, use the prior-informed
+            model only while the Laplace evidence of the passenger's answers given
+            the prior, ``log p(D | prior)``, beats that of the plain model,
+            ``log p(D)``; ``"none"``: always the prior-informed model.
     """
 
     bounds: tuple[tuple[float, ...], tuple[float, ...]]
@@ -41,6 +66,12 @@ class PBOSettings:
     seed: int = 0
     num_restarts: int = 8
     raw_samples: int = 256
+    acquisition: str = "incumbent_first"
+    prior_mean: bool = False
+    simulated_comparisons: bool = True
+    beta_doubling_answers: float = 0.0
+    beta_prior_scale: float = 1.0
+    model_selection: str = "evidence"
 
     def __post_init__(self) -> None:
         bounds = np.asarray(self.bounds, dtype=np.float64)
@@ -57,6 +88,39 @@ class PBOSettings:
                 raise SettingsError(f"{name} must be a positive integer, got {value!r}.")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SettingsError(f"seed must be a non-negative integer, got {self.seed!r}.")
+        if self.acquisition not in ACQUISITIONS:
+            raise SettingsError(f"acquisition must be one of {ACQUISITIONS}, got {self.acquisition!r}.")
+        if self.model_selection not in MODEL_SELECTIONS:
+            raise SettingsError(f"model_selection must be one of {MODEL_SELECTIONS}, got {self.model_selection!r}.")
+        for name in ("beta_doubling_answers", "beta_prior_scale"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise SettingsError(f"{name} must be a finite number >= 0, got {value!r}.")
+        if self.beta_prior_scale == 0:
+            raise SettingsError("beta_prior_scale must be positive.")
+        if self.learn_beta and self.beta <= 1.0:
+            raise SettingsError(f"a learned beta is constrained to beta > 1; start it above 1, got {self.beta}.")
+
+    @classmethod
+    def for_method(cls, method: str, bounds: npt.ArrayLike, **overrides: Any) -> PBOSettings:
+        r"""Settings of a named method (see :data:`METHODS`) over ``bounds``.
+
+        Args:
+            method: A key of :data:`METHODS`.
+            bounds: ``2 x d`` box of ``theta``.
+            **overrides: Further fields (``seed``, ``num_restarts``, ...).
+
+        Returns:
+            The settings.
+        """
+        if method not in METHODS:
+            raise SettingsError(f"unknown method {method!r}; choose one of {sorted(METHODS)}.")
+        values = {**METHODS[method], **overrides}
+        return cls(bounds=np.asarray(bounds, dtype=np.float64).tolist(), **values)
+
+    def uses_prior(self) -> bool:
+        r"""Whether the settings use the prior data at all."""
+        return self.prior_mean or self.simulated_comparisons
 
     @property
     def bounds_array(self) -> npt.NDArray[np.float64]:
@@ -84,3 +148,13 @@ class PBOSettings:
         if "bounds" not in values:
             raise SettingsError("PBO settings need 'bounds'.")
         return cls(**values)
+
+
+#: Named methods: field values over the defaults. ``pk_pbo`` is the library's default;
+#: ``pk_pbo_paper`` is the paper's method [Theiner2025prior]_ (243 simulated comparisons
+#: with fixed ``beta = 10``, both rides by EUBO, zero prior mean).
+METHODS: dict[str, dict[str, Any]] = {
+    "pk_pbo": {},
+    "pk_pbo_paper": {"beta": 10.0, "learn_beta": False, "acquisition": "eubo", "prior_mean": False,
+                     "simulated_comparisons": True, "beta_doubling_answers": 0.0, "model_selection": "none"},
+}

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from botorch_pkpbo.session import PreferenceSession, SessionError
-from botorch_pkpbo.settings import SettingsError
+from botorch_pkpbo.settings import METHODS, PBOSettings, SettingsError
 from pkpbo.pipeline import (
     DEFAULT_CACHE,
     MissingExtraError,
@@ -73,10 +73,12 @@ def cmd_prior_build(args) -> int:
 
 def cmd_session_new(args) -> int:
     spec = PlannerSpec.from_user(args.track, args.step)  # fail now, not at the first ride
-    session = PreferenceSession.create(args.file, DEFAULT_THETA_BOUNDS, prior=args.prior, beta=args.beta,
-                                       seed=args.seed, metadata={"planner": spec.asdict()})
-    kind = "prior-informed" if args.prior else "standard"
-    print(f"created {args.file} ({kind} PBO, beta {args.beta}, seed {args.seed}); next: pkpbo session ask {args.file}")
+    overrides = {"seed": args.seed, **({} if args.beta is None else {"beta": args.beta})}
+    settings = PBOSettings.for_method(args.method, DEFAULT_THETA_BOUNDS, **overrides)
+    session = PreferenceSession.create(args.file, prior=args.prior, settings=settings,
+                                       metadata={"planner": spec.asdict()})
+    kind = f"prior-informed, {args.method}" if args.prior else "standard"
+    print(f"created {args.file} ({kind} PBO, beta {settings.beta}, seed {args.seed}); next: pkpbo session ask {args.file}")
     session.close()
     return 0
 
@@ -184,6 +186,13 @@ def cmd_experiment(args) -> int:
     return 0
 
 
+def cmd_scorecard(args) -> int:
+    from pkpbo.study.scorecard import main as scorecard
+
+    scorecard(args.rest)
+    return 0
+
+
 def cmd_demo(args) -> int:
     from pkpbo.study.experiment import main as experiment
 
@@ -229,7 +238,9 @@ def parser() -> argparse.ArgumentParser:
     p = command(session, "new", cmd_session_new, "create a session file", "pkpbo session new alice.pkpbo --prior prior.npz")
     p.add_argument("file", type=Path)
     p.add_argument("--prior", type=Path, help="prior file from `pkpbo prior build` (default: standard PBO)")
-    p.add_argument("--beta", type=float, default=10.0)
+    p.add_argument("--method", choices=sorted(METHODS), default="pk_pbo",
+                   help="prior-informed method (default pk_pbo; pk_pbo_paper is the paper's)")
+    p.add_argument("--beta", type=float, default=None, help="sigma_sim / sigma (default: the method's, 10)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--track", help="centreline CSV of the rides (default: built-in course)")
     p.add_argument("--step", type=float, default=5.0)
@@ -253,13 +264,23 @@ def parser() -> argparse.ArgumentParser:
     p = command(sub, "experiment", cmd_experiment, "the paper's simulation study (see its --help)",
                 "pkpbo experiment --quick")
     p.add_argument("rest", nargs=argparse.REMAINDER)
+    p = command(sub, "scorecard", cmd_scorecard, "all leave-one-out passengers + misleading prior, noise-free "
+                "and noisy (see its --help)", "pkpbo scorecard --trials 5 --workers 2")
+    p.add_argument("rest", nargs=argparse.REMAINDER)
     p = command(sub, "demo", cmd_demo, "the end-to-end demo (quick experiment)", "pkpbo demo")
     p.add_argument("--output", type=Path)
     return top
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    top = parser()
+    if argv and argv[0] in ("experiment", "scorecard") and len(argv) > 1 and argv[1] not in ("-h", "--help"):
+        # these commands parse their own options (argparse's REMAINDER drops leading options)
+        args = top.parse_args(argv[:1])
+        args.rest = argv[1:]
+    else:
+        args = top.parse_args(argv)
     if args.command == "session" and args.session_command == "answer" and (args.winner is None) == (args.simulate is None):
         print("pkpbo: error: give the winner (a, b or none) or --simulate STYLE, not both or neither.", file=sys.stderr)
         return 2

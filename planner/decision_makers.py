@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
-from scipy.special import ndtr
+from scipy.special import ndtr, ndtri
 
 from planner.driver_model import DriverModel
 
@@ -143,3 +143,38 @@ class SimulatedPassenger(VirtualDecisionMaker):
             z = np.where(np.isnan(z), 0.0, z)  # both failed: a coin flip
             answer = self.rng.random(u_a.shape) < ndtr(z)
         return bool(answer) if answer.ndim == 0 else answer
+
+
+def calibrated_noise_std(
+    grid_utilities: npt.ArrayLike, points_per_dim: int, wrong_answer_rate: float = 0.2,
+) -> float:
+    r"""Probit noise of a passenger who gets a typical small difference wrong at a given rate.
+
+    The rule: a pair whose utility difference ``delta`` is the median difference between
+    neighbouring grid points (one grid step apart in one coordinate) is answered wrongly
+    with probability ``wrong_answer_rate``. With :class:`SimulatedPassenger`'s model,
+    ``P(wrong) = Phi(-delta / (sqrt(2) sigma))``, so
+    ``sigma = delta / (sqrt(2) Phi^{-1}(1 - wrong_answer_rate))``.
+
+    Args:
+        grid_utilities: Utilities of a full factorial grid (last dimension fastest,
+            as :func:`botorch_pkpbo.prior_data.grid`); non-finite values are skipped.
+        points_per_dim: Grid points per dimension.
+        wrong_answer_rate: Error rate at the median neighbour difference, in ``(0, 0.5)``.
+
+    Returns:
+        The noise standard deviation ``sigma`` (utility units).
+    """
+    u = np.asarray(grid_utilities, dtype=np.float64)
+    d = round(math.log(u.size, points_per_dim)) if u.size > 1 else 0
+    if d < 1 or points_per_dim**d != u.size:
+        raise ValueError(f"{u.size} utilities are not a full grid of {points_per_dim} points per dimension.")
+    if not 0 < wrong_answer_rate < 0.5:
+        raise ValueError(f"wrong_answer_rate must lie in (0, 0.5), got {wrong_answer_rate}.")
+    cube = u.reshape((points_per_dim,) * d)
+    with np.errstate(invalid="ignore"):
+        differences = np.concatenate([np.abs(np.diff(cube, axis=axis)).ravel() for axis in range(d)])
+    differences = differences[np.isfinite(differences)]
+    if differences.size == 0:
+        raise ValueError("no finite neighbour differences in the grid utilities.")
+    return float(np.median(differences) / (math.sqrt(2.0) * ndtri(1.0 - wrong_answer_rate)))

@@ -41,7 +41,7 @@ from tqdm.auto import tqdm
 from botorch_pkpbo.prior_data import PriorData, select_pairs
 from pkpbo.pipeline import DEFAULT_CACHE
 from pkpbo.study import report
-from pkpbo.study.runs import run_glisp, run_pbo
+from pkpbo.study.runs import PBO_METHODS, run_glisp, run_pbo
 from pkpbo.study.setup import StudyConfig, build_setup
 
 DEFAULT_RESULTS = Path("results")
@@ -49,11 +49,15 @@ QUICK = {"trials": 1, "iterations": 15, "step_m": 10.0, "points_per_dim": 3, "re
          "refine_evaluations": 20, "num_restarts": 4, "raw_samples": 128}
 
 
-def method_runner(name: str, **kwargs):
+def method_runner(name: str, preset: str | None = None, **overrides):
+    r"""``(setup, trial) -> rows`` of a method: ``glisp``, a :data:`PBO_METHODS` name, or any
+    name with an explicit settings ``preset`` and :class:`PBOSettings` ``overrides``."""
     if name == "glisp":
         return lambda setup, trial: run_glisp(setup, trial)
-    prior_informed = name != "standard_pbo"
-    return lambda setup, trial: run_pbo(setup, name, trial, prior_informed, **kwargs)
+    if preset is None and name not in PBO_METHODS:
+        raise ValueError(f"unknown method {name!r}; give a preset or choose one of {sorted(PBO_METHODS)}.")
+    chosen = preset if preset is not None else PBO_METHODS[name]
+    return lambda setup, trial: run_pbo(setup, name, trial, chosen, **overrides)
 
 
 def run_study(config: StudyConfig, methods: dict, folder: Path, command: str, workers: int | None,
@@ -139,15 +143,16 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
     figures = not args.no_figures
     if args.study == "paper":
         folder = args.output or args.results / f"paper_experiment{suffix}"
-        methods = {name: method_runner(name) for name in ("pk_pbo", "standard_pbo", "glisp")}
+        methods = {name: method_runner(name) for name in ("pk_pbo", "pk_pbo_paper", "standard_pbo", "glisp")}
         summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=figures)
         print(report.markdown_table(summary, list(methods)))
         return summary
     if args.study == "misleading":
         config = replace(config, passenger_style="racing", dm_styles=["relaxed", "smooth", "brisk"])
         folder = args.output or args.results / f"misleading_prior{suffix}"
-        methods = {"pk_pbo_fixed_beta": method_runner("pk_pbo_fixed_beta", learn_beta=False),
-                   "pk_pbo_learned_beta": method_runner("pk_pbo_learned_beta", learn_beta=True),
+        methods = {"pk_pbo": method_runner("pk_pbo"),
+                   "pk_pbo_fixed_beta": method_runner("pk_pbo_fixed_beta", "pk_pbo_paper"),
+                   "pk_pbo_learned_beta": method_runner("pk_pbo_learned_beta", "pk_pbo_paper", learn_beta=True),
                    "standard_pbo": method_runner("standard_pbo")}
         summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=False)
         print(report.markdown_table(summary, list(methods)))
@@ -158,7 +163,7 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
         for style in styles:
             cfg = replace(config, passenger_style=style, dm_styles=[s for s in styles if s != style])
             folder = (args.output or args.results / f"loo{suffix}") / style
-            methods = {name: method_runner(name) for name in ("pk_pbo", "standard_pbo")}
+            methods = {name: method_runner(name) for name in ("pk_pbo", "pk_pbo_paper", "standard_pbo")}
             out[style] = run_study(cfg, methods, folder, command, args.workers, args.cache, figures=False)
             print(style, "\n", report.markdown_table(out[style], list(methods)))
         return out
@@ -180,6 +185,6 @@ def _ablation_runner(name: str, strategy: str, **kwargs):
             prior = setup.prior  # its utilities are the virtual DM's of the whole grid
             pairs = select_pairs(prior.utilities, len(prior.pairs), strategy)
             setup = replace(setup, prior=PriorData.from_pairs(prior.grid, prior.utilities, pairs))
-        return run_pbo(setup, name, trial, prior_informed=True, **kwargs)
+        return run_pbo(setup, name, trial, "pk_pbo_paper", **kwargs)
     return run
 

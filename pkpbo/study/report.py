@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-COLORS = {"pk_pbo": "tab:red", "standard_pbo": "black", "glisp": "tab:cyan",
+COLORS = {"pk_pbo": "tab:red", "pk_pbo_paper": "tab:purple", "standard_pbo": "black", "glisp": "tab:cyan",
           "pk_pbo_fixed_beta": "tab:red", "pk_pbo_learned_beta": "tab:orange"}
 THETA_COLUMNS = [f"theta_{i}" for i in range(5)]
 

@@ -18,7 +18,9 @@ from tqdm.auto import tqdm
 from botorch_pkpbo.loop import PBOLoop
 from pkpbo.pipeline import require_extra
 
-PBO_METHODS = ("pk_pbo", "standard_pbo")
+#: Study methods that run through :class:`~botorch_pkpbo.loop.PBOLoop`: name -> settings preset
+#: (``None``: standard PBO, no prior).
+PBO_METHODS = {"pk_pbo": "pk_pbo", "pk_pbo_paper": "pk_pbo_paper", "standard_pbo": None}
 
 
 def _row(setup, method, trial, iteration, evaluation, kind, side, won, theta):
@@ -29,17 +31,39 @@ def _row(setup, method, trial, iteration, evaluation, kind, side, won, theta):
     return row
 
 
-def run_pbo(setup, method: str, trial: int, prior_informed: bool, beta: float | None = None,
-            learn_beta: bool | None = None, progress: bool = True) -> pd.DataFrame:
-    r"""``iterations`` EUBO queries of the passenger, with or without the prior."""
-    cfg = setup.config
-    overrides = {k: v for k, v in (("beta", beta), ("learn_beta", learn_beta)) if v is not None}
-    loop = PBOLoop(cfg.pbo_settings(trial, **overrides), prior=setup.prior if prior_informed else None)
+def reset_passenger(setup, trial: int) -> None:
+    r"""Every method's trial ``k`` meets the same passenger: the answer noise restarts from one seed."""
+    setup.passenger.rng = np.random.default_rng([setup.config.seed, trial])
+
+
+def run_pbo(setup, method: str, trial: int, preset: str | None, progress: bool = True,
+            **overrides: object) -> pd.DataFrame:
+    r"""``iterations`` queries of the passenger by a :class:`PBOLoop`.
+
+    Args:
+        setup: The study setup.
+        method: Name written into the rows.
+        trial: Trial index (seeds the loop and the passenger's noise).
+        preset: A :data:`botorch_pkpbo.settings.METHODS` name, or ``None`` for standard
+            PBO (no prior; the paper preset's EUBO pair).
+        progress: Show a progress bar.
+        **overrides: Further :class:`~botorch_pkpbo.settings.PBOSettings` fields.
+
+    Returns:
+        Tidy rows: two queries and one recommendation per iteration, plus the
+        recommendation before the first answer for prior-informed methods.
+    """
+    settings = setup.config.pbo_settings(trial, preset or "pk_pbo_paper", **overrides)
+    loop = PBOLoop(settings, prior=setup.prior if preset is not None else None)
+    reset_passenger(setup, trial)
     rows, start = [], time.perf_counter()
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", module="botorch")  # PairwiseGP's fit retries, NumericalWarning
         warnings.filterwarnings("ignore", module="linear_operator")
-        for it in tqdm(range(1, cfg.iterations + 1), desc=f"{method} trial {trial}", leave=False, disable=not progress):
+        if preset is not None:  # what a session would hand over before any answer
+            rows.append(_row(setup, method, trial, 0, 0, "recommendation", "", False, loop.best()[0]))
+        for it in tqdm(range(1, setup.config.iterations + 1), desc=f"{method} trial {trial}", leave=False,
+                       disable=not progress):
             a, b = loop.ask()
             a_wins = bool(setup.passenger.prefer(a, b))
             loop.tell("a" if a_wins else "b")
@@ -59,10 +83,12 @@ def run_glisp(setup, trial: int, progress: bool = True) -> pd.DataFrame:
     from glis.solvers import GLISp
 
     cfg = setup.config
+    reset_passenger(setup, trial)
     np.random.seed(1000 * cfg.seed + trial)  # GLISp's initial design uses NumPy's global generator
     lower, upper = setup.space.bounds
     evaluations = 2 * cfg.iterations
     seen: dict[bytes, int] = {}
+    recommended: set[int] = set()
     rows, start = [], time.perf_counter()
     bar = tqdm(total=evaluations, desc=f"glisp trial {trial}", leave=False, disable=not progress)
 
@@ -82,6 +108,12 @@ def run_glisp(setup, trial: int, progress: bool = True) -> pd.DataFrame:
             key = np.asarray(theta, dtype=np.float64).tobytes()
             if key in seen:
                 rows[seen[key]]["won"] = won  # whether it won its latest comparison
+        n_evaluations = len(seen)
+        if n_evaluations % 2 == 0 and n_evaluations // 2 not in recommended:
+            # GLISp hands over the winner of its latest comparison (its incumbent)
+            recommended.add(n_evaluations // 2)
+            rows.append(_row(setup, "glisp", trial, n_evaluations // 2, n_evaluations, "recommendation", "",
+                             False, x if x_wins else y))
         return -1 if x_wins else 1
 
     solver = GLISp(bounds=(lower, upper), n_initial_random=2 * len(lower), display=0)

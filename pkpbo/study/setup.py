@@ -23,11 +23,12 @@ from botorch_pkpbo.settings import PBOSettings
 from pkpbo.pipeline import DEFAULT_CACHE, PlannerSpec, ThetaSpace, check_styles, grid_bank, virtual_decision_maker
 from planner import Track
 from planner.bank import TrajectoryBank
-from planner.decision_makers import SimulatedPassenger, VirtualDecisionMaker
+from planner.decision_makers import SimulatedPassenger, VirtualDecisionMaker, calibrated_noise_std
 from planner.demonstrations import synthetic_laps
 from planner.driver_model import DriverModel
 
 Array = npt.NDArray[np.float64]
+NOISE_LEVELS = ("none", "noisy")
 
 
 @dataclass
@@ -43,10 +44,9 @@ class StudyConfig:
     fixed_theta: float = -1.5  # value of the dimensions that are not free
     iterations: int = 50
     trials: int = 5
-    beta: float = 10.0
-    learn_beta: bool = False
     pair_strategy: str = "largest_difference"
-    passenger_noise: float = 0.0
+    noise: str = "none"  # "none" or "noisy" (calibrated_noise_std with wrong_answer_rate)
+    wrong_answer_rate: float = 0.2
     refine_starts: int = 3
     refine_evaluations: int = 60
     num_restarts: int = 8
@@ -62,11 +62,10 @@ class StudyConfig:
         r"""The planner configuration of the study."""
         return PlannerSpec(self.track, self.step_m)
 
-    def pbo_settings(self, trial: int, **overrides: object) -> PBOSettings:
-        r"""The loop settings of one trial (``overrides``: PBOSettings fields)."""
-        values = {"beta": self.beta, "learn_beta": self.learn_beta, "num_restarts": self.num_restarts,
-                  "raw_samples": self.raw_samples, **overrides}
-        return PBOSettings(bounds=self.space.bounds.tolist(), seed=1000 * self.seed + trial, **values)
+    def pbo_settings(self, trial: int, preset: str, **overrides: object) -> PBOSettings:
+        r"""The loop settings of one trial of a named method (``overrides``: PBOSettings fields)."""
+        return PBOSettings.for_method(preset, self.space.bounds, seed=1000 * self.seed + trial,
+                                      num_restarts=self.num_restarts, raw_samples=self.raw_samples, **overrides)
 
     @property
     def space(self) -> ThetaSpace:
@@ -115,8 +114,11 @@ def build_setup(config: StudyConfig, workers: int | None = None, cache: Path = D
     grid_key = config.key("track", "step_m", "points_per_dim", "free_dims", "fixed_theta", "seed")
     grid_u = cached_utilities(probe, points, cache / f"grid_u-{config.passenger_style}-{grid_key}.npy")
     worst = float(np.min(grid_u[np.isfinite(grid_u)]))
-    passenger = SimulatedPassenger(passenger_model, fn, noise_std=config.passenger_noise,
-                                   seed=config.seed, failed_utility=worst)
+    if config.noise not in NOISE_LEVELS:
+        raise ValueError(f"noise must be one of {NOISE_LEVELS}, got {config.noise!r}.")
+    noise_std = 0.0 if config.noise == "none" else calibrated_noise_std(
+        np.where(np.isfinite(grid_u), grid_u, worst), config.points_per_dim, config.wrong_answer_rate)
+    passenger = SimulatedPassenger(passenger_model, fn, noise_std=noise_std, seed=config.seed, failed_utility=worst)
     dm = virtual_decision_maker(dm_model, bank, space)
     dm_u = cached_utilities(dm, points, cache / f"grid_u-{'+'.join(sorted(config.dm_styles))}-{grid_key}.npy")
     dm.failed_utility = float(np.min(dm_u[np.isfinite(dm_u)]))

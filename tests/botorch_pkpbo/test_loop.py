@@ -128,3 +128,77 @@ def test_map_search_warns_when_it_does_not_converge():
         find_map_utility(x0=prior_mean, prior_mean=prior_mean, covar=model.covar.detach(),
                          covar_chol=model.covar_chol.detach(), D=model.D, likelihood=model.likelihood,
                          xtol=1e-30, max_iter=1)
+
+
+def quadratic_prior(sign: float = 1.0, optimum: float = 0.3) -> PriorData:
+    points = grid(np.array(BOUNDS), 5)
+    u = sign * -((points - optimum) ** 2).sum(1)
+    return PriorData.from_pairs(points, u, select_pairs(u, 9))
+
+
+@pytest.mark.parametrize("acquisition", ["eubo_incumbent", "incumbent_first"])
+def test_first_pair_contains_the_virtual_dms_best_grid_point(acquisition):
+    prior = quadratic_prior()
+    loop = PBOLoop(settings(acquisition=acquisition, prior_mean=False, simulated_comparisons=True), prior)
+    dm_best = prior.grid[np.argmax(prior.utilities)]
+    np.testing.assert_array_equal(loop.best()[0], dm_best)
+    first = loop.ask()
+    np.testing.assert_array_equal(first[0], dm_best)
+    loop.tell(answer(first))
+    second = loop.ask()
+    if acquisition == "eubo_incumbent":  # every pair: the posterior-mean argmax and a challenger
+        np.testing.assert_allclose(second[0], loop.best()[0])
+    else:
+        assert not np.allclose(second[0], loop.best()[0])  # later pairs are EUBO's q = 2 pair
+
+
+def test_paper_settings_ask_both_rides_by_eubo():
+    paper = PBOSettings.for_method("pk_pbo_paper", np.array(BOUNDS), num_restarts=2, raw_samples=32)
+    assert paper.acquisition == "eubo" and paper.simulated_comparisons and not paper.prior_mean and paper.beta == 10
+    prior = quadratic_prior()
+    a, b = PBOLoop(paper, prior).ask()
+    dm_best = prior.grid[np.argmax(prior.utilities)]
+    assert not (np.allclose(a, dm_best) or np.allclose(b, dm_best))
+
+
+def test_beta_grows_with_the_passengers_comparisons():
+    loop = PBOLoop(settings(prior_mean=False, simulated_comparisons=True, beta=4.0, beta_doubling_answers=2.0),
+                   quadratic_prior())
+    assert loop.beta == 4.0
+    for _ in range(3):
+        loop.tell(answer(loop.ask()))
+    assert loop.beta == pytest.approx(4.0 * (1 + 3 / 2.0))
+    assert loop.model().likelihood.beta.item() == pytest.approx(loop.beta)
+
+
+def test_learned_beta_gets_the_prior_scale_asked_for():
+    loop = PBOLoop(settings(prior_mean=False, simulated_comparisons=True, learn_beta=True, beta_prior_scale=2.5),
+                   quadratic_prior())
+    loop.tell(answer(loop.ask()))
+    prior = loop.model().likelihood.beta_prior
+    assert prior.scale.item() == pytest.approx(2.5) and prior.loc.item() == pytest.approx(np.log(10.0))
+
+
+@pytest.mark.parametrize("sign, expected", [(1.0, "prior"), (-1.0, "plain")])
+def test_evidence_selection_drops_a_misleading_prior(sign, expected):
+    loop = PBOLoop(settings(prior_mean=False, simulated_comparisons=True, model_selection="evidence", seed=1),
+                   quadratic_prior(sign))
+    rng = np.random.default_rng(0)
+    for _ in range(10):  # answers about random pairs, from the true utility
+        a, b = rng.random(2), rng.random(2)
+        loop.add_comparison(a, b, "a" if utility(a) >= utility(b) else "b")
+    loop.model()
+    assert loop.selected_model == expected
+
+
+def test_prior_mean_option_puts_the_dm_utilities_in_the_model():
+    loop = PBOLoop(settings(prior_mean=True, simulated_comparisons=False), quadratic_prior())
+    model = loop.model()
+    assert model.utility_prior is not None and len(model.likelihood.simulated or []) == 0
+    loop.tell(answer(loop.ask()))
+    assert loop.model().utility_prior is not None
+
+
+def test_prior_that_is_not_used_is_refused():
+    with pytest.raises(LoopError, match="neither"):
+        PBOLoop(settings(prior_mean=False, simulated_comparisons=False), quadratic_prior())

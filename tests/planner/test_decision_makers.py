@@ -90,3 +90,19 @@ def test_build_prior_selects_and_caches(model, tmp_path):
     assert planner.calls == calls and np.array_equal(again.pairs, prior.pairs)
     with pytest.raises(ValueError, match="cache_key"):
         build_prior(dm, bounds, points_per_dim=4, cache_dir=tmp_path)
+
+
+def test_calibrated_noise_answers_a_median_neighbour_pair_wrongly_at_the_asked_rate():
+    from scipy.stats import norm
+
+    from planner.decision_makers import calibrated_noise_std
+
+    u = np.add.outer([0.0, 1.0, 2.0], [0.0, 1.0, 3.5])  # neighbour differences: 1 (x6), 1 (x3), 2.5 (x3)
+    sigma = calibrated_noise_std(u.ravel(), 3, wrong_answer_rate=0.2)
+    assert sigma == pytest.approx(1.0 / (np.sqrt(2) * norm.ppf(0.8)))
+    passenger = SimulatedPassenger(None, None, noise_std=sigma, seed=3)
+    passenger._cache = {np.round(np.array([0.0]), 12).tobytes(): 1.0, np.round(np.array([1.0]), 12).tobytes(): 0.0}
+    answers = np.array([passenger.prefer(np.array([0.0]), np.array([1.0])) for _ in range(4000)])
+    assert abs((1 - answers.mean()) - 0.2) < 0.02  # a noise-free passenger would never be wrong
+    with pytest.raises(ValueError, match="full grid"):
+        calibrated_noise_std(np.arange(10.0), 3)

@@ -29,7 +29,7 @@ def test_tiny_end_to_end_writes_data_and_figures(tiny_study):
     assert set(queries.method) == {"pk_pbo", "standard_pbo", "glisp"}
     pbo = queries[(queries.method == "pk_pbo") & (queries.kind == "query")]
     assert len(pbo) == 2 * TINY.iterations and pbo.groupby("iteration").won.sum().eq(1).all()
-    assert len(queries[queries.method == "glisp"]) == 2 * TINY.iterations
+    assert len(queries[(queries.method == "glisp") & (queries.kind == "query")]) == 2 * TINY.iterations
     for method in ("pk_pbo", "standard_pbo", "glisp"):
         curve = summary[method]["simple_regret_median"]
         assert len(curve) == TINY.iterations + 1 and curve[0] is None

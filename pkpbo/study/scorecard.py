@@ -1,0 +1,276 @@
+r"""The scorecard: every leave-one-out passenger and the misleading prior, noise-free and noisy.
+
+Cases (each with ``noise`` ``none`` and ``noisy``, see
+:func:`planner.decision_makers.calibrated_noise_std`):
+
+* ``loo``: each of the five synthetic styles as the passenger, the virtual DM's driver
+  model from the other four;
+* ``misleading``: the ``racing`` passenger with a virtual DM of the comfortable styles
+  ``relaxed, smooth, brisk``.
+
+Methods: ``pk_pbo`` (the library's default, :data:`botorch_pkpbo.settings.METHODS`),
+``pk_pbo_paper`` (beta 10, largest-difference pairs, EUBO), ``standard_pbo`` and
+``glisp``, every method meeting the same passenger (same answer-noise stream per
+trial). Jobs (case x method x trial) run in a process pool (``--workers``, both cores
+by default), each written as it finishes to ``runs/<case>/<method>-trial<k>.csv``, so an
+interrupted scorecard resumes where it stopped; trial 0 of every case runs first.
+``scorecard.json`` / ``scorecard.md`` and ``scorecard.png`` are written from the data at
+the end (``--summarize-only`` rewrites them from whatever runs exist).
+
+Run: ``pkpbo scorecard`` (``--trials``, ``--iterations``, ``--track FILE`` for any
+TUMFTM-format centreline, ``--output``, ``--cache``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import shlex
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+from tqdm.auto import tqdm
+
+from pkpbo.pipeline import DEFAULT_CACHE
+from pkpbo.study import report
+from pkpbo.study.experiment import QUICK, _git_commit, method_runner
+from pkpbo.study.setup import StudyConfig, StudySetup, build_setup
+
+STYLES = ("relaxed", "smooth", "brisk", "sporty", "racing")
+METHODS = ("pk_pbo", "pk_pbo_paper", "standard_pbo", "glisp")
+NOISES = ("none", "noisy")
+MISLEADING_DM = ("relaxed", "smooth", "brisk")
+
+
+@dataclass(frozen=True)
+class Case:
+    r"""One passenger, one virtual DM, one noise level."""
+
+    study: str
+    passenger: str
+    dm_styles: tuple[str, ...]
+    noise: str
+
+    @property
+    def name(self) -> str:
+        r"""Folder name of the case."""
+        return f"{self.study}-{self.passenger}-{self.noise}"
+
+    def config(self, base: StudyConfig) -> StudyConfig:
+        r"""The study configuration of the case."""
+        return replace(base, passenger_style=self.passenger, dm_styles=list(self.dm_styles), noise=self.noise)
+
+
+def cases() -> list[Case]:
+    r"""The scorecard's cases, in the order they are reported."""
+    out = []
+    for noise in NOISES:
+        out += [Case("loo", s, tuple(o for o in STYLES if o != s), noise) for s in STYLES]
+        out.append(Case("misleading", "racing", MISLEADING_DM, noise))
+    return out
+
+
+_SETUPS: dict[str, StudySetup] = {}
+
+
+def _setup(config: StudyConfig, cache: Path) -> StudySetup:
+    key = json.dumps(asdict(config), sort_keys=True)
+    if key not in _SETUPS:
+        _SETUPS[key] = build_setup(config, workers=1, cache=cache)
+    return _SETUPS[key]
+
+
+def prepare_case(config: StudyConfig, cache: Path) -> str:
+    r"""Build a case's cached setup (grid utilities, best utility) in a worker."""
+    torch.set_num_threads(1)
+    _setup(config, cache)
+    return config.passenger_style
+
+
+def run_job(config: StudyConfig, method: str, trial: int, path: Path, cache: Path) -> Path:
+    r"""Run one method x trial of a case and write its rows atomically to ``path``."""
+    torch.set_num_threads(1)  # more threads made PairwiseGP fits far slower on 2 cores
+    setup = _setup(config, cache)
+    table = method_runner(method)(setup, trial).assign(method=method)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    table.to_csv(tmp, index=False)
+    tmp.replace(path)
+    return path
+
+
+def final_recommendation_metrics(setup: StudySetup, theta: np.ndarray) -> tuple[float, float]:
+    r"""RMS speed difference (km/h) to the passenger's mean profile and the share of the lap
+    inside the passenger's 2-sigma band, for one recommended ``theta`` (full, 5-D)."""
+    lap = setup.bank.trajectory(theta)
+    if lap is None:
+        return float("nan"), float("nan")
+    s, v = lap.df.s.to_numpy(), lap.df.v.to_numpy()
+    mean, variance = setup.passenger_model.predict(s)
+    error = v - mean
+    return float(np.sqrt(np.mean(error**2)) * 3.6), float(np.mean(np.abs(error) <= 2 * np.sqrt(variance)))
+
+
+def _median_list(values: pd.Series, iterations: int) -> list[float | None]:
+    return [None if not np.isfinite(v) else float(v) for v in values.reindex(range(iterations + 1))]
+
+
+def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path) -> dict | None:
+    r"""The case's entry of ``scorecard.json`` from its runs (``None`` without runs)."""
+    paths = sorted((folder / "runs" / case.name).glob("*.csv"))
+    if not paths:
+        return None
+    setup = _setup(config, cache)
+    runs = pd.concat([pd.read_csv(p) for p in paths], ignore_index=True)
+    runs, best = report.add_regret(runs, setup.best_utility)
+    curves = report.simple_regret(runs, config.iterations)
+    theta_columns = [c for c in runs.columns if c.startswith("theta_")]
+    methods = {}
+    for method in [m for m in METHODS if m in set(runs.method)]:
+        mine = runs[runs.method == method]
+        queries, recs = mine[mine.kind == "query"], mine[mine.kind == "recommendation"]
+        simple = curves[curves.method == method].groupby("iteration").simple_regret.median()
+        final = recs[recs.iteration == recs.iteration.max()]
+        metrics = np.array([final_recommendation_metrics(setup, row) for row in final[theta_columns].to_numpy()])
+        methods[method] = {
+            "trials": int(mine.trial.nunique()),
+            "simple_regret_median": _median_list(simple, config.iterations),
+            "recommendation_regret_median": _median_list(recs.groupby("iteration").regret.median(), config.iterations),
+            "rms_speed_error_kmh": float(np.nanmedian(metrics[:, 0])) if len(metrics) else None,
+            "within_2sigma_share": float(np.nanmedian(metrics[:, 1])) if len(metrics) else None,
+            "uncomfortable_share": float((queries.regret > setup.uncomfortable_threshold).mean()),
+            "wall_time_per_trial_median_s": float(mine.groupby("trial").wall_time_s.first().median()),
+        }
+    dm_best = setup.prior.grid[int(np.argmax(setup.prior.utilities))]
+    return {
+        "study": case.study, "track": config.track or "handling_course", "passenger": case.passenger,
+        "dm_styles": list(case.dm_styles), "noise": case.noise,
+        "noise_std": float(setup.passenger.noise_std), "best_utility": best,
+        "uncomfortable_regret_threshold": float(setup.uncomfortable_threshold),
+        "dm_best_grid_regret": float(best - setup.passenger.utility(dm_best)),
+        "methods": methods,
+    }
+
+
+def markdown(scorecard: dict) -> str:
+    r"""``scorecard.md``: simple regret at 1, 5, 10, 20, 50 answers and the person's view."""
+    its = [i for i in (1, 5, 10, 20, 50) if i <= scorecard["iterations"]]
+    lines = [f"# Scorecard\n\nCommand: `{scorecard['command']}` (commit {scorecard['git_commit']}, "
+             f"wall time {scorecard['wall_time_s']:.0f} s with {scorecard['workers']} worker(s)).\n",
+             "Simple regret (median over trials) after n answers; recommendation regret at the last "
+             "iteration; RMS speed error and 2-sigma share of the final recommendation; uncomfortable "
+             "share of all queried rides.\n",
+             "| case | method | trials | " + " | ".join(f"@{i}" for i in its)
+             + " | rec. @last | RMS km/h | in 2 sigma | uncomf. |",
+             "|---|---|---|" + "---|" * (len(its) + 4)]
+
+    def fmt(value):
+        return "-" if value is None else f"{value:.4g}"
+
+    for case in scorecard["cases"]:
+        for method, m in case["methods"].items():
+            cells = [fmt(m["simple_regret_median"][i]) for i in its]
+            lines.append(f"| {case['study']} {case['passenger']} {case['noise']} | {method} | {m['trials']} | "
+                         + " | ".join(cells) + f" | {fmt(m['recommendation_regret_median'][-1])} | "
+                         f"{fmt(m['rms_speed_error_kmh'])} | {fmt(m['within_2sigma_share'])} | "
+                         f"{m['uncomfortable_share']:.2f} |")
+    lines.append("\nThe virtual DM's own best grid theta, regret for the passenger: "
+                 + ", ".join(f"{c['passenger']} ({c['study']}, {c['noise']}) {c['dm_best_grid_regret']:.4g}"
+                             for c in scorecard["cases"]) + ".")
+    return "\n".join(lines) + "\n"
+
+
+def figure(scorecard: dict):
+    r"""Simple regret vs answers per case (median over trials), one panel per case."""
+    import matplotlib.pyplot as plt
+
+    n = len(scorecard["cases"])
+    cols = 6
+    fig, axes = plt.subplots((n + cols - 1) // cols, cols, figsize=(3.2 * cols, 2.8 * ((n + cols - 1) // cols)),
+                             squeeze=False, sharex=True)
+    for ax, case in zip(axes.ravel(), scorecard["cases"]):
+        for method, m in case["methods"].items():
+            y = np.array([np.nan if v is None else v for v in m["simple_regret_median"]], dtype=float)
+            ax.plot(np.arange(len(y)), y, color=report.COLORS.get(method), label=method, linewidth=1.2)
+        ax.set_yscale("symlog", linthresh=10)
+        ax.set_title(f"{case['passenger']} ({case['study']}, {case['noise']})", fontsize=9)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    axes[0, 0].legend(fontsize=7)
+    fig.supxlabel("answers (PBO iterations)")
+    fig.supylabel("simple regret (median)")
+    fig.tight_layout()
+    return fig
+
+
+def main(argv: list[str] | None = None, output: Path = Path("results") / "scorecard",
+         prog: str = "pkpbo scorecard") -> dict:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0],
+                                     epilog=f"example: {prog} --trials 5 --workers 2")
+    parser.add_argument("--trials", type=int, default=5)
+    parser.add_argument("--iterations", type=int, default=50)
+    parser.add_argument("--track", type=str, help="TUMFTM-format centreline CSV (default: built-in course)")
+    parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--num-restarts", type=int, default=4,
+                        help="optimize_acqf restarts of every PBO method (default 4; the library's is 8)")
+    parser.add_argument("--raw-samples", type=int, default=128,
+                        help="optimize_acqf raw samples of every PBO method (default 128; the library's is 256)")
+    parser.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ", ".join(METHODS))
+    parser.add_argument("--output", type=Path, default=output, help=f"results folder (default {output})")
+    parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"cache folder (default {DEFAULT_CACHE})")
+    parser.add_argument("--summarize-only", action="store_true", help="rewrite the summary from the runs there")
+    parser.add_argument("--quick", action="store_true", help="3^5 grid, 10 m steps, fewer restarts (a smoke test)")
+    args = parser.parse_args(argv)
+    methods = [m for m in args.methods.split(",") if m]
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        parser.error(f"unknown method(s) {unknown}; choose from {list(METHODS)}")
+    command = f"{prog} " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    base = StudyConfig(track=None if args.track is None else str(Path(args.track).resolve()),
+                       iterations=args.iterations, trials=args.trials, num_restarts=args.num_restarts,
+                       raw_samples=args.raw_samples)
+    if args.quick:
+        base = replace(base, **{k: v for k, v in QUICK.items() if k not in ("trials", "iterations")})
+    folder = args.output
+    folder.mkdir(parents=True, exist_ok=True)
+    stored = folder / "base_config.json"
+    if stored.exists() and json.loads(stored.read_text()) != asdict(base):
+        raise SystemExit(f"{folder} holds a scorecard of another configuration; delete it or choose --output.")
+    stored.write_text(json.dumps(asdict(base), indent=2))
+    start = time.perf_counter()
+    if not args.summarize_only:
+        _run_all(base, methods, folder, args.cache, args.workers)
+    entries = [summarize_case(case, case.config(base), folder, args.cache) for case in tqdm(cases(), desc="summary")]
+    scorecard = {"command": command, "git_commit": _git_commit(), "iterations": args.iterations,
+                 "workers": args.workers, "wall_time_s": time.perf_counter() - start,
+                 "cases": [e for e in entries if e is not None]}
+    (folder / "scorecard.json").write_text(json.dumps(scorecard, indent=2) + "\n")
+    (folder / "scorecard.md").write_text(markdown(scorecard))
+    figure(scorecard).savefig(folder / "scorecard.png", dpi=100)
+    print(f"wrote {folder / 'scorecard.json'}, scorecard.md and scorecard.png")
+    return scorecard
+
+
+def _run_all(base: StudyConfig, methods: list[str], folder: Path, cache: Path, workers: int) -> None:
+    jobs = [(case, method, trial) for trial in range(base.trials) for case in cases() for method in methods]
+    todo = [(c, m, t) for c, m, t in jobs if not (folder / "runs" / c.name / f"{m}-trial{t}.csv").exists()]
+    if not todo:
+        return
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        needed = {c.config(base).passenger_style + "|" + ",".join(c.dm_styles): c for c, _, _ in todo}
+        # caches first (one job per distinct passenger and DM), so the run jobs only read them
+        for future in tqdm(as_completed([pool.submit(prepare_case, c.config(base), cache) for c in needed.values()]),
+                           total=len(needed), desc="scorecard: setups"):
+            future.result()
+        futures = {pool.submit(run_job, c.config(base), m, t, folder / "runs" / c.name / f"{m}-trial{t}.csv",
+                               cache): (c, m, t) for c, m, t in todo}
+        for future in tqdm(as_completed(futures), total=len(futures), desc="scorecard: runs"):
+            future.result()
