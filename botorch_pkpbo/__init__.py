@@ -6,8 +6,8 @@ the virtual decision maker's data (grid, pair selection), an ask/tell loop and d
 sessions. The world enters only as comparison data and ``theta -> utility`` callables.
 """
 
-from botorch_pkpbo.acquisition import next_pair
-from botorch_pkpbo.laplace import find_map_utility
+from botorch_pkpbo.acquisition import next_pair, next_pair_against_incumbent
+from botorch_pkpbo.laplace import find_map_utility, laplace_log_evidence
 from botorch_pkpbo.likelihoods import SplitProbitLikelihood
 from botorch_pkpbo.loop import LoopError, PBOLoop, isolated_rng
 from botorch_pkpbo.models import PriorInformedPairwiseGP, default_covar_module
@@ -20,10 +20,12 @@ from botorch_pkpbo.session import (
     SessionError,
     SessionFileError,
 )
-from botorch_pkpbo.settings import PBOSettings, SettingsError
+from botorch_pkpbo.settings import METHODS, PBOSettings, SettingsError
+from botorch_pkpbo.utility_prior import UtilityPrior, rank_normal_scores
 from botorch_pkpbo.version import __version__
 
 __all__ = [
+    "METHODS",
     "PAIR_STRATEGIES",
     "AnswerError",
     "ConcurrentAnswerError",
@@ -38,12 +40,16 @@ __all__ = [
     "SessionFileError",
     "SettingsError",
     "SplitProbitLikelihood",
+    "UtilityPrior",
     "__version__",
     "build_prior",
     "default_covar_module",
     "find_map_utility",
     "grid",
     "isolated_rng",
+    "laplace_log_evidence",
     "next_pair",
+    "next_pair_against_incumbent",
+    "rank_normal_scores",
     "select_pairs",
 ]

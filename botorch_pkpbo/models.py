@@ -131,6 +131,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
                 # A prior-only model (the prior mean before any comparison) is used by
                 # acquisition functions, which take dtype and device from datapoints.
                 self.consolidated_datapoints = torch.empty(0, utility_prior.points.shape[-1], dtype=torch.float64)
+                self.to(torch.float64)  # PairwiseGP moves its modules to the data's dtype, here there is none
 
     # ------------------------------------------------------------------ data
     @property
@@ -245,6 +246,11 @@ class PriorInformedPairwiseGP(PairwiseGP):
         self.utility = self._util_newton_updates(
             dp=datapoints, x0=f.clone().requires_grad_(True), max_iter=1
         )
+        # The Newton step left W at its starting point, a leaf: re-evaluated at the
+        # utilities it carries the log det(I + K W) term's dependence on the
+        # hyperparameters through f, so the evidence gradient is exact (tested
+        # against finite differences).
+        self.likelihood_hess = self.likelihood.negative_log_hessian_sum(utility=self.utility, D=self.D)
 
     def _update_utility_derived_values(self) -> None:
         r"""Also cache ``K^{-1} (f - mu)`` and ``(K + W^{-1})^{-1}`` for predictions.

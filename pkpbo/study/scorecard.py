@@ -149,21 +149,61 @@ def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path) -
             "wall_time_per_trial_median_s": float(mine.groupby("trial").wall_time_s.first().median()),
         }
     dm_best = setup.prior.grid[int(np.argmax(setup.prior.utilities))]
+    first_pair = runs[(runs.method == "pk_pbo") & (runs.kind == "query") & (runs.iteration == 1)]
+    first_ride = first_pair.groupby("trial").regret.min().median() if len(first_pair) else float("nan")
     return {
         "study": case.study, "track": config.track or "handling_course", "passenger": case.passenger,
         "dm_styles": list(case.dm_styles), "noise": case.noise,
         "noise_std": float(setup.passenger.noise_std), "best_utility": best,
         "uncomfortable_regret_threshold": float(setup.uncomfortable_threshold),
         "dm_best_grid_regret": float(best - setup.passenger.utility(dm_best)),
+        "pk_pbo_first_pair_better_ride_regret": None if not np.isfinite(first_ride) else float(first_ride),
         "methods": methods,
     }
+
+
+INTERIOR = ("smooth", "brisk", "sporty")
+
+
+def goals(case: dict) -> list[tuple[str, bool | None, str]]:
+    r"""The issue's goals for one case: ``(goal, met, numbers)`` (``met`` None if undecidable)."""
+    m = case["methods"]
+    if "pk_pbo" not in m:
+        return []
+    pk = m["pk_pbo"]["simple_regret_median"]
+    baselines = [b for b in ("standard_pbo", "glisp") if b in m]
+    out = []
+
+    def against(i: int, factor: float) -> None:
+        others = [m[b]["simple_regret_median"][i] for b in baselines if m[b]["simple_regret_median"][i] is not None]
+        if i >= len(pk) or pk[i] is None or not others:
+            return
+        best = min(others)
+        out.append((f"simple regret @{i} <= {factor:g} x best baseline", pk[i] <= factor * best + 1e-9,
+                    f"{pk[i]:.4g} vs {best:.4g} ({pk[i] / best if best > 0 else float('inf'):.2f}x)"))
+
+    interior = case["study"] == "loo" and case["passenger"] in INTERIOR
+    for i, factor in ([(1, 1.0), (5, 1.0), (10, 1.0), (20, 1.0), (50, 1.1)] if interior else [(20, 1.25), (50, 1.25)]):
+        against(i, factor)
+    if interior and "standard_pbo" in m and pk[1] is not None:
+        curve = m["standard_pbo"]["simple_regret_median"]
+        reached = [i for i, v in enumerate(curve) if v is not None and v <= pk[1]]
+        first = reached[0] if reached else None
+        out.append(("standard PBO needs >= 20 iterations to reach pk_pbo's iteration-1 regret",
+                    first is None or first >= 20, f"reached at iteration {first}" if first else "never reached"))
+    ride, dm = case.get("pk_pbo_first_pair_better_ride_regret"), case["dm_best_grid_regret"]
+    if ride is not None:
+        out.append(("first pair's better ride within 5% of the DM's best grid theta's regret",
+                    ride <= 1.05 * dm + 1e-9, f"{ride:.4g} vs {dm:.4g}"))
+    return out
 
 
 def markdown(scorecard: dict) -> str:
     r"""``scorecard.md``: simple regret at 1, 5, 10, 20, 50 answers and the person's view."""
     its = [i for i in (1, 5, 10, 20, 50) if i <= scorecard["iterations"]]
-    lines = [f"# Scorecard\n\nCommand: `{scorecard['command']}` (commit {scorecard['git_commit']}, "
-             f"wall time {scorecard['wall_time_s']:.0f} s with {scorecard['workers']} worker(s)).\n",
+    lines = [f"# Scorecard\n\nCommand: `{scorecard['command']}` (runs by commit {scorecard['git_commit']}, "
+             f"summary by {scorecard.get('summary_git_commit')}; wall time of this call "
+             f"{scorecard['wall_time_s']:.0f} s with {scorecard['workers']} worker(s)).\n",
              "Simple regret (median over trials) after n answers; recommendation regret at the last "
              "iteration; RMS speed error and 2-sigma share of the final recommendation; uncomfortable "
              "share of all queried rides.\n",
@@ -181,6 +221,11 @@ def markdown(scorecard: dict) -> str:
                          + " | ".join(cells) + f" | {fmt(m['recommendation_regret_median'][-1])} | "
                          f"{fmt(m['rms_speed_error_kmh'])} | {fmt(m['within_2sigma_share'])} | "
                          f"{m['uncomfortable_share']:.2f} |")
+    lines += ["\n## Goals of the issue, per case\n", "| case | goal | met | numbers |", "|---|---|---|---|"]
+    for case in scorecard["cases"]:
+        for goal, met, numbers in goals(case):
+            lines.append(f"| {case['study']} {case['passenger']} {case['noise']} | {goal} | "
+                         f"{'yes' if met else 'no'} | {numbers} |")
     lines.append("\nThe virtual DM's own best grid theta, regret for the passenger: "
                  + ", ".join(f"{c['passenger']} ({c['study']}, {c['noise']}) {c['dm_best_grid_regret']:.4g}"
                              for c in scorecard["cases"]) + ".")
@@ -245,10 +290,15 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
         raise SystemExit(f"{folder} holds a scorecard of another configuration; delete it or choose --output.")
     stored.write_text(json.dumps(asdict(base), indent=2))
     start = time.perf_counter()
+    commit_file = folder / "runs_commit.txt"  # the code that produced the runs, kept across resumes
     if not args.summarize_only:
+        if not commit_file.exists():
+            commit_file.write_text(f"{_git_commit()}\n")
         _run_all(base, methods, folder, args.cache, args.workers)
+    runs_commit = commit_file.read_text().strip() if commit_file.exists() else None
     entries = [summarize_case(case, case.config(base), folder, args.cache) for case in tqdm(cases(), desc="summary")]
-    scorecard = {"command": command, "git_commit": _git_commit(), "iterations": args.iterations,
+    scorecard = {"command": command, "git_commit": runs_commit, "summary_git_commit": _git_commit(),
+                 "iterations": args.iterations,
                  "workers": args.workers, "wall_time_s": time.perf_counter() - start,
                  "cases": [e for e in entries if e is not None]}
     (folder / "scorecard.json").write_text(json.dumps(scorecard, indent=2) + "\n")

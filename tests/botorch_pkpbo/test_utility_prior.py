@@ -28,7 +28,9 @@ def test_interpolant_reproduces_the_grid_and_keeps_the_optimum():
     prior = UtilityPrior.from_grid(points, u, BOUNDS)
     unit = torch.as_tensor(points)
     g = prior.standardized(unit)
-    np.testing.assert_allclose(g.detach().numpy(), rank_normal_scores(u), atol=0.05)
+    # kernel regression with a nugget and a LOO-chosen lengthscale smooths a little
+    np.testing.assert_allclose(g.detach().numpy(), rank_normal_scores(u), atol=0.15)
+    assert np.corrcoef(g.detach().numpy(), rank_normal_scores(u))[0, 1] > 0.99
     assert int(g.argmax()) == int(np.argmax(u))
     assert prior(unit).shape == (36,) and prior(unit.reshape(6, 6, 2)).shape == (6, 6)
 

@@ -74,3 +74,17 @@ def test_regret_bookkeeping_on_known_utilities():
     assert summary["standard_pbo"]["uncomfortable_share"] == 1.0
     assert summary["pk_pbo"]["uncomfortable_share"] == 0.25
     assert summary["std_iterations_to_reach_pk_iteration1"] is None
+
+
+def test_noisy_study_passenger_is_calibrated(tiny_study):
+    from dataclasses import replace
+
+    from pkpbo.study.setup import build_setup
+    from planner.decision_makers import calibrated_noise_std
+
+    _, cache, _ = tiny_study
+    quiet = build_setup(TINY, workers=1, cache=cache)
+    noisy = build_setup(replace(TINY, noise="noisy"), workers=1, cache=cache)
+    assert quiet.passenger.noise_std == 0.0
+    assert noisy.passenger.noise_std == pytest.approx(calibrated_noise_std(noisy.grid_utilities, TINY.points_per_dim))
+    assert noisy.passenger.noise_std > 0

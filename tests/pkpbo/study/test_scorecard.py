@@ -1,0 +1,41 @@
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pkpbo.study.scorecard import MISLEADING_DM, STYLES, cases, final_recommendation_metrics, markdown
+
+
+def test_cases_cover_every_passenger_and_the_misleading_prior_at_both_noise_levels():
+    all_cases = cases()
+    assert len(all_cases) == 12 and len({c.name for c in all_cases}) == 12
+    for case in all_cases:
+        if case.study == "loo":
+            assert case.passenger not in case.dm_styles and len(case.dm_styles) == 4
+        else:
+            assert case.passenger == "racing" and case.dm_styles == MISLEADING_DM
+    assert {(c.passenger, c.noise) for c in all_cases if c.study == "loo"} == {
+        (s, n) for s in STYLES for n in ("none", "noisy")}
+
+
+def test_final_recommendation_metrics_closed_form():
+    s = np.linspace(0.0, 99.0, 100)
+    v = np.full(100, 20.0)
+    v[:25] += 3.0  # a quarter of the lap 3 m/s too fast, outside a 2-sigma band of 2 m/s
+    lap = SimpleNamespace(df=pd.DataFrame({"s": s, "v": v}))
+    model = SimpleNamespace(predict=lambda s: (np.full(len(s), 20.0), np.full(len(s), 1.0)))
+    setup = SimpleNamespace(bank=SimpleNamespace(trajectory=lambda theta: lap), passenger_model=model)
+    rms, inside = final_recommendation_metrics(setup, np.zeros(5))
+    assert rms == pytest.approx(np.sqrt(0.25 * 9.0) * 3.6)
+    assert inside == pytest.approx(0.75)
+
+
+def test_markdown_lists_every_method_of_every_case():
+    method = {"trials": 2, "simple_regret_median": [None, 5.0, 4.0], "recommendation_regret_median": [None, 6.0, 3.0],
+              "rms_speed_error_kmh": 1.5, "within_2sigma_share": 0.9, "uncomfortable_share": 0.1}
+    case = {"study": "loo", "passenger": "brisk", "noise": "none", "dm_best_grid_regret": 12.0,
+            "methods": {"pk_pbo": method, "glisp": method}}
+    text = markdown({"command": "c", "git_commit": "x", "wall_time_s": 1.0, "workers": 2, "iterations": 2,
+                     "cases": [case]})
+    assert "| loo brisk none | pk_pbo | 2 | 5 |" in text and "| loo brisk none | glisp |" in text
