@@ -114,6 +114,7 @@ class PBOLoop:
         self.n_answers = 0
         self._model: PairwiseGP | None = None
         self._best: tuple[Array, float] | None = None
+        self._ties: list[tuple[Array, Array]] = []  # pairs answered "none"
         #: Which model the last fit used: ``"prior"`` or ``"plain"`` (evidence selection).
         self.selected_model: str | None = None
 
@@ -135,8 +136,23 @@ class PBOLoop:
                 pair = self.bounds[0] + u * (self.bounds[1] - self.bounds[0])
             else:
                 pair = self._acquire()
+            pair = self._away_from_ties(pair)
             self.pending = (pair[0].numpy().copy(), pair[1].numpy().copy())
         return self.pending
+
+    def _away_from_ties(self, pair: torch.Tensor) -> torch.Tensor:
+        r"""A pair answered "none" before is not asked again: its second ride is redrawn.
+
+        A tie adds no comparison, so the model, and with it the next pair, would not
+        change; a passenger without a preference would stall the session.
+        """
+        generator = torch.Generator().manual_seed(self.settings.seed * 100_019 + self.n_answers)
+        for _ in range(100):
+            if not any(_same_pair(pair, tie) for tie in self._ties):
+                return pair
+            u = torch.rand(self.d, generator=generator, dtype=torch.float64)
+            pair = torch.stack([pair[0], self.bounds[0] + u * (self.bounds[1] - self.bounds[0])])
+        return pair
 
     def _acquire(self) -> torch.Tensor:
         s = self.settings
@@ -156,15 +172,18 @@ class PBOLoop:
     def tell(self, winner: str) -> None:
         r"""Record the answer to the pending pair: ``"a"``, ``"b"`` or ``"none"``.
 
-        ``"none"`` (no preference) is consumed without adding a comparison: a tie
-        carries no information the probit likelihood can use.
+        ``"none"`` (no preference) is consumed without adding a comparison (a tie
+        carries no information the probit likelihood can use), and that pair is not
+        asked again: the next pair's second ride is redrawn if it would repeat it.
         """
         if winner not in WINNERS:
             raise LoopError(f"winner must be one of {WINNERS}, got {winner!r}.")
         if self.pending is None:
             raise LoopError("no pending pair: call ask() first.")
         theta_a, theta_b = self.pending
-        if winner != "none":
+        if winner == "none":
+            self._ties.append((theta_a, theta_b))
+        else:
             self.add_comparison(theta_a, theta_b, winner)
         self.pending = None
         self.n_answers += 1
@@ -189,11 +208,13 @@ class PBOLoop:
         """
         self.X = torch.empty(0, self.d, dtype=torch.float64)
         self.C = torch.empty(0, 2, dtype=torch.long)
-        self._model, self._best = None, None
+        self._model, self._best, self._ties = None, None, []
         for theta_a, theta_b, winner in answers:
             if winner not in WINNERS:
                 raise LoopError(f"winner must be one of {WINNERS}, got {winner!r}.")
-            if winner != "none":
+            if winner == "none":
+                self._ties.append((np.asarray(theta_a, dtype=np.float64), np.asarray(theta_b, dtype=np.float64)))
+            else:
                 self.add_comparison(theta_a, theta_b, winner)
         self.n_answers = len(answers)
         self.pending = None if pending is None else tuple(np.asarray(t, dtype=np.float64) for t in pending)
@@ -297,6 +318,12 @@ class PBOLoop:
     def with_settings(self, **changes: Any) -> PBOLoop:
         r"""A new, empty loop with some settings changed (same prior)."""
         return PBOLoop(replace(self.settings, **changes), self.prior)
+
+
+def _same_pair(pair: torch.Tensor, tie: tuple[Array, Array], atol: float = 1e-3) -> bool:
+    a, b = (torch.as_tensor(t, dtype=pair.dtype) for t in tie)
+    close = lambda x, y: bool((x - y).abs().max() < atol)  # noqa: E731
+    return (close(pair[0], a) and close(pair[1], b)) or (close(pair[0], b) and close(pair[1], a))
 
 
 def _fit(model: PairwiseGP) -> PairwiseGP:

@@ -149,7 +149,15 @@ class PriorData:
 
     @classmethod
     def from_pairs(cls, grid_points: npt.NDArray, utilities: npt.NDArray, pairs: npt.NDArray) -> PriorData:
-        r"""Keep only the grid points used by a pair and re-index the comparisons."""
+        r"""Keep only the grid points used by a pair and re-index the comparisons.
+
+        Raises:
+            ValueError: If the grid has NaN/inf points or is not ``N x d``, the
+                utilities are not ``N`` values without NaN, or the pairs are empty,
+                not integer ``m x 2`` indices into the grid, or compare a point with itself.
+        """
+        grid_points, utilities, pairs = (np.asarray(a) for a in (grid_points, utilities, pairs))
+        _check_prior_arrays(grid_points, utilities, pairs)
         used, inverse = np.unique(pairs, return_inverse=True)
         return cls(
             datapoints=torch.as_tensor(grid_points[used], dtype=torch.float64),
@@ -159,9 +167,41 @@ class PriorData:
 
     @classmethod
     def load(cls, path: str | Path) -> PriorData:
-        r"""Read what :meth:`save` wrote."""
-        with np.load(path) as data:
+        r"""Read what :meth:`save` wrote (no pickled objects are loaded).
+
+        Raises:
+            ValueError: If the file is not such an ``.npz`` file or its arrays are unusable.
+        """
+        try:
+            data = np.load(path, allow_pickle=False)
+        except (OSError, EOFError, ValueError) as exc:
+            raise ValueError(f"{path} is not a prior data file (.npz written by PriorData.save).") from exc
+        with data:
+            missing = [k for k in ("grid", "utilities", "pairs") if k not in data.files]
+            if missing:
+                raise ValueError(f"{path} lacks the array(s) {missing} of a prior data file.")
             return cls.from_pairs(data["grid"], data["utilities"], data["pairs"])
+
+
+def _check_prior_arrays(grid_points: np.ndarray, utilities: np.ndarray, pairs: np.ndarray) -> None:
+    if grid_points.ndim != 2 or grid_points.shape[0] < 2:
+        raise ValueError(f"prior grid must be N x d with N >= 2, got shape {grid_points.shape}.")
+    if not np.issubdtype(grid_points.dtype, np.number) or not np.all(np.isfinite(grid_points)):
+        raise ValueError("prior grid has NaN, inf or non-numeric points.")
+    if utilities.shape != (grid_points.shape[0],) or np.isnan(utilities.astype(float)).any():
+        raise ValueError(f"prior utilities must be {grid_points.shape[0]} numbers without NaN, got shape {utilities.shape}.")
+    if pairs.ndim != 2 or pairs.shape[1] != 2 or pairs.shape[0] == 0:
+        raise ValueError(f"prior pairs must be a non-empty m x 2 array, got shape {pairs.shape}.")
+    if not np.issubdtype(pairs.dtype, np.integer):
+        raise ValueError(f"prior pairs must be integer indices, got dtype {pairs.dtype}.")
+    bad = (pairs < 0) | (pairs >= grid_points.shape[0])
+    if bad.any():
+        row = int(np.argwhere(bad)[0][0])
+        raise ValueError(f"prior pair {row} = {pairs[row].tolist()} indexes outside the {grid_points.shape[0]} grid points.")
+    same = pairs[:, 0] == pairs[:, 1]
+    if same.any():
+        row = int(np.flatnonzero(same)[0])
+        raise ValueError(f"prior pair {row} compares grid point {int(pairs[row, 0])} with itself.")
 
 
 def build_prior(

@@ -123,7 +123,11 @@ class PreferenceSession:
             PBOLoop(settings, prior=prior_data)  # validates before anything is written
         except LoopError as exc:
             raise SessionError(str(exc)) from exc
-        return cls(SessionStore.create(path, config), config, prior_data)
+        try:
+            store = SessionStore.create(path, config)
+        except StoreError as exc:
+            raise SessionFileError(str(exc)) from exc
+        return cls(store, config, prior_data)
 
     @classmethod
     def open(cls, path: str | Path) -> PreferenceSession:
@@ -135,6 +139,15 @@ class PreferenceSession:
             store, config = SessionStore.open(path, __version__)
         except StoreError as exc:
             raise SessionFileError(str(exc)) from exc
+        missing = [k for k in ("settings", "prior_ref", "prior_sha256") if not isinstance(config, dict) or k not in config]
+        if missing:
+            store.close()
+            raise SessionFileError(f"{path} has an incomplete session configuration (missing {missing}).")
+        try:
+            PBOSettings.from_dict(config["settings"])
+        except (SettingsError, TypeError) as exc:
+            store.close()
+            raise SessionFileError(f"{path} has invalid PBO settings ({exc}).") from exc
         prior = None
         if config["prior_ref"] is not None:
             ref = Path(config["prior_ref"])

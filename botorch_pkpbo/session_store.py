@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import sqlite3
 from collections.abc import Callable, Iterator
 from datetime import datetime, timezone
@@ -81,14 +82,31 @@ class SessionStore:
         Returns:
             The open store.
         """
-        store = cls(path, cls._connect(path))
-        with store.transaction():
-            for statement in _TABLES.strip().split(";"):
-                if statement.strip():
-                    store.db.execute(statement)
-            store.db.executemany("INSERT INTO meta VALUES (?, ?)",
-                                 [("schema_version", str(SCHEMA_VERSION)), ("config", json.dumps(config))])
-        return store
+        if not path.parent.is_dir():
+            raise StoreError(f"cannot create {path}: the folder {path.parent} does not exist.")
+        # Built under a temporary name and linked into place when complete, so a failure
+        # (full disk, a bad prior) never leaves a half-made session under the real name.
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.creating")
+        try:
+            db = sqlite3.connect(tmp, isolation_level=None)
+            try:
+                db.execute("BEGIN IMMEDIATE")
+                for statement in _TABLES.strip().split(";"):
+                    if statement.strip():
+                        db.execute(statement)
+                db.executemany("INSERT INTO meta VALUES (?, ?)",
+                               [("schema_version", str(SCHEMA_VERSION)), ("config", json.dumps(config))])
+                db.execute("COMMIT")
+            finally:
+                db.close()
+            os.link(tmp, path)  # fails if path exists: never overwrites a session
+        except FileExistsError as exc:
+            raise StoreError(f"{path} already exists.") from exc
+        except (sqlite3.Error, OSError) as exc:
+            raise StoreError(f"cannot create {path} ({exc}); nothing was written.") from exc
+        finally:
+            tmp.unlink(missing_ok=True)
+        return cls(path, cls._connect(path))
 
     @classmethod
     def open(cls, path: Path, library_version: str) -> tuple[SessionStore, dict[str, Any]]:
@@ -131,8 +149,15 @@ class SessionStore:
             self.db.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),))
         return config
 
+    def checkpoint(self) -> None:
+        r"""Copy the write-ahead log into the main file, so the ``.pkpbo`` file alone holds
+        every committed answer (the ``-wal`` / ``-shm`` files beside it are SQLite's)."""
+        with contextlib.suppress(sqlite3.OperationalError):  # another reader: the next checkpoint catches up
+            self.db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+
     def close(self) -> None:
-        r"""Close the connection."""
+        r"""Checkpoint and close the connection."""
+        self.checkpoint()
         self.db.close()
 
     # ---------------------------------------------------------- transactions
@@ -181,10 +206,12 @@ class SessionStore:
     def answer(self, query_id: int, winner: str) -> bool:
         r"""Answer a pending row; False if it was answered or undone meanwhile."""
         with self.transaction() as db:
-            return db.execute(
+            updated = db.execute(
                 "UPDATE queries SET answer = ?, answered_at = ? WHERE id = ? AND answer IS NULL AND undone = 0",
                 (winner, now(), query_id),
             ).rowcount == 1
+        self.checkpoint()
+        return updated
 
     def insert_answered(self, theta_a: list[float], theta_b: list[float], winner: str) -> None:
         r"""Insert a comparison chosen by hand, already answered."""
@@ -192,6 +219,7 @@ class SessionStore:
             stamp = now()
             db.execute("INSERT INTO queries (asked_at, theta_a, theta_b, answer, answered_at) VALUES (?, ?, ?, ?, ?)",
                        (stamp, json.dumps(theta_a), json.dumps(theta_b), winner, stamp))
+        self.checkpoint()
 
     def undo_last(self) -> bool:
         r"""Flag the last answer and any pending pair ``undone``; False if nothing to undo."""
@@ -202,4 +230,5 @@ class SessionStore:
             if last is None:
                 return False
             db.execute("UPDATE queries SET undone = 1 WHERE undone = 0 AND (id >= ? OR answer IS NULL)", (last[0],))
-            return True
+        self.checkpoint()
+        return True

@@ -165,6 +165,8 @@ def cmd_session_best(args) -> int:
 
 
 def cmd_session_export(args) -> int:
+    if args.out.exists() and not args.out.is_dir():
+        raise UserError(f"--out {args.out} is a file; export writes a folder (learned_theta.json, history.csv).")
     with PreferenceSession.open(args.file) as session:
         args.out.mkdir(parents=True, exist_ok=True)
         session.history().to_csv(args.out / "history.csv", index=False)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 from collections.abc import Iterator, Sequence
 from concurrent.futures import Executor
 from dataclasses import asdict, dataclass
@@ -71,6 +72,10 @@ class PlannerSpec:
 
     track: str | None = None
     step_m: float = 5.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.step_m, (int, float)) and math.isfinite(self.step_m) and self.step_m > 0):
+            raise ValueError(f"the planner step must be a positive number of metres, got {self.step_m!r}.")
 
     @classmethod
     def from_user(cls, track: str | Path | None, step_m: float) -> PlannerSpec:

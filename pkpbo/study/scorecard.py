@@ -175,8 +175,10 @@ def goals(case: dict) -> list[tuple[str, bool | None, str]]:
     out = []
 
     def against(i: int, factor: float) -> None:
+        if i >= len(pk) or pk[i] is None:
+            return
         others = [m[b]["simple_regret_median"][i] for b in baselines if m[b]["simple_regret_median"][i] is not None]
-        if i >= len(pk) or pk[i] is None or not others:
+        if not others:
             return
         best = min(others)
         out.append((f"simple regret @{i} <= {factor:g} x best baseline", pk[i] <= factor * best + 1e-9,
@@ -185,7 +187,7 @@ def goals(case: dict) -> list[tuple[str, bool | None, str]]:
     interior = case["study"] == "loo" and case["passenger"] in INTERIOR
     for i, factor in ([(1, 1.0), (5, 1.0), (10, 1.0), (20, 1.0), (50, 1.1)] if interior else [(20, 1.25), (50, 1.25)]):
         against(i, factor)
-    if interior and "standard_pbo" in m and pk[1] is not None:
+    if interior and "standard_pbo" in m and len(pk) > 1 and pk[1] is not None:
         curve = m["standard_pbo"]["simple_regret_median"]
         reached = [i for i, v in enumerate(curve) if v is not None and v <= pk[1]]
         first = reached[0] if reached else None

@@ -268,3 +268,66 @@ def test_schema_1_file_is_upgraded_on_open(tmp_path):
                        for k in ("schema_version", "config"))
     db.close()
     assert version == "2" and json.loads(stored)["settings"]["raw_samples"] == 32
+
+
+def test_no_preference_moves_the_search_on(tmp_path, prior_file):
+    session = new_session(tmp_path, prior_file)
+    first = session.ask()
+    session.tell("none")
+    second = session.ask()
+    assert not (np.allclose(first[0], second[0]) and np.allclose(first[1], second[1]))
+    assert not (np.allclose(first[0], second[1]) and np.allclose(first[1], second[0]))
+    session.close()
+    with PreferenceSession.open(tmp_path / "s.pkpbo") as reopened:  # the tie survives a replay
+        np.testing.assert_allclose(reopened.ask()[1], second[1])
+
+
+def test_the_session_file_alone_holds_every_answer(tmp_path, prior_file):
+    session = new_session(tmp_path, prior_file)
+    session.tell(answer_for(session.ask()))
+    copy = tmp_path / "copy.pkpbo"
+    copy.write_bytes((tmp_path / "s.pkpbo").read_bytes())  # without the -wal file, session still open
+    with PreferenceSession.open(copy) as copied:
+        assert copied.n_answers == 1
+    session.close()
+
+
+def test_crafted_config_and_missing_folder_are_clear_errors(tmp_path, prior_file):
+    new_session(tmp_path, prior_file).close()
+    db = sqlite3.connect(tmp_path / "s.pkpbo")
+    db.execute("UPDATE meta SET value = '{}' WHERE key = 'config'")
+    db.commit()
+    db.close()
+    with pytest.raises(SessionFileError, match="incomplete session configuration"):
+        PreferenceSession.open(tmp_path / "s.pkpbo")
+    with pytest.raises(SessionFileError, match="does not exist"):
+        PreferenceSession.create(tmp_path / "no" / "x.pkpbo", BOUNDS)
+    assert not (tmp_path / "no").exists()
+
+
+@pytest.mark.parametrize("pairs, grid_nan, match", [
+    ([[0, -1]], False, "outside"),
+    ([[2, 2]], False, "with itself"),
+    (np.zeros((0, 2), dtype=int), False, "non-empty"),
+    ([[0.0, 1.0]], False, "integer"),
+    ([[0, 1]], True, "NaN"),
+])
+def test_bad_priors_are_refused(tmp_path, pairs, grid_nan, match):
+    points = grid(BOUNDS, 3)
+    if grid_nan:
+        points[4, 1] = np.nan
+    with pytest.raises(ValueError, match=match):
+        PriorData.from_pairs(points, -points.sum(1), np.asarray(pairs))
+    path = tmp_path / "bad.npz"
+    np.savez(path, grid=points, utilities=-points.sum(1), pairs=np.asarray(pairs))
+    with pytest.raises(PriorMismatchError, match="not a prior data file"):
+        PreferenceSession.create(tmp_path / "x.pkpbo", BOUNDS, prior=path)
+    assert not (tmp_path / "x.pkpbo").exists()
+
+
+@pytest.mark.parametrize("content", [b"", os.urandom(200)])
+def test_unreadable_prior_files_are_refused(tmp_path, content):
+    path = tmp_path / "prior.npz"
+    path.write_bytes(content)
+    with pytest.raises(PriorMismatchError, match="not a prior data file"):
+        PreferenceSession.create(tmp_path / "x.pkpbo", BOUNDS, prior=path)

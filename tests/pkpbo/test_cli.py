@@ -54,6 +54,10 @@ def test_session_walkthrough(workdir, prior, capsys):
         (["session", "new", "x.pkpbo", "--track", "no_such_track.csv"], "track file not found"),
         (["prior", "build", "--out", "p.npz", "--laps", "no_laps.csv", "--grid", "2", "--step", "10",
           "--workers", "1"], "laps file not found"),
+        (["session", "new", "x.pkpbo", "--step", "0"], "planner step must be a positive"),
+        (["session", "new", "x.pkpbo", "--step", "nan"], "planner step must be a positive"),
+        (["session", "new", "x.pkpbo", "--beta", "nan"], "beta must be a positive finite"),
+        (["session", "new", "no/such/folder/x.pkpbo"], "does not exist"),
     ],
 )
 def test_user_errors_are_one_line(argv, message, capsys, tmp_path, monkeypatch, workdir):
@@ -63,6 +67,7 @@ def test_user_errors_are_one_line(argv, message, capsys, tmp_path, monkeypatch, 
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and err.startswith("pkpbo: error:") and "\n" not in err
+    assert not list(tmp_path.glob("*.pkpbo*"))  # a refused `session new` leaves no file behind
 
 
 def test_answer_without_pending_pair(workdir, prior, capsys):
