@@ -15,7 +15,8 @@ import hashlib
 import json
 import multiprocessing
 import os
-from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+import pickle
+from concurrent.futures import BrokenExecutor, CancelledError, Executor, Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +34,13 @@ from planner.trajectory import Trajectory
 
 Array = npt.NDArray[np.float64]
 _PLANNERS: dict[str, LapPlanner] = {}
+#: Exceptions that say the worker or the pool failed, not the theta: never cached.
+INFRASTRUCTURE_ERRORS = (BrokenExecutor, CancelledError, pickle.PicklingError, EOFError, MemoryError, OSError)
+
+
+class BankInfrastructureError(RuntimeError):
+    r"""A worker or the pool failed (not a planner failure); nothing was recorded for the
+    thetas it concerned, so a re-run solves them again."""
 
 
 @dataclass(frozen=True)
@@ -134,7 +142,12 @@ class TrajectoryBank:
         ok, failed = self._paths(theta)
         try:
             trajectory = future.result()
-        except Exception as exc:  # a crashed worker is a failure of this theta
+        except INFRASTRUCTURE_ERRORS as exc:
+            raise BankInfrastructureError(
+                f"the worker solving theta {np.round(theta, 4).tolist()} failed ({exc!r}); nothing was recorded "
+                "for it. A process pool cannot start from a script read from standard input; re-run to resume."
+            ) from exc
+        except Exception as exc:  # the solve itself raised: a failure of this theta
             _atomic_write_text(failed, json.dumps({"theta": theta.tolist(), "status": f"error: {exc!r}"}))
             return
         if trajectory.success:

@@ -93,3 +93,22 @@ def test_trajectory_solves_missing_thetas_once(config, tmp_path):
     assert bank.is_done(THETAS[0]) and first.success
     second = bank.trajectory(THETAS[0])
     pd.testing.assert_frame_equal(first.df, second.df)
+
+
+def test_a_broken_pool_is_raised_and_never_cached(config, tmp_path):
+    from concurrent.futures.process import BrokenProcessPool
+
+    from planner.bank import BankInfrastructureError
+
+    class BrokenPool(ThreadPoolExecutor):
+        def submit(self, fn, *args, **kwargs):
+            future = Future()
+            future.set_exception(BrokenProcessPool("a worker was killed"))
+            return future
+
+    bank = TrajectoryBank(config, tmp_path)
+    with pytest.raises(BankInfrastructureError, match="nothing was recorded"):
+        bank.build(THETAS[:2], executor=BrokenPool(1), progress=False)
+    assert not any(bank.is_done(theta) for theta in THETAS[:2])  # a re-run retries them
+    summary = bank.build(THETAS[:1], executor=ThreadPoolExecutor(1), progress=False)
+    assert summary.success.all()
