@@ -185,17 +185,23 @@ class PreferenceSession:
         return self._loop.n_answers
 
     def ask(self) -> tuple[Array, Array]:
-        r"""The pending pair, or the next one (committed before it is returned)."""
-        self._replay()  # another process may have asked or answered
-        if self._loop.pending is not None:
-            return self._loop.pending
-        theta_a, theta_b = self._loop.ask()
-        query_id = self._store.insert_pending(theta_a.tolist(), theta_b.tolist())
-        if query_id is None:  # another process asked meanwhile: its pair stands
-            self._replay()
-            return self._loop.pending
-        self._pending_id = query_id
-        return theta_a, theta_b
+        r"""The pending pair, or the next one (committed before it is returned).
+
+        The pair is committed only if the answers it was computed from are still the
+        session's; if another process answered or undid one meanwhile, it is
+        recomputed from the new answers.
+        """
+        while True:
+            self._replay()  # another process may have asked or answered
+            if self._loop.pending is not None:
+                return self._loop.pending
+            basis = self._store.answer_basis()
+            theta_a, theta_b = self._loop.ask()
+            query_id = self._store.insert_pending(theta_a.tolist(), theta_b.tolist(), basis)
+            if query_id is not None:
+                self._pending_id = query_id
+                return theta_a, theta_b
+            # another process asked (its pair stands) or changed the answers (recompute)
 
     def tell(self, winner: str) -> None:
         r"""Record the answer to the pending pair: ``"a"``, ``"b"`` or ``"none"``.

@@ -194,10 +194,23 @@ class SessionStore:
         ).fetchall()
         return [(i, asked, json.loads(a), json.loads(b), ans, at, bool(u)) for i, asked, a, b, ans, at, u in rows]
 
-    def insert_pending(self, theta_a: list[float], theta_b: list[float]) -> int | None:
-        r"""Insert a pending pair unless one is pending already; its id, else ``None``."""
+    def answer_basis(self) -> tuple[int, int]:
+        r"""``(count, last id)`` of the active answered rows: what a next pair is computed from."""
+        count, last = self.db.execute(
+            "SELECT COUNT(*), COALESCE(MAX(id), 0) FROM queries WHERE undone = 0 AND answer IS NOT NULL"
+        ).fetchone()
+        return int(count), int(last)
+
+    def insert_pending(self, theta_a: list[float], theta_b: list[float], basis: tuple[int, int]) -> int | None:
+        r"""Insert a pending pair computed from the answers ``basis`` (:meth:`answer_basis`).
+
+        Returns its id, or ``None`` (nothing written) if a pair is pending already or the
+        answers changed meanwhile (another process answered or undid one).
+        """
         with self.transaction() as db:
             if db.execute("SELECT COUNT(*) FROM queries WHERE undone = 0 AND answer IS NULL").fetchone()[0]:
+                return None
+            if self.answer_basis() != tuple(basis):
                 return None
             cursor = db.execute("INSERT INTO queries (asked_at, theta_a, theta_b) VALUES (?, ?, ?)",
                                 (now(), json.dumps(theta_a), json.dumps(theta_b)))

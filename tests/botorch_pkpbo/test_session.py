@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pytest
+from pandas import isna as pd_isna
 
 from botorch_pkpbo.prior_data import PriorData, grid, select_pairs
 from botorch_pkpbo.session import (
@@ -331,3 +332,30 @@ def test_unreadable_prior_files_are_refused(tmp_path, content):
     path.write_bytes(content)
     with pytest.raises(PriorMismatchError, match="not a prior data file"):
         PreferenceSession.create(tmp_path / "x.pkpbo", BOUNDS, prior=path)
+
+
+def test_ask_racing_undo_never_commits_a_pair_of_a_withdrawn_answer(tmp_path, prior_file):
+    session = new_session(tmp_path, prior_file)
+    first = session.ask()
+    session.tell("a")
+    other = PreferenceSession.open(tmp_path / "s.pkpbo")
+    real_ask = session._loop.ask
+    calls = []
+
+    def ask_while_another_process_undoes():
+        pair = real_ask()
+        if not calls:  # the other laptop withdraws the answer this pair was computed from
+            other.undo()
+        calls.append(pair)
+        return pair
+
+    session._loop.ask = ask_while_another_process_undoes
+    pair = session.ask()
+    # the committed pair is the one for the answers that remain (none): the first pair again
+    np.testing.assert_allclose(pair[0], first[0])
+    assert len(calls) == 2 and session.n_answers == 0
+    history = session.history()
+    assert history.undone.tolist() == [True, False]
+    assert history.answer.iloc[0] == "a" and pd_isna(history.answer.iloc[1])
+    other.close()
+    session.close()
