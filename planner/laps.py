@@ -15,6 +15,10 @@ import pandas as pd
 
 REQUIRED = ("lap", "style", "s", "v")
 OPTIONAL = ("a_x", "a_y", "d")
+#: Highest plausible speed of a recorded lap (m/s, 360 km/h): above it the unit is wrong.
+V_PLAUSIBLE_MAX = 100.0
+#: Share of the track a lap must cover, and points it must have, to describe a lap.
+MIN_COVERAGE, MIN_POINTS = 0.8, 10
 
 
 class LapDataError(ValueError):
@@ -36,6 +40,10 @@ def validate_laps(laps: pd.DataFrame) -> pd.DataFrame:
     missing = [c for c in REQUIRED if c not in laps.columns]
     if missing:
         raise LapDataError(f"laps table lacks column(s) {missing}; it needs {list(REQUIRED)}.")
+    if laps.empty:
+        raise LapDataError("laps table has no rows.")
+    if laps["lap"].isna().any():
+        raise LapDataError(f"laps table has rows without a lap id (row {int(np.flatnonzero(laps['lap'].isna())[0])}).")
     numeric = [c for c in ("s", "v", *OPTIONAL) if c in laps.columns]
     values = laps[numeric].apply(pd.to_numeric, errors="coerce")
     bad = values.isna().any(axis=1) | ~np.isfinite(values.to_numpy(dtype=float)).all(axis=1)
@@ -45,6 +53,10 @@ def validate_laps(laps: pd.DataFrame) -> pd.DataFrame:
     if (values.v <= 0).any():
         row = int(np.flatnonzero((values.v <= 0).to_numpy())[0])
         raise LapDataError(f"speeds must be positive; row {row} has v = {values.v.iloc[row]}.")
+    if (values.v > V_PLAUSIBLE_MAX).any():
+        row = int(np.flatnonzero((values.v > V_PLAUSIBLE_MAX).to_numpy())[0])
+        raise LapDataError(f"row {row} has v = {values.v.iloc[row]:g} m/s (> {V_PLAUSIBLE_MAX:g} m/s); "
+                           "speeds must be in m/s.")
     for lap, group in laps.assign(**values).groupby("lap", sort=False):
         if len(group) < 2 or not np.all(np.diff(group.s.to_numpy()) > 0):
             raise LapDataError(f"lap {lap}: s must increase strictly within a lap.")
@@ -80,8 +92,31 @@ def load_laps(
         raise LapDataError(f"{path}: laps files must be .csv or .parquet.")
     laps = validate_laps(laps)
     if length_m is not None:
+        check_laps_on_track(laps, length_m)
         laps.attrs["length_m"] = float(length_m)
     return laps if s_grid is None else resample_laps(laps, s_grid, length_m)
+
+
+def check_laps_on_track(laps: pd.DataFrame, length_m: float) -> None:
+    r"""Raise :class:`LapDataError` unless every lap lies on a track of ``length_m``.
+
+    Every lap's ``s`` must lie in ``[0, length_m]`` (metres along the track), cover at
+    least :data:`MIN_COVERAGE` of it, and have at least :data:`MIN_POINTS` points.
+
+    Args:
+        laps: A validated laps table.
+        length_m: The track's length (m).
+    """
+    for lap, group in laps.groupby("lap", sort=False):
+        s = group.s.to_numpy()
+        if len(s) < MIN_POINTS:
+            raise LapDataError(f"lap {lap} has {len(s)} points; a lap needs at least {MIN_POINTS}.")
+        if s.min() < 0 or s.max() > length_m * (1 + 1e-6):
+            raise LapDataError(f"lap {lap}: s runs from {s.min():g} to {s.max():g} m but the track is "
+                               f"{length_m:.1f} m long (s must be metres along the track, from 0).")
+        if s.max() - s.min() < MIN_COVERAGE * length_m:
+            raise LapDataError(f"lap {lap} covers {s.max() - s.min():.1f} m of the {length_m:.1f} m track "
+                               f"(< {MIN_COVERAGE:.0%}): not a whole lap, or s is not in metres.")
 
 
 def resample_laps(laps: pd.DataFrame, s_grid: npt.ArrayLike, length_m: float | None = None) -> pd.DataFrame:
