@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +28,12 @@ from planner.geometry import (
 Array = npt.NDArray[np.float64]
 CSV_COLUMNS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
 MIN_POINTS = 20
+#: Plausible lap lengths of a loaded track (m): a handling course to a long circuit.
+MIN_LENGTH_M, MAX_LENGTH_M = 100.0, 100_000.0
+
+
+class TrackWarning(UserWarning):
+    r"""A loaded track was changed on the way in (e.g. a repeated closing point dropped)."""
 
 
 class TrackError(ValueError):
@@ -185,7 +192,14 @@ class Track:
         """
         raw = _read_centreline(Path(path))
         x, y, w_right, w_left = (raw[c].to_numpy(dtype=np.float64) for c in CSV_COLUMNS)
+        if np.hypot(x[-1] - x[0], y[-1] - y[0]) <= 1e-9 * (1.0 + np.abs(np.r_[x, y]).max()):
+            # exported loops often repeat their first point at the end; the format closes by itself
+            warnings.warn(f"{path}: the last point repeats the first; it was dropped.", TrackWarning, stacklevel=2)
+            x, y, w_right, w_left = x[:-1], y[:-1], w_right[:-1], w_left[:-1]
         s = cumulative_length(x, y)
+        if not MIN_LENGTH_M <= s[-1] <= MAX_LENGTH_M:
+            raise TrackError(f"{path}: the loop is {s[-1]:.4g} m long; a track must be {MIN_LENGTH_M:g} to "
+                             f"{MAX_LENGTH_M:g} m (are x_m, y_m in metres?).")
         steps = np.diff(s)
         if steps[-1] > 5 * np.median(steps[:-1]) + 1e-9:
             raise TrackError(
@@ -209,6 +223,14 @@ class Track:
         s_smooth = cumulative_length(xs, ys)
         xs, ys, wl, wr = resample_closed([xs, ys, wl - offset, wr + offset], s_smooth, s_smooth[-1], n)
         kappa = _heading_curvature(xs, ys)
+        turns = int(round(float(np.sum(kappa)) * (s_smooth[-1] / n) / (2 * np.pi)))
+        if abs(turns) != 1:
+            raise TrackError(f"{path}: the centreline turns {turns} times around (a figure-eight, an "
+                             "out-and-back line or a loop traced more than once); a track is one simple loop.")
+        area = 0.5 * abs(float(np.dot(xs, np.roll(ys, -1)) - np.dot(ys, np.roll(xs, -1))))
+        if area < 1e-3 * s_smooth[-1] ** 2:
+            raise TrackError(f"{path}: the centreline encloses almost no area ({area:.3g} m^2 for "
+                             f"{s_smooth[-1]:.0f} m): an out-and-back line, not a loop.")
         return cls(xs, ys, kappa, wl, wr, name=Path(path).stem, footprint=footprint)
 
     def to_csv(self, path: str | Path) -> None:
@@ -250,9 +272,10 @@ def _read_centreline(path: Path) -> pd.DataFrame:
             f"(found {', '.join(map(str, table.columns))})."
         )
     table = table[list(CSV_COLUMNS)].apply(pd.to_numeric, errors="coerce")
-    bad = table.isna().any(axis=1)
+    bad = table.isna().any(axis=1) | ~np.isfinite(table.to_numpy(dtype=np.float64)).all(axis=1)
     if bad.any():
-        raise TrackError(f"{path}: NaN or non-numeric values in data row(s) {list(np.flatnonzero(bad)[:10] + 1)}.")
+        rows = [int(r) for r in np.flatnonzero(bad.to_numpy())[:10] + 1]
+        raise TrackError(f"{path}: NaN, inf or non-numeric values in data row(s) {rows}.")
     if len(table) < MIN_POINTS:
         raise TrackError(f"{path}: {len(table)} points; at least {MIN_POINTS} are needed for a closed track.")
     if (table[["w_tr_right_m", "w_tr_left_m"]] <= 0).any().any():

@@ -109,3 +109,48 @@ def test_self_crossing_line(tmp_path):
     rows = "\n".join(f"{200 * np.sin(a):.3f},{100 * np.sin(2 * a):.3f},4,4" for a in t)  # figure eight
     with pytest.raises(TrackError, match="crosses itself"):
         Track.from_csv(write(tmp_path / "eight.csv", HEADER + rows))
+
+
+def write_loop(path, x, y, width=4.0):
+    import pandas as pd
+
+    pd.DataFrame({"x_m": x, "y_m": y, "w_tr_right_m": width, "w_tr_left_m": width}).to_csv(path, index=False)
+    return path
+
+
+@pytest.mark.parametrize("shape, match", [
+    ("inf_width", "inf"),
+    ("tiny_circle", "long; a track must be"),
+    ("huge_circle", "long; a track must be"),
+    ("twice", "turns 2 times|crosses itself"),
+    ("figure_eight", "turns 0 times|crosses itself"),
+    ("out_and_back", "no area|crosses itself|coincide|turns 0 times"),
+])
+def test_degenerate_tracks_are_refused(tmp_path, shape, match):
+    t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    x, y, width = 200 * np.cos(t), 200 * np.sin(t), np.full(t.size, 4.0)
+    if shape == "inf_width":
+        width[7] = np.inf
+    elif shape == "tiny_circle":
+        x, y = x / 200, y / 200
+    elif shape == "huge_circle":
+        x, y = x * 5e6, y * 5e6
+    elif shape == "twice":
+        x, y = 200 * np.cos(2 * t), 200 * np.sin(2 * t)
+    elif shape == "figure_eight":
+        x, y = 200 * np.sin(t), 100 * np.sin(2 * t)
+    elif shape == "out_and_back":
+        x, y = 500 * np.abs(np.linspace(-1, 1, 200, endpoint=False)), np.zeros(200)
+    with pytest.raises(TrackError, match=match):
+        Track.from_csv(write_loop(tmp_path / f"{shape}.csv", x, y, width))
+
+
+def test_a_repeated_closing_point_is_dropped_with_a_warning(tmp_path):
+    from planner.track import TrackWarning
+
+    t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    x, y = 200 * np.cos(t), 150 * np.sin(t)
+    plain = Track.from_csv(write_loop(tmp_path / "plain.csv", x, y))
+    with pytest.warns(TrackWarning, match="repeats the first"):
+        closed = Track.from_csv(write_loop(tmp_path / "closed.csv", np.r_[x, x[0]], np.r_[y, y[0]]))
+    assert closed.length_m == pytest.approx(plain.length_m, rel=1e-9)
