@@ -67,21 +67,30 @@ class PriorInformedPairwiseGP(PairwiseGP):
         self,
         datapoints: Tensor | None,
         comparisons: Tensor | None,
+        likelihood: SplitProbitLikelihood | None = None,
+        covar_module: ScaleKernel | None = None,
+        input_transform: InputTransform | None = None,
+        *,
         simulated: Tensor | None = None,
         beta: float = 10.0,
         learn_beta: bool = False,
         beta_prior: Prior | None = None,
-        covar_module: ScaleKernel | None = None,
-        input_transform: InputTransform | None = None,
         utility_prior: UtilityPrior | None = None,
         **kwargs: Any,
     ) -> None:
         r"""
+        The first five arguments are ``PairwiseGP``'s, by position or keyword, so
+        BoTorch code that builds a ``PairwiseGP`` builds this model unchanged; the
+        prior-knowledge arguments are keyword-only.
+
         Args:
             datapoints: A ``batch_shape x n x d`` tensor of training inputs, or
                 ``None`` for a prior-only model.
             comparisons: A ``batch_shape x m x 2`` long tensor, winner first, or
                 ``None``.
+            likelihood: A :class:`~botorch_pkpbo.likelihoods.SplitProbitLikelihood`
+                (then ``beta``, ``learn_beta`` and ``beta_prior`` must be left at their
+                defaults), or ``None`` to build one from them.
             simulated: A bool tensor with ``m`` entries (or ``batch_shape x m``),
                 True where a comparison comes from the virtual decision maker.
                 ``None`` means every comparison is primary.
@@ -110,9 +119,16 @@ class PriorInformedPairwiseGP(PairwiseGP):
         # Held outside the module tree until Module.__init__ has run; installed before
         # the first MAP search (PairwiseGP's __init__ ends with one).
         object.__setattr__(self, "_pending_utility_prior", (utility_prior,))
-        likelihood = SplitProbitLikelihood(
-            beta=beta, learn_beta=learn_beta, beta_prior=beta_prior
-        )
+        if likelihood is None:
+            likelihood = SplitProbitLikelihood(beta=beta, learn_beta=learn_beta, beta_prior=beta_prior)
+        elif not isinstance(likelihood, SplitProbitLikelihood):
+            raise TypeError(
+                f"likelihood must be a SplitProbitLikelihood (or None), got {type(likelihood).__name__}; "
+                "with no simulated comparisons it is BoTorch's probit without the clamp."
+            )
+        elif beta != 10.0 or learn_beta or beta_prior is not None:
+            raise ValueError("give beta, learn_beta and beta_prior to the likelihood, not to the model, "
+                             "when passing a likelihood.")
         if comparisons is not None and torch.is_tensor(comparisons) and comparisons.ndim >= 2:
             likelihood.simulated = check_simulated_mask(simulated, comparisons.shape[-2])
         elif simulated is not None:
@@ -232,7 +248,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
             covar_chol=self.covar_chol.detach(),
             D=self.D,
             likelihood=self.likelihood,
-            xtol=1e-9 if self._xtol is None else self._xtol,
+            xtol=_default_xtol(datapoints.dtype) if self._xtol is None else self._xtol,
             max_iter=100 if self._maxfev is None else self._maxfev,
         )
         self._x0 = f.clone()
@@ -251,6 +267,13 @@ class PriorInformedPairwiseGP(PairwiseGP):
         # hyperparameters through f, so the evidence gradient is exact (tested
         # against finite differences).
         self.likelihood_hess = self.likelihood.negative_log_hessian_sum(utility=self.utility, D=self.D)
+
+    def _apply(self, fn: Any, *args: Any, **kwargs: Any) -> PriorInformedPairwiseGP:
+        # .to() / .double() / .float() move parameters and buffers; the posterior
+        # factors cached for predictions are plain attributes, so recompute them.
+        out = super()._apply(fn, *args, **kwargs)
+        self.pred_cov_fac_need_update = True
+        return out
 
     def _update_utility_derived_values(self) -> None:
         r"""Also cache ``K^{-1} (f - mu)`` and ``(K + W^{-1})^{-1}`` for predictions.
@@ -424,6 +447,12 @@ class PriorInformedPairwiseGP(PairwiseGP):
             ]
         )
         return cls(unique, all_comparisons, simulated=mask, **kwargs)
+
+
+def _default_xtol(dtype: torch.dtype) -> float:
+    r"""MAP-search tolerance: ``1e-9`` in float64, a few float32 ulps in float32 (1e-9
+    lies below float32's resolution, so the search could never stop)."""
+    return max(1e-9, 100 * torch.finfo(dtype).eps)
 
 
 def default_covar_module(dim: int, batch_shape: torch.Size = torch.Size()) -> ScaleKernel:

@@ -255,3 +255,37 @@ def test_prior_only_model_predicts():
     model = PriorInformedPairwiseGP(None, None)
     post = model.posterior(torch.rand(3, 2, dtype=torch.float64))
     assert post.mean.shape == (3, 1)
+
+
+def test_pairwise_gp_signature_likelihood_by_position_and_keyword():
+    from botorch.models.likelihoods.pairwise import PairwiseProbitLikelihood
+
+    X, C = random_problem(seed=3)[:2]
+    for model in (PriorInformedPairwiseGP(X, C, likelihood=None), PriorInformedPairwiseGP(X, C, None, None, None)):
+        assert isinstance(model.likelihood, SplitProbitLikelihood)
+    given = SplitProbitLikelihood(beta=3.0)
+    assert PriorInformedPairwiseGP(X, C, given).likelihood is given
+    with pytest.raises(TypeError, match="SplitProbitLikelihood"):
+        PriorInformedPairwiseGP(X, C, PairwiseProbitLikelihood())
+    with pytest.raises(ValueError, match="to the likelihood"):
+        PriorInformedPairwiseGP(X, C, given, beta=4.0)
+
+
+def test_float32_data_fit():
+    X, C = random_problem(seed=4)[:2]
+    model = PriorInformedPairwiseGP(X.float(), C)
+    fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
+    assert model.utility.dtype == torch.float32 and torch.isfinite(model.utility).all()
+
+
+def test_dtype_change_after_a_posterior_keeps_the_model_working():
+    X, C = random_problem(seed=5)[:2]
+    model = PriorInformedPairwiseGP(X, C)
+    model.eval()
+    T = torch.rand(3, X.shape[-1], dtype=torch.float64)
+    before = model.posterior(T).mean.detach()
+    model.float()
+    after_float = model.posterior(T.float()).mean.detach()
+    model.double()
+    torch.testing.assert_close(after_float.double(), before, atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(model.posterior(T).mean.detach(), before, atol=1e-4, rtol=1e-4)
