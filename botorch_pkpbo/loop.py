@@ -27,8 +27,6 @@ import logging
 import math
 import warnings
 from collections.abc import Iterator, Sequence
-from dataclasses import replace
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -118,11 +116,6 @@ class PBOLoop:
         #: Which model the last fit used: ``"prior"`` or ``"plain"`` (evidence selection).
         self.selected_model: str | None = None
 
-    @classmethod
-    def from_options(cls, bounds: npt.ArrayLike, prior: PriorData | None = None, **options: Any) -> PBOLoop:
-        r"""A loop from bounds and :class:`PBOSettings` keyword options."""
-        return cls(PBOSettings(bounds=np.asarray(bounds, dtype=np.float64).tolist(), **options), prior)
-
     def _step_seed(self, offset: int) -> int:
         return self.settings.seed * _SEED_STRIDE + offset + self.n_answers
 
@@ -160,7 +153,7 @@ class PBOLoop:
         against_incumbent = s.acquisition == "eubo_incumbent" or (
             s.acquisition == "incumbent_first" and len(self.C) == 0)
         if against_incumbent and self.prior is not None:
-            incumbent = torch.as_tensor(self.incumbent())
+            incumbent = torch.as_tensor(self.best()[0])  # the DM's best grid point before any answer
             model = self.model()
             with isolated_rng(self._step_seed(_ASK)):
                 return next_pair_against_incumbent(model, self.bounds, incumbent, s.num_restarts,
@@ -288,10 +281,6 @@ class PBOLoop:
             input_transform=self._transform(), utility_prior=copy.deepcopy(model.utility_prior))
         return evidence - float(laplace_log_evidence(simulation_only))
 
-    def incumbent(self) -> Array:
-        r"""What the loop believes is best (see :meth:`best`)."""
-        return self.best()[0]
-
     def best(self) -> tuple[Array, float]:
         r"""The recommended ``theta`` and its posterior mean utility (cached).
 
@@ -314,10 +303,6 @@ class PBOLoop:
                 self._best = (candidate[0].detach().numpy().copy(), float(value))
         best, value = self._best
         return best.copy(), value
-
-    def with_settings(self, **changes: Any) -> PBOLoop:
-        r"""A new, empty loop with some settings changed (same prior)."""
-        return PBOLoop(replace(self.settings, **changes), self.prior)
 
 
 def _same_pair(pair: torch.Tensor, tie: tuple[Array, Array], atol: float = 1e-3) -> bool:
