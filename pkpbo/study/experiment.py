@@ -84,14 +84,14 @@ def run_study(config: StudyConfig, methods: dict, folder: Path, command: str, wo
     with_regret.to_csv(folder / "queries.csv", index=False)
     summary = report.summarize(runs, setup.best_utility, setup.uncomfortable_threshold, config.iterations, command)
     summary["config"] = asdict(config)
-    summary["git_commit"] = _git_commit()
+    summary["git_commit"] = git_commit()
     report.write_summary(summary, list(methods), folder)
     if figures:
         write_figures(with_regret, setup, config, folder)
     return summary
 
 
-def _git_commit() -> str | None:
+def git_commit() -> str | None:
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent)
     except OSError:

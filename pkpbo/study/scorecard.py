@@ -40,7 +40,7 @@ from tqdm.auto import tqdm
 
 from pkpbo.pipeline import DEFAULT_CACHE
 from pkpbo.study import report
-from pkpbo.study.experiment import QUICK, _git_commit, method_runner
+from pkpbo.study.experiment import QUICK, git_commit, method_runner
 from pkpbo.study.setup import StudyConfig, StudySetup, build_setup
 
 STYLES = ("relaxed", "smooth", "brisk", "sporty", "racing")
@@ -204,7 +204,7 @@ def markdown(scorecard: dict) -> str:
     r"""``scorecard.md``: simple regret at 1, 5, 10, 20, 50 answers and the person's view."""
     its = [i for i in (1, 5, 10, 20, 50) if i <= scorecard["iterations"]]
     lines = [f"# Scorecard\n\nCommand: `{scorecard['command']}` (runs by commit {scorecard['git_commit']}, "
-             f"summary by {scorecard.get('summary_git_commit')}; wall time of this call "
+             f"summary by {scorecard.get('summarygit_commit')}; wall time of this call "
              f"{scorecard['wall_time_s']:.0f} s with {scorecard['workers']} worker(s)).\n",
              "Simple regret (median over trials) after n answers; recommendation regret at the last "
              "iteration; RMS speed error and 2-sigma share of the final recommendation; uncomfortable "
@@ -295,11 +295,11 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
     commit_file = folder / "runs_commit.txt"  # the code that produced the runs, kept across resumes
     if not args.summarize_only:
         if not commit_file.exists():
-            commit_file.write_text(f"{_git_commit()}\n")
+            commit_file.write_text(f"{git_commit()}\n")
         _run_all(base, methods, folder, args.cache, args.workers)
     runs_commit = commit_file.read_text().strip() if commit_file.exists() else None
     entries = [summarize_case(case, case.config(base), folder, args.cache) for case in tqdm(cases(), desc="summary")]
-    scorecard = {"command": command, "git_commit": runs_commit, "summary_git_commit": _git_commit(),
+    scorecard = {"command": command, "git_commit": runs_commit, "summarygit_commit": git_commit(),
                  "iterations": args.iterations,
                  "workers": args.workers, "wall_time_s": time.perf_counter() - start,
                  "cases": [e for e in entries if e is not None]}
