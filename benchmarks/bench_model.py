@@ -13,7 +13,10 @@ iteration adds one comparison:
   (warm-started MAP utilities and hyperparameters), then fit and EUBO;
 * ``ours_from_scratch``: a new ``PriorInformedPairwiseGP`` on all data.
 
-Also one large case, 600 points / 300 comparisons. ``torch.set_num_threads(1)``: on a
+Scale cases (``--scale``, default 600 points / 300 comparisons and 2000 / 3000): random
+pairs, half of them simulated for ours, each model built and fitted from scratch with
+``fit_gpytorch_mll``; construction and fit timed apart, with the fit's L-BFGS-B
+iteration count. ``torch.set_num_threads(1)``: on a
 2-core machine the default thread count made PairwiseGP fits about 50x slower.
 Medians over repeats; ratios are against PairwiseGP measured in the same run.
 
@@ -102,35 +105,52 @@ def one_iteration(n_primary: int, seed: int) -> dict[str, float]:
     return times
 
 
-def large_case(seed: int, with_pairwisegp: bool) -> dict[str, float]:
+def random_comparisons(n_points: int, n_comparisons: int, seed: int):
+    r"""``n_points`` uniform points and ``n_comparisons`` random distinct pairs, winner by ``utility``."""
     g = torch.Generator().manual_seed(seed)
-    X = torch.rand(600, D, generator=g, dtype=torch.float64)
-    u = utility(X).view(-1, 2)
-    first_wins = (u[:, 0] >= u[:, 1]).long()
-    base = 2 * torch.arange(300)
-    C = torch.stack([base + 1 - first_wins, base + first_wins], dim=-1)  # pairs (2k, 2k+1)
-    mask = torch.arange(300) < 243
-    transform = lambda: Normalize(D, bounds=BOUNDS)  # noqa: E731
-    previous = fit(
-        PriorInformedPairwiseGP(X[:-2], C[:-1], simulated=mask[:-1], input_transform=transform())
-    )
-    result = {
-        "ours": timed(lambda: fit(previous.condition_on_observations(X[-2:], C[-1:] - 598))),
-        "ours_from_scratch": timed(
-            lambda: fit(PriorInformedPairwiseGP(X, C, simulated=mask, input_transform=transform()))
-        ),
+    X = torch.rand(n_points, D, generator=g, dtype=torch.float64)
+    i = torch.randint(n_points, (n_comparisons,), generator=g)
+    j = (i + 1 + torch.randint(n_points - 1, (n_comparisons,), generator=g)) % n_points
+    u = utility(X)
+    C = torch.where((u[i] >= u[j]).unsqueeze(-1), torch.stack([i, j], -1), torch.stack([j, i], -1))
+    return X, C
+
+
+def scale_case(n_points: int, n_comparisons: int, seed: int) -> dict[str, dict[str, float]]:
+    r"""Construction and ``fit_gpytorch_mll`` from scratch, ours (half the comparisons
+    simulated) against ``PairwiseGP`` on the same data, with the fit's evaluation count."""
+    X, C = random_comparisons(n_points, n_comparisons, seed)
+    simulated = torch.arange(n_comparisons) < n_comparisons // 2
+    builders = {
+        "pairwisegp": lambda: PairwiseGP(X, C, input_transform=Normalize(D, bounds=BOUNDS)),
+        "ours_from_scratch": lambda: PriorInformedPairwiseGP(
+            X, C, simulated=simulated, input_transform=Normalize(D, bounds=BOUNDS)),
     }
-    if with_pairwisegp:
-        result["pairwisegp"] = timed(lambda: fit(PairwiseGP(X, C, input_transform=transform())))
-    return result
+    out = {}
+    for name, build in builders.items():
+        start = time.perf_counter()
+        model = build()
+        built = time.perf_counter()
+        mll = PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model)
+        evaluations = []
+        fit_gpytorch_mll(mll, optimizer_kwargs={"callback": lambda params, result: evaluations.append(1)})
+        out[name] = {"construct_s": built - start, "fit_s": time.perf_counter() - built,
+                     "fit_iterations": len(evaluations),
+                     "outputscale": float(model.covar_module.outputscale)}
+    out["ratio_construct"] = out["ours_from_scratch"]["construct_s"] / out["pairwisegp"]["construct_s"]
+    out["ratio_construct_plus_fit"] = (
+        (out["ours_from_scratch"]["construct_s"] + out["ours_from_scratch"]["fit_s"])
+        / (out["pairwisegp"]["construct_s"] + out["pairwisegp"]["fit_s"]))
+    return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--primary", type=int, nargs="+", default=[2, 50, 100])
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--quick", action="store_true", help="2 repeats, no large case")
-    parser.add_argument("--skip-large-pairwisegp", action="store_true")
+    parser.add_argument("--quick", action="store_true", help="2 repeats, no scale cases")
+    parser.add_argument("--scale", default="600x300,2000x3000",
+                        help="scale cases POINTSxCOMPARISONS, comma-separated ('' for none)")
     parser.add_argument("--output", type=Path, default=RESULTS)
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -160,10 +180,9 @@ def main() -> None:
             "torch": torch.__version__,
         },
     }
-    if not args.quick:
-        result["large_case_600_points_300_comparisons_s"] = large_case(
-            seed=0, with_pairwisegp=not args.skip_large_pairwisegp
-        )
+    scale = [] if args.quick or not args.scale else [tuple(map(int, c.split("x"))) for c in args.scale.split(",")]
+    result["scale_cases"] = {f"{n}x{m}": scale_case(n, m, seed=0)
+                             for n, m in tqdm(scale, desc="scale cases")}
     print(json.dumps(result, indent=2))
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(result, indent=2) + "\n")

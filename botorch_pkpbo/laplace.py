@@ -27,6 +27,8 @@ from botorch.models.likelihoods.pairwise import PairwiseLikelihood
 from botorch.models.pairwise_gp import PairwiseGP
 from torch import Tensor
 
+from botorch_pkpbo.likelihoods import comparison_indices
+
 _ARMIJO = 1e-4
 _MAX_HALVINGS = 40
 
@@ -92,8 +94,7 @@ def find_map_utility(
             grad = likelihood.negative_log_gradient_sum(f, D) + torch.cholesky_solve(
                 (f - prior_mean).unsqueeze(-1), covar_chol
             ).squeeze(-1)
-            hess_lik = likelihood.negative_log_hessian_sum(f, D)
-            B = eye + Lt @ hess_lik @ L
+            B = eye + whitened_likelihood_hessian(likelihood, f, D, covar_chol)
             B_chol = torch.linalg.cholesky(0.5 * (B + B.transpose(-1, -2)))
             delta = (L @ torch.cholesky_solve(Lt @ grad.unsqueeze(-1), B_chol)).squeeze(-1)
             step, objective = _armijo_step(
@@ -110,6 +111,40 @@ def find_map_utility(
             stacklevel=3,
         )
         return f
+
+
+def whitened_likelihood_hessian(
+    likelihood: PairwiseLikelihood, utility: Tensor, D: Tensor, covar_chol: Tensor
+) -> Tensor:
+    r"""``L^T W L`` for the likelihood Hessian ``W = D^T diag(c) D`` and ``K = L L^T``.
+
+    With the per-comparison curvature ``c`` (a likelihood's ``comparison_curvature``)
+    and ``G = D L`` (rows ``L_winner - L_loser``, gathered), this is ``G^T diag(c) G``
+    in ``O(m n^2)`` if ``m <= n``, else ``L^T (D^T diag(c) G)`` with one dense product;
+    the dense ``L^T W L`` costs two. Batched models, and likelihoods without
+    ``comparison_curvature``, take the dense form.
+
+    Args:
+        likelihood: The pairwise likelihood.
+        utility: ``n`` utilities (or ``batch_shape x n``).
+        D: ``m x n`` comparison matrix (or batched).
+        covar_chol: ``n x n`` lower Cholesky factor ``L`` of the prior covariance.
+
+    Returns:
+        An ``n x n`` (or batched) symmetric positive semi-definite tensor.
+    """
+    curvature = getattr(likelihood, "comparison_curvature", None)
+    L, Lt = covar_chol, covar_chol.transpose(-1, -2)
+    if curvature is None or D.ndim > 2 or covar_chol.ndim > 2:
+        return Lt @ likelihood.negative_log_hessian_sum(utility, D) @ L
+    c = curvature(utility, D)
+    winners, losers = comparison_indices(D)
+    G = L[winners] - L[losers]
+    weighted = c.unsqueeze(-1) * G
+    if len(c) <= L.shape[-1]:
+        return G.transpose(-1, -2) @ weighted
+    WL = torch.zeros_like(L).index_add_(0, winners, weighted).index_add_(0, losers, -weighted)
+    return Lt @ WL
 
 
 def _armijo_step(
@@ -156,9 +191,8 @@ def laplace_log_evidence(model: PairwiseGP) -> Tensor:
         centred = (f - model._prior_mean(transformed).detach()).unsqueeze(-1)
         covar_chol = model.covar_chol.detach()
         whitened = torch.linalg.solve_triangular(covar_chol, centred, upper=False)
-        W = model.likelihood.negative_log_hessian_sum(utility=f, D=model.D).detach()
-        Lt = covar_chol.transpose(-1, -2)
         eye = torch.eye(f.shape[-1], dtype=f.dtype, device=f.device)
-        logdet = torch.linalg.slogdet(eye + Lt @ W @ covar_chol).logabsdet  # = log det(I + K W)
+        curvature = whitened_likelihood_hessian(model.likelihood, f, model.D, covar_chol)
+        logdet = torch.linalg.slogdet(eye + curvature).logabsdet  # = log det(I + K W)
         log_lik = model.likelihood.log_p(utility=f, D=model.D).sum(-1)
         return log_lik - 0.5 * whitened.square().sum((-1, -2)) - 0.5 * logdet

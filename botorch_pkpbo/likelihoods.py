@@ -236,9 +236,23 @@ class SplitProbitLikelihood(PairwiseLikelihood):
         Returns:
             A ``(batch_shape x) n x n`` positive semi-definite tensor.
         """
+        return pairwise_outer_sum(self.comparison_curvature(utility, D), D)
+
+    def comparison_curvature(self, utility: Tensor, D: Tensor) -> Tensor:
+        r"""Curvature ``c_l`` of ``-log Phi(z_l)`` along ``f_winner - f_loser``.
+
+        The Hessian is ``D^T diag(c) D``; the MAP search uses ``c`` directly to
+        build ``L^T D^T diag(c) D L`` without the dense ``n x n`` products.
+
+        Args:
+            utility: A ``(batch_shape x) n`` tensor of latent utilities.
+            D: A ``(batch_shape x) m x n`` comparison matrix.
+
+        Returns:
+            A ``(batch_shape x) m`` nonnegative tensor.
+        """
         z, scale = self._z_and_scale(utility, D)
-        weight = probit_curvature(z) / (2.0 * scale.square())
-        return pairwise_outer_sum(weight, D)
+        return probit_curvature(z) / (2.0 * scale.square())
 
 
 def pairwise_outer_sum(weight: Tensor, D: Tensor) -> Tensor:
@@ -255,7 +269,7 @@ def pairwise_outer_sum(weight: Tensor, D: Tensor) -> Tensor:
         A ``batch_shape x n x n`` tensor.
     """
     n = D.shape[-1]
-    winners, losers = D.argmax(dim=-1), D.argmin(dim=-1)
+    winners, losers = comparison_indices(D)
     batch_shape = torch.broadcast_shapes(weight.shape[:-1], D.shape[:-2])
     weight = weight.expand(*batch_shape, weight.shape[-1])
     winners = winners.expand(*batch_shape, winners.shape[-1])
@@ -266,6 +280,18 @@ def pairwise_outer_sum(weight: Tensor, D: Tensor) -> Tensor:
     values = torch.cat([weight, weight, -weight, -weight], dim=-1)
     flat = torch.zeros(*batch_shape, n * n, dtype=weight.dtype, device=weight.device)
     return flat.scatter_add(-1, index, values).view(*batch_shape, n, n)
+
+
+def comparison_indices(D: Tensor) -> tuple[Tensor, Tensor]:
+    r"""Winner and loser index of every row of a comparison matrix.
+
+    Args:
+        D: A ``batch_shape x m x n`` comparison matrix (one ``+1`` and one ``-1`` a row).
+
+    Returns:
+        Two ``batch_shape x m`` long tensors.
+    """
+    return D.argmax(dim=-1), D.argmin(dim=-1)
 
 
 def _beta_param(module: SplitProbitLikelihood) -> Tensor:

@@ -27,7 +27,7 @@ from typing import Any
 import torch
 from botorch.exceptions.errors import UnsupportedError
 from botorch.exceptions.warnings import InputDataWarning
-from botorch.models.pairwise_gp import PairwiseGP, _scaled_psd_safe_cholesky
+from botorch.models.pairwise_gp import PairwiseGP, _check_strict_input, _scaled_psd_safe_cholesky
 from botorch.models.transforms.input import InputTransform
 from botorch.utils.datasets import RankingDataset
 from gpytorch import settings
@@ -114,8 +114,8 @@ class PriorInformedPairwiseGP(PairwiseGP):
                 dim=1 if datapoints.ndim == 1 else datapoints.shape[-1],
                 batch_shape=datapoints.shape[:-2],
             )
-        elif covar_module is None and utility_prior is not None:
-            covar_module = default_covar_module(dim=utility_prior.points.shape[-1])
+        elif covar_module is None:  # a prior-only model gets our kernel prior too
+            covar_module = default_covar_module(dim=None if utility_prior is None else utility_prior.points.shape[-1])
         # Held outside the module tree until Module.__init__ has run; installed before
         # the first MAP search (PairwiseGP's __init__ ends with one).
         object.__setattr__(self, "_pending_utility_prior", (utility_prior,))
@@ -179,6 +179,12 @@ class PriorInformedPairwiseGP(PairwiseGP):
             return
         if torch.is_tensor(datapoints) and datapoints.ndim == 1:
             datapoints = datapoints.unsqueeze(-1)
+        if strict:  # BoTorch's RuntimeError before our checks, as fit_gpytorch_mll expects
+            _check_strict_input([datapoints], self.train_inputs, "inputs")
+            _check_strict_input([comparisons], [self.train_targets], "targets")
+        if self._has_no_data() and torch.is_tensor(datapoints):
+            # a prior-only model takes the dtype and device of its first data
+            self.to(dtype=datapoints.dtype, device=datapoints.device)
         is_new_data = (
             datapoints is not self.unconsolidated_datapoints
             or comparisons is not self.unconsolidated_comparisons
@@ -455,7 +461,7 @@ def _default_xtol(dtype: torch.dtype) -> float:
     return max(1e-9, 100 * torch.finfo(dtype).eps)
 
 
-def default_covar_module(dim: int, batch_shape: torch.Size = torch.Size()) -> ScaleKernel:
+def default_covar_module(dim: int | None, batch_shape: torch.Size = torch.Size()) -> ScaleKernel:
     r"""``PairwiseGP``'s default kernel with a smooth prior on the outputscale.
 
     The RBF kernel, its ``Gamma(2.4, 2.7)`` lengthscale prior and the outputscale's
@@ -468,7 +474,8 @@ def default_covar_module(dim: int, batch_shape: torch.Size = torch.Size()) -> Sc
     deviation of about 3 probit noise units) and a 95% range of about [0.5, 190].
 
     Args:
-        dim: Input dimension ``d`` (one lengthscale per dimension).
+        dim: Input dimension ``d`` (one lengthscale per dimension), or ``None`` for
+            one shared lengthscale (a prior-only model, as ``PairwiseGP(None, None)``).
         batch_shape: Batch shape of the kernel.
 
     Returns:

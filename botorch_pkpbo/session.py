@@ -14,10 +14,10 @@ The configuration stored with a session holds its :class:`~botorch_pkpbo.setting
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
-import sqlite3
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 import numpy.typing as npt
@@ -25,7 +25,7 @@ import pandas as pd
 
 from botorch_pkpbo.loop import WINNERS, LoopError, PBOLoop
 from botorch_pkpbo.prior_data import PriorData
-from botorch_pkpbo.session_store import SessionStore, StoreError, now
+from botorch_pkpbo.session_store import SessionStore, StoreBusyError, StoreError, now
 from botorch_pkpbo.settings import PBOSettings, SettingsError
 from botorch_pkpbo.version import __version__
 
@@ -55,6 +55,18 @@ class ConcurrentAnswerError(AnswerError):
 def file_sha256(path: str | Path) -> str:
     r"""SHA-256 of a file's bytes."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+@contextlib.contextmanager
+def _file_errors() -> Iterator[None]:
+    r"""A write the file refused (read-only, full disk, busy) as a :class:`SessionFileError`
+    (a busy file as :class:`ConcurrentAnswerError`), naming the cause."""
+    try:
+        yield
+    except StoreBusyError as exc:
+        raise ConcurrentAnswerError(str(exc)) from exc
+    except StoreError as exc:
+        raise SessionFileError(str(exc)) from exc
 
 
 class PreferenceSession:
@@ -133,6 +145,8 @@ class PreferenceSession:
     def open(cls, path: str | Path) -> PreferenceSession:
         r"""Reopen a session file and restore its state from the committed answers."""
         path = Path(path)
+        if path.is_dir():
+            raise SessionFileError(f"{path} is a folder, not a session file.")
         if not path.is_file():
             raise SessionFileError(f"session file not found: {path}")
         try:
@@ -197,7 +211,8 @@ class PreferenceSession:
                 return self._loop.pending
             basis = self._store.answer_basis()
             theta_a, theta_b = self._loop.ask()
-            query_id = self._store.insert_pending(theta_a.tolist(), theta_b.tolist(), basis)
+            with _file_errors():
+                query_id = self._store.insert_pending(theta_a.tolist(), theta_b.tolist(), basis)
             if query_id is not None:
                 self._pending_id = query_id
                 return theta_a, theta_b
@@ -214,10 +229,8 @@ class PreferenceSession:
             raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
         if self._pending_id is None:
             raise AnswerError("no pending pair to answer; ask for one first.")
-        try:
+        with _file_errors():
             updated = self._store.answer(self._pending_id, winner)
-        except sqlite3.OperationalError as exc:
-            raise ConcurrentAnswerError(f"the session file is busy ({exc}); nothing was recorded.") from exc
         if not updated:
             self._replay()
             raise ConcurrentAnswerError("this pair was already answered (or undone) by another process; "
@@ -240,13 +253,16 @@ class PreferenceSession:
         self._replay()
         if self._loop.pending is not None:
             raise AnswerError("a pair is pending; answer it (or undo) before recording another comparison.")
-        self._store.insert_answered(theta_a.tolist(), theta_b.tolist(), winner)
+        with _file_errors():
+            self._store.insert_answered(theta_a.tolist(), theta_b.tolist(), winner)
         self._replay()
 
     def undo(self) -> None:
         r"""Withdraw the last answer (kept in the file, flagged ``undone``); a pending
         pair is withdrawn with it, since the next pair depends on the answers."""
-        if not self._store.undo_last():
+        with _file_errors():
+            undone = self._store.undo_last()
+        if not undone:
             raise AnswerError("nothing to undo: no answer has been recorded.")
         self._replay()
 

@@ -33,7 +33,50 @@ _LOOP_KEYS_V1 = ("bounds", "beta", "learn_beta", "seed", "num_restarts", "raw_sa
 
 
 class StoreError(Exception):
-    r"""The file is not a session store, is corrupted, or is of a newer schema."""
+    r"""The file is not a session store, is corrupted, is of a newer schema, or cannot
+    be read or written (read-only, full disk, missing folder)."""
+
+
+class StoreBusyError(StoreError):
+    r"""Another process holds the file's write lock beyond the timeout."""
+
+
+#: SQLite result code name (``sqlite3.Error.sqlite_errorname``, without its extended
+#: suffix) -> what it means for a session file.
+_SQLITE_CAUSES = {
+    "SQLITE_READONLY": "the file (or its folder) is read-only: check the permissions",
+    "SQLITE_PERM": "permission denied: check the file's and its folder's permissions",
+    "SQLITE_CANTOPEN": "cannot open or create files beside it: its folder is missing or read-only",
+    "SQLITE_FULL": "the disk is full: free some space",
+    "SQLITE_IOERR": "an input/output error (disk full, removed or read-only?)",
+    "SQLITE_CORRUPT": "the file is corrupted",
+    "SQLITE_NOTADB": "the file is not a session file",
+}
+
+
+#: Errors of access to a sound file, not of its content.
+_ACCESS_ERRORS = ("SQLITE_BUSY", "SQLITE_LOCKED", "SQLITE_READONLY", "SQLITE_PERM", "SQLITE_CANTOPEN",
+                  "SQLITE_FULL", "SQLITE_IOERR")
+
+
+def store_error(path: Path, exc: sqlite3.Error, doing: str) -> StoreError:
+    r"""A :class:`StoreError` that names the cause of an SQLite error.
+
+    Args:
+        path: The session file.
+        exc: The error SQLite raised.
+        doing: What was being done, e.g. ``"record the answer"``.
+
+    Returns:
+        A :class:`StoreBusyError` for a lock held too long, else a :class:`StoreError`.
+    """
+    name = getattr(exc, "sqlite_errorname", "") or ""
+    if name.startswith(("SQLITE_BUSY", "SQLITE_LOCKED")):
+        return StoreBusyError(f"cannot {doing}: {path} is busy (another process is writing to it); "
+                              "nothing was recorded.")
+    base = next((key for key in _SQLITE_CAUSES if name == key or name.startswith(key + "_")), None)
+    cause = _SQLITE_CAUSES[base] if base else f"SQLite error: {exc}"
+    return StoreError(f"cannot {doing} in {path}: {cause} ({exc}); nothing was recorded.")
 
 
 def now() -> str:
@@ -102,7 +145,9 @@ class SessionStore:
             os.link(tmp, path)  # fails if path exists: never overwrites a session
         except FileExistsError as exc:
             raise StoreError(f"{path} already exists.") from exc
-        except (sqlite3.Error, OSError) as exc:
+        except sqlite3.Error as exc:
+            raise store_error(path, exc, "create the session") from exc
+        except OSError as exc:
             raise StoreError(f"cannot create {path} ({exc}); nothing was written.") from exc
         finally:
             tmp.unlink(missing_ok=True)
@@ -127,6 +172,9 @@ class SessionStore:
             rows = dict(store.db.execute("SELECT key, value FROM meta").fetchall())
             store.db.execute("SELECT id, theta_a, theta_b, answer, undone FROM queries LIMIT 1").fetchall()
         except sqlite3.DatabaseError as exc:
+            name = getattr(exc, "sqlite_errorname", "") or ""
+            if name.startswith(_ACCESS_ERRORS):
+                raise store_error(path, exc, "open the session") from exc
             raise StoreError(f"{path} is corrupted or not a session file ({exc}).") from exc
         if "schema_version" not in rows or "config" not in rows:
             raise StoreError(f"{path} is not a session file (no session metadata).")
@@ -163,16 +211,20 @@ class SessionStore:
     # ---------------------------------------------------------- transactions
     @contextlib.contextmanager
     def transaction(self) -> Iterator[sqlite3.Connection]:
-        r"""``BEGIN IMMEDIATE`` ... ``COMMIT``; any exception rolls back and propagates."""
-        self.db.execute("BEGIN IMMEDIATE")
+        r"""``BEGIN IMMEDIATE`` ... ``COMMIT``; any exception rolls back and propagates,
+        SQLite's as a :class:`StoreError` that names the cause (read-only, full disk, busy)."""
         try:
-            yield self.db
-        except BaseException:
+            self.db.execute("BEGIN IMMEDIATE")
+            try:
+                yield self.db
+            except BaseException:
+                if self.db.in_transaction:
+                    self.db.execute("ROLLBACK")
+                raise
             if self.db.in_transaction:
-                self.db.execute("ROLLBACK")
-            raise
-        if self.db.in_transaction:
-            self.db.execute("COMMIT")
+                self.db.execute("COMMIT")
+        except sqlite3.Error as exc:
+            raise store_error(self.path, exc, "write") from exc
 
     # --------------------------------------------------------------- queries
     def active_rows(self, answered: bool | None = None) -> list[tuple[int, list[float], list[float], str | None]]:

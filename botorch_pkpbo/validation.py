@@ -18,7 +18,8 @@ def check_datapoints(datapoints: Tensor) -> None:
         datapoints: The candidate tensor of training inputs.
     """
     if not torch.is_tensor(datapoints):
-        raise TypeError(f"datapoints must be a torch.Tensor, got {type(datapoints).__name__}.")
+        raise TypeError(f"datapoints must be a torch.Tensor, got {type(datapoints).__name__}; "
+                        "convert with torch.as_tensor(x, dtype=torch.float64).")
     if datapoints.ndim < 2:
         raise ValueError(
             f"datapoints must be `batch_shape x n x d`, got shape {tuple(datapoints.shape)}."
@@ -44,7 +45,8 @@ def check_comparisons(comparisons: Tensor, n: int, batch_shape: torch.Size) -> T
     """
     if not torch.is_tensor(comparisons):
         raise TypeError(
-            f"comparisons must be a torch.Tensor, got {type(comparisons).__name__}."
+            f"comparisons must be a torch.Tensor, got {type(comparisons).__name__}; "
+            "convert with torch.as_tensor(c, dtype=torch.long)."
         )
     if comparisons.ndim < 2 or comparisons.shape[-1] != 2:
         raise ValueError(

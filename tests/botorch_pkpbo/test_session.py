@@ -359,3 +359,44 @@ def test_ask_racing_undo_never_commits_a_pair_of_a_withdrawn_answer(tmp_path, pr
     assert history.answer.iloc[0] == "a" and pd_isna(history.answer.iloc[1])
     other.close()
     session.close()
+
+
+def read_only(session):
+    r"""Swap the session's connection for a read-only one (permissions do not stop root)."""
+    session._store.db.close()
+    session._store.db = sqlite3.connect(f"file:{session._store.path}?mode=ro", uri=True, isolation_level=None)
+
+
+def test_read_only_file_is_named_and_loses_nothing(tmp_path, prior_file):
+    session = new_session(tmp_path, prior_file)
+    session.tell(answer_for(session.ask()))
+    session.ask()
+    read_only(session)
+    for action in (lambda: session.tell("a"), session.undo):
+        with pytest.raises(SessionFileError, match="read-only"):
+            action()
+    session.close()
+    reopened = PreferenceSession.open(tmp_path / "s.pkpbo")
+    assert reopened.n_answers == 1 and reopened.pending is not None
+    reopened.tell("a")  # and the session goes on once the file is writable
+    read_only(reopened)
+    with pytest.raises(SessionFileError, match="read-only"):
+        reopened.ask()
+
+
+def test_full_disk_is_named_and_loses_nothing(tmp_path, prior_file):
+    session = new_session(tmp_path, prior_file)
+    session.tell(answer_for(session.ask()))
+    pages = session._store.db.execute("PRAGMA page_count").fetchone()[0]
+    session._store.db.execute(f"PRAGMA max_page_count = {pages}")  # what a full disk does to SQLite
+    with pytest.raises(SessionFileError, match="disk is full"):
+        for _ in range(50):
+            session.tell(answer_for(session.ask()))
+    answered = session.n_answers
+    session.close()
+    assert PreferenceSession.open(tmp_path / "s.pkpbo").n_answers == answered >= 1
+
+
+def test_a_folder_is_not_a_session_file(tmp_path):
+    with pytest.raises(SessionFileError, match="is a folder"):
+        PreferenceSession.open(tmp_path)
