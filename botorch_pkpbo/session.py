@@ -293,6 +293,11 @@ class PreferenceSession:
         r"""The pair awaiting an answer, if any."""
         return self._loop.pending
 
+    @property
+    def pending_id(self) -> int | None:
+        r"""The file's row id of the pending pair (stable across reopening), if any."""
+        return self._pending_id
+
 
 def _load_prior(path: Path) -> PriorData:
     if not path.is_file():

@@ -26,6 +26,7 @@ from pkpbo.pipeline import (
     demonstration_laps,
     grid_bank,
     prior_from_laps,
+    require_extra,
 )
 from planner import DEFAULT_THETA_BOUNDS, LapPlanner, PlannerError, Track, TrackError
 from planner.laps import LapDataError
@@ -83,21 +84,13 @@ def cmd_session_new(args) -> int:
     return 0
 
 
-def _planner(session: PreferenceSession) -> tuple[Track, LapPlanner]:
-    meta = session.config["metadata"]
-    # sessions made before the planner spec was nested stored its fields flat
-    spec = PlannerSpec(**meta.get("planner", {k: meta[k] for k in ("track", "step_m") if k in meta}))
-    track = spec.load_track()
-    return track, spec.planner(track)
-
-
 def cmd_session_ask(args) -> int:
-    from pkpbo.rides import ride_report, write_pair
+    from pkpbo.rides import ride_report, session_planner, write_pair
 
     with PreferenceSession.open(args.file) as session:
         print(f"fitting the model to {session.n_answers} answer(s) and choosing the next pair ...", file=sys.stderr)
         theta_a, theta_b = session.ask()
-        track, planner = _planner(session)
+        track, planner = session_planner(session)
         try:
             laps = {"a": planner.solve(theta_a), "b": planner.solve(theta_b)}
         except PlannerError as exc:
@@ -126,13 +119,14 @@ def cmd_session_answer(args) -> int:
 
 
 def _simulated_answer(session: PreferenceSession, style: str) -> str:
+    from pkpbo.rides import session_planner
     from planner.decision_makers import SimulatedPassenger
     from planner.demonstrations import STYLES, synthetic_laps
     from planner.driver_model import DriverModel
 
     if style not in STYLES:
         raise UserError(f"unknown style {style!r}; choose from {', '.join(STYLES)}.")
-    track, planner = _planner(session)
+    track, planner = session_planner(session)
     model = DriverModel.fit(synthetic_laps(track, styles=[style]))
     passenger = SimulatedPassenger(model, planner.solve)
     theta_a, theta_b = session.pending
@@ -167,17 +161,22 @@ def cmd_session_best(args) -> int:
 def cmd_session_export(args) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise UserError(f"--out {args.out} is a file; export writes a folder (learned_theta.json, history.csv).")
+    from pkpbo.rides import export_files
+
     with PreferenceSession.open(args.file) as session:
         args.out.mkdir(parents=True, exist_ok=True)
-        session.history().to_csv(args.out / "history.csv", index=False)
-        result = {"answers": session.n_answers, "config": session.config}
-        try:
-            theta, value = session.best()
-            result.update(theta=theta.tolist(), posterior_mean=value)
-        except SessionError as exc:
-            result.update(theta=None, note=str(exc))
-        (args.out / "learned_theta.json").write_text(json.dumps(result, indent=2))
+        for name, content in export_files(session).items():
+            (args.out / name).write_bytes(content)
         print(f"wrote {args.out / 'learned_theta.json'} and {args.out / 'history.csv'}")
+    return 0
+
+
+def cmd_serve(args) -> int:
+    require_extra("starlette", "web", "pkpbo serve")
+    require_extra("uvicorn", "web", "pkpbo serve")
+    from pkpbo.web.app import serve
+
+    serve(str(args.file), host=args.host, port=args.port, token=args.token)
     return 0
 
 
@@ -263,6 +262,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("file", type=Path)
     p.add_argument("--out", type=Path, required=True)
 
+    p = command(sub, "serve", cmd_serve, "serve a session to the passenger's and the engineer's browser",
+                "pkpbo serve alice.pkpbo --port 8000")
+    p.add_argument("file", type=Path)
+    p.add_argument("--host", default="127.0.0.1",
+                   help="interface to listen on (default 127.0.0.1; any other needs a token, generated if not given)")
+    p.add_argument("--port", type=int, default=8000)
+    p.add_argument("--token", help="required as Authorization: Bearer TOKEN on every request")
+
     p = command(sub, "experiment", cmd_experiment, "the paper's simulation study (see its --help)",
                 "pkpbo experiment --quick")
     p.add_argument("rest", nargs=argparse.REMAINDER)
@@ -295,3 +302,7 @@ def main(argv: list[str] | None = None) -> int:
     except (UserError, *USER_ERRORS) as exc:
         print(f"pkpbo: error: {exc}", file=sys.stderr)
         return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

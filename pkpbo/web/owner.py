@@ -1,0 +1,245 @@
+r"""The one owner of a session file while it is served: a worker thread that does every
+session call, plans the rides in the background, and publishes a snapshot to read.
+
+SQLite connections belong to the thread that opened them, and a fit must not run twice
+at once, so every call on the :class:`~botorch_pkpbo.session.PreferenceSession` runs on
+one worker thread, in the order it was submitted. Reading the state never waits for it:
+requests read the last published snapshot. An answer is committed to the file by the
+worker before the request that carried it is answered.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import threading
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
+from typing import Any, Callable, TypeVar
+
+import numpy as np
+
+from botorch_pkpbo.loop import WINNERS
+from botorch_pkpbo.session import AnswerError, ConcurrentAnswerError, PreferenceSession, SessionError
+from pkpbo.rides import export_files, ride_profile, ride_summary, session_planner, zip_files
+from planner import PlannerError
+
+T = TypeVar("T")
+RIDES = ("a", "b")
+
+
+class ConflictError(SessionError):
+    r"""The request does not fit the session's state (stale pair, nothing to undo, busy file)."""
+
+
+class OwnedElsewhereError(SessionError):
+    r"""Another ``pkpbo serve`` owns the session file."""
+
+
+class SessionOwner:
+    r"""Owns a session file: one worker thread for every session call and the planning.
+
+    Args:
+        path: The session file (created by ``pkpbo session new``).
+        planner_factory: ``session -> (track, planner)``; the session's stored planner
+            by default.
+    """
+
+    def __init__(self, path: str | Path,
+                 planner_factory: Callable[[PreferenceSession], tuple[Any, Any]] = session_planner) -> None:
+        self.path = Path(path)
+        self._lock_fd = _lock_exclusively(self.path)
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pkpbo-session")
+        self._guard = threading.Lock()  # guards the published snapshot
+        self._snapshot: dict[str, Any] = {"answers": 0, "planning": True, "pending": None, "driving": None,
+                                          "progress": {"stage": "opening the session", "step": 0, "steps": 3},
+                                          "error": None}
+        self._laps: dict[str, Any] = {}
+        self._best: list[dict[str, Any]] = []  # current and previous best, newest last
+        try:
+            self._session, (self._track, self._planner) = self._run(lambda: _open(self.path, planner_factory)).result()
+        except BaseException:
+            self._release()
+            raise
+        self._publish(answers=self._session.n_answers)
+        self._plan_next()
+
+    # ----------------------------------------------------------- lifecycle
+    def close(self) -> None:
+        r"""Finish queued work, close the session and release the file."""
+        self._worker.submit(self._session.close).result()
+        self._worker.shutdown(wait=True)
+        self._release()
+
+    def _release(self) -> None:
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)  # closing the descriptor drops the flock
+            self._lock_fd = None
+
+    def _run(self, fn: Callable[[], T]) -> Future[T]:
+        return self._worker.submit(fn)
+
+    # --------------------------------------------------------------- reads
+    def state(self) -> dict[str, Any]:
+        r"""``{"answers", "planning", "pending", "driving", "progress", "error"}`` (never waits)."""
+        with self._guard:
+            return dict(self._snapshot)
+
+    def engineer(self) -> dict[str, Any]:
+        r"""The state plus the pending rides' profiles, the best theta (and the previous
+        one) with their profiles, the prior and the method."""
+        with self._guard:
+            out = dict(self._snapshot)
+            out["profiles"] = {k: ride_profile(lap) for k, lap in self._laps.items()}
+            out["best"] = [dict(b) for b in self._best]
+        config = self._session.config
+        out["prior"] = {"file": config.get("prior_ref"), "sha256": config.get("prior_sha256")}
+        out["settings"] = config["settings"]
+        return out
+
+    def history(self) -> list[dict[str, Any]]:
+        r"""Every asked pair, as ``session export``'s ``history.csv`` rows."""
+        frame = self._run(self._session.history).result()
+        return frame.astype(object).where(frame.notna(), None).to_dict(orient="records")
+
+    def export(self) -> bytes:
+        r"""A zip of ``learned_theta.json`` and ``history.csv``."""
+        return self._run(lambda: zip_files(export_files(self._session))).result()
+
+    # -------------------------------------------------------------- writes
+    def answer(self, pair_id: int, winner: str) -> dict[str, Any]:
+        r"""Commit ``winner`` for pair ``pair_id``, then plan the next pair in the background.
+
+        Raises:
+            AnswerError: ``winner`` is not ``a``, ``b`` or ``none``.
+            ConflictError: ``pair_id`` is not the pending, presented pair (a second tap,
+                a stale page, another device or process answered first); nothing recorded.
+        """
+        if winner not in WINNERS:
+            raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
+        return self._run(lambda: self._commit_answer(pair_id, winner)).result()
+
+    def undo(self) -> dict[str, Any]:
+        r"""Withdraw the last answer (and the pending pair), then plan again."""
+        return self._run(self._commit_undo).result()
+
+    def set_driving(self, pair_id: int, ride: str | None) -> dict[str, Any]:
+        r"""Mark which ride of the pending pair is being driven (``a``, ``b`` or ``None``)."""
+        if ride is not None and ride not in RIDES:
+            raise AnswerError(f"unknown ride {ride!r}; use 'a', 'b' or null.")
+        with self._guard:
+            self._check_presented(pair_id)
+            self._snapshot["driving"] = ride
+            return dict(self._snapshot)
+
+    # --------------------------------------------------- on the worker only
+    def _check_presented(self, pair_id: int) -> None:
+        pending = self._snapshot["pending"]
+        if pending is None or pending["pair_id"] != pair_id:
+            shown = "none (the next pair is being planned)" if pending is None else pending["pair_id"]
+            raise ConflictError(f"pair {pair_id} is not the pending pair (pending: {shown}); nothing was recorded.")
+
+    def _commit_answer(self, pair_id: int, winner: str) -> dict[str, Any]:
+        with self._guard:
+            self._check_presented(pair_id)
+        if self._session.pending_id != pair_id:
+            raise ConflictError(f"pair {pair_id} was answered or withdrawn elsewhere; nothing was recorded.")
+        try:
+            self._session.tell(winner)  # committed to the file when this returns
+        except ConcurrentAnswerError as exc:
+            self._publish(pending=None)
+            self._plan_next()
+            raise ConflictError(str(exc)) from exc
+        self._publish(answers=self._session.n_answers, pending=None, driving=None)
+        self._plan_next()
+        return {"recorded": winner, "pair_id": pair_id, "answers": self._session.n_answers}
+
+    def _commit_undo(self) -> dict[str, Any]:
+        try:
+            self._session.undo()
+        except AnswerError as exc:
+            raise ConflictError(str(exc)) from exc
+        self._publish(answers=self._session.n_answers, pending=None, driving=None)
+        self._plan_next()
+        return {"answers": self._session.n_answers}
+
+    def _plan_next(self) -> None:
+        self._publish(planning=True, error=None, progress={"stage": "queued", "step": 0, "steps": 3})
+        self._run(self._plan)
+
+    def _plan(self) -> None:
+        r"""Fit, choose (and commit) the next pair, plan both rides, publish; then the best."""
+        if self._snapshot["pending"] is not None:
+            return  # an earlier planning already presented it
+        try:
+            self._progress("fitting the model and choosing the next pair", 0)
+            theta_a, theta_b = self._session.ask()
+            rides, laps = {}, {}
+            for step, (name, theta) in enumerate(zip(RIDES, (theta_a, theta_b)), start=1):
+                self._progress(f"planning ride {name.upper()}", step)
+                rides[name], laps[name] = self._plan_ride(theta)
+            with self._guard:
+                self._laps = {k: v for k, v in laps.items() if v is not None}
+            self._publish(planning=False, progress=None, answers=self._session.n_answers,
+                          pending={"pair_id": self._session.pending_id, **rides})
+        except Exception as exc:  # shown on the pages; the next answer or undo plans again
+            self._publish(planning=False, progress=None, error=f"planning the next pair failed: {exc}")
+            return
+        self._update_best()
+
+    def _plan_ride(self, theta: np.ndarray) -> tuple[dict[str, Any], Any]:
+        try:
+            lap = self._planner.solve(theta)
+        except PlannerError as exc:
+            return {"theta": [float(t) for t in theta],
+                    "error": f"{exc}. Answer 'No preference' to skip this pair."}, None
+        return ride_summary(theta, lap), lap
+
+    def _update_best(self) -> None:
+        if self._session.n_answers == 0 and self._session.prior is None:
+            return
+        try:
+            theta, value = self._session.best()
+            lap = self._planner.solve(theta)
+        except (SessionError, PlannerError):
+            return  # the engineer page keeps the last best; the passenger is not affected
+        entry = {"theta": [float(t) for t in theta], "posterior_mean": float(value),
+                 "answers": self._session.n_answers, "profile": ride_profile(lap), **ride_summary(theta, lap)}
+        with self._guard:
+            if self._best and self._best[-1]["answers"] == entry["answers"]:
+                self._best[-1] = entry
+            else:
+                self._best = [*self._best[-1:], entry]
+
+    def _progress(self, stage: str, step: int) -> None:
+        self._publish(progress={"stage": stage, "step": step, "steps": 3, "since": time.time()})
+
+    def _publish(self, **fields: Any) -> None:
+        with self._guard:
+            self._snapshot.update(fields)
+
+
+def _open(path: Path, planner_factory: Callable[[PreferenceSession], tuple[Any, Any]]):
+    session = PreferenceSession.open(path)
+    try:
+        return session, planner_factory(session)
+    except BaseException:
+        session.close()
+        raise
+
+
+def _lock_exclusively(path: Path) -> int:
+    r"""An exclusive ``flock`` on the session file (SQLite's own locks are ``fcntl``
+    locks, which ``flock`` does not touch), so that one server owns it."""
+    if path.is_dir():
+        raise SessionError(f"{path} is a folder, not a session file.")
+    if not path.is_file():
+        raise SessionError(f"session file not found: {path}")
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError as exc:
+        os.close(fd)
+        raise OwnedElsewhereError(f"{path} is served by another process (pkpbo serve); stop it first.") from exc
+    return fd

@@ -1,0 +1,33 @@
+import time
+
+import pytest
+
+from botorch_pkpbo.session import PreferenceSession
+from pkpbo.pipeline import PlannerSpec
+from planner import DEFAULT_THETA_BOUNDS
+
+pytest.importorskip("starlette", reason="pkpbo serve needs the 'web' extra")
+
+
+def make_session(path, step_m: float = 10.0) -> None:
+    r"""A standard-PBO session file on the built-in course (10 m steps: fast rides)."""
+    PreferenceSession.create(path, DEFAULT_THETA_BOUNDS, seed=0, num_restarts=2, raw_samples=32,
+                             metadata={"planner": PlannerSpec(None, step_m).asdict()}).close()
+
+
+def wait_for(predicate, timeout: float = 120.0, every: float = 0.1):
+    r"""Poll ``predicate`` until it returns a truthy value (returned) or fail after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(every)
+    raise AssertionError(f"not reached within {timeout} s")
+
+
+@pytest.fixture
+def session_file(tmp_path):
+    path = tmp_path / "alice.pkpbo"
+    make_session(path)
+    return path

@@ -1,0 +1,184 @@
+import json
+import os
+import signal
+import socket
+import sqlite3
+import subprocess
+import sys
+import urllib.request
+import zipfile
+import io
+
+import pytest
+from starlette.testclient import TestClient
+
+from pkpbo.web.app import create_app, is_loopback
+from pkpbo.web.owner import OwnedElsewhereError, SessionOwner
+from tests.pkpbo.web.conftest import wait_for
+
+
+def rows(path):
+    r"""The session file's rows, read directly: ``(id, answer, undone)``."""
+    db = sqlite3.connect(path)
+    try:
+        return db.execute("SELECT id, answer, undone FROM queries ORDER BY id").fetchall()
+    finally:
+        db.close()
+
+
+@pytest.fixture
+def served(session_file):
+    owner = SessionOwner(session_file)
+    with TestClient(create_app(owner)) as client:
+        yield owner, client
+    owner.close()
+
+
+def pending(client):
+    return wait_for(lambda: client.get("/api/state").json()["pending"])
+
+
+def test_state_answer_and_the_file(served, session_file):
+    owner, client = served
+    pair = pending(client)
+    assert set(pair) == {"pair_id", "a", "b"}
+    for ride in (pair["a"], pair["b"]):
+        assert len(ride["theta"]) == 5 and ride["lap_time_s"] > 0
+        assert ride["peak_braking_g"] >= 0 and ride["peak_cornering_g"] > 0 and ride["typical_g"] > 0
+        assert ride["comfort"].split(":")[0] in ("gentle", "moderate", "sporty")
+    assert rows(session_file) == [(pair["pair_id"], None, 0)]
+    reply = client.post("/api/answer", json={"pair_id": pair["pair_id"], "winner": "b"})
+    assert reply.status_code == 200 and reply.json()["answers"] == 1
+    assert rows(session_file) == [(pair["pair_id"], "b", 0)]  # committed before the response
+    state = client.get("/api/state").json()
+    assert state["answers"] == 1 and (state["pending"] is None or state["pending"]["pair_id"] != pair["pair_id"])
+    second = pending(client)
+    assert second["pair_id"] != pair["pair_id"]
+
+
+def test_second_tap_and_stale_pair_get_409_and_record_nothing(served, session_file):
+    _, client = served
+    pair = pending(client)
+    assert client.post("/api/answer", json={"pair_id": pair["pair_id"], "winner": "a"}).status_code == 200
+    again = client.post("/api/answer", json={"pair_id": pair["pair_id"], "winner": "b"})
+    assert again.status_code == 409 and "not the pending pair" in again.json()["error"]
+    assert rows(session_file)[0][1:] == ("a", 0)
+    fresh = pending(client)
+    stale = client.post("/api/answer", json={"pair_id": fresh["pair_id"] + 100, "winner": "a"})
+    assert stale.status_code == 409
+    assert [r[1] for r in rows(session_file)] == ["a", None]
+
+
+@pytest.mark.parametrize("body, status, match", [
+    (b"{not json", 400, "not JSON"),
+    (b"[1, 2]", 400, "JSON object"),
+    (b'{"winner": "a"}', 400, "missing field 'pair_id'"),
+    (b'{"pair_id": "1", "winner": "a"}', 400, "wrong type"),
+    (b'{"pair_id": true, "winner": "a"}', 400, "wrong type"),
+    (b'{"pair_id": PAIR, "winner": "c"}', 400, "unknown winner"),
+])
+def test_bad_answers_are_refused_and_change_nothing(served, session_file, body, status, match):
+    _, client = served
+    pair = pending(client)
+    before = rows(session_file)
+    reply = client.post("/api/answer", content=body.replace(b"PAIR", str(pair["pair_id"]).encode()),
+                        headers={"Content-Type": "application/json"})
+    assert reply.status_code == status and match in reply.json()["error"]
+    assert rows(session_file) == before
+
+
+def test_undo_withdraws_and_replans(served, session_file):
+    _, client = served
+    nothing = client.post("/api/undo")
+    assert nothing.status_code == 409 and "nothing to undo" in nothing.json()["error"]
+    pair = pending(client)
+    client.post("/api/answer", json={"pair_id": pair["pair_id"], "winner": "a"})
+    second = pending(client)
+    assert client.post("/api/undo").json() == {"answers": 0}
+    withdrawn = [r for r in rows(session_file) if r[0] <= second["pair_id"]]
+    assert withdrawn == [(pair["pair_id"], "a", 1), (second["pair_id"], None, 1)]
+    assert pending(client)["pair_id"] > second["pair_id"]  # planned again, from no answers
+
+
+def test_driving_and_export(served):
+    _, client = served
+    pair = pending(client)
+    assert client.post("/api/driving", json={"pair_id": pair["pair_id"], "ride": "b"}).json()["driving"] == "b"
+    assert client.post("/api/driving", json={"pair_id": pair["pair_id"] + 1, "ride": "a"}).status_code == 409
+    client.post("/api/answer", json={"pair_id": pair["pair_id"], "winner": "a"})
+    pending(client)
+    archive = zipfile.ZipFile(io.BytesIO(client.get("/api/export").content))
+    assert set(archive.namelist()) == {"learned_theta.json", "history.csv"}
+    assert json.loads(archive.read("learned_theta.json"))["answers"] == 1
+    engineer = wait_for(lambda: (e := client.get("/api/engineer").json())["best"] and e)
+    assert set(engineer["profiles"]) == {"a", "b"} and len(engineer["best"][-1]["theta"]) == 5
+    assert client.get("/api/history").json()[0]["answer"] == "a"
+    assert "Ride A" in client.get("/").text and "Export" in client.get("/engineer").text
+
+
+def test_token_is_required_on_every_request(session_file):
+    owner = SessionOwner(session_file)
+    try:
+        with TestClient(create_app(owner, token="s3cret")) as client:
+            for url in ("/", "/engineer", "/api/state", "/api/export"):
+                assert client.get(url).status_code == 401
+            assert client.post("/api/answer", json={"pair_id": 1, "winner": "a"}).status_code == 401
+            assert client.get("/api/state", headers={"Authorization": "Bearer wrong"}).status_code == 401
+            assert client.get("/api/state", headers={"Authorization": "Bearer s3cret"}).status_code == 200
+            assert client.get("/?token=s3cret").status_code == 200
+            assert rows(session_file) == [] or all(r[1] is None for r in rows(session_file))
+    finally:
+        owner.close()
+
+
+def test_a_second_server_on_the_same_file_is_refused(served, session_file):
+    with pytest.raises(OwnedElsewhereError, match="served by another process"):
+        SessionOwner(session_file)
+
+
+def test_loopback():
+    assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.4")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_server(path, port):
+    return subprocess.Popen([sys.executable, "-m", "pkpbo.cli", "serve", str(path), "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+
+def http(port, path, body=None):
+    request = urllib.request.Request(f"http://127.0.0.1:{port}{path}", data=None if body is None else
+                                     json.dumps(body).encode(), headers={"Content-Type": "application/json"})
+    with urllib.request.urlopen(request, timeout=30) as reply:
+        return json.loads(reply.read())
+
+
+def test_sigkill_after_an_answer_loses_nothing_and_resumes(session_file):
+    port = free_port()
+    server = start_server(session_file, port)
+    try:
+        pair = wait_for(lambda: _try(lambda: http(port, "/api/state")["pending"]))
+        reply = http(port, "/api/answer", {"pair_id": pair["pair_id"], "winner": "b"})
+        os.kill(server.pid, signal.SIGKILL)  # between the answer's response and the next pair
+        server.wait()
+        assert reply["answers"] == 1
+        assert rows(session_file)[0] == (pair["pair_id"], "b", 0)
+        server = start_server(session_file, port)
+        state = wait_for(lambda: _try(lambda: (s := http(port, "/api/state"))["pending"] and s))
+        assert state["answers"] == 1 and state["pending"]["pair_id"] != pair["pair_id"]
+    finally:
+        server.kill()
+        server.wait()
+
+
+def _try(fn):
+    try:
+        return fn()
+    except OSError:
+        return None

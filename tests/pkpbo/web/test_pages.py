@@ -1,0 +1,114 @@
+r"""The pages in headless Chromium (Debian's ``chromium``, driven by Playwright), as a
+passenger and an engineer use them, against a real ``pkpbo serve``.
+
+Skipped where ``/usr/bin/chromium`` is missing, unless ``PKPBO_REQUIRE_BROWSER=1`` (set
+by ``.ci/run``, which installs it). ``PKPBO_SCREENSHOT_DIR`` also saves the screenshots
+there (the docs' are made so).
+"""
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from tests.pkpbo.web.conftest import wait_for
+from tests.pkpbo.web.test_app import free_port, http, rows, start_server, _try
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+if not Path(CHROMIUM).exists():
+    if os.environ.get("PKPBO_REQUIRE_BROWSER") == "1":
+        raise RuntimeError(f"browser tests required but {CHROMIUM} is missing (apt-get install chromium)")
+    pytest.skip("Debian's chromium is not installed", allow_module_level=True)
+sync_api = pytest.importorskip("playwright.sync_api")
+
+FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync"]
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        yield browser
+        browser.close()
+
+
+@pytest.fixture
+def server(session_file):
+    port = free_port()
+    process = start_server(session_file, port)
+    wait_for(lambda: _try(lambda: http(port, "/api/state")["pending"]))
+    yield port, session_file
+    process.kill()
+    process.wait()
+
+
+def tablet(browser):
+    return browser.new_page(viewport={"width": 800, "height": 1100})
+
+
+def shown_lap_time(page, ride):
+    return page.locator(f"#ride-{ride} dl").inner_text()
+
+
+def screenshot(page, tmp_path, name):
+    path = tmp_path / name
+    page.screenshot(path=str(path), full_page=True)
+    assert path.stat().st_size > 10_000
+    if os.environ.get("PKPBO_SCREENSHOT_DIR"):
+        shutil.copy(path, Path(os.environ["PKPBO_SCREENSHOT_DIR"]) / name)
+
+
+def test_tap_b_records_it_and_the_next_pair_appears(browser, server, tmp_path):
+    port, path = server
+    page = tablet(browser)
+    page.goto(f"http://127.0.0.1:{port}/")
+    page.wait_for_selector("#ride-a dl dt")
+    first = http(port, "/api/state")["pending"]
+    assert "lap time" in shown_lap_time(page, "a") and f"{first['b']['lap_time_s']:.1f} s" in shown_lap_time(page, "b")
+    screenshot(page, tmp_path, "serve_passenger.png")
+    page.click("#answer-b")
+    page.wait_for_selector("text=Recorded: Ride B")
+    assert rows(path)[0] == (first["pair_id"], "b", 0)
+    page.wait_for_selector("text=1 answer(s) so far")
+    wait_for(lambda: (s := http(port, "/api/state"))["pending"] and s["pending"]["pair_id"] != first["pair_id"])
+    page.wait_for_function("() => !document.getElementById('answer-a').disabled")
+    second = http(port, "/api/state")["pending"]
+    assert f"{second['a']['lap_time_s']:.1f} s" in shown_lap_time(page, "a")
+
+
+def test_two_fast_taps_record_one_answer_and_a_second_device_gets_told(browser, server):
+    port, path = server
+    page, other = tablet(browser), tablet(browser)
+    for p in (page, other):
+        p.goto(f"http://127.0.0.1:{port}/")
+        p.wait_for_function("() => !document.getElementById('answer-a').disabled")
+    page.evaluate("() => { const b = document.getElementById('answer-a'); b.click(); b.click(); }")
+    page.wait_for_selector("text=Recorded: Ride A")
+    other.evaluate("() => document.getElementById('answer-b').click()")  # its page still shows the old pair
+    other.wait_for_selector("text=not the pending pair")
+    assert [r[1] for r in rows(path) if r[1] is not None] == ["a"]
+
+
+def test_reload_mid_planning_shows_the_same_pending_pair(browser, server, tmp_path):
+    port, path = server
+    page = tablet(browser)
+    page.goto(f"http://127.0.0.1:{port}/")
+    page.wait_for_function("() => !document.getElementById('answer-a').disabled")
+    page.click("#answer-a")
+    page.reload()
+    page.wait_for_selector("text=Planning the next rides", timeout=10_000)
+    page.wait_for_function("() => !document.getElementById('answer-b').disabled")
+    shown = http(port, "/api/state")["pending"]
+    page.reload()
+    page.wait_for_function("() => !document.getElementById('answer-b').disabled")
+    assert f"{shown['a']['lap_time_s']:.1f} s" in shown_lap_time(page, "a")
+    assert http(port, "/api/state")["pending"]["pair_id"] == shown["pair_id"]
+    assert [r for r in rows(path) if r[1] is None] == [(shown["pair_id"], None, 0)]
+    engineer = browser.new_page(viewport={"width": 1300, "height": 1100})
+    engineer.goto(f"http://127.0.0.1:{port}/engineer")
+    engineer.wait_for_selector("#speed polyline")
+    engineer.wait_for_selector("#best-speed polyline")
+    engineer.wait_for_selector("#history td")
+    screenshot(engineer, tmp_path, "serve_engineer.png")
