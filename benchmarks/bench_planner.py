@@ -4,6 +4,10 @@ Measures, in one run:
 
 * full-lap (periodic NLP, Ipopt) solve time over the 32 box corners and 100 random
   thetas: median, failures, and the largest Euler vs trapezoidal lap-time deviation;
+* warm starts: for ``--warm-pairs`` random grid points of the 5^5 grid and a neighbour
+  one grid step away in one coordinate, the neighbour's cold solve against its solve
+  warm-started from the grid point's lap (same thetas, same run): medians, their
+  ratio, iterations, failures and the largest relative lap-time difference;
 * closed-loop lap wall time (200 m horizon) with Ipopt and with FATROP (Ipopt
   fallback), median over a few thetas, and their ratio;
 * trajectory-bank throughput with 1 and 2 worker processes, and optionally the full
@@ -60,6 +64,35 @@ def full_laps(planner: LapPlanner, thetas: np.ndarray) -> dict:
     }
 
 
+def warm_starts(planner: LapPlanner, pairs: int, seed: int = 2) -> dict:
+    rng = np.random.default_rng(seed)
+    levels = np.linspace(DEFAULT_THETA_BOUNDS[0, 0], DEFAULT_THETA_BOUNDS[1, 0], 5)
+    step = levels[1] - levels[0]
+    cold_s, warm_s, cold_it, warm_it, differences, failures, not_warm = [], [], [], [], [], 0, 0
+    for _ in tqdm(range(pairs), desc="warm starts"):
+        theta = rng.choice(levels, size=5)
+        neighbour = theta.copy()
+        dim = rng.integers(5)
+        neighbour[dim] += step if theta[dim] + step <= levels[-1] + 1e-9 else -step
+        previous = planner.solve(theta, allow_failure=True)
+        cold = planner.solve(neighbour, allow_failure=True)
+        warm = planner.solve(neighbour, allow_failure=True, warm_start=previous)
+        if not (previous.success and cold.success and warm.success):
+            failures += 1
+            continue
+        not_warm += int(not warm.warm_started)
+        cold_s.append(cold.solve_time_s)
+        warm_s.append(warm.solve_time_s)
+        cold_it.append(cold.iterations)
+        warm_it.append(warm.iterations)
+        differences.append(abs(warm.lap_time_s - cold.lap_time_s) / cold.lap_time_s)
+    return {"pairs": pairs, "failures": failures, "warm_solves_redone_cold": not_warm,
+            "cold_median_s": statistics.median(cold_s), "warm_median_s": statistics.median(warm_s),
+            "warm_over_cold": statistics.median(warm_s) / statistics.median(cold_s),
+            "cold_iterations_median": statistics.median(cold_it), "warm_iterations_median": statistics.median(warm_it),
+            "max_lap_time_difference": max(differences)}
+
+
 def closed_loops(track: Track, step_m: float, thetas: np.ndarray) -> dict:
     out = {}
     for solver in ("ipopt", "fatrop"):
@@ -92,6 +125,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--step", type=float, default=5.0)
     parser.add_argument("--random", type=int, default=100)
+    parser.add_argument("--warm-pairs", type=int, default=100)
     parser.add_argument("--closed-loop-thetas", type=int, default=3)
     parser.add_argument("--bank-thetas", type=int, default=48)
     parser.add_argument("--full-bank", action="store_true", help="also build the 3125-theta grid bank")
@@ -103,6 +137,7 @@ def main() -> None:
     result = {"settings": {"step_m": args.step, "track": track.name, "length_m": track.length_m,
                            "random_thetas": args.random, "horizon_m": 200.0}}
     result["full_lap"] = full_laps(planner, thetas)
+    result["warm_start"] = warm_starts(planner, args.warm_pairs)
     result["closed_loop"] = closed_loops(track, args.step, thetas[32:32 + args.closed_loop_thetas])
     full_grid = grid(DEFAULT_THETA_BOUNDS, 5)
     # a random subset of the 5^5 grid itself: its extremes solve slower than random thetas
@@ -112,6 +147,12 @@ def main() -> None:
     result["bank_3125_extrapolated_from_grid_subset_s"] = 3125 / result["bank"][1]["thetas_per_s"]
     if args.full_bank:
         result["bank_3125"] = bank_throughput(track, args.step, full_grid, 2)
+    # the flat keys of the planner-speed issue, beside the detailed ones above
+    result.update({key: result["warm_start"][key] for key in (
+        "cold_median_s", "warm_median_s", "warm_over_cold", "cold_iterations_median", "warm_iterations_median",
+        "max_lap_time_difference")})
+    result["closed_loop_s_per_lap"] = result["closed_loop"]["ipopt"]["median_lap_wall_s"]
+    result["bank_thetas_per_s"] = {str(b["workers"]): b["thetas_per_s"] for b in result["bank"]}
     print(json.dumps(result, indent=2))
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(result, indent=2) + "\n")

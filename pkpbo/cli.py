@@ -79,7 +79,7 @@ def cmd_session_new(args) -> int:
     session = PreferenceSession.create(args.file, prior=args.prior, settings=settings,
                                        metadata={"planner": spec.asdict()})
     kind = f"prior-informed, {args.method}" if args.prior else "standard"
-    print(f"created {args.file} ({kind} PBO, beta {settings.beta}, seed {args.seed}); next: pkpbo session ask {args.file}")
+    print(f"created {args.file} ({kind} PBO, beta {settings.beta}, seed {args.seed}); next: pkpbo session ask {args.file} (or pkpbo serve {args.file} for the browser pages)")
     session.close()
     return 0
 

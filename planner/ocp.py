@@ -18,6 +18,7 @@ intersected with ``kappa_ref d <= 1 - margin``, ``|chi| <= chi_max``,
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
 
@@ -139,6 +140,13 @@ def weights(theta: ca.SX) -> ca.SX:
     return ca.exp(math.log(10.0) * theta)
 
 
+def _fingerprint(*arrays: Array) -> str:
+    digest = hashlib.sha256()
+    for array in arrays:
+        digest.update(np.ascontiguousarray(array, dtype=np.float64).tobytes())
+    return digest.hexdigest()[:16]
+
+
 class LapOCP:
     r"""A full lap as one periodic NLP over ``N`` nodes (node ``N`` is node ``0``).
 
@@ -165,6 +173,8 @@ class LapOCP:
         self.lbg = np.concatenate([np.zeros(3 * self.n), np.full(self.n, -np.inf)])
         self.ubg = np.concatenate([np.zeros(3 * self.n), np.ones(self.n)])
         self.initial_guess = speed_profile_guess(self.grid, limits)
+        #: Identifies the NLP (grid, track bounds, limits): laps of one problem warm-start each other.
+        self.fingerprint = _fingerprint(self.grid.s, self.grid.kappa_ref, self.lbx, self.ubx, self.lbg, self.ubg)
 
     def _nlp(self) -> dict:
         g, m = self.grid, self.model

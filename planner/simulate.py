@@ -12,9 +12,16 @@ from planner.horizon import HorizonOCP
 from planner.limits import DEFAULT_THETA_BOUNDS, Limits, check_theta
 from planner.model import SpatialKinematicModel
 from planner.ocp import LapOCP, safe_speed
-from planner.solver import FATROP_OPTIONS, IPOPT_OPTIONS, IPOPT_WINDOW_OPTIONS, SOLVERS, NLPSolver
+from planner.solver import (
+    FATROP_OPTIONS,
+    IPOPT_OPTIONS,
+    IPOPT_WARM_OPTIONS,
+    IPOPT_WINDOW_OPTIONS,
+    SOLVERS,
+    NLPSolver,
+)
 from planner.track import Track
-from planner.trajectory import PlannerError, Trajectory
+from planner.trajectory import PlannerError, SolverSolution, Trajectory
 
 Array = npt.NDArray[np.float64]
 
@@ -58,26 +65,41 @@ class LapPlanner:
         self.model = SpatialKinematicModel()
         self.lap_ocp = LapOCP(track, step_m, limits, self.model)
         self.lap_solver = NLPSolver("lap", self.lap_ocp.nlp, "ipopt", IPOPT_OPTIONS)
+        self._lap_warm_solver: NLPSolver | None = None  # built on the first warm start
         self.grid = self.lap_ocp.grid
         self._horizons: dict[int, tuple[HorizonOCP, NLPSolver]] = {}
 
-    def solve(self, theta: npt.ArrayLike, allow_failure: bool = False) -> Trajectory:
+    def solve(self, theta: npt.ArrayLike, allow_failure: bool = False,
+              warm_start: Trajectory | None = None) -> Trajectory:
         r"""Plan a full lap as one periodic NLP.
 
         Args:
             theta: The 5 weight exponents (inside ``theta_bounds``).
             allow_failure: Return a failed result (``success=False``) instead of
                 raising :class:`PlannerError`.
+            warm_start: A lap this planner solved before, of any theta: its primal and
+                dual solution start Ipopt (:data:`~planner.solver.IPOPT_WARM_OPTIONS`).
+                If the warm solve does not converge, the lap is solved cold. A lap of
+                another track, step or limits is refused (``ValueError``). It gives the
+                cold lap (lap times within 1e-5) but, from a grid neighbour, not in fewer
+                iterations (see :data:`~planner.solver.IPOPT_WARM_OPTIONS`).
 
         Returns:
-            The lap.
+            The lap (``warm_started`` tells whether the warm start was used).
         """
         theta = check_theta(theta, self.theta_bounds)
         start = time.perf_counter()
         ocp = self.lap_ocp
-        # Always from the same guess, so that a lap depends on theta only.
-        result, stats = self.lap_solver.solve(
-            ocp.initial_guess.ravel(order="F"), theta, ocp.lbx, ocp.ubx, ocp.lbg, ocp.ubg)
+        result = stats = None
+        if warm_start is not None:
+            previous = self._check_warm_start(warm_start)
+            result, stats = self._warm_solver().solve(previous.x, theta, ocp.lbx, ocp.ubx, ocp.lbg, ocp.ubg,
+                                                      previous.lam_x, previous.lam_g)
+        warm = stats is not None and bool(stats["success"])
+        if not warm:
+            # From the same guess every time, so that a cold lap depends on theta only.
+            result, stats = self.lap_solver.solve(
+                ocp.initial_guess.ravel(order="F"), theta, ocp.lbx, ocp.ubx, ocp.lbg, ocp.ubg)
         elapsed = time.perf_counter() - start
         x = ocp.nodes(result["x"])
         trajectory = Trajectory.from_nodes(
@@ -85,8 +107,25 @@ class LapPlanner:
             self.grid.kappa_ref, self.grid.h,
             theta=theta, status=stats["return_status"], success=bool(stats["success"]),
             iterations=int(stats["iter_count"]), solve_time_s=elapsed,
+            solution=SolverSolution(result["x"], result["lam_x"], result["lam_g"], ocp.fingerprint),
+            warm_started=warm,
         )
         return self._checked(trajectory, allow_failure)
+
+    def _warm_solver(self) -> NLPSolver:
+        if self._lap_warm_solver is None:
+            self._lap_warm_solver = NLPSolver("lap_warm", self.lap_ocp.nlp, "ipopt", IPOPT_WARM_OPTIONS)
+        return self._lap_warm_solver
+
+    def _check_warm_start(self, warm_start: Trajectory) -> SolverSolution:
+        solution = getattr(warm_start, "solution", None)
+        if solution is None:
+            raise ValueError("the warm start carries no solver solution: pass a lap returned by "
+                             "LapPlanner.solve in this process (laps read from files or closed-loop laps have none).")
+        if solution.problem != self.lap_ocp.fingerprint:
+            raise ValueError("the warm start was planned on another problem (track, step or limits differ); "
+                             "warm-start only from laps of this planner's track and step.")
+        return solution
 
     def closed_loop(self, theta: npt.ArrayLike, horizon_m: float = 200.0, allow_failure: bool = False) -> Trajectory:
         r"""Drive one lap in receding horizon.

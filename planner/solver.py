@@ -31,6 +31,18 @@ IPOPT_WINDOW_OPTIONS = {
     "ipopt.warm_start_bound_push": 1e-8, "ipopt.warm_start_mult_bound_push": 1e-8,
     "ipopt.warm_start_slack_bound_push": 1e-8,
 }
+#: A full lap warm-started from another theta's primal and dual solution: start close to
+#: the central path (small barrier, bound pushes) instead of Ipopt's default ``mu_init
+#: = 0.1``, which throws a good guess away. The best of the settings tried (``mu_init``
+#: 1e-4 / 1e-6, primal only), but **no faster than a cold solve** from a grid neighbour
+#: (one grid step = a factor 10 in one weight): 31 iterations either way over 30 random
+#: pairs on the built-in course (``benchmarks/bench_planner.py``, ``warm_*`` keys).
+IPOPT_WARM_OPTIONS = {
+    **IPOPT_OPTIONS, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
+    "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
+    "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_bound_frac": 1e-6,
+    "ipopt.warm_start_slack_bound_frac": 1e-6,
+}
 SOLVERS = ("ipopt", "fatrop")
 
 

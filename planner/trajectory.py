@@ -29,6 +29,24 @@ class PlannerError(RuntimeError):
         self.trajectory = trajectory
 
 
+@dataclass(frozen=True)
+class SolverSolution:
+    r"""The solver's primal and dual solution behind a planned lap, for warm starts.
+
+    Attributes:
+        x: Decision vector.
+        lam_x: Multipliers of the variable bounds.
+        lam_g: Multipliers of the constraints.
+        problem: Fingerprint of the NLP it solves (track, step, limits): a warm start
+            is accepted only by the same problem.
+    """
+
+    x: Array = field(repr=False)
+    lam_x: Array = field(repr=False)
+    lam_g: Array = field(repr=False)
+    problem: str
+
+
 @dataclass
 class Trajectory:
     r"""A lap planned for one ``theta``.
@@ -45,6 +63,10 @@ class Trajectory:
         kappa_ref: Reference curvature at the nodes (for the trapezoidal recount).
         step_m: Spatial step ``h``.
         fallback_windows: Closed loop with FATROP: windows re-solved by Ipopt.
+        solution: The solver's solution (full-lap solves only; not kept in files),
+            which :meth:`planner.LapPlanner.solve` takes as a warm start.
+        warm_started: Whether the solve started from another lap's solution (and
+            converged from it; a failed warm solve is redone cold).
     """
 
     df: pd.DataFrame
@@ -57,6 +79,8 @@ class Trajectory:
     kappa_ref: Array = field(repr=False, default_factory=lambda: np.zeros(0))
     step_m: float = 0.0
     fallback_windows: int = 0
+    solution: SolverSolution | None = field(default=None, repr=False)
+    warm_started: bool = False
 
     @classmethod
     def from_nodes(

@@ -1,6 +1,8 @@
+import dataclasses
 import itertools
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Limits, PlannerError, Track
@@ -124,3 +126,37 @@ def test_solvers_agree_on_the_closed_loop():
 def test_unknown_solver():
     with pytest.raises(ValueError, match="unknown solver"):
         LapPlanner(Track.handling_course(), step_m=STEP, solver="snopt")
+
+
+NEIGHBOURS = [(np.array([-1.0, -2.0, -1.0, -3.0, 0.0]), 1, 1.0), (np.array([0.0, -3.0, -1.0, -1.0, -2.0]), 3, -1.0),
+              (np.array([-2.0, 0.0, 1.0, -1.0, -1.0]), 0, 1.0)]
+
+
+@pytest.mark.parametrize("theta, dim, step", NEIGHBOURS)
+def test_warm_start_from_a_grid_neighbour_gives_the_cold_lap(planner, theta, dim, step):
+    neighbour = theta.copy()
+    neighbour[dim] += step
+    previous = planner.solve(theta)
+    cold = planner.solve(neighbour)
+    warm = planner.solve(neighbour, warm_start=previous)
+    assert warm.warm_started and not cold.warm_started
+    assert warm.lap_time_s == pytest.approx(cold.lap_time_s, rel=1e-3)
+    np.testing.assert_allclose(warm.df.v, cold.df.v, atol=0.05)
+    again = planner.solve(neighbour)  # a warm solve leaves cold solves as they were
+    np.testing.assert_array_equal(again.df.v.to_numpy(), cold.df.v.to_numpy())
+
+
+def test_bad_warm_starts_are_refused(planner, tmp_path):
+    theta = np.array([-1.0, -1.0, -1.0, -2.0, -2.0])
+    other_step = LapPlanner(Track.handling_course(), step_m=STEP * 2).solve(theta)
+    with pytest.raises(ValueError, match="another problem"):
+        planner.solve(theta, warm_start=other_step)
+    angle = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    oval = pd.DataFrame({"x_m": 120 * np.cos(angle), "y_m": 70 * np.sin(angle), "w_tr_right_m": 5.0, "w_tr_left_m": 5.0})
+    oval.to_csv(tmp_path / "oval.csv", index=False)
+    other_track = LapPlanner(Track.from_csv(tmp_path / "oval.csv"), step_m=STEP).solve(theta)
+    with pytest.raises(ValueError, match="another problem"):
+        planner.solve(theta, warm_start=other_track)
+    without = dataclasses.replace(planner.solve(theta), solution=None)
+    with pytest.raises(ValueError, match="no solver solution"):
+        planner.solve(theta, warm_start=without)
