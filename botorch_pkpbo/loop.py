@@ -292,7 +292,8 @@ class PBOLoop:
             model = self.model()
             if len(self.C) == 0 and self.prior is not None:
                 theta = torch.as_tensor(self.prior.grid[int(np.argmax(self.prior.utilities))]).reshape(1, -1)
-                value = PosteriorMean(model)(theta.unsqueeze(0))
+                with torch.no_grad():
+                    value = PosteriorMean(model)(theta.unsqueeze(0))
                 self._best = (theta[0].numpy().copy(), float(value))
             else:
                 with isolated_rng(self._step_seed(_BEST)):

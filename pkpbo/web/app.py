@@ -20,6 +20,7 @@ from __future__ import annotations
 import ipaddress
 import json
 import secrets
+import socket
 from importlib import resources
 from typing import Any
 
@@ -153,6 +154,17 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def check_port_free(host: str, port: int) -> None:
+    r"""Raise ``ValueError`` (before anything starts) if ``host:port`` cannot be listened on."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind((host, port))
+        except OSError as exc:
+            raise ValueError(f"cannot listen on {host}:{port} ({exc.strerror}); choose another --port.") from exc
+
+
 def serve(path: str, host: str = "127.0.0.1", port: int = 8000, token: str | None = None) -> None:
     r"""Serve a session file until interrupted (``pkpbo serve``).
 
@@ -163,12 +175,16 @@ def serve(path: str, host: str = "127.0.0.1", port: int = 8000, token: str | Non
 
     if not is_loopback(host) and not token:
         token = secrets.token_urlsafe(16)
+    check_port_free(host, port)
     owner = SessionOwner(path)
     try:
         suffix = f"?token={token}" if token else ""
-        shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
+        shown = socket.gethostname() if host in ("0.0.0.0", "::") else host
         print(f"serving {path}: passenger page http://{shown}:{port}/{suffix} , "
               f"engineer page http://{shown}:{port}/engineer{suffix}", flush=True)
+        if host in ("0.0.0.0", "::"):
+            print(f"(from another device use this machine's name or address on its network; "
+                  f"here: http://127.0.0.1:{port}/{suffix})", flush=True)
         if token:
             print(f"token: {token} (every request needs Authorization: Bearer {token})", flush=True)
         uvicorn.run(create_app(owner, token), host=host, port=port, log_level="warning")

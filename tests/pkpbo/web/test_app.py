@@ -12,7 +12,7 @@ import io
 import pytest
 from starlette.testclient import TestClient
 
-from pkpbo.web.app import create_app, is_loopback
+from pkpbo.web.app import check_port_free, create_app, is_loopback
 from pkpbo.web.owner import OwnedElsewhereError, SessionOwner
 from tests.pkpbo.web.conftest import wait_for
 
@@ -134,6 +134,14 @@ def test_token_is_required_on_every_request(session_file):
 def test_a_second_server_on_the_same_file_is_refused(served, session_file):
     with pytest.raises(OwnedElsewhereError, match="served by another process"):
         SessionOwner(session_file)
+
+
+def test_a_port_in_use_is_a_clear_error():
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        with pytest.raises(ValueError, match="choose another --port"):
+            check_port_free("127.0.0.1", taken.getsockname()[1])
 
 
 def test_loopback():
