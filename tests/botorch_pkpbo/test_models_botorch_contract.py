@@ -68,6 +68,12 @@ def mini_data(batch_shape: torch.Size, d: int = 2, dtype: torch.dtype = torch.fl
     return X, C
 
 
+def six_points():
+    r"""Six seeded points and four comparisons among them."""
+    torch.manual_seed(0)
+    return torch.rand(6, 2, dtype=torch.float64), torch.tensor([[0, 1], [2, 3], [4, 5], [0, 5]])
+
+
 def combos():
     return list(itertools.product(CLASSES, BATCH_SHAPES, DTYPES))
 
@@ -233,9 +239,7 @@ def test_fantasize(case):
 
 @pytest.mark.parametrize("cls", CLASSES)
 def test_load_state_dict_recomputes_the_posterior(cls):
-    torch.manual_seed(0)
-    X = torch.rand(6, 2, dtype=torch.float64)
-    C = torch.tensor([[0, 1], [2, 3], [4, 5], [0, 5]])
+    X, C = six_points()
     fitted = cls(X, C)
     fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(fitted.likelihood, fitted))
     fitted.eval()
@@ -275,9 +279,7 @@ def test_preference_acquisition_q(cls, acqf_class):
 
 @pytest.mark.parametrize("cls", CLASSES)
 def test_mc_acquisitions_run_on_the_model(cls):
-    torch.manual_seed(0)
-    X = torch.rand(6, 2, dtype=torch.float64)
-    C = torch.tensor([[0, 1], [2, 3], [4, 5], [0, 5]])
+    X, C = six_points()
     model = cls(X, C)
     candidates = torch.rand(4, 2, 2, dtype=torch.float64)
     assert qExpectedUtilityOfBestOption(pref_model=model)(candidates).shape == (4,)
