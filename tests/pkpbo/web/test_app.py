@@ -190,3 +190,16 @@ def _try(fn):
         return fn()
     except OSError:
         return None
+
+
+def test_an_answer_given_elsewhere_gets_409_and_the_server_moves_on(served, session_file):
+    from botorch_pkpbo.session import PreferenceSession
+
+    _, client = served
+    pair = pending(client)
+    with PreferenceSession.open(session_file) as cli:  # e.g. `pkpbo session answer` meanwhile
+        cli.tell("a")
+    reply = client.post("/api/answer", json={"pair_id": pair["pair_id"], "winner": "b"})
+    assert reply.status_code == 409 and "already answered" in reply.json()["error"]
+    assert rows(session_file)[0] == (pair["pair_id"], "a", 0)
+    assert pending(client)["pair_id"] != pair["pair_id"]
