@@ -120,9 +120,9 @@ def whitened_likelihood_hessian(
 
     With the per-comparison curvature ``c`` (a likelihood's ``comparison_curvature``)
     and ``G = D L`` (rows ``L_winner - L_loser``, gathered), this is ``G^T diag(c) G``
-    in ``O(m n^2)`` if ``m <= n``, else ``L^T (D^T diag(c) G)`` with one dense product;
-    the dense ``L^T W L`` costs two. Batched models, and likelihoods without
-    ``comparison_curvature``, take the dense form.
+    in ``O(m n^2)`` if ``m <= n``, else ``L^T (W L)`` with ``W L`` a sparse product (``W``
+    has at most ``4 m + n`` nonzeros) and one dense one; the dense ``L^T W L`` costs two.
+    Batched models, and likelihoods without ``comparison_curvature``, take the dense form.
 
     Args:
         likelihood: The pairwise likelihood.
@@ -137,14 +137,12 @@ def whitened_likelihood_hessian(
     L, Lt = covar_chol, covar_chol.transpose(-1, -2)
     if curvature is None or D.ndim > 2 or covar_chol.ndim > 2:
         return Lt @ likelihood.negative_log_hessian_sum(utility, D) @ L
-    c = curvature(utility, D)
+    if D.shape[-2] > L.shape[-1]:  # W has at most 4 m + n nonzeros: a sparse product, then one dense
+        W = likelihood.negative_log_hessian_sum(utility, D)
+        return Lt @ torch.sparse.mm(W.to_sparse(), L)
     winners, losers = comparison_indices(D)
     G = L[winners] - L[losers]
-    weighted = c.unsqueeze(-1) * G
-    if len(c) <= L.shape[-1]:
-        return G.transpose(-1, -2) @ weighted
-    WL = torch.zeros_like(L).index_add_(0, winners, weighted).index_add_(0, losers, -weighted)
-    return Lt @ WL
+    return G.transpose(-1, -2) @ (curvature(utility, D).unsqueeze(-1) * G)
 
 
 def _armijo_step(
