@@ -6,8 +6,6 @@ from botorch_pkpbo.session import PreferenceSession
 from pkpbo.pipeline import PlannerSpec
 from planner import DEFAULT_THETA_BOUNDS
 
-pytest.importorskip("starlette", reason="pkpbo serve needs the 'web' extra")
-
 
 def make_session(path, step_m: float = 10.0) -> None:
     r"""A standard-PBO session file on the built-in course (10 m steps: fast rides)."""

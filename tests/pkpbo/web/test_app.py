@@ -1,3 +1,4 @@
+import io
 import json
 import os
 import signal
@@ -7,14 +8,15 @@ import subprocess
 import sys
 import urllib.request
 import zipfile
-import io
 
 import pytest
-from starlette.testclient import TestClient
 
-from pkpbo.web.app import check_port_free, create_app, is_loopback
-from pkpbo.web.owner import OwnedElsewhereError, SessionOwner
-from tests.pkpbo.web.conftest import wait_for
+pytest.importorskip("starlette", reason="pkpbo serve needs the 'web' extra")
+from starlette.testclient import TestClient  # noqa: E402
+
+from pkpbo.web.app import check_port_free, create_app, is_loopback  # noqa: E402
+from pkpbo.web.owner import OwnedElsewhereError, SessionOwner  # noqa: E402
+from tests.pkpbo.web.conftest import wait_for  # noqa: E402
 
 
 def rows(path):
