@@ -224,6 +224,9 @@ class SessionStore:
             if self.db.in_transaction:
                 self.db.execute("COMMIT")
         except sqlite3.Error as exc:
+            if self.db.in_transaction:  # a failed COMMIT can leave it open; the next write must start clean
+                with contextlib.suppress(sqlite3.Error):
+                    self.db.execute("ROLLBACK")
             raise store_error(self.path, exc, "write") from exc
 
     # --------------------------------------------------------------- queries
