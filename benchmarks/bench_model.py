@@ -33,7 +33,6 @@ import warnings
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 import torch
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import PairwiseGP

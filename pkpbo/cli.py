@@ -28,7 +28,7 @@ from pkpbo.pipeline import (
     prior_from_laps,
     require_extra,
 )
-from planner import DEFAULT_THETA_BOUNDS, LapPlanner, PlannerError, Track, TrackError
+from planner import DEFAULT_THETA_BOUNDS, PlannerError, Track, TrackError
 from planner.laps import LapDataError
 
 USER_ERRORS = (SessionError, SettingsError, TrackError, LapDataError, PlannerError, MissingExtraError,
