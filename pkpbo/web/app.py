@@ -78,8 +78,10 @@ def create_app(owner: SessionOwner, token: str | None = None) -> Starlette:
                         headers={"Content-Disposition": f'attachment; filename="{name}"'})
 
     def page(name: str):
+        html = resources.files("pkpbo.web").joinpath("pages", name).read_text(encoding="utf-8")  # read once
+
         async def serve_page(request: Request) -> Response:
-            return HTMLResponse(resources.files("pkpbo.web").joinpath("pages", name).read_text(encoding="utf-8"))
+            return HTMLResponse(html)
         return serve_page
 
     routes = [

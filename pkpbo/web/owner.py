@@ -55,7 +55,7 @@ class SessionOwner:
         self._snapshot: dict[str, Any] = {"answers": 0, "planning": True, "pending": None, "driving": None,
                                           "progress": {"stage": "opening the session", "step": 0, "steps": 3},
                                           "error": None}
-        self._laps: dict[str, Any] = {}
+        self._profiles: dict[str, dict[str, list[float]]] = {}  # of the presented rides
         self._best: list[dict[str, Any]] = []  # current and previous best, newest last
         try:
             self._session, (self._track, self._planner) = self._run(lambda: _open(self.path, planner_factory)).result()
@@ -91,7 +91,7 @@ class SessionOwner:
         one) with their profiles, the prior and the method."""
         with self._guard:
             out = dict(self._snapshot)
-            out["profiles"] = {k: ride_profile(lap) for k, lap in self._laps.items()}
+            out["profiles"] = dict(self._profiles)
             out["best"] = [dict(b) for b in self._best]
         config = self._session.config
         out["prior"] = {"file": config.get("prior_ref"), "sha256": config.get("prior_sha256")}
@@ -180,7 +180,7 @@ class SessionOwner:
                 self._progress(f"planning ride {name.upper()}", step)
                 rides[name], laps[name] = self._plan_ride(theta)
             with self._guard:
-                self._laps = {k: v for k, v in laps.items() if v is not None}
+                self._profiles = {k: ride_profile(lap) for k, lap in laps.items() if lap is not None}
             self._publish(planning=False, progress=None, answers=self._session.n_answers,
                           pending={"pair_id": self._session.pending_id, **rides})
         except Exception as exc:  # shown on the pages; the next answer or undo plans again

@@ -46,6 +46,14 @@ def new_session(tmp_path, prior_file, name="s.pkpbo", **kwargs):
                                     raw_samples=32, **kwargs)
 
 
+def set_meta(path, key, value):
+    r"""Overwrite one entry of a session file's ``meta`` table, as a crafted file would."""
+    db = sqlite3.connect(path)
+    db.execute("UPDATE meta SET value = ? WHERE key = ?", (value, key))
+    db.commit()
+    db.close()
+
+
 def test_reopen_equals_continue(tmp_path, prior_file):
     session = new_session(tmp_path, prior_file)
     for _ in range(3):
@@ -118,10 +126,7 @@ def test_file_errors(tmp_path, prior_file):
         PreferenceSession.open(tmp_path / "other.db")
     new_session(tmp_path, prior_file).close()
     path = tmp_path / "s.pkpbo"
-    db = sqlite3.connect(path)
-    db.execute("UPDATE meta SET value = '99' WHERE key = 'schema_version'")
-    db.commit()
-    db.close()
+    set_meta(path, "schema_version", "99")
     with pytest.raises(SessionFileError, match="schema version 99"):
         PreferenceSession.open(path)
 
@@ -295,10 +300,7 @@ def test_the_session_file_alone_holds_every_answer(tmp_path, prior_file):
 
 def test_crafted_config_and_missing_folder_are_clear_errors(tmp_path, prior_file):
     new_session(tmp_path, prior_file).close()
-    db = sqlite3.connect(tmp_path / "s.pkpbo")
-    db.execute("UPDATE meta SET value = '{}' WHERE key = 'config'")
-    db.commit()
-    db.close()
+    set_meta(tmp_path / "s.pkpbo", "config", "{}")
     with pytest.raises(SessionFileError, match="incomplete session configuration"):
         PreferenceSession.open(tmp_path / "s.pkpbo")
     with pytest.raises(SessionFileError, match="does not exist"):
