@@ -10,7 +10,7 @@ from botorch_pkpbo.acquisition import next_pair, next_pair_against_incumbent
 from botorch_pkpbo.laplace import find_map_utility, laplace_log_evidence
 from botorch_pkpbo.likelihoods import SplitProbitLikelihood
 from botorch_pkpbo.loop import LoopError, PBOLoop, isolated_rng
-from botorch_pkpbo.models import PriorInformedPairwiseGP, default_covar_module
+from botorch_pkpbo.models import OUTPUTSCALE_PRIORS, PriorInformedPairwiseGP, default_covar_module
 from botorch_pkpbo.prior_data import PAIR_STRATEGIES, PriorData, build_prior, grid, select_pairs
 from botorch_pkpbo.session import (
     AnswerError,
@@ -44,6 +44,7 @@ __all__ = [
     "__version__",
     "build_prior",
     "default_covar_module",
+    "OUTPUTSCALE_PRIORS",
     "find_map_utility",
     "grid",
     "isolated_rng",

@@ -39,11 +39,12 @@ from botorch.models import PairwiseGP
 from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
 from botorch.models.transforms.input import Normalize
 from botorch.optim import optimize_acqf
+from gpytorch.kernels import ScaleKernel
 from gpytorch.priors import LogNormalPrior
 
 from botorch_pkpbo.acquisition import next_pair, next_pair_against_incumbent
 from botorch_pkpbo.laplace import laplace_log_evidence
-from botorch_pkpbo.models import PriorInformedPairwiseGP
+from botorch_pkpbo.models import PriorInformedPairwiseGP, default_covar_module
 from botorch_pkpbo.prior_data import PriorData
 from botorch_pkpbo.settings import PBOSettings
 from botorch_pkpbo.utility_prior import UtilityPrior
@@ -244,7 +245,8 @@ class PBOLoop:
         model = self._prior_model()
         self.selected_model = "prior"
         if self.settings.model_selection == "evidence" and len(self.C) > 0:
-            plain = _fit(PriorInformedPairwiseGP(self.X, self.C, input_transform=self._transform()))
+            plain = _fit(PriorInformedPairwiseGP(self.X, self.C, covar_module=self._covar_module(),
+                                                 input_transform=self._transform()))
             gain = self._evidence_given_prior(model) - float(laplace_log_evidence(plain))
             logger.info("log p(D | prior) - log p(D) = %.3f after %d comparisons", gain, len(self.C))
             if gain < 0:
@@ -255,9 +257,13 @@ class PBOLoop:
     def _transform(self) -> Normalize:
         return Normalize(self.d, bounds=self.bounds)
 
+    def _covar_module(self) -> ScaleKernel:
+        return default_covar_module(self.d, outputscale_prior=self.settings.outputscale_prior)
+
     def _prior_model(self) -> PriorInformedPairwiseGP:
         s, prior = self.settings, self.prior
-        kwargs = {"input_transform": self._transform(), "utility_prior": self._utility_prior()}
+        kwargs = {"input_transform": self._transform(), "utility_prior": self._utility_prior(),
+                  "covar_module": self._covar_module()}
         if s.simulated_comparisons:
             beta_prior = LogNormalPrior(math.log(self.beta), s.beta_prior_scale) if s.learn_beta else None
             model = PriorInformedPairwiseGP.from_comparison_sets(

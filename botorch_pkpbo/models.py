@@ -461,26 +461,46 @@ def _default_xtol(dtype: torch.dtype) -> float:
     return max(1e-9, 100 * torch.finfo(dtype).eps)
 
 
-def default_covar_module(dim: int | None, batch_shape: torch.Size = torch.Size()) -> ScaleKernel:
-    r"""``PairwiseGP``'s default kernel with a smooth prior on the outputscale.
+#: Named outputscale priors of :func:`default_covar_module`: ``(median, log-space
+#: standard deviation, upper bound)`` of a log-normal prior on the outputscale.
+OUTPUTSCALE_PRIORS: dict[str, tuple[float, float, float]] = {
+    "moderate": (4.0, 0.5, 50.0),
+    "wide": (10.0, 1.5, 200.0),
+}
+
+
+def default_covar_module(
+    dim: int | None, batch_shape: torch.Size = torch.Size(), outputscale_prior: str = "moderate"
+) -> ScaleKernel:
+    r"""``PairwiseGP``'s default kernel with a log-normal prior on the outputscale.
 
     The RBF kernel, its ``Gamma(2.4, 2.7)`` lengthscale prior and the outputscale's
-    ``[0.005, 200]`` interval are BoTorch's. BoTorch's ``SmoothedBoxPrior(0.01, 100)``
-    on the outputscale is replaced by ``LogNormalPrior(log(10), 1.5)``: without the
-    clamp of BoTorch's probit, consistent comparisons keep rewarding a larger
-    outputscale, the evidence maximum lands on the box prior's steep wall at 100 and
-    L-BFGS-B stops with ``ABNORMAL`` (``fit_gpytorch_mll`` then raises). The
-    log-normal keeps the maximum in the interior, with median 10 (a utility standard
-    deviation of about 3 probit noise units) and a 95% range of about [0.5, 190].
+    lower bound 0.005 are BoTorch's. BoTorch's ``SmoothedBoxPrior(0.01, 100)`` on the
+    outputscale is replaced by a log-normal: without the clamp of BoTorch's probit,
+    consistent comparisons keep rewarding a larger outputscale (a posterior that is
+    ever surer of every answer), so the evidence maximum would land on the box
+    prior's steep wall at 100, where L-BFGS-B stops with ``ABNORMAL``.
+
+    * ``"moderate"`` (the default): ``LogNormal(log 4, 0.5)``, at most 50: a utility
+      standard deviation of about 2 probit noise units (95% range of the outputscale
+      about [1.5, 10.7]). Measured on the scorecard's cases, it keeps EUBO exploring
+      where ``"wide"`` let a noise-free passenger's answers drive the outputscale to
+      its bound and the search stall (``docs/experiment.rst``).
+    * ``"wide"``: ``LogNormal(log 10, 1.5)``, at most 200 (95% range about
+      [0.5, 190]); the kernel of the first releases, kept for ``pk_pbo_paper``.
 
     Args:
         dim: Input dimension ``d`` (one lengthscale per dimension), or ``None`` for
             one shared lengthscale (a prior-only model, as ``PairwiseGP(None, None)``).
         batch_shape: Batch shape of the kernel.
+        outputscale_prior: A key of :data:`OUTPUTSCALE_PRIORS`.
 
     Returns:
         A float64 ``ScaleKernel(RBFKernel)``.
     """
+    if outputscale_prior not in OUTPUTSCALE_PRIORS:
+        raise ValueError(f"outputscale_prior must be one of {sorted(OUTPUTSCALE_PRIORS)}, got {outputscale_prior!r}.")
+    median, log_sd, upper = OUTPUTSCALE_PRIORS[outputscale_prior]
     lengthscale_prior = GammaPrior(concentration=2.4, rate=2.7)
     lengthscale_mode = (lengthscale_prior.concentration - 1) / lengthscale_prior.rate
     return ScaleKernel(
@@ -493,7 +513,7 @@ def default_covar_module(dim: int | None, batch_shape: torch.Size = torch.Size()
             ),
             dtype=torch.float64,
         ),
-        outputscale_prior=LogNormalPrior(loc=math.log(10.0), scale=1.5),
-        outputscale_constraint=Interval(lower_bound=0.005, upper_bound=200.0, initial_value=1.0),
+        outputscale_prior=LogNormalPrior(loc=math.log(median), scale=log_sd),
+        outputscale_constraint=Interval(lower_bound=0.005, upper_bound=upper, initial_value=1.0),
         dtype=torch.float64,
     )

@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from botorch_pkpbo.models import OUTPUTSCALE_PRIORS
+
 
 ACQUISITIONS = ("eubo", "eubo_incumbent", "incumbent_first")
 MODEL_SELECTIONS = ("none", "evidence")
@@ -58,6 +60,9 @@ class PBOSettings:
             model only while the Laplace evidence of the passenger's answers given
             the prior, ``log p(D | prior)``, beats that of the plain model,
             ``log p(D)``; ``"none"``: always the prior-informed model.
+        outputscale_prior: The kernel's outputscale prior, a key of
+            :data:`~botorch_pkpbo.models.OUTPUTSCALE_PRIORS` (``"moderate"``, the
+            default, or ``"wide"``, the first releases' and ``pk_pbo_paper``'s).
     """
 
     bounds: tuple[tuple[float, ...], tuple[float, ...]]
@@ -72,6 +77,7 @@ class PBOSettings:
     beta_doubling_answers: float = 0.0
     beta_prior_scale: float = 1.0
     model_selection: str = "evidence"
+    outputscale_prior: str = "moderate"
 
     def __post_init__(self) -> None:
         bounds = np.asarray(self.bounds, dtype=np.float64)
@@ -92,6 +98,9 @@ class PBOSettings:
             raise SettingsError(f"acquisition must be one of {ACQUISITIONS}, got {self.acquisition!r}.")
         if self.model_selection not in MODEL_SELECTIONS:
             raise SettingsError(f"model_selection must be one of {MODEL_SELECTIONS}, got {self.model_selection!r}.")
+        if self.outputscale_prior not in OUTPUTSCALE_PRIORS:
+            raise SettingsError(f"outputscale_prior must be one of {sorted(OUTPUTSCALE_PRIORS)}, "
+                                f"got {self.outputscale_prior!r}.")
         for name in ("beta_doubling_answers", "beta_prior_scale"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
@@ -152,9 +161,11 @@ class PBOSettings:
 
 #: Named methods: field values over the defaults. ``pk_pbo`` is the library's default;
 #: ``pk_pbo_paper`` is the paper's method [Theiner2025prior]_ (243 simulated comparisons
-#: with fixed ``beta = 10``, both rides by EUBO, zero prior mean).
+#: with fixed ``beta = 10``, both rides by EUBO, zero prior mean; the first releases'
+#: wide outputscale prior).
 METHODS: dict[str, dict[str, Any]] = {
     "pk_pbo": {},
     "pk_pbo_paper": {"beta": 10.0, "learn_beta": False, "acquisition": "eubo", "prior_mean": False,
-                     "simulated_comparisons": True, "beta_doubling_answers": 0.0, "model_selection": "none"},
+                     "simulated_comparisons": True, "beta_doubling_answers": 0.0, "model_selection": "none",
+                     "outputscale_prior": "wide"},
 }

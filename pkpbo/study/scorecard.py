@@ -15,7 +15,10 @@ trial). Jobs (case x method x trial) run in a process pool (``--workers``, both 
 by default), each written as it finishes to ``runs/<case>/<method>-trial<k>.csv``, so an
 interrupted scorecard resumes where it stopped; trial 0 of every case runs first.
 ``scorecard.json`` / ``scorecard.md`` and ``scorecard.png`` are written from the data at
-the end (``--summarize-only`` rewrites them from whatever runs exist).
+the end (``--summarize-only`` rewrites them from whatever runs exist). The commit that
+produced each method's runs is kept in ``runs_commits.json``; ``--rerun METHODS``
+deletes those methods' runs and runs them again with the current code (the other
+methods' runs are kept, and keep their commits).
 
 Run: ``pkpbo scorecard`` (``--trials``, ``--iterations``, ``--track FILE`` for any
 TUMFTM-format centreline, ``--output``, ``--cache``).
@@ -203,8 +206,10 @@ def goals(case: dict) -> list[tuple[str, bool | None, str]]:
 def markdown(scorecard: dict) -> str:
     r"""``scorecard.md``: simple regret at 1, 5, 10, 20, 50 answers and the person's view."""
     its = [i for i in (1, 5, 10, 20, 50) if i <= scorecard["iterations"]]
-    lines = [f"# Scorecard\n\nCommand: `{scorecard['command']}` (runs by commit {scorecard['git_commit']}, "
-             f"summary by {scorecard.get('summarygit_commit')}; wall time of this call "
+    commits = scorecard.get("runs_git_commits") or {"all methods": scorecard["git_commit"]}
+    runs_by = ", ".join(f"{method} {commit}" for method, commit in commits.items())
+    lines = [f"# Scorecard\n\nCommand: `{scorecard['command']}` (runs by commit: {runs_by}; "
+             f"summary by {scorecard.get('summary_git_commit')}; wall time of this call "
              f"{scorecard['wall_time_s']:.0f} s with {scorecard['workers']} worker(s)).\n",
              "Simple regret (median over trials) after n answers; recommendation regret at the last "
              "iteration; RMS speed error and 2-sigma share of the final recommendation; uncomfortable "
@@ -273,10 +278,12 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
     parser.add_argument("--output", type=Path, default=output, help=f"results folder (default {output})")
     parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"cache folder (default {DEFAULT_CACHE})")
     parser.add_argument("--summarize-only", action="store_true", help="rewrite the summary from the runs there")
+    parser.add_argument("--rerun", default="", help="comma-separated methods whose runs are deleted and run again")
     parser.add_argument("--quick", action="store_true", help="3^5 grid, 10 m steps, fewer restarts (a smoke test)")
     args = parser.parse_args(argv)
     methods = [m for m in args.methods.split(",") if m]
-    unknown = [m for m in methods if m not in METHODS]
+    rerun = [m for m in args.rerun.split(",") if m]
+    unknown = [m for m in methods + rerun if m not in METHODS]
     if unknown:
         parser.error(f"unknown method(s) {unknown}; choose from {list(METHODS)}")
     command = f"{prog} " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
@@ -292,14 +299,14 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
         raise SystemExit(f"{folder} holds a scorecard of another configuration; delete it or choose --output.")
     stored.write_text(json.dumps(asdict(base), indent=2))
     start = time.perf_counter()
-    commit_file = folder / "runs_commit.txt"  # the code that produced the runs, kept across resumes
     if not args.summarize_only:
-        if not commit_file.exists():
-            commit_file.write_text(f"{git_commit()}\n")
+        delete_runs(folder, rerun)
+        record_runs_commit(folder, methods)
         _run_all(base, methods, folder, args.cache, args.workers)
-    runs_commit = commit_file.read_text().strip() if commit_file.exists() else None
+    commits = runs_commits(folder)
     entries = [summarize_case(case, case.config(base), folder, args.cache) for case in tqdm(cases(), desc="summary")]
-    scorecard = {"command": command, "git_commit": runs_commit, "summarygit_commit": git_commit(),
+    scorecard = {"command": command, "git_commit": commits.get(METHODS[0]), "runs_git_commits": commits,
+                 "summary_git_commit": git_commit(),
                  "iterations": args.iterations,
                  "workers": args.workers, "wall_time_s": time.perf_counter() - start,
                  "cases": [e for e in entries if e is not None]}
@@ -308,6 +315,40 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
     figure(scorecard).savefig(folder / "scorecard.png", dpi=100)
     print(f"wrote {folder / 'scorecard.json'}, scorecard.md and scorecard.png")
     return scorecard
+
+
+def runs_commits(folder: Path) -> dict[str, str | None]:
+    r"""``{method: commit}`` of the code that produced each method's runs in ``folder``.
+
+    A folder written before ``runs_commits.json`` existed has one ``runs_commit.txt``
+    for every method.
+    """
+    path = folder / "runs_commits.json"
+    if path.exists():
+        stored = json.loads(path.read_text())
+        return {m: stored[m] for m in METHODS if m in stored}
+    legacy = folder / "runs_commit.txt"
+    return {m: legacy.read_text().strip() for m in METHODS} if legacy.exists() else {}
+
+
+def record_runs_commit(folder: Path, methods: list[str]) -> None:
+    r"""Record the current commit for each of ``methods`` that has no runs' commit yet."""
+    commits = runs_commits(folder)
+    commits.update({m: git_commit() for m in methods if m not in commits})
+    (folder / "runs_commits.json").write_text(json.dumps(commits, indent=2) + "\n")
+    (folder / "runs_commit.txt").unlink(missing_ok=True)
+
+
+def delete_runs(folder: Path, methods: list[str]) -> None:
+    r"""Delete every run of ``methods`` and their recorded commit (``--rerun``)."""
+    if not methods:
+        return
+    for method in methods:
+        for path in (folder / "runs").glob(f"*/{method}-trial*.csv"):
+            path.unlink()
+    commits = {m: c for m, c in runs_commits(folder).items() if m not in methods}
+    (folder / "runs_commits.json").write_text(json.dumps(commits, indent=2) + "\n")
+    (folder / "runs_commit.txt").unlink(missing_ok=True)
 
 
 def _run_all(base: StudyConfig, methods: list[str], folder: Path, cache: Path, workers: int) -> None:

@@ -4,6 +4,7 @@ import torch
 from botorch.exceptions.warnings import OptimizationWarning
 
 from botorch_pkpbo import (
+    OUTPUTSCALE_PRIORS,
     PBOLoop,
     PBOSettings,
     PriorData,
@@ -45,6 +46,7 @@ def answer(pair):
     ({"beta": float("nan")}, "beta"),
     ({"num_restarts": 0}, "num_restarts"),
     ({"seed": -1}, "seed"),
+    ({"outputscale_prior": "narrow"}, "outputscale_prior"),
 ])
 def test_settings_reject_bad_values(bad, match):
     with pytest.raises(SettingsError, match=match):
@@ -155,10 +157,33 @@ def test_first_pair_contains_the_virtual_dms_best_grid_point(acquisition):
 def test_paper_settings_ask_both_rides_by_eubo():
     paper = PBOSettings.for_method("pk_pbo_paper", np.array(BOUNDS), num_restarts=2, raw_samples=32)
     assert paper.acquisition == "eubo" and paper.simulated_comparisons and not paper.prior_mean and paper.beta == 10
+    assert paper.outputscale_prior == "wide"
     prior = quadratic_prior()
     a, b = PBOLoop(paper, prior).ask()
     dm_best = prior.grid[np.argmax(prior.utilities)]
     assert not (np.allclose(a, dm_best) or np.allclose(b, dm_best))
+
+
+def fitted_outputscale(outputscale_prior: str, model_selection: str) -> tuple[float, PriorInformedPairwiseGP]:
+    loop = PBOLoop(settings(simulated_comparisons=True, model_selection=model_selection,
+                            outputscale_prior=outputscale_prior), quadratic_prior())
+    rng = np.random.default_rng(3)
+    for _ in range(12):  # consistent answers keep rewarding a larger outputscale
+        a, b = rng.random(2), rng.random(2)
+        loop.add_comparison(a, b, "a" if utility(a) >= utility(b) else "b")
+    model = loop.model()
+    return model.covar_module.outputscale.item(), model
+
+
+@pytest.mark.parametrize("model_selection", ["none", "evidence"])
+def test_outputscale_prior_setting_reaches_every_fitted_model(model_selection):
+    moderate, model = fitted_outputscale("moderate", model_selection)
+    median, log_sd, upper = OUTPUTSCALE_PRIORS["moderate"]
+    prior = model.covar_module.outputscale_prior
+    assert prior.loc.item() == pytest.approx(np.log(median)) and prior.scale.item() == pytest.approx(log_sd)
+    assert model.covar_module.raw_outputscale_constraint.upper_bound.item() == pytest.approx(upper)
+    wide, _ = fitted_outputscale("wide", model_selection)
+    assert moderate < upper and moderate < wide
 
 
 def test_beta_grows_with_the_passengers_comparisons():

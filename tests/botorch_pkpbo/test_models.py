@@ -17,7 +17,7 @@ from botorch.optim import optimize_acqf
 from botorch.utils.containers import DenseContainer, SliceContainer
 from botorch.utils.datasets import RankingDataset
 
-from botorch_pkpbo import PriorInformedPairwiseGP, SplitProbitLikelihood
+from botorch_pkpbo import OUTPUTSCALE_PRIORS, PriorInformedPairwiseGP, SplitProbitLikelihood, default_covar_module
 
 from .helpers import random_problem
 
@@ -289,3 +289,18 @@ def test_dtype_change_after_a_posterior_keeps_the_model_working():
     model.double()
     torch.testing.assert_close(after_float.double(), before, atol=1e-4, rtol=1e-4)
     torch.testing.assert_close(model.posterior(T).mean.detach(), before, atol=1e-4, rtol=1e-4)
+
+
+@pytest.mark.parametrize("name", sorted(OUTPUTSCALE_PRIORS))
+def test_default_covar_module_outputscale_priors(name):
+    median, log_sd, upper = OUTPUTSCALE_PRIORS[name]
+    kernel = default_covar_module(3, outputscale_prior=name)
+    assert kernel.outputscale_prior.loc.exp().item() == pytest.approx(median)
+    assert kernel.outputscale_prior.scale.item() == pytest.approx(log_sd)
+    assert kernel.raw_outputscale_constraint.upper_bound.item() == pytest.approx(upper)
+    assert kernel.base_kernel.lengthscale.shape[-1] == 3
+
+
+def test_default_covar_module_refuses_an_unknown_outputscale_prior():
+    with pytest.raises(ValueError, match="outputscale_prior must be one of"):
+        default_covar_module(2, outputscale_prior="narrow")

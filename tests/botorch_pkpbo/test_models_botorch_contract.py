@@ -50,7 +50,7 @@ DTYPES = (torch.float32, torch.float64)
 #: What ours does on purpose where BoTorch's tests expect BoTorch's behaviour.
 INTENDED = {
     "likelihood": "SplitProbitLikelihood only (probit without the |z| <= 3 clamp); a logit likelihood is refused",
-    "outputscale_prior": "LogNormalPrior(log 10, 1.5) instead of SmoothedBoxPrior(0.01, 100)",
+    "outputscale_prior": "LogNormalPrior(log 4, 0.5) on [0.005, 50] instead of SmoothedBoxPrior(0.01, 100)",
     "consolidation": "comparisons that merging would turn into (i, i) raise ValueError",
 }
 

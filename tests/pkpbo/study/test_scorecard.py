@@ -4,6 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pkpbo.study import scorecard
 from pkpbo.study.scorecard import MISLEADING_DM, STYLES, cases, final_recommendation_metrics, markdown
 
 
@@ -39,3 +40,22 @@ def test_markdown_lists_every_method_of_every_case():
     text = markdown({"command": "c", "git_commit": "x", "wall_time_s": 1.0, "workers": 2, "iterations": 2,
                      "cases": [case]})
     assert "| loo brisk none | pk_pbo | 2 | 5 |" in text and "| loo brisk none | glisp |" in text
+
+
+def test_rerun_deletes_only_that_methods_runs_and_commit(tmp_path, monkeypatch):
+    monkeypatch.setattr(scorecard, "git_commit", lambda: "new")
+    (tmp_path / "runs_commit.txt").write_text("old\n")  # a folder from before per-method commits
+    for method in ("pk_pbo", "pk_pbo_paper", "glisp"):
+        (tmp_path / "runs" / "loo-brisk-none").mkdir(parents=True, exist_ok=True)
+        (tmp_path / "runs" / "loo-brisk-none" / f"{method}-trial0.csv").write_text("x\n")
+    assert scorecard.runs_commits(tmp_path) == {m: "old" for m in scorecard.METHODS}
+    scorecard.delete_runs(tmp_path, ["pk_pbo"])
+    assert sorted(p.name for p in (tmp_path / "runs" / "loo-brisk-none").iterdir()) == [
+        "glisp-trial0.csv", "pk_pbo_paper-trial0.csv"]
+    scorecard.record_runs_commit(tmp_path, list(scorecard.METHODS))
+    commits = scorecard.runs_commits(tmp_path)
+    assert commits["pk_pbo"] == "new" and commits["glisp"] == "old" and commits["pk_pbo_paper"] == "old"
+    assert not (tmp_path / "runs_commit.txt").exists()
+    text = markdown({"command": "c", "git_commit": "new", "runs_git_commits": commits, "wall_time_s": 1.0,
+                     "workers": 2, "iterations": 2, "cases": []})
+    assert "pk_pbo new, pk_pbo_paper old" in text
