@@ -21,7 +21,8 @@ deletes those methods' runs and runs them again with the current code (the other
 methods' runs are kept, and keep their commits).
 
 Run: ``pkpbo scorecard`` (``--trials``, ``--iterations``, ``--track FILE`` for any
-TUMFTM-format centreline, ``--output``, ``--cache``).
+TUMFTM-format centreline, ``--cases`` for a subset of the cases, ``--output``,
+``--cache``).
 """
 
 from __future__ import annotations
@@ -278,6 +279,8 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
     parser.add_argument("--output", type=Path, default=output, help=f"results folder (default {output})")
     parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"cache folder (default {DEFAULT_CACHE})")
     parser.add_argument("--summarize-only", action="store_true", help="rewrite the summary from the runs there")
+    parser.add_argument("--cases", default="",
+                        help="comma-separated case names to run, e.g. loo-brisk-none (default: all 12)")
     parser.add_argument("--rerun", default="", help="comma-separated methods whose runs are deleted and run again")
     parser.add_argument("--quick", action="store_true", help="3^5 grid, 10 m steps, fewer restarts (a smoke test)")
     args = parser.parse_args(argv)
@@ -286,6 +289,10 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
     unknown = [m for m in methods + rerun if m not in METHODS]
     if unknown:
         parser.error(f"unknown method(s) {unknown}; choose from {list(METHODS)}")
+    names = [c.name for c in cases()]
+    chosen = [c for c in args.cases.split(",") if c] or names
+    if [c for c in chosen if c not in names]:
+        parser.error(f"unknown case(s) {[c for c in chosen if c not in names]}; choose from {names}")
     command = f"{prog} " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     base = StudyConfig(track=None if args.track is None else str(Path(args.track).resolve()),
                        iterations=args.iterations, trials=args.trials, num_restarts=args.num_restarts,
@@ -302,7 +309,7 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
     if not args.summarize_only:
         delete_runs(folder, rerun)
         record_runs_commit(folder, methods)
-        _run_all(base, methods, folder, args.cache, args.workers)
+        _run_all(base, methods, [c for c in cases() if c.name in chosen], folder, args.cache, args.workers)
     commits = runs_commits(folder)
     entries = [summarize_case(case, case.config(base), folder, args.cache) for case in tqdm(cases(), desc="summary")]
     scorecard = {"command": command, "git_commit": commits.get(METHODS[0]), "runs_git_commits": commits,
@@ -351,8 +358,9 @@ def delete_runs(folder: Path, methods: list[str]) -> None:
     (folder / "runs_commit.txt").unlink(missing_ok=True)
 
 
-def _run_all(base: StudyConfig, methods: list[str], folder: Path, cache: Path, workers: int) -> None:
-    jobs = [(case, method, trial) for trial in range(base.trials) for case in cases() for method in methods]
+def _run_all(base: StudyConfig, methods: list[str], chosen: list[Case], folder: Path, cache: Path,
+             workers: int) -> None:
+    jobs = [(case, method, trial) for trial in range(base.trials) for case in chosen for method in methods]
     todo = [(c, m, t) for c, m, t in jobs if not (folder / "runs" / c.name / f"{m}-trial{t}.csv").exists()]
     if not todo:
         return

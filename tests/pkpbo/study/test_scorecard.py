@@ -59,3 +59,12 @@ def test_rerun_deletes_only_that_methods_runs_and_commit(tmp_path, monkeypatch):
     text = markdown({"command": "c", "git_commit": "new", "runs_git_commits": commits, "wall_time_s": 1.0,
                      "workers": 2, "iterations": 2, "cases": []})
     assert "pk_pbo new, pk_pbo_paper old" in text
+
+
+@pytest.mark.parametrize("argv, match", [(["--cases", "loo-brisk-nope"], "unknown case"),
+                                         (["--rerun", "pk_pbo_new"], "unknown method")])
+def test_scorecard_refuses_unknown_cases_and_methods(tmp_path, capsys, argv, match):
+    with pytest.raises(SystemExit):
+        scorecard.main(argv + ["--output", str(tmp_path)])
+    assert match in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
