@@ -4,11 +4,14 @@ Starts ``pkpbo serve SESSION`` and drives its passenger page in headless Chromiu
 (Debian's ``chromium`` via Playwright). A scripted passenger who prefers the calmer ride
 (lower typical acceleration; "No preference" within 0.005 g) taps after each pair; the
 latency is the time from the tap until the next pair's buttons are enabled (fit,
-acquisition and both rides planned). Reports medians per answer count; writes
-``benchmarks/results/bench_serve.json``. Timings include whatever else the machine runs:
+acquisition and both rides planned). The passenger takes ``--ride-seconds`` before each
+tap (the two laps), the time in which the server precomputes the next pair for either
+answer; the same session is then served again with ``--no-precompute``, and both are
+reported with their ratio (same run). Writes ``benchmarks/results/bench_serve.json``. Timings include whatever else the machine runs:
 the load average is recorded.
 
-Run: ``python benchmarks/bench_serve.py SESSION_FILE --answers 10`` (a copy of the file is served).
+Run: ``python benchmarks/bench_serve.py SESSION_FILE --answers 10 --ride-seconds 15`` (a copy
+of the file is served).
 """
 
 from __future__ import annotations
@@ -39,22 +42,23 @@ def state(port: int) -> dict | None:
         return None
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("session", type=Path)
-    parser.add_argument("--answers", type=int, default=10)
-    parser.add_argument("--output", type=Path, default=RESULTS)
-    args = parser.parse_args()
+def drive(session: Path, answers: int, ride_seconds: float, precompute: bool) -> tuple[float, list[dict]]:
+    r"""Serve a copy of ``session`` and answer ``answers`` pairs on its passenger page.
+
+    Returns:
+        The seconds until the first pair was presented, and one row per answer.
+    """
     from playwright.sync_api import sync_playwright
 
     work = Path(tempfile.mkdtemp())
-    served = work / args.session.name
-    shutil.copy(args.session, served)
+    served = work / session.name
+    shutil.copy(session, served)
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     started = time.perf_counter()
-    server = subprocess.Popen([sys.executable, "-m", "pkpbo.cli", "serve", str(served), "--port", str(port)],
+    command = [sys.executable, "-m", "pkpbo.cli", "serve", str(served), "--port", str(port)]
+    server = subprocess.Popen(command + ([] if precompute else ["--no-precompute"]),
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rows = []
     try:
@@ -67,27 +71,49 @@ def main() -> None:
             page.goto(f"http://127.0.0.1:{port}/")
             enabled = "() => !document.getElementById('answer-none').disabled"
             page.wait_for_function(enabled, timeout=120_000)
-            for _ in range(args.answers):
+            for _ in range(answers):
+                time.sleep(ride_seconds)  # the passenger rides both laps before answering
                 pair = state(port)["pending"]
-                answers = state(port)["answers"]
+                count = state(port)["answers"]
                 calm = {k: pair[k].get("typical_g", 1e9) for k in ("a", "b")}
                 winner = "none" if abs(calm["a"] - calm["b"]) < 0.005 else min(calm, key=calm.get)
                 tap = time.perf_counter()
                 page.click(f"#answer-{winner}")
-                page.wait_for_function(f"() => document.body.innerText.includes('{answers + 1} answer(s) so far')",
+                page.wait_for_function(f"() => document.body.innerText.includes('{count + 1} answer(s) so far')",
                                        timeout=120_000)
                 page.wait_for_function(enabled, timeout=120_000)
-                rows.append({"answers_before": answers, "winner": winner, "tap_to_next_pair_s": time.perf_counter() - tap})
+                rows.append({"answers_before": count, "winner": winner, "tap_to_next_pair_s": time.perf_counter() - tap})
             browser.close()
     finally:
         server.kill()
         server.wait()
         shutil.rmtree(work, ignore_errors=True)
-    latencies = [r["tap_to_next_pair_s"] for r in rows]
-    result = {"session": str(args.session), "answers": args.answers, "first_pair_after_start_s": first_pair_s,
-              "tap_to_next_pair_median_s": statistics.median(latencies), "tap_to_next_pair_max_s": max(latencies),
-              "per_answer": rows, "load_average_1min_at_end": os.getloadavg()[0], "cpus": os.cpu_count()}
-    print(json.dumps({k: v for k, v in result.items() if k != "per_answer"}, indent=2))
+    return first_pair_s, rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("session", type=Path)
+    parser.add_argument("--answers", type=int, default=10)
+    parser.add_argument("--ride-seconds", type=float, default=15.0,
+                        help="time the passenger takes before each tap (two laps take minutes; default 15)")
+    parser.add_argument("--output", type=Path, default=RESULTS)
+    args = parser.parse_args()
+    result = {"session": args.session.name, "answers": args.answers, "ride_seconds": args.ride_seconds}
+    for mode, precompute in (("precompute", True), ("no_precompute", False)):
+        first_pair_s, rows = drive(args.session, args.answers, args.ride_seconds, precompute)
+        latencies = [r["tap_to_next_pair_s"] for r in rows]
+        decided = [r["tap_to_next_pair_s"] for r in rows if r["winner"] != "none"]
+        result[mode] = {"first_pair_after_start_s": first_pair_s,
+                        "tap_to_next_pair_median_s": statistics.median(latencies),
+                        "tap_to_next_pair_max_s": max(latencies),
+                        "tap_to_next_pair_median_s_a_or_b": statistics.median(decided) if decided else None,
+                        "per_answer": rows}
+    result["precompute_over_no_precompute"] = (result["precompute"]["tap_to_next_pair_median_s"]
+                                               / result["no_precompute"]["tap_to_next_pair_median_s"])
+    result.update({"load_average_1min_at_end": os.getloadavg()[0], "cpus": os.cpu_count()})
+    print(json.dumps({k: ({kk: vv for kk, vv in v.items() if kk != "per_answer"} if isinstance(v, dict) else v)
+                      for k, v in result.items()}, indent=2))
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(result, indent=2) + "\n")
 

@@ -58,6 +58,7 @@ logger = logging.getLogger(__name__)
 # Offsets that give the fit, the acquisition and the recommendation of step n their
 # own seeds (kept from the first release, so results are reproduced exactly).
 _FIT, _ASK, _BEST, _SEED_STRIDE = 0, 1000, 2000, 7919
+_SPECULATED_KEPT = 8  # speculated next pairs remembered (two per answer are made)
 
 
 class LoopError(ValueError):
@@ -116,6 +117,7 @@ class PBOLoop:
         self._ties: list[tuple[Array, Array]] = []  # pairs answered "none"
         #: Which model the last fit used: ``"prior"`` or ``"plain"`` (evidence selection).
         self.selected_model: str | None = None
+        self._speculated: dict[bytes, tuple[Array, Array]] = {}  # state_key -> next pair
 
     def _step_seed(self, offset: int) -> int:
         return self.settings.seed * _SEED_STRIDE + offset + self.n_answers
@@ -123,6 +125,8 @@ class PBOLoop:
     # ---------------------------------------------------------------- ask/tell
     def ask(self) -> tuple[Array, Array]:
         r"""The pending pair, or the next one (EUBO, or random for a first standard pair)."""
+        if self.pending is None and self.state_key() in self._speculated:
+            self.pending = tuple(t.copy() for t in self._speculated[self.state_key()])
         if self.pending is None:
             if self.prior is None and len(self.C) == 0:
                 u = torch.rand(2, self.d, generator=torch.Generator().manual_seed(self.settings.seed),
@@ -133,6 +137,39 @@ class PBOLoop:
             pair = self._away_from_ties(pair)
             self.pending = (pair[0].numpy().copy(), pair[1].numpy().copy())
         return self.pending
+
+    def speculate(self, winner: str) -> tuple[Array, Array]:
+        r"""The pair :meth:`ask` will return once the pending pair is answered ``winner``.
+
+        Computed now, on a copy of the loop (nothing of this loop's state changes but a
+        memo), so that a caller can fit, acquire and plan the rides while the
+        passenger is still riding. The next pair is a deterministic function of the
+        answers and the seed, so the memo is used only when the answers are then
+        exactly these (:meth:`state_key`); any other answer is computed as usual.
+
+        Args:
+            winner: ``"a"``, ``"b"`` or ``"none"``.
+
+        Returns:
+            ``(theta_a, theta_b)`` of the pair that would follow.
+        """
+        if self.pending is None:
+            raise LoopError("no pending pair to speculate on: call ask() first.")
+        clone = copy.copy(self)
+        clone.X, clone.C, clone._ties = self.X.clone(), self.C.clone(), list(self._ties)
+        clone._speculated = {}
+        clone.tell(winner)
+        pair = clone.ask()
+        if len(self._speculated) >= _SPECULATED_KEPT:
+            self._speculated.pop(next(iter(self._speculated)))
+        self._speculated[clone.state_key()] = tuple(t.copy() for t in pair)
+        return pair
+
+    def state_key(self) -> bytes:
+        r"""A fingerprint of everything the next pair depends on besides the settings:
+        the comparisons, the pairs answered "none" and the answer count."""
+        ties = np.asarray(self._ties, dtype=np.float64).tobytes()
+        return b"|".join([self.X.numpy().tobytes(), self.C.numpy().tobytes(), ties, str(self.n_answers).encode()])
 
     def _away_from_ties(self, pair: torch.Tensor) -> torch.Tensor:
         r"""A pair answered "none" before is not asked again: its second ride is redrawn.

@@ -238,6 +238,21 @@ class PreferenceSession:
         self._loop.tell(winner)
         self._pending_id = None
 
+    def speculate(self, winner: str) -> tuple[Array, Array]:
+        r"""The pair that :meth:`ask` will return after the pending pair is answered
+        ``winner``, computed now (:meth:`PBOLoop.speculate
+        <botorch_pkpbo.loop.PBOLoop.speculate>`); nothing is written to the file.
+
+        ``pkpbo serve`` calls it while the passenger rides, so that after the answer
+        the next pair needs no fit: :meth:`ask` then finds it, if the answers are
+        exactly the speculated ones.
+        """
+        if winner not in WINNERS:
+            raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
+        if self._loop.pending is None:
+            raise AnswerError("no pending pair to speculate on; ask for one first.")
+        return self._loop.speculate(winner)
+
     def record(self, theta_a: npt.ArrayLike, theta_b: npt.ArrayLike, winner: str) -> None:
         r"""Record a comparison of two rides chosen by hand (not asked by the loop).
 

@@ -176,7 +176,7 @@ def cmd_serve(args) -> int:
     require_extra("uvicorn", "web", "pkpbo serve")
     from pkpbo.web.app import serve
 
-    serve(str(args.file), host=args.host, port=args.port, token=args.token)
+    serve(str(args.file), host=args.host, port=args.port, token=args.token, precompute=not args.no_precompute)
     return 0
 
 
@@ -269,6 +269,9 @@ def parser() -> argparse.ArgumentParser:
                    help="interface to listen on (default 127.0.0.1; any other needs a token, generated if not given)")
     p.add_argument("--port", type=int, default=8000)
     p.add_argument("--token", help="required as Authorization: Bearer TOKEN on every request")
+    p.add_argument("--no-precompute", action="store_true",
+                   help="plan the next pair only after the answer (default: precompute it for either answer "
+                        "while the passenger rides)")
 
     p = command(sub, "experiment", cmd_experiment, "the paper's simulation study (see its --help)",
                 "pkpbo experiment --quick")

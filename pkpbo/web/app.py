@@ -167,18 +167,20 @@ def check_port_free(host: str, port: int) -> None:
             raise ValueError(f"cannot listen on {host}:{port} ({exc.strerror}); choose another --port.") from exc
 
 
-def serve(path: str, host: str = "127.0.0.1", port: int = 8000, token: str | None = None) -> None:
+def serve(path: str, host: str = "127.0.0.1", port: int = 8000, token: str | None = None,
+          precompute: bool = True) -> None:
     r"""Serve a session file until interrupted (``pkpbo serve``).
 
     Serving beyond loopback requires a token; without ``token`` one is generated and
-    printed with the page's address.
+    printed with the page's address. ``precompute``: see
+    :class:`~pkpbo.web.owner.SessionOwner`.
     """
     import uvicorn
 
     if not is_loopback(host) and not token:
         token = secrets.token_urlsafe(16)
     check_port_free(host, port)
-    owner = SessionOwner(path)
+    owner = SessionOwner(path, precompute=precompute)
     try:
         suffix = f"?token={token}" if token else ""
         shown = socket.gethostname() if host in ("0.0.0.0", "::") else host

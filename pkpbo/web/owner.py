@@ -6,6 +6,13 @@ at once, so every call on the :class:`~botorch_pkpbo.session.PreferenceSession` 
 one worker thread, in the order it was submitted. Reading the state never waits for it:
 requests read the last published snapshot. An answer is committed to the file by the
 worker before the request that carried it is answered.
+
+While the passenger rides, the worker precomputes the next pair for either answer
+(:meth:`PreferenceSession.speculate <botorch_pkpbo.session.PreferenceSession.speculate>`)
+and plans its rides, a step at a time and only while no request waits: after the
+answer, the next pair is then presented without a fit or a solve. The pair is the one
+an ask after the answer computes (a deterministic function of the answers), so
+precomputing changes when it is computed, never what.
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ from planner import PlannerError
 
 T = TypeVar("T")
 RIDES = ("a", "b")
+_RIDES_KEPT = 8  # planned rides remembered: the pending pair and both precomputed pairs
 
 
 class ConflictError(SessionError):
@@ -44,13 +52,20 @@ class SessionOwner:
         path: The session file (created by ``pkpbo session new``).
         planner_factory: ``session -> (track, planner)``; the session's stored planner
             by default.
+        precompute: Precompute the next pair (and its rides) for an answer ``a`` and
+            for ``b`` while the passenger rides.
     """
 
     def __init__(self, path: str | Path,
-                 planner_factory: Callable[[PreferenceSession], tuple[Any, Any]] = session_planner) -> None:
+                 planner_factory: Callable[[PreferenceSession], tuple[Any, Any]] = session_planner,
+                 precompute: bool = True) -> None:
         self.path = Path(path)
+        self.precompute = precompute
         self._lock_fd = _lock_exclusively(self.path)
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pkpbo-session")
+        self._queued = 0  # submitted calls not yet started: precomputing yields to them
+        self._queue_lock = threading.Lock()
+        self._rides: dict[bytes, tuple[dict[str, Any], Any]] = {}  # theta -> (summary, lap), recent ones
         self._guard = threading.Lock()  # guards the published snapshot
         self._snapshot: dict[str, Any] = {"answers": 0, "planning": True, "pending": None, "driving": None,
                                           "progress": {"stage": "opening the session", "step": 0, "steps": 3},
@@ -78,7 +93,18 @@ class SessionOwner:
             self._lock_fd = None
 
     def _run(self, fn: Callable[[], T]) -> Future[T]:
-        return self._worker.submit(fn)
+        with self._queue_lock:
+            self._queued += 1
+
+        def started() -> T:
+            with self._queue_lock:
+                self._queued -= 1
+            return fn()
+        return self._worker.submit(started)
+
+    def _request_waiting(self) -> bool:
+        with self._queue_lock:
+            return self._queued > 0
 
     # --------------------------------------------------------------- reads
     def state(self) -> dict[str, Any]:
@@ -187,8 +213,33 @@ class SessionOwner:
             self._publish(planning=False, progress=None, error=f"planning the next pair failed: {exc}")
             return
         self._update_best()
+        if self.precompute:
+            self._run(self._precompute_next)
+
+    def _precompute_next(self) -> None:
+        r"""The next pair after an answer ``a`` and after ``b``, and their rides; a step at
+        a time, stopping as soon as a request waits."""
+        for winner in RIDES:
+            if self._request_waiting() or self._session.pending is None:
+                return
+            try:
+                pair = self._session.speculate(winner)
+            except Exception:  # noqa: BLE001 - only a head start: the ask after the answer reports errors
+                return
+            for theta in pair:
+                if self._request_waiting():
+                    return
+                self._plan_ride(theta)
 
     def _plan_ride(self, theta: np.ndarray) -> tuple[dict[str, Any], Any]:
+        key = np.asarray(theta, dtype=np.float64).tobytes()
+        if key not in self._rides:
+            if len(self._rides) >= _RIDES_KEPT:
+                self._rides.pop(next(iter(self._rides)))
+            self._rides[key] = self._solve_ride(theta)
+        return self._rides[key]
+
+    def _solve_ride(self, theta: np.ndarray) -> tuple[dict[str, Any], Any]:
         try:
             lap = self._planner.solve(theta)
         except PlannerError as exc:

@@ -227,3 +227,40 @@ def test_prior_mean_option_puts_the_dm_utilities_in_the_model():
 def test_prior_that_is_not_used_is_refused():
     with pytest.raises(LoopError, match="neither"):
         PBOLoop(settings(prior_mean=False, simulated_comparisons=False), quadratic_prior())
+
+
+@pytest.mark.parametrize("winner", ["a", "b", "none"])
+def test_speculated_pair_is_the_pair_asked_after_that_answer(monkeypatch, winner):
+    first = PBOLoop(settings(), quadratic_prior()).ask()
+    answers = [(*first, answer(first))]
+    reference = PBOLoop(settings(), quadratic_prior())
+    reference.restore(answers)
+    pending = reference.ask()
+    reference.tell(winner)
+    expected = reference.ask()
+
+    loop = PBOLoop(settings(), quadratic_prior())
+    loop.restore(answers)
+    loop.ask()
+    speculated = loop.speculate(winner)
+    assert loop.n_answers == 1 and loop.pending is not None  # the loop itself is unchanged
+    np.testing.assert_array_equal(np.stack(speculated), np.stack(expected))
+    acquired = []
+    monkeypatch.setattr(loop, "_acquire", lambda: acquired.append(1))
+    loop.restore(answers + [(*pending, winner)])  # as a session replays its file
+    np.testing.assert_array_equal(np.stack(loop.ask()), np.stack(expected))
+    assert acquired == []  # taken from the memo: no fit, no acquisition
+
+
+def test_speculation_is_not_used_for_other_answers():
+    loop = PBOLoop(settings(), quadratic_prior())
+    loop.ask()
+    speculated = loop.speculate("a")
+    loop.tell("b")
+    fresh = PBOLoop(settings(), quadratic_prior())
+    fresh.ask()
+    fresh.tell("b")
+    np.testing.assert_array_equal(np.stack(loop.ask()), np.stack(fresh.ask()))
+    assert not np.allclose(np.stack(speculated), np.stack(loop.pending))
+    with pytest.raises(LoopError, match="no pending pair"):
+        PBOLoop(settings(), quadratic_prior()).speculate("a")

@@ -9,12 +9,15 @@ import sys
 import urllib.request
 import zipfile
 
+import numpy as np
 import pytest
 
 pytest.importorskip("starlette", reason="pkpbo serve needs the 'web' extra")
 from starlette.testclient import TestClient  # noqa: E402
 
 from pkpbo.web.app import check_port_free, create_app, is_loopback  # noqa: E402
+from botorch_pkpbo.session import PreferenceSession  # noqa: E402
+from pkpbo.rides import session_planner  # noqa: E402
 from pkpbo.web.owner import OwnedElsewhereError, SessionOwner  # noqa: E402
 from tests.pkpbo.web.conftest import wait_for  # noqa: E402
 
@@ -205,3 +208,34 @@ def test_an_answer_given_elsewhere_gets_409_and_the_server_moves_on(served, sess
     assert reply.status_code == 409 and "already answered" in reply.json()["error"]
     assert rows(session_file)[0] == (pair["pair_id"], "a", 0)
     assert pending(client)["pair_id"] != pair["pair_id"]
+
+
+def test_the_next_pair_is_precomputed_while_the_passenger_rides(session_file):
+    solved = []
+
+    def counting_planner(session):
+        track, planner = session_planner(session)
+        solve = planner.solve
+        planner.solve = lambda theta, **kw: (solved.append(np.asarray(theta).tobytes()), solve(theta, **kw))[1]
+        return track, planner
+
+    owner = SessionOwner(session_file, planner_factory=counting_planner)
+    try:
+        with TestClient(create_app(owner)) as client:
+            first = pending(client)
+            wait_for(lambda: len(solved) >= 6)  # the pair, then both rides of both possible next pairs
+            before = list(solved)
+            assert client.post("/api/answer", json={"pair_id": first["pair_id"], "winner": "a"}).status_code == 200
+            second = pending(client)
+            for ride in (second["a"], second["b"]):
+                assert before.count(np.asarray(ride["theta"], dtype=np.float64).tobytes()) == 1
+    finally:
+        owner.close()
+    reference = PreferenceSession.open(session_file)  # the same pair as an ask without precomputing
+    try:
+        reference.undo()  # withdraws the answer and the pending pair
+        reference.ask()
+        reference.tell("a")
+        np.testing.assert_array_equal(np.stack(reference.ask()), [second["a"]["theta"], second["b"]["theta"]])
+    finally:
+        reference.close()
