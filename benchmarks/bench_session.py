@@ -5,7 +5,9 @@ A session (``--prior FILE`` for prior-informed PBO with the library's default me
 else standard PBO) is answered by a scripted passenger who prefers the shorter lap; at
 each answer count in ``--at`` an ask on a copy of the file is timed, split into: reopening the file
 (``PreferenceSession.open``: replay), the model fit (``PBOLoop.model``), the
-acquisition (the rest of ``ask``) and the two lap solves. ``pkpbo --help`` and
+acquisition (the rest of ``ask``) and the two lap solves; and, as ``pkpbo serve`` has it
+after an answer whose next pair it precomputed while the passenger rode, the answer's
+commit and the next ask (``precomputed_answer_to_next_pair_s``). ``pkpbo --help`` and
 ``pkpbo session status`` are timed as subprocesses. Medians over ``--repeats``
 reopenings; ``torch.set_num_threads(1)`` (more threads made PairwiseGP fits far slower
 on 2 cores). Writes ``benchmarks/results/bench_session.json``.
@@ -57,6 +59,19 @@ def timed_ask(path: Path) -> dict[str, float]:
             "planner_build_s": planner_built - asked, "two_rides_s": done - planner_built, "total_s": done - start}
 
 
+def timed_precomputed_answer(path: Path) -> float:
+    r"""Seconds from an answer ``a`` to the next pair when that pair was precomputed
+    (``PreferenceSession.speculate``, as ``pkpbo serve`` does while the passenger rides):
+    the answer's commit, the replay and the memo look-up; the rides were planned then too."""
+    with PreferenceSession.open(path) as session:
+        session.ask()
+        session.speculate("a")
+        start = time.perf_counter()
+        session.tell("a")
+        session.ask()
+        return time.perf_counter() - start
+
+
 def answer_until(path: Path, n: int) -> None:
     with PreferenceSession.open(path) as session:
         _, planner = session_planner(session)
@@ -98,12 +113,18 @@ def main() -> None:
                 shutil.copy(path, copy)
                 runs.append(timed_ask(copy))
             results[str(n)] = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
+            precomputed = []
+            for repeat in range(args.repeats):
+                copy = work / f"precomputed-{n}-{repeat}.pkpbo"
+                shutil.copy(path, copy)
+                precomputed.append(timed_precomputed_answer(copy))
+            results[str(n)]["precomputed_answer_to_next_pair_s"] = statistics.median(precomputed)
         pkpbo = [sys.executable, "-m", "pkpbo.cli"]
         startup = {"pkpbo_help_s": command_seconds([*pkpbo, "--help"], 5),
                    "pkpbo_session_status_s": command_seconds([*pkpbo, "session", "status", str(path)], 5)}
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    out = {"prior": None if args.prior is None else str(args.prior), "step_m": args.step,
+    out = {"prior": None if args.prior is None else args.prior.name, "step_m": args.step,
            "method": "pk_pbo" if args.prior else "standard PBO", "ask_median_by_answers": results,
            "cli": startup, "repeats": args.repeats, "torch_threads": 1,
            "load_average_1min_at_end": os.getloadavg()[0], "cpus": os.cpu_count()}

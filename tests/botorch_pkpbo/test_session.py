@@ -72,6 +72,21 @@ def test_reopen_equals_continue(tmp_path, prior_file):
     np.testing.assert_allclose(other.ask()[0], reopened.ask()[0])
 
 
+def test_speculate_writes_nothing_and_the_ask_after_that_answer_uses_it(tmp_path, prior_file, monkeypatch):
+    session = new_session(tmp_path, prior_file)
+    session.tell(answer_for(session.ask()))
+    session.ask()
+    before = session.history()
+    speculated = session.speculate("b")
+    assert session.history().equals(before) and session.n_answers == 1
+    monkeypatch.setattr(session._loop, "_acquire", lambda: pytest.fail("the precomputed pair was recomputed"))
+    session.tell("b")
+    np.testing.assert_array_equal(np.stack(session.ask()), np.stack(speculated))
+    with pytest.raises(AnswerError, match="unknown winner"):
+        session.speculate("c")
+    session.close()
+
+
 def test_none_answer_is_recorded_but_adds_no_comparison(tmp_path, prior_file):
     session = new_session(tmp_path, prior_file)
     session.ask()
