@@ -117,7 +117,11 @@ def random_comparisons(n_points: int, n_comparisons: int, seed: int):
 
 def scale_case(n_points: int, n_comparisons: int, seed: int) -> dict[str, dict[str, float]]:
     r"""Construction and ``fit_gpytorch_mll`` from scratch, ours (half the comparisons
-    simulated) against ``PairwiseGP`` on the same data, with the fit's evaluation count."""
+    simulated) against ``PairwiseGP`` on the same data, with the fit's evaluation count.
+
+    The evaluations are counted on the marginal likelihood's ``forward``, not with an
+    optimizer callback: BoTorch's ``scipy_minimize`` evaluates the closure once more
+    for every callback, which would add an evaluation per iteration to the timing."""
     X, C = random_comparisons(n_points, n_comparisons, seed)
     simulated = torch.arange(n_comparisons) < n_comparisons // 2
     builders = {
@@ -132,9 +136,11 @@ def scale_case(n_points: int, n_comparisons: int, seed: int) -> dict[str, dict[s
         built = time.perf_counter()
         mll = PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model)
         evaluations = []
-        fit_gpytorch_mll(mll, optimizer_kwargs={"callback": lambda params, result: evaluations.append(1)})
+        forward = mll.forward
+        mll.forward = lambda *args, **kwargs: (evaluations.append(1), forward(*args, **kwargs))[1]
+        fit_gpytorch_mll(mll)
         out[name] = {"construct_s": built - start, "fit_s": time.perf_counter() - built,
-                     "fit_iterations": len(evaluations),
+                     "fit_evaluations": len(evaluations),
                      "outputscale": float(model.covar_module.outputscale)}
     out["ratio_construct"] = out["ours_from_scratch"]["construct_s"] / out["pairwisegp"]["construct_s"]
     out["ratio_construct_plus_fit"] = (
