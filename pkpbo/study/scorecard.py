@@ -245,7 +245,7 @@ def figure(scorecard: dict):
     import matplotlib.pyplot as plt
 
     n = len(scorecard["cases"])
-    cols = 6
+    cols = max(1, min(6, n))
     fig, axes = plt.subplots((n + cols - 1) // cols, cols, figsize=(3.2 * cols, 2.8 * ((n + cols - 1) // cols)),
                              squeeze=False, sharex=True)
     for ax, case in zip(axes.ravel(), scorecard["cases"]):
