@@ -160,8 +160,8 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(path, port):
-    return subprocess.Popen([sys.executable, "-m", "pkpbo.cli", "serve", str(path), "--port", str(port)],
+def start_server(path, port, *flags):
+    return subprocess.Popen([sys.executable, "-m", "pkpbo.cli", "serve", str(path), "--port", str(port), *flags],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
 
 

@@ -34,14 +34,24 @@ def browser():
         browser.close()
 
 
-@pytest.fixture
-def server(session_file):
+def serving(session_file, *flags):
     port = free_port()
-    process = start_server(session_file, port)
+    process = start_server(session_file, port, *flags)
     wait_for(lambda: _try(lambda: http(port, "/api/state")["pending"]))
     yield port, session_file
     process.kill()
     process.wait()
+
+
+@pytest.fixture
+def server(session_file):
+    yield from serving(session_file)
+
+
+@pytest.fixture
+def planning_server(session_file):
+    r"""A server that plans the next pair only after the answer, so that planning can be seen."""
+    yield from serving(session_file, "--no-precompute")
 
 
 def tablet(browser):
@@ -91,8 +101,8 @@ def test_two_fast_taps_record_one_answer_and_a_second_device_gets_told(browser, 
     assert [r[1] for r in rows(path) if r[1] is not None] == ["a"]
 
 
-def test_reload_mid_planning_shows_the_same_pending_pair(browser, server, tmp_path):
-    port, path = server
+def test_reload_mid_planning_shows_the_same_pending_pair(browser, planning_server, tmp_path):
+    port, path = planning_server
     page = tablet(browser)
     page.goto(f"http://127.0.0.1:{port}/")
     page.wait_for_function("() => !document.getElementById('answer-a').disabled")
