@@ -157,7 +157,9 @@ class PBOLoop:
             raise LoopError("no pending pair to speculate on: call ask() first.")
         clone = copy.copy(self)
         clone.X, clone.C, clone._ties = self.X.clone(), self.C.clone(), list(self._ties)
-        clone._speculated = {}
+        # refit as a loop restored from these answers would (after "none" too: the fit's
+        # seed depends on the answer count), so the pair is exactly the one it asks
+        clone._speculated, clone._model, clone._best = {}, None, None
         clone.tell(winner)
         pair = clone.ask()
         if len(self._speculated) >= _SPECULATED_KEPT:

@@ -230,16 +230,18 @@ def test_prior_that_is_not_used_is_refused():
 
 
 @pytest.mark.parametrize("winner", ["a", "b", "none"])
-def test_speculated_pair_is_the_pair_asked_after_that_answer(monkeypatch, winner):
-    first = PBOLoop(settings(), quadratic_prior()).ask()
+@pytest.mark.parametrize("with_prior", [True, False])
+def test_speculated_pair_is_the_pair_asked_after_that_answer(monkeypatch, winner, with_prior):
+    prior = quadratic_prior() if with_prior else None  # without: BoTorch's PairwiseGP
+    first = PBOLoop(settings(), prior).ask()
     answers = [(*first, answer(first))]
-    reference = PBOLoop(settings(), quadratic_prior())
+    reference = PBOLoop(settings(), prior)
     reference.restore(answers)
     pending = reference.ask()
-    reference.tell(winner)
+    reference.restore(answers + [(*pending, winner)])  # as a session replays its file after the answer
     expected = reference.ask()
 
-    loop = PBOLoop(settings(), quadratic_prior())
+    loop = PBOLoop(settings(), prior)
     loop.restore(answers)
     loop.ask()
     speculated = loop.speculate(winner)
