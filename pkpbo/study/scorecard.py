@@ -342,8 +342,7 @@ def record_runs_commit(folder: Path, methods: list[str]) -> None:
     r"""Record the current commit for each of ``methods`` that has no runs' commit yet."""
     commits = runs_commits(folder)
     commits.update({m: git_commit() for m in methods if m not in commits})
-    (folder / "runs_commits.json").write_text(json.dumps(commits, indent=2) + "\n")
-    (folder / "runs_commit.txt").unlink(missing_ok=True)
+    _write_runs_commits(folder, commits)
 
 
 def delete_runs(folder: Path, methods: list[str]) -> None:
@@ -353,9 +352,12 @@ def delete_runs(folder: Path, methods: list[str]) -> None:
     for method in methods:
         for path in (folder / "runs").glob(f"*/{method}-trial*.csv"):
             path.unlink()
-    commits = {m: c for m, c in runs_commits(folder).items() if m not in methods}
+    _write_runs_commits(folder, {m: c for m, c in runs_commits(folder).items() if m not in methods})
+
+
+def _write_runs_commits(folder: Path, commits: dict[str, str | None]) -> None:
     (folder / "runs_commits.json").write_text(json.dumps(commits, indent=2) + "\n")
-    (folder / "runs_commit.txt").unlink(missing_ok=True)
+    (folder / "runs_commit.txt").unlink(missing_ok=True)  # the single-commit file it replaces
 
 
 def _run_all(base: StudyConfig, methods: list[str], chosen: list[Case], folder: Path, cache: Path,

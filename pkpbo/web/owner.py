@@ -66,6 +66,8 @@ class SessionOwner:
         self._queued = 0  # submitted calls not yet started: precomputing yields to them
         self._queue_lock = threading.Lock()
         self._rides: dict[bytes, tuple[dict[str, Any], Any]] = {}  # theta -> (summary, lap), recent ones
+        self._precomputed_for: int | None = None  # the pending pair the precomputed pairs follow
+        self._precomputed: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # winner -> next pair
         self._guard = threading.Lock()  # guards the published snapshot
         self._snapshot: dict[str, Any] = {"answers": 0, "planning": True, "pending": None, "driving": None,
                                           "progress": {"stage": "opening the session", "step": 0, "steps": 3},
@@ -218,16 +220,25 @@ class SessionOwner:
 
     def _precompute_next(self) -> None:
         r"""The next pair after an answer ``a`` and after ``b``, and their rides; a step at
-        a time, stopping as soon as a request waits."""
+        a time. When a request waits, it goes first and the precomputing resumes after it
+        (finished steps are kept), unless that request changed the pending pair."""
+        pending_id = self._session.pending_id
+        if self._session.pending is None:
+            return
+        if self._precomputed_for != pending_id:
+            self._precomputed_for, self._precomputed = pending_id, {}
         for winner in RIDES:
-            if self._request_waiting() or self._session.pending is None:
+            if self._request_waiting():
+                self._run(self._precompute_next)
                 return
-            try:
-                pair = self._session.speculate(winner)
-            except Exception:  # noqa: BLE001 - only a head start: the ask after the answer reports errors
-                return
-            for theta in pair:
+            if winner not in self._precomputed:
+                try:
+                    self._precomputed[winner] = self._session.speculate(winner)
+                except Exception:  # noqa: BLE001 - only a head start: the ask after the answer reports errors
+                    return
+            for theta in self._precomputed[winner]:
                 if self._request_waiting():
+                    self._run(self._precompute_next)
                     return
                 self._plan_ride(theta)
 
