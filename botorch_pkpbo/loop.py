@@ -125,8 +125,8 @@ class PBOLoop:
     # ---------------------------------------------------------------- ask/tell
     def ask(self) -> tuple[Array, Array]:
         r"""The pending pair, or the next one (EUBO, or random for a first standard pair)."""
-        if self.pending is None and self.state_key() in self._speculated:
-            self.pending = tuple(t.copy() for t in self._speculated[self.state_key()])
+        if self.pending is None and (speculated := self._speculated.get(self.state_key())) is not None:
+            self.pending = tuple(t.copy() for t in speculated)
         if self.pending is None:
             if self.prior is None and len(self.C) == 0:
                 u = torch.rand(2, self.d, generator=torch.Generator().manual_seed(self.settings.seed),
@@ -161,11 +161,12 @@ class PBOLoop:
         # seed depends on the answer count), so the pair is exactly the one it asks
         clone._speculated, clone._model, clone._best = {}, None, None
         clone.tell(winner)
-        pair = clone.ask()
-        if len(self._speculated) >= _SPECULATED_KEPT:
-            self._speculated.pop(next(iter(self._speculated)))
-        self._speculated[clone.state_key()] = tuple(t.copy() for t in pair)
-        return pair
+        key = clone.state_key()
+        if key not in self._speculated:  # asked again (e.g. after an interruption): the memo answers
+            if len(self._speculated) >= _SPECULATED_KEPT:
+                self._speculated.pop(next(iter(self._speculated)))
+            self._speculated[key] = tuple(t.copy() for t in clone.ask())
+        return tuple(t.copy() for t in self._speculated[key])
 
     def state_key(self) -> bytes:
         r"""A fingerprint of everything the next pair depends on besides the settings:

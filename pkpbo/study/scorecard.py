@@ -291,8 +291,9 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
         parser.error(f"unknown method(s) {unknown}; choose from {list(METHODS)}")
     names = [c.name for c in cases()]
     chosen = [c for c in args.cases.split(",") if c] or names
-    if [c for c in chosen if c not in names]:
-        parser.error(f"unknown case(s) {[c for c in chosen if c not in names]}; choose from {names}")
+    unknown_cases = [c for c in chosen if c not in names]
+    if unknown_cases:
+        parser.error(f"unknown case(s) {unknown_cases}; choose from {names}")
     command = f"{prog} " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     base = StudyConfig(track=None if args.track is None else str(Path(args.track).resolve()),
                        iterations=args.iterations, trials=args.trials, num_restarts=args.num_restarts,

@@ -66,8 +66,6 @@ class SessionOwner:
         self._queued = 0  # submitted calls not yet started: precomputing yields to them
         self._queue_lock = threading.Lock()
         self._rides: dict[bytes, tuple[dict[str, Any], Any]] = {}  # theta -> (summary, lap), recent ones
-        self._precomputed_for: int | None = None  # the pending pair the precomputed pairs follow
-        self._precomputed: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # winner -> next pair
         self._guard = threading.Lock()  # guards the published snapshot
         self._snapshot: dict[str, Any] = {"answers": 0, "planning": True, "pending": None, "driving": None,
                                           "progress": {"stage": "opening the session", "step": 0, "steps": 3},
@@ -221,26 +219,26 @@ class SessionOwner:
     def _precompute_next(self) -> None:
         r"""The next pair after an answer ``a`` and after ``b``, and their rides; a step at
         a time. When a request waits, it goes first and the precomputing resumes after it
-        (finished steps are kept), unless that request changed the pending pair."""
-        pending_id = self._session.pending_id
-        if self._session.pending is None:
-            return
-        if self._precomputed_for != pending_id:
-            self._precomputed_for, self._precomputed = pending_id, {}
+        (finished steps are memoized by the loop and the ride cache), unless that request
+        changed the pending pair."""
         for winner in RIDES:
-            if self._request_waiting():
-                self._run(self._precompute_next)
+            if self._session.pending is None or self._yield_to_request():
                 return
-            if winner not in self._precomputed:
-                try:
-                    self._precomputed[winner] = self._session.speculate(winner)
-                except Exception:  # noqa: BLE001 - only a head start: the ask after the answer reports errors
-                    return
-            for theta in self._precomputed[winner]:
-                if self._request_waiting():
-                    self._run(self._precompute_next)
+            try:
+                pair = self._session.speculate(winner)
+            except Exception:  # noqa: BLE001 - only a head start: the ask after the answer reports errors
+                return
+            for theta in pair:
+                if self._yield_to_request():
                     return
                 self._plan_ride(theta)
+
+    def _yield_to_request(self) -> bool:
+        r"""If a request waits, queue the precomputing again behind it and say so."""
+        if not self._request_waiting():
+            return False
+        self._run(self._precompute_next)
+        return True
 
     def _plan_ride(self, theta: np.ndarray) -> tuple[dict[str, Any], Any]:
         key = np.asarray(theta, dtype=np.float64).tobytes()

@@ -249,6 +249,7 @@ def test_speculated_pair_is_the_pair_asked_after_that_answer(monkeypatch, winner
     np.testing.assert_array_equal(np.stack(speculated), np.stack(expected))
     acquired = []
     monkeypatch.setattr(loop, "_acquire", lambda: acquired.append(1))
+    np.testing.assert_array_equal(np.stack(loop.speculate(winner)), np.stack(expected))  # asked again: memo
     loop.restore(answers + [(*pending, winner)])  # as a session replays its file
     np.testing.assert_array_equal(np.stack(loop.ask()), np.stack(expected))
     assert acquired == []  # taken from the memo: no fit, no acquisition

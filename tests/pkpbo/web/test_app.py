@@ -225,7 +225,7 @@ def test_the_next_pair_is_precomputed_while_the_passenger_rides(session_file):
             first = pending(client)
             for _ in range(3):  # requests the worker serves first (as the engineer page's history poll)
                 assert client.get("/api/history").status_code == 200
-            wait_for(lambda: len(solved) >= 6, timeout=15)  # the pair, then both rides of both possible next pairs
+            wait_for(lambda: len(solved) >= 6)  # the pair, then both rides of both possible next pairs
             before = list(solved)
             assert client.post("/api/answer", json={"pair_id": first["pair_id"], "winner": "a"}).status_code == 200
             second = pending(client)
