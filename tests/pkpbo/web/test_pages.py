@@ -94,9 +94,12 @@ def test_two_fast_taps_record_one_answer_and_a_second_device_gets_told(browser, 
     for p in (page, other):
         p.goto(f"http://127.0.0.1:{port}/")
         p.wait_for_function("() => !document.getElementById('answer-a').disabled")
+    shown = http(port, "/api/state")["pending"]["pair_id"]
     page.evaluate("() => { const b = document.getElementById('answer-a'); b.click(); b.click(); }")
     page.wait_for_selector("text=Recorded: Ride A")
-    other.evaluate("() => document.getElementById('answer-b').click()")  # its page still shows the old pair
+    # the other page answers the pair it showed; its next poll may already show the next pair
+    # (precomputed, ready within milliseconds), so it answers through its own post() with the old id
+    other.evaluate("(id) => post('/api/answer', {pair_id: id, winner: 'b'})", shown)
     other.wait_for_selector("text=not the pending pair")
     assert [r[1] for r in rows(path) if r[1] is not None] == ["a"]
 
