@@ -25,6 +25,7 @@ import torch
 from botorch.exceptions.warnings import OptimizationWarning
 from botorch.models.likelihoods.pairwise import PairwiseLikelihood
 from botorch.models.pairwise_gp import PairwiseGP
+from linear_operator.operators import LinearOperator
 from torch import Tensor
 
 from botorch_pkpbo.likelihoods import comparison_indices
@@ -63,7 +64,8 @@ def find_map_utility(
     likelihood: PairwiseLikelihood,
     xtol: float = 1e-9,
     max_iter: int = 100,
-) -> Tensor:
+    return_factor: bool = False,
+) -> Tensor | tuple[Tensor, Tensor]:
     r"""Minimize ``S(f)`` by damped Newton steps ``delta = (K^{-1} + W)^{-1} grad``.
 
     The step is computed as ``L B^{-1} L^T grad`` with ``K = L L^T`` and
@@ -81,9 +83,13 @@ def find_map_utility(
         likelihood: The pairwise likelihood (provides ``W`` and the gradient).
         xtol: Stop once ``max |delta| <= xtol * (1 + max |f|)`` in every batch.
         max_iter: Maximum number of Newton steps.
+        return_factor: Also return the Cholesky factor of ``B = I + L^T W L`` of
+            the last step, for :func:`attach_implicit_gradient` and
+            :class:`LaplaceCovarianceLinearOperator`.
 
     Returns:
-        The ``batch_shape x n`` MAP utilities (detached).
+        The ``batch_shape x n`` MAP utilities (detached), and with ``return_factor``
+        the ``batch_shape x n x n`` factor.
     """
     with torch.no_grad():
         f = x0.clone()
@@ -103,14 +109,75 @@ def find_map_utility(
             f = f - step.unsqueeze(-1) * delta
             size = (step.unsqueeze(-1) * delta).abs().amax(-1)
             if (size <= xtol * (1.0 + f.abs().amax(-1))).all():
-                return f
+                return (f, B_chol) if return_factor else f
         warnings.warn(
             f"MAP search stopped after {max_iter} Newton steps with last step "
             f"{size.max().item():.2e}; the Laplace approximation may be inaccurate.",
             OptimizationWarning,
             stacklevel=3,
         )
-        return f
+        return (f, B_chol) if return_factor else f
+
+
+def attach_implicit_gradient(
+    utility: Tensor, prior_mean: Tensor, covar_chol: Tensor, D: Tensor,
+    likelihood: PairwiseLikelihood, factor: Tensor,
+) -> Tensor:
+    r"""The MAP utilities with their gradient with respect to the hyperparameters.
+
+    One Newton step ``f - L B^{-1} L^T grad S(f)`` from the MAP, with ``L`` and the
+    factor of ``B`` detached: its value is ``f`` (``grad S = 0`` there) and its
+    gradient is the implicit-function theorem's ``-(K^{-1} + W)^{-1} d grad S / d theta``,
+    since the derivative of ``B^{-1}`` multiplies ``grad S = 0``. Only ``grad S``
+    (through ``K^{-1} (f - mu)``, the prior mean and the likelihood's parameters)
+    carries a graph, so the step costs matrix-vector products where
+    ``PairwiseGP``'s step solves ``(I + K W)`` with a graph through ``K W``.
+
+    Args:
+        utility: ``batch_shape x n`` MAP utilities (detached).
+        prior_mean: ``batch_shape x n`` prior mean, with its graph.
+        covar_chol: Cholesky factor ``L`` of ``K``, with its graph.
+        D: ``batch_shape x m x n`` comparison matrix.
+        likelihood: The pairwise likelihood, with its parameters' graph.
+        factor: Cholesky factor of ``B = I + L^T W L`` at ``utility``
+            (:func:`find_map_utility` with ``return_factor=True``).
+
+    Returns:
+        A ``batch_shape x n`` tensor equal to ``utility`` up to the MAP's tolerance.
+    """
+    centred = (utility - prior_mean).unsqueeze(-1)
+    grad = likelihood.negative_log_gradient_sum(utility, D).unsqueeze(-1) + torch.cholesky_solve(
+        centred, covar_chol
+    )
+    L = covar_chol.detach()
+    return utility - (L @ torch.cholesky_solve(L.transpose(-1, -2) @ grad, factor)).squeeze(-1)
+
+
+class LaplaceCovarianceLinearOperator(LinearOperator):
+    r"""``(K^{-1} + W)^{-1} = L B^{-1} L^T``, the Laplace posterior covariance of the
+    training utilities, applied as products and formed only when asked.
+
+    The evidence uses only the training posterior's mean, so building this dense
+    ``n x n`` matrix at every evaluation of a fit (as ``PairwiseGP`` does) is wasted.
+
+    Args:
+        covar_chol: ``batch_shape x n x n`` Cholesky factor ``L`` of ``K``.
+        factor: ``batch_shape x n x n`` Cholesky factor of ``B = I + L^T W L``.
+    """
+
+    def __init__(self, covar_chol: Tensor, factor: Tensor) -> None:
+        super().__init__(covar_chol, factor)
+        self.covar_chol = covar_chol
+        self.factor = factor
+
+    def _matmul(self, rhs: Tensor) -> Tensor:
+        return self.covar_chol @ torch.cholesky_solve(self.covar_chol.transpose(-1, -2) @ rhs, self.factor)
+
+    def _size(self) -> torch.Size:
+        return self.covar_chol.shape
+
+    def _transpose_nonbatch(self) -> LaplaceCovarianceLinearOperator:
+        return self
 
 
 def whitened_likelihood_hessian(

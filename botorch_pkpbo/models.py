@@ -38,7 +38,7 @@ from gpytorch.priors import GammaPrior, LogNormalPrior, Prior
 from linear_operator.operators import RootLinearOperator
 from torch import Tensor
 
-from botorch_pkpbo.laplace import find_map_utility
+from botorch_pkpbo.laplace import LaplaceCovarianceLinearOperator, attach_implicit_gradient, find_map_utility
 from botorch_pkpbo.likelihoods import SplitProbitLikelihood
 from botorch_pkpbo.utility_prior import UtilityPrior
 from botorch_pkpbo.validation import (
@@ -247,7 +247,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
         prior_mean = prior_mean.expand(*self.batch_shape, self.n)
         offset = self._utility_offset(datapoints)
         self.likelihood.utility_offset = None if offset is None else offset.detach()
-        f = find_map_utility(
+        f, factor = find_map_utility(
             x0=self._warm_start(prior_mean),
             prior_mean=prior_mean,
             covar=self.covar.detach(),
@@ -256,22 +256,21 @@ class PriorInformedPairwiseGP(PairwiseGP):
             likelihood=self.likelihood,
             xtol=_default_xtol(datapoints.dtype) if self._xtol is None else self._xtol,
             max_iter=100 if self._maxfev is None else self._maxfev,
+            return_factor=True,
         )
         self._x0 = f.clone()
+        self._map_factor = factor
         self.likelihood.utility_offset = offset  # with its gradient, for the evidence
-        self.likelihood_hess = self.likelihood.negative_log_hessian_sum(utility=f, D=self.D)
         self.pred_cov_fac_need_update = True
-        self.hlcov_eye = torch.empty(*self.likelihood_hess.shape[:-2], self.n, self.n)
-        # One Newton step at the (tightly converged) optimum attaches the exact
-        # implicit-function gradient of the utilities w.r.t. the hyperparameters;
-        # PairwiseGP takes two because fsolve stops at xtol=1e-6.
-        self.utility = self._util_newton_updates(
-            dp=datapoints, x0=f.clone().requires_grad_(True), max_iter=1
+        self.hlcov_eye = torch.empty(*f.shape[:-1], self.n, self.n)
+        # The utilities carry the exact implicit-function gradient w.r.t. the
+        # hyperparameters (the MAP search is converged tightly).
+        self.utility = attach_implicit_gradient(
+            f, self._prior_mean(datapoints).expand_as(f), self.covar_chol, self.D, self.likelihood, factor
         )
-        # The Newton step left W at its starting point, a leaf: re-evaluated at the
-        # utilities it carries the log det(I + K W) term's dependence on the
-        # hyperparameters through f, so the evidence gradient is exact (tested
-        # against finite differences).
+        # W re-evaluated at the utilities carries the log det(I + K W) term's
+        # dependence on the hyperparameters through f, so the evidence gradient is
+        # exact (tested against finite differences).
         self.likelihood_hess = self.likelihood.negative_log_hessian_sum(utility=self.utility, D=self.D)
 
     def _apply(self, fn: Any, *args: Any, **kwargs: Any) -> PriorInformedPairwiseGP:
@@ -311,7 +310,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
             A ``MultivariateNormal`` over the ``q`` points.
         """
         if self.training:
-            return super().forward(datapoints)
+            return self._training_posterior(datapoints)
         if settings.prior_mode.on() or self._has_no_data():
             prior = super().forward(datapoints)
             if self.utility_prior is None:
@@ -334,6 +333,20 @@ class PriorInformedPairwiseGP(PairwiseGP):
         scale = self.covar_module.outputscale.unsqueeze(-1).unsqueeze(-1).detach()
         root = _scaled_psd_safe_cholesky(matrix=covar, scale=scale, jitter=self._jitter)
         return MultivariateNormal(mean=mean, covariance_matrix=RootLinearOperator(root))
+
+    def _training_posterior(self, datapoints: Tensor) -> MultivariateNormal:
+        r"""``PairwiseGP``'s training-mode output: the MAP utilities (with the gradient
+        the evidence needs) and the Laplace covariance, which is not formed."""
+        if self._has_no_data():
+            raise RuntimeError(
+                "datapoints and comparisons cannot be None in training mode. Call .eval() "
+                "for prior predictions, or call .set_train_data() to add training data."
+            )
+        if datapoints is not self.unconsolidated_datapoints:
+            raise RuntimeError("Must train on training data")
+        self.set_train_data(datapoints=datapoints, comparisons=self.unconsolidated_comparisons, update_model=True)
+        covariance = LaplaceCovarianceLinearOperator(self.covar_chol.detach(), self._map_factor)
+        return MultivariateNormal(mean=self.utility, covariance_matrix=covariance)
 
     def _set_transformed_inputs(self) -> None:
         # BoTorch indexes train_inputs[0], which a model without data does not have.
@@ -468,6 +481,11 @@ OUTPUTSCALE_PRIORS: dict[str, tuple[float, float, float]] = {
     "wide": (10.0, 1.5, 200.0),
 }
 
+#: Priors that keep the first releases' sigmoid-bounded outputscale started at 1, so
+#: that runs made with them (``pk_pbo_paper``'s) reproduce; the others are fitted on
+#: the log scale of :func:`_bounded_log_constraint`, started at the prior's median.
+_SIGMOID_BOUNDED_PRIORS = frozenset({"wide"})
+
 
 def default_covar_module(
     dim: int | None, batch_shape: torch.Size = torch.Size(), outputscale_prior: str = "moderate"
@@ -485,9 +503,11 @@ def default_covar_module(
       standard deviation of about 2 probit noise units (95% range of the outputscale
       about [1.5, 10.7]). Measured on the scorecard's cases, it keeps EUBO exploring
       where ``"wide"`` let a noise-free passenger's answers drive the outputscale to
-      its bound and the search stall (``docs/experiment.rst``).
+      its bound and the search stall (``docs/experiment.rst``). The outputscale starts
+      at the median and is fitted on a log scale whose bound L-BFGS-B enforces.
     * ``"wide"``: ``LogNormal(log 10, 1.5)``, at most 200 (95% range about
-      [0.5, 190]); the kernel of the first releases, kept for ``pk_pbo_paper``.
+      [0.5, 190]); the kernel of the first releases (gpytorch's sigmoid-bounded
+      outputscale, started at 1), kept for ``pk_pbo_paper``.
 
     Args:
         dim: Input dimension ``d`` (one lengthscale per dimension), or ``None`` for
@@ -514,6 +534,25 @@ def default_covar_module(
             dtype=torch.float64,
         ),
         outputscale_prior=LogNormalPrior(loc=math.log(median), scale=log_sd),
-        outputscale_constraint=Interval(lower_bound=0.005, upper_bound=upper, initial_value=1.0),
+        outputscale_constraint=(
+            Interval(lower_bound=0.005, upper_bound=upper, initial_value=1.0)
+            if outputscale_prior in _SIGMOID_BOUNDED_PRIORS
+            else _bounded_log_constraint(0.005, upper, initial_value=median)
+        ),
         dtype=torch.float64,
+    )
+
+
+def _bounded_log_constraint(lower: float, upper: float, initial_value: float) -> Interval:
+    r"""``lower + (upper - lower) exp(raw)`` with ``raw <= 0``: a log scale whose upper
+    bound L-BFGS-B enforces as a bound on ``raw``.
+
+    Consistent comparisons push the outputscale to its upper bound. Behind gpytorch's
+    default sigmoid the bound lies at ``raw = +inf``: L-BFGS-B crawls towards it with
+    a vanishing gradient (46 evidence evaluations at 600 points / 300 comparisons
+    instead of 22, same optimum; ``benchmarks/bench_model.py``).
+    """
+    return Interval(
+        lower_bound=lower, upper_bound=upper, transform=torch.exp, inv_transform=torch.log,
+        initial_value=initial_value,
     )

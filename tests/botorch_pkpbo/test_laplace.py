@@ -1,9 +1,13 @@
+import copy
+
 import pytest
 import torch
+from botorch.models import PairwiseGP
 from botorch.models.likelihoods.pairwise import PairwiseProbitLikelihood
+from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
 
 from botorch_pkpbo import PriorInformedPairwiseGP
-from botorch_pkpbo.laplace import whitened_likelihood_hessian
+from botorch_pkpbo.laplace import LaplaceCovarianceLinearOperator, find_map_utility, whitened_likelihood_hessian
 
 
 def comparison_model(n: int, m: int, seed: int = 0) -> PriorInformedPairwiseGP:
@@ -30,3 +34,78 @@ def test_whitened_hessian_of_a_likelihood_without_curvature_is_the_dense_product
     botorch_probit = PairwiseProbitLikelihood()
     dense = L.T @ botorch_probit.negative_log_hessian_sum(utility=f, D=D) @ L
     torch.testing.assert_close(whitened_likelihood_hessian(botorch_probit, f, D, L), dense)
+
+
+def evidence(model, *, backward: bool = False) -> float:
+    mll = PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model)
+    model.train()
+    value = mll(model(model.unconsolidated_datapoints), model.unconsolidated_comparisons)
+    if backward:
+        value.backward()
+    return value.item()
+
+
+def named_raw_parameters(model):
+    return {name: p for name, p in model.named_parameters() if p.requires_grad}
+
+
+@pytest.mark.parametrize("learn_beta", [False, True])
+def test_evidence_gradient_matches_finite_differences(learn_beta):
+    model = comparison_model(25, 30, seed=3)
+    if learn_beta:
+        model = PriorInformedPairwiseGP(model.datapoints, model.comparisons, simulated=model.simulated,
+                                        learn_beta=True)
+    params = named_raw_parameters(model)
+    model.zero_grad()
+    evidence(model, backward=True)
+    analytic = {name: p.grad.clone() for name, p in params.items()}
+    h = 1e-6
+    for name, p in params.items():
+        for k in range(p.numel()):
+            values = []
+            for sign in (1.0, -1.0):
+                with torch.no_grad():
+                    p.view(-1)[k] += sign * h
+                values.append(evidence(model))
+                with torch.no_grad():
+                    p.view(-1)[k] -= sign * h
+            numeric = (values[0] - values[1]) / (2 * h)
+            assert analytic[name].view(-1)[k].item() == pytest.approx(numeric, rel=1e-5, abs=1e-7), name
+
+
+def test_evidence_gradient_equals_pairwise_gps_where_its_clamp_is_inactive():
+    g = torch.Generator().manual_seed(4)
+    X = torch.rand(15, 3, generator=g, dtype=torch.float64)
+    C = torch.tensor([[i, (i + 1 + 3 * i) % 15] for i in range(12)])
+    theirs = PairwiseGP(X, C)
+    ours = PriorInformedPairwiseGP(X, C, covar_module=copy.deepcopy(theirs.covar_module))
+    for model in (theirs, ours):
+        model.zero_grad()
+        evidence(model, backward=True)
+    assert ((ours.D @ ours.utility.detach().unsqueeze(-1)).abs() / 2**0.5).max() < 3
+    theirs_grads = dict(theirs.covar_module.named_parameters())
+    for name, p in ours.covar_module.named_parameters():
+        torch.testing.assert_close(p.grad, theirs_grads[name].grad, rtol=1e-6, atol=1e-9)
+
+
+def test_training_covariance_is_pairwise_gps_without_forming_it():
+    model = comparison_model(20, 15, seed=5)
+    model.train()
+    covariance = model(model.unconsolidated_datapoints).lazy_covariance_matrix
+    assert isinstance(covariance, LaplaceCovarianceLinearOperator)
+    K, W = model.covar.detach(), model.likelihood_hess.detach()
+    expected = K - K @ torch.linalg.solve(W @ K + torch.eye(20, dtype=K.dtype), W @ K)  # PairwiseGP's formula
+    torch.testing.assert_close(covariance.to_dense(), expected, rtol=1e-9, atol=1e-9)
+    rhs = torch.rand(20, 2, dtype=K.dtype)
+    torch.testing.assert_close(covariance @ rhs, expected @ rhs, rtol=1e-9, atol=1e-9)
+
+
+def test_map_search_returns_the_factor_of_its_last_step():
+    model = comparison_model(18, 25, seed=6)
+    f, D, L = model.utility.detach(), model.D, model.covar_chol.detach()
+    prior_mean = torch.zeros_like(f)
+    found, factor = find_map_utility(f + 0.3, prior_mean, model.covar.detach(), L, D, model.likelihood,
+                                     return_factor=True)
+    torch.testing.assert_close(found, f, atol=1e-8, rtol=0)
+    B = torch.eye(18, dtype=f.dtype) + whitened_likelihood_hessian(model.likelihood, found, D, L)
+    torch.testing.assert_close(factor @ factor.T, B, rtol=1e-7, atol=1e-7)

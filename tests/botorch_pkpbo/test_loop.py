@@ -217,7 +217,10 @@ def test_evidence_selection_drops_a_misleading_prior(sign, expected):
 
 
 def test_prior_mean_option_puts_the_dm_utilities_in_the_model():
-    loop = PBOLoop(settings(prior_mean=True, simulated_comparisons=False), quadratic_prior())
+    # Evidence selection after one answer is a near tie between the two models; it
+    # is tested on its own above.
+    loop = PBOLoop(settings(prior_mean=True, simulated_comparisons=False, model_selection="none"),
+                   quadratic_prior())
     model = loop.model()
     assert model.utility_prior is not None and len(model.likelihood.simulated or []) == 0
     loop.tell(answer(loop.ask()))

@@ -304,3 +304,25 @@ def test_default_covar_module_outputscale_priors(name):
 def test_default_covar_module_refuses_an_unknown_outputscale_prior():
     with pytest.raises(ValueError, match="outputscale_prior must be one of"):
         default_covar_module(2, outputscale_prior="narrow")
+
+
+def test_moderate_outputscale_bound_is_a_bound_of_the_optimizer():
+    from botorch.optim.utils import get_parameters_and_bounds
+
+    median, _, upper = OUTPUTSCALE_PRIORS["moderate"]
+    kernel = default_covar_module(3)
+    assert kernel.outputscale.item() == pytest.approx(median)  # started at the prior's median
+    _, bounds = get_parameters_and_bounds(kernel)
+    lower_raw, upper_raw = bounds["raw_outputscale"]
+    assert upper_raw == pytest.approx(0.0) and lower_raw == -math.inf  # L-BFGS-B stops on it
+    at_bound = kernel.raw_outputscale_constraint.transform(torch.tensor(upper_raw, dtype=torch.float64))
+    assert at_bound.item() == pytest.approx(upper)
+
+
+def test_wide_outputscale_keeps_the_first_releases_parameterization():
+    from botorch.optim.utils import get_parameters_and_bounds
+
+    kernel = default_covar_module(3, outputscale_prior="wide")
+    assert kernel.outputscale.item() == pytest.approx(1.0)
+    _, bounds = get_parameters_and_bounds(kernel)
+    assert bounds["raw_outputscale"] == (-math.inf, math.inf)  # gpytorch's sigmoid
