@@ -151,7 +151,9 @@ def main() -> None:
     result.update({key: result["warm_start"][key] for key in (
         "cold_median_s", "warm_median_s", "warm_over_cold", "cold_iterations_median", "warm_iterations_median",
         "max_lap_time_difference")})
-    result["closed_loop_s_per_lap"] = result["closed_loop"]["ipopt"]["median_lap_wall_s"]
+    # the default window solver (FATROP, Ipopt fallback), and Ipopt's, the default until round 2
+    result["closed_loop_s_per_lap"] = result["closed_loop"]["fatrop"]["median_lap_wall_s"]
+    result["closed_loop_ipopt_s_per_lap"] = result["closed_loop"]["ipopt"]["median_lap_wall_s"]
     result["bank_thetas_per_s"] = {str(b["workers"]): b["thetas_per_s"] for b in result["bank"]}
     print(json.dumps(result, indent=2))
     args.output.parent.mkdir(parents=True, exist_ok=True)

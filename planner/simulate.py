@@ -37,14 +37,14 @@ class LapPlanner:
         track: The track.
         step_m: Spatial step (m).
         limits: Vehicle limits.
-        solver: ``"ipopt"`` (with MUMPS, as in the paper) or ``"fatrop"``. FATROP is
-            used for the receding-horizon windows (staged problems); a window it
+        solver: The receding-horizon windows' solver (staged problems):
+            ``"fatrop"`` (the default) or ``"ipopt"`` (with MUMPS). A window FATROP
             does not converge on is re-solved by Ipopt (counted in the closed-loop
             trajectory's ``fallback_windows``). The periodic lap NLP is not staged
-            and always uses Ipopt. FATROP is **not faster here**: on the 200 m
-            windows it needs the Ipopt fallback often (measured with
-            ``benchmarks/bench_planner.py``: 164 fallbacks over three laps, 4.6x
-            Ipopt's wall time); it is kept for comparison, Ipopt is the default.
+            and always uses Ipopt, as in the paper. Measured with
+            ``benchmarks/bench_planner.py``: FATROP drives a closed-loop lap in
+            about 0.45x Ipopt's wall time, lap times within 2e-5 (see
+            :data:`planner.solver.FATROP_OPTIONS` for its tolerance).
         theta_bounds: ``2 x 5`` box that ``theta`` must lie in.
 
     Example:
@@ -55,7 +55,7 @@ class LapPlanner:
     """
 
     def __init__(
-        self, track: Track, step_m: float = 5.0, limits: Limits = Limits(), solver: str = "ipopt",
+        self, track: Track, step_m: float = 5.0, limits: Limits = Limits(), solver: str = "fatrop",
         theta_bounds: Array = DEFAULT_THETA_BOUNDS,
     ) -> None:
         if solver not in SOLVERS:

@@ -24,7 +24,19 @@ IPOPT_OPTIONS = {
     "ipopt.tol": 1e-8,
     "ipopt.max_iter": 1000,
 }
-FATROP_OPTIONS = {"print_time": False, "fatrop": {"print_level": 0, "tol": 1e-7, "mu_init": 1e-3}}
+#: FATROP on receding-horizon windows. At ``tol = 1e-7`` FATROP reached the solution
+#: of some windows (primal infeasibility 1e-13, dual 5e-8) and then, short of its
+#: complementarity tolerance, its inertia correction regularized the Hessian by up to
+#: 1e2-1e5 and it crawled for 80-1000 iterations before giving up (status 1): 7-18%
+#: of the windows, 50 ms each with the Ipopt re-solve, which made FATROP 3.8x slower
+#: than Ipopt on closed-loop laps. At ``tol = 1e-5`` (Ipopt's windows: 1e-7) 2 of 1912
+#: recorded windows fail, and closed-loop laps agree with Ipopt's to 2e-5 in lap time
+#: and 6 mm/s in speed. ``mu_init = 1e-4`` suits a window started from the shifted
+#: previous one (FATROP takes no multipliers), and ``max_iter`` bounds what a failing
+#: window costs before Ipopt re-solves it.
+FATROP_OPTIONS = {
+    "print_time": False, "fatrop": {"print_level": 0, "tol": 1e-5, "mu_init": 1e-4, "max_iter": 100},
+}
 #: Receding-horizon windows are warm-started from the shifted previous window, primal and dual.
 IPOPT_WINDOW_OPTIONS = {
     **IPOPT_OPTIONS, "ipopt.tol": 1e-7, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,

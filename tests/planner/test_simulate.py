@@ -120,7 +120,8 @@ def test_closed_loop_drives_a_feasible_lap_close_to_the_full_lap(solver):
 def test_solvers_agree_on_the_closed_loop():
     track, theta = Track.handling_course(), np.array([-2.0, -1.0, -1.0, -2.0, -1.0])
     laps = [LapPlanner(track, step_m=STEP, solver=s).closed_loop(theta) for s in ("ipopt", "fatrop")]
-    np.testing.assert_allclose(laps[0].df.v, laps[1].df.v, atol=1e-3)
+    np.testing.assert_allclose(laps[0].df.v, laps[1].df.v, atol=5e-3)  # FATROP's tol is 1e-5, Ipopt's 1e-7
+    assert laps[1].lap_time_s == pytest.approx(laps[0].lap_time_s, rel=1e-4)
 
 
 def test_unknown_solver():
