@@ -270,3 +270,19 @@ def test_speculation_is_not_used_for_other_answers():
     assert not np.allclose(np.stack(speculated), np.stack(loop.pending))
     with pytest.raises(LoopError, match="no pending pair"):
         PBOLoop(settings(), quadratic_prior()).speculate("a")
+
+
+@pytest.mark.parametrize("with_prior", [True, False])
+def test_a_pair_answered_none_is_not_asked_again(monkeypatch, with_prior):
+    # "none" adds no comparison, so a deterministic acquisition on the unchanged model
+    # proposes the same pair again; the loop must move on (issue: a passenger without
+    # a preference stalled the session).
+    loop = PBOLoop(settings(), quadratic_prior() if with_prior else None)
+    loop.tell(answer(loop.ask()))
+    same = torch.tensor([[0.2, 0.3], [0.7, 0.6]], dtype=torch.float64)
+    monkeypatch.setattr(PBOLoop, "_acquire", lambda self: same.clone())
+    first = loop.ask()
+    loop.tell("none")
+    second = loop.ask()
+    assert not (np.allclose(first[0], second[0]) and np.allclose(first[1], second[1]))
+    assert not (np.allclose(first[0], second[1]) and np.allclose(first[1], second[0]))

@@ -326,3 +326,12 @@ def test_wide_outputscale_keeps_the_first_releases_parameterization():
     assert kernel.outputscale.item() == pytest.approx(1.0)
     _, bounds = get_parameters_and_bounds(kernel)
     assert bounds["raw_outputscale"] == (-math.inf, math.inf)  # gpytorch's sigmoid
+
+
+def test_prior_only_model_conditioned_on_one_dimensional_data():
+    # before: "Expected b and A to have the same dtype" (the prior-only model's float32
+    # modules met float64 data), a message that names neither cause
+    x = torch.rand(4, dtype=torch.float64)
+    model = PriorInformedPairwiseGP(None, None).condition_on_observations(x, torch.tensor([[0, 1], [2, 3]]))
+    assert model.datapoints.shape == (4, 1)
+    assert model.posterior(torch.rand(3, 1, dtype=torch.float64)).mean.shape == (3, 1)

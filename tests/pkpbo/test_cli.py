@@ -110,3 +110,17 @@ def test_missing_extra_names_it(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", no_glis)
     with pytest.raises(MissingExtraError, match=r"pip install 'botorch-pkpbo\[bench\]'"):
         require_extra("glis", "bench", "the GLISp baseline")
+
+
+def test_prior_build_checks_the_laps_before_solving_the_bank(tmp_path, monkeypatch, capsys):
+    from planner.bank import TrajectoryBank
+
+    def no_solving(*args, **kwargs):
+        raise AssertionError("the bank was solved before the laps were checked")
+
+    monkeypatch.setattr(TrajectoryBank, "build", no_solving)
+    monkeypatch.chdir(tmp_path)
+    argv = ["prior", "build", "--out", "p.npz", "--laps", "no_laps.csv", "--grid", "2", "--step", "10",
+            "--workers", "1", "--cache", str(tmp_path / "cache")]
+    assert main(argv) == 2
+    assert "laps file not found" in capsys.readouterr().err
