@@ -48,7 +48,7 @@ def validate_laps(laps: pd.DataFrame) -> pd.DataFrame:
     values = laps[numeric].apply(pd.to_numeric, errors="coerce")
     bad = values.isna().any(axis=1) | ~np.isfinite(values.to_numpy(dtype=float)).all(axis=1)
     if bad.any():
-        rows = list(np.flatnonzero(bad.to_numpy())[:10])
+        rows = np.flatnonzero(bad.to_numpy())[:10].tolist()  # plain ints: NumPy 2 prints np.int64(6)
         raise LapDataError(f"laps table has NaN, inf or non-numeric values in row(s) {rows}.")
     if (values.v <= 0).any():
         row = int(np.flatnonzero((values.v <= 0).to_numpy())[0])

@@ -124,3 +124,18 @@ def test_prior_build_checks_the_laps_before_solving_the_bank(tmp_path, monkeypat
             "--workers", "1", "--cache", str(tmp_path / "cache")]
     assert main(argv) == 2
     assert "laps file not found" in capsys.readouterr().err
+
+
+def test_export_writes_the_folder_it_names_and_never_over_a_file(workdir, prior, capsys, tmp_path):
+    file = tmp_path / "e.pkpbo"
+    assert main(["session", "new", str(file), "--prior", str(prior), "--step", "10"]) == 0
+    assert main(["session", "export", str(file), "--out", str(tmp_path / "noext")]) == 0
+    printed = capsys.readouterr().out
+    assert str(tmp_path / "noext" / "learned_theta.json") in printed
+    assert (tmp_path / "noext" / "learned_theta.json").exists() and (tmp_path / "noext" / "history.csv").exists()
+    existing = tmp_path / "result.json"
+    existing.write_text("keep me")
+    assert main(["session", "export", str(file), "--out", str(existing)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("pkpbo: error:") and "is a file" in err and "\n" not in err
+    assert existing.read_text() == "keep me"

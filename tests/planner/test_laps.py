@@ -54,3 +54,12 @@ def test_implausible_laps_are_refused(tmp_path, change, match):
     change(laps_table()).to_csv(path, index=False)
     with pytest.raises(LapDataError, match=match):
         load_laps(path, length_m=100.0)
+
+
+def test_bad_rows_are_named_by_plain_numbers(tmp_path):
+    table = laps_table()
+    table.iloc[6, table.columns.get_loc("v")] = np.nan
+    table.to_csv(tmp_path / "laps.csv", index=False)
+    with pytest.raises(LapDataError, match=r"row\(s\) \[6\]\.") as error:
+        load_laps(tmp_path / "laps.csv", length_m=100.0)
+    assert "np." not in str(error.value)
