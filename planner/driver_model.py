@@ -180,6 +180,9 @@ class DriverModel:
         length_m = laps.attrs.get("length_m") if length_m is None else length_m
         Y, s_grid = _lap_matrix(laps, length_m)
         n_laps = Y.shape[0]
+        if np.ptp(Y) <= 1e-9 * max(float(np.abs(Y).max()), 1.0):
+            raise LapDataError(f"the laps' speeds do not vary (every v = {Y.flat[0]:g} m/s): a driver model "
+                               "is fitted to recorded speed profiles.")
         scaling = _Standardization(float(Y.mean()), float(Y.std()))
         Yn = torch.as_tensor((Y - scaling.mean) / scaling.std)
         x = torch.tensor(s_grid, dtype=torch.float64).unsqueeze(-1)

@@ -82,6 +82,7 @@ def test_correlated_noise_shrinks_utility_differences():
         (lambda d: d.assign(v=d.v.where(d.index != 5)), "NaN"),
         (lambda d: d.assign(v=-d.v), "positive"),
         (lambda d: d.assign(s=d.s.where(d.index != 3, 0.0)), "increase strictly"),
+        (lambda d: d.assign(v=12.0), "do not vary"),  # before: ModelFittingError from BoTorch
     ],
 )
 def test_bad_laps_raise(mutate, match):
