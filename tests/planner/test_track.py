@@ -120,6 +120,7 @@ def write_loop(path, x, y, width=4.0):
 
 @pytest.mark.parametrize("shape, match", [
     ("inf_width", "inf"),
+    ("inf_x", "inf"),
     ("tiny_circle", "long; a track must be"),
     ("huge_circle", "long; a track must be"),
     ("twice", "turns 2 times|crosses itself"),
@@ -131,6 +132,8 @@ def test_degenerate_tracks_are_refused(tmp_path, shape, match):
     x, y, width = 200 * np.cos(t), 200 * np.sin(t), np.full(t.size, 4.0)
     if shape == "inf_width":
         width[7] = np.inf
+    elif shape == "inf_x":
+        x[7] = np.inf
     elif shape == "tiny_circle":
         x, y = x / 200, y / 200
     elif shape == "huge_circle":
