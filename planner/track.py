@@ -330,7 +330,6 @@ def _integrate_layout(lengths: Array, step_m: float) -> tuple[Array, Array, Arra
     total = sum(length for length, _ in segments)
     n = int(round(total / step_m))
     step = total / n
-    s = np.arange(n) * step
     # Cell averages of the piecewise-constant curvature: continuous in the segment
     # lengths (so the closing solve converges) and summing to exactly 2 pi.
     edges = np.cumsum([0.0] + [length for length, _ in segments])
