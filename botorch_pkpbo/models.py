@@ -481,9 +481,9 @@ OUTPUTSCALE_PRIORS: dict[str, tuple[float, float, float]] = {
     "wide": (10.0, 1.5, 200.0),
 }
 
-#: Priors that keep the first releases' sigmoid-bounded outputscale started at 1, so
-#: that runs made with them (``pk_pbo_paper``'s) reproduce; the others are fitted on
-#: the log scale of :func:`_bounded_log_constraint`, started at the prior's median.
+#: Priors that keep the first releases' sigmoid-bounded outputscale started at 1 (the
+#: kernel ``pk_pbo_paper`` was published with); the others are fitted on the log scale
+#: of :func:`_bounded_log_constraint`, started at the prior's median.
 _SIGMOID_BOUNDED_PRIORS = frozenset({"wide"})
 
 
@@ -549,8 +549,8 @@ def _bounded_log_constraint(lower: float, upper: float, initial_value: float) ->
 
     Consistent comparisons push the outputscale to its upper bound. Behind gpytorch's
     default sigmoid the bound lies at ``raw = +inf``: L-BFGS-B crawls towards it with
-    a vanishing gradient (46 evidence evaluations at 600 points / 300 comparisons
-    instead of 22, same optimum; ``benchmarks/bench_model.py``).
+    a vanishing gradient (at 600 points / 300 comparisons of ``benchmarks/bench_model.py``
+    46 evidence evaluations behind the sigmoid, 22 on this scale, same optimum).
     """
     return Interval(
         lower_bound=lower, upper_bound=upper, transform=torch.exp, inv_transform=torch.log,
