@@ -95,14 +95,11 @@ def find_map_utility(
         f = x0.clone()
         eye = torch.eye(f.shape[-1], dtype=f.dtype, device=f.device)
         objective = negative_log_posterior(f, prior_mean, covar_chol, D, likelihood)
-        L, Lt = covar_chol, covar_chol.transpose(-1, -2)
         for _ in range(max_iter):
-            grad = likelihood.negative_log_gradient_sum(f, D) + torch.cholesky_solve(
-                (f - prior_mean).unsqueeze(-1), covar_chol
-            ).squeeze(-1)
+            grad = negative_log_posterior_gradient(f, prior_mean, covar_chol, D, likelihood)
             B = eye + whitened_likelihood_hessian(likelihood, f, D, covar_chol)
             B_chol = torch.linalg.cholesky(0.5 * (B + B.transpose(-1, -2)))
-            delta = (L @ torch.cholesky_solve(Lt @ grad.unsqueeze(-1), B_chol)).squeeze(-1)
+            delta = newton_direction(grad, covar_chol, B_chol)
             step, objective = _armijo_step(
                 f, delta, grad, objective, prior_mean, covar_chol, D, likelihood
             )
@@ -145,12 +142,23 @@ def attach_implicit_gradient(
     Returns:
         A ``batch_shape x n`` tensor equal to ``utility`` up to the MAP's tolerance.
     """
+    grad = negative_log_posterior_gradient(utility, prior_mean, covar_chol, D, likelihood)
+    return utility - newton_direction(grad, covar_chol.detach(), factor)
+
+
+def negative_log_posterior_gradient(
+    utility: Tensor, prior_mean: Tensor, covar_chol: Tensor, D: Tensor,
+    likelihood: PairwiseLikelihood,
+) -> Tensor:
+    r"""``grad S(f) = -grad sum_l log Phi(z_l) + K^{-1} (f - mu)``, ``batch_shape x n``."""
     centred = (utility - prior_mean).unsqueeze(-1)
-    grad = likelihood.negative_log_gradient_sum(utility, D).unsqueeze(-1) + torch.cholesky_solve(
-        centred, covar_chol
-    )
-    L = covar_chol.detach()
-    return utility - (L @ torch.cholesky_solve(L.transpose(-1, -2) @ grad, factor)).squeeze(-1)
+    return likelihood.negative_log_gradient_sum(utility, D) + torch.cholesky_solve(centred, covar_chol).squeeze(-1)
+
+
+def newton_direction(grad: Tensor, covar_chol: Tensor, factor: Tensor) -> Tensor:
+    r"""``(K^{-1} + W)^{-1} grad = L B^{-1} L^T grad`` from the factor of ``B = I + L^T W L``."""
+    solved = torch.cholesky_solve(covar_chol.transpose(-1, -2) @ grad.unsqueeze(-1), factor)
+    return (covar_chol @ solved).squeeze(-1)
 
 
 class LaplaceCovarianceLinearOperator(LinearOperator):
