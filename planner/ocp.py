@@ -140,6 +140,46 @@ def weights(theta: ca.SX) -> ca.SX:
     return ca.exp(math.log(10.0) * theta)
 
 
+#: Number of constraints per lap node: three dynamics residuals and the friction ellipse.
+N_NODE_CONSTRAINTS = 4
+
+
+def lap_node_function(model: SpatialKinematicModel, limits: Limits) -> ca.Function:
+    r"""One node's share of the lap NLP: its stage cost and its constraints.
+
+    The lap NLP is the sum of these terms over the nodes, node ``k`` coupled only to
+    node ``k + 1`` (``N`` is node ``0``). Jerks are forward differences, and ``a_y`` in
+    the cost is the step mean, whose ``q_{k+1}`` is the Euler step's (so the next
+    node's ``a_y`` needs that node's variables and curvature only).
+
+    Returns:
+        ``lap_node(z, kappa_ref, h, theta) -> (cost, g)``: ``z`` the ``2 x 6`` variables
+        of nodes ``k`` and ``k + 1`` stacked (rows :data:`NODE_VARIABLES`), ``kappa_ref``
+        their two reference curvatures, ``h`` the step; ``g`` holds the dynamics residuals
+        of ``q, d, chi`` (``= 0``) and the friction ellipse (``<= 1``).
+    """
+    z = ca.SX.sym("z", 2 * N_VARS)
+    kappa_ref, h, theta = ca.SX.sym("kappa_ref", 2), ca.SX.sym("h"), ca.SX.sym("theta", N_WEIGHTS)
+    w = weights(theta)
+    here, after = z[:N_VARS], z[N_VARS:]
+
+    def step(node: ca.SX, kr: ca.SX) -> tuple[ca.SX, ca.SX, tuple[ca.SX, ca.SX, ca.SX]]:
+        q, d, chi, a_pos, a_neg, kappa = (node[i] for i in range(N_VARS))
+        a_x = a_pos - a_neg
+        predicted = model.step(q, d, chi, a_x, kappa, kr, h)
+        return a_x, model.step_lateral_acceleration(q, predicted[0], kappa), predicted
+
+    a_x, a_y_step, predicted = step(here, kappa_ref[0])
+    a_x_next, a_y_step_next, _ = step(after, kappa_ref[1])
+    q, d, chi, a_pos, a_neg, kappa = (here[i] for i in range(N_VARS))
+    dt = h * model.time_per_length(q, d, chi, kappa_ref[0])
+    cost = stage_cost(w, dt, a_pos, a_neg, a_y_step) + jerk_cost(w, dt, a_x_next - a_x, a_y_step_next - a_y_step)
+    dynamics = [after[i] - predicted[i] for i in range(3)]
+    friction = friction_ellipse(a_x, model.lateral_acceleration(q, kappa), limits)
+    return ca.Function("lap_node", [z, kappa_ref, h, theta], [cost, ca.vertcat(*dynamics, friction)],
+                       ["z", "kappa_ref", "h", "theta"], ["cost", "g"])
+
+
 def _fingerprint(*arrays: Array) -> str:
     digest = hashlib.sha256()
     for array in arrays:
@@ -168,6 +208,9 @@ class LapOCP:
         self.track, self.limits, self.model = track, limits, model
         self.grid = make_grid(track, step_m, limits)
         self.n = self.grid.s.size
+        self.node_function = lap_node_function(model, limits)
+        #: ``2 x N`` reference curvature of each node and of its successor (the node function's input).
+        self.node_kappa_ref = np.vstack([self.grid.kappa_ref, np.roll(self.grid.kappa_ref, -1)])
         self.nlp = self._nlp()
         self.lbx, self.ubx = self._variable_bounds()
         self.lbg = np.concatenate([np.zeros(3 * self.n), np.full(self.n, -np.inf)])
@@ -177,28 +220,11 @@ class LapOCP:
         self.fingerprint = _fingerprint(self.grid.s, self.grid.kappa_ref, self.lbx, self.ubx, self.lbg, self.ubg)
 
     def _nlp(self) -> dict:
-        g, m = self.grid, self.model
         X = ca.SX.sym("X", N_VARS, self.n)
         theta = ca.SX.sym("theta", N_WEIGHTS)
-        w = weights(theta)
-        q, d, chi, a_pos, a_neg, kappa = (X[NODE_VARIABLES.index(name), :] for name in NODE_VARIABLES)
-        kr = ca.DM(g.kappa_ref).T
-        a_x = a_pos - a_neg
-
-        def nxt(row):
-            return ca.horzcat(row[:, 1:], row[:, :1])
-
-        q_next, d_next, chi_next = m.step(q, d, chi, a_x, kappa, kr, g.h)
-        a_y = m.lateral_acceleration(q, kappa)
-        a_y_step = m.step_lateral_acceleration(q, q_next, kappa)
-        dt = g.h * m.time_per_length(q, d, chi, kr)
-        cost = ca.sum2(
-            stage_cost(w, dt, a_pos, a_neg, a_y_step)
-            + jerk_cost(w, dt, nxt(a_x) - a_x, nxt(a_y_step) - a_y_step)
-        )
-        dynamics = ca.vertcat((nxt(q) - q_next).T, (nxt(d) - d_next).T, (nxt(chi) - chi_next).T)
-        friction = friction_ellipse(a_x, a_y, self.limits).T
-        return {"x": ca.vec(X), "p": theta, "f": cost, "g": ca.vertcat(dynamics, friction)}
+        cost, constraints = self.node_function.map(self.n)(
+            ca.vertcat(X, ca.horzcat(X[:, 1:], X[:, :1])), self.node_kappa_ref, self.grid.h, theta)
+        return {"x": ca.vec(X), "p": theta, "f": ca.sum2(cost), "g": ca.vec(constraints.T)}
 
     def _variable_bounds(self) -> tuple[Array, Array]:
         bounds = {name: (np.full(self.n, lo), np.full(self.n, hi)) for name, (lo, hi) in node_bounds(self.limits).items()}

@@ -4,17 +4,19 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 
 import numpy as np
 import numpy.typing as npt
 
+from planner.derivatives import CompileError, lap_derivatives
 from planner.horizon import HorizonOCP
 from planner.limits import DEFAULT_THETA_BOUNDS, Limits, check_theta
 from planner.model import SpatialKinematicModel
 from planner.ocp import LapOCP, safe_speed
 from planner.solver import (
     FATROP_OPTIONS,
-    IPOPT_OPTIONS,
+    IPOPT_LAP_OPTIONS,
     IPOPT_WARM_OPTIONS,
     IPOPT_WINDOW_OPTIONS,
     SOLVERS,
@@ -24,6 +26,8 @@ from planner.track import Track
 from planner.trajectory import PlannerError, SolverSolution, Trajectory
 
 Array = npt.NDArray[np.float64]
+#: How :class:`LapPlanner` evaluates the lap NLP's derivatives.
+DERIVATIVES = ("auto", "compiled", "symbolic")
 
 
 class LapPlanner:
@@ -46,6 +50,11 @@ class LapPlanner:
             about 0.45x Ipopt's wall time, lap times within 2e-5 (see
             :data:`planner.solver.FATROP_OPTIONS` for its tolerance).
         theta_bounds: ``2 x 5`` box that ``theta`` must lie in.
+        derivatives: How the lap NLP's derivatives are evaluated: ``"compiled"``
+            (one node's derivatives compiled to C, :mod:`planner.derivatives`; needs a
+            C compiler), ``"symbolic"`` (CasADi's own oracle over the whole lap, as in
+            earlier releases) or ``"auto"`` (compiled if that works, else symbolic
+            with a warning). Both give the same lap up to rounding.
 
     Example:
         >>> planner = LapPlanner(Track.handling_course(), step_m=10.0)
@@ -56,15 +65,20 @@ class LapPlanner:
 
     def __init__(
         self, track: Track, step_m: float = 5.0, limits: Limits = Limits(), solver: str = "fatrop",
-        theta_bounds: Array = DEFAULT_THETA_BOUNDS,
+        theta_bounds: Array = DEFAULT_THETA_BOUNDS, derivatives: str = "auto",
     ) -> None:
         if solver not in SOLVERS:
             raise ValueError(f"unknown solver {solver!r}; available: {', '.join(SOLVERS)}.")
+        if derivatives not in DERIVATIVES:
+            raise ValueError(f"unknown derivatives {derivatives!r}; use one of {', '.join(DERIVATIVES)}.")
         self.track, self.step_m, self.limits, self.solver = track, step_m, limits, solver
         self.theta_bounds = np.asarray(theta_bounds, dtype=np.float64)
         self.model = SpatialKinematicModel()
         self.lap_ocp = LapOCP(track, step_m, limits, self.model)
-        self.lap_solver = NLPSolver("lap", self.lap_ocp.nlp, "ipopt", IPOPT_OPTIONS)
+        self._derivative_options = self._lap_derivatives(derivatives)
+        #: ``"compiled"`` or ``"symbolic"``: how this planner's lap derivatives are evaluated.
+        self.derivatives = "compiled" if self._derivative_options else "symbolic"
+        self.lap_solver = NLPSolver("lap", self.lap_ocp.nlp, "ipopt", {**IPOPT_LAP_OPTIONS, **self._derivative_options})
         self._lap_warm_solver: NLPSolver | None = None  # built on the first warm start
         self.grid = self.lap_ocp.grid
         self._horizons: dict[int, tuple[HorizonOCP, NLPSolver]] = {}
@@ -114,8 +128,21 @@ class LapPlanner:
 
     def _warm_solver(self) -> NLPSolver:
         if self._lap_warm_solver is None:
-            self._lap_warm_solver = NLPSolver("lap_warm", self.lap_ocp.nlp, "ipopt", IPOPT_WARM_OPTIONS)
+            self._lap_warm_solver = NLPSolver("lap_warm", self.lap_ocp.nlp, "ipopt",
+                                              {**IPOPT_WARM_OPTIONS, **self._derivative_options})
         return self._lap_warm_solver
+
+    def _lap_derivatives(self, derivatives: str) -> dict:
+        if derivatives == "symbolic":
+            return {}
+        ocp = self.lap_ocp
+        try:
+            return lap_derivatives(ocp.node_function, ocp.n, ocp.node_kappa_ref, ocp.grid.h)
+        except CompileError as error:
+            if derivatives == "compiled":
+                raise
+            warnings.warn(f"lap derivatives are evaluated symbolically (slower): {error}", RuntimeWarning, stacklevel=3)
+            return {}
 
     def _check_warm_start(self, warm_start: Trajectory) -> SolverSolution:
         solution = getattr(warm_start, "solution", None)

@@ -24,6 +24,10 @@ IPOPT_OPTIONS = {
     "ipopt.tol": 1e-8,
     "ipopt.max_iter": 1000,
 }
+#: The full lap, solved cold. ``barrier_tol_factor = 100`` (Ipopt: 10) leaves each barrier
+#: subproblem once its error is below ``100 mu``: over the 132 benchmark thetas 29 instead
+#: of 31 median iterations, 0.88x the time, 0 failures, objectives within 1.4e-6.
+IPOPT_LAP_OPTIONS = {**IPOPT_OPTIONS, "ipopt.barrier_tol_factor": 100}
 #: FATROP on receding-horizon windows. At ``tol = 1e-7`` FATROP reached the solution
 #: of some windows (primal infeasibility 1e-13, dual 5e-8) and then, short of its
 #: complementarity tolerance, its inertia correction regularized the Hessian by up to
@@ -96,8 +100,8 @@ class NLPSolver:
             lam_g0: Optional initial multipliers of the constraints (with ``lam_x0``).
 
         Returns:
-            ``(result, stats)``: ``x``, ``lam_x``, ``lam_g`` as flat arrays and the
-            solver's statistics.
+            ``(result, stats)``: ``x``, ``f`` (the objective), ``lam_x``, ``lam_g`` as flat
+            arrays and the solver's statistics.
         """
         args = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
         if lam_x0 is not None:
@@ -107,4 +111,4 @@ class NLPSolver:
         if not stats["success"] and self.fallback is not None:
             result, stats = self.fallback.solve(**args)
             return result, {**stats, "fallback": True}
-        return {key: np.asarray(raw[key]).ravel() for key in ("x", "lam_x", "lam_g")}, stats
+        return {key: np.asarray(raw[key]).ravel() for key in ("x", "f", "lam_x", "lam_g")}, stats

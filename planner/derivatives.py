@@ -1,0 +1,194 @@
+r"""The lap NLP's derivatives from one node's, compiled to C.
+
+The lap NLP (:class:`planner.ocp.LapOCP`) is a sum of node terms, node ``k`` coupled
+only to node ``k + 1`` (:func:`planner.ocp.lap_node_function`). CasADi's default
+oracle differentiates the whole flattened lap instead: about 400,000 SX instructions
+for the Lagrangian Hessian at 5 m, evaluated in CasADi's virtual machine, and too
+large to compile (gcc ran 220 s at ``-O1`` and was killed). Here the gradient,
+Jacobian and Hessian of *one* node's terms are generated and compiled once (a few
+hundred lines of C, under a second of gcc, cached on disk), mapped over the nodes, and
+scattered into the lap's sparse matrices by a constant matrix. They are handed to
+``nlpsol`` as its ``grad_f``, ``jac_g`` and ``hess_lag`` options; the problem itself
+(cost, constraints, bounds) is unchanged.
+
+A compiled library depends on the node function (model and limits) and on the number
+of nodes (the mapping's loop is compiled too: 0.82x the symbolic oracle's solve time
+against 0.87x with the loop in CasADi's virtual machine), not on the track's curvature,
+which enters as an input.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sps
+
+Array = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+#: Where compiled libraries are kept unless ``PKPBO_COMPILE_CACHE`` names a folder.
+DEFAULT_COMPILE_CACHE = Path.home() / ".cache" / "botorch-pkpbo" / "compiled"
+COMPILE_FLAGS = ("-O2", "-fPIC", "-shared")
+
+
+class CompileError(RuntimeError):
+    r"""No C compiler, or the generated code did not compile."""
+
+
+def c_compiler() -> str | None:
+    r"""The C compiler used (``$CC``, else ``gcc``, else ``cc``), or ``None`` if none is found."""
+    for candidate in (os.environ.get("CC"), "gcc", "cc"):
+        if candidate and shutil.which(candidate):
+            return candidate
+    return None
+
+
+def compile_cache_dir() -> Path:
+    r"""``$PKPBO_COMPILE_CACHE`` if set, else :data:`DEFAULT_COMPILE_CACHE`."""
+    return Path(os.environ.get("PKPBO_COMPILE_CACHE", DEFAULT_COMPILE_CACHE))
+
+
+def compile_functions(functions: list[ca.Function], cache_dir: Path | None = None) -> dict[str, ca.Function]:
+    r"""Generate C for ``functions``, compile it once, and load the compiled functions.
+
+    The library's file name is a hash of the generated code and the compiler command,
+    so a changed function is compiled anew and an unchanged one is loaded. It is
+    written under a temporary name and renamed, so processes that compile the same
+    code at once (bank workers) never load a half-written file.
+
+    Args:
+        functions: CasADi functions (distinct names).
+        cache_dir: Folder of compiled libraries (default :func:`compile_cache_dir`).
+
+    Returns:
+        ``name -> ca.external`` for each function.
+
+    Raises:
+        CompileError: No C compiler is found, or compiling failed (its message included).
+    """
+    compiler = c_compiler()
+    if compiler is None:
+        raise CompileError("no C compiler found (set CC, or install gcc)")
+    generator = ca.CodeGenerator("pkpbo_nodes.c")
+    for function in functions:
+        generator.add(function)
+    source = generator.dump()
+    key = hashlib.sha256("\n".join([source, compiler, *COMPILE_FLAGS]).encode()).hexdigest()[:16]
+    folder = Path(cache_dir) if cache_dir is not None else compile_cache_dir()
+    library = folder / f"pkpbo_nodes_{key}.so"
+    if not library.exists():
+        _compile(source, compiler, library)
+    return {function.name(): ca.external(function.name(), str(library)) for function in functions}
+
+
+def _compile(source: str, compiler: str, library: Path) -> None:
+    library.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=library.parent) as work:
+        c_file, partial = Path(work) / "nodes.c", Path(work) / library.name
+        c_file.write_text(source)
+        try:
+            run = subprocess.run([compiler, *COMPILE_FLAGS, str(c_file), "-o", str(partial)],
+                                 capture_output=True, text=True, timeout=300)
+        except (OSError, subprocess.TimeoutExpired) as error:
+            raise CompileError(f"{compiler} failed to run: {error}") from error
+        if run.returncode != 0:
+            raise CompileError(f"{compiler} exited with {run.returncode}: {run.stderr.strip()[-2000:]}")
+        os.replace(partial, library)
+
+
+def _lap_index(local: IntArray, n_nodes: int, n_vars: int) -> IntArray:
+    r"""``N x len(local)``: the lap variable of each ``z`` index of each node (node ``N`` is ``0``)."""
+    k = np.arange(n_nodes)[:, None]
+    return ((k + local // n_vars) % n_nodes) * n_vars + local % n_vars
+
+
+def _scatter(lap_row: IntArray, lap_col: IntArray, shape: tuple[int, int], upper: bool) -> tuple[ca.Sparsity, ca.DM]:
+    r"""The lap matrix's sparsity and the constant ``A`` with ``nonzeros = A @ node_nonzeros``.
+
+    Args:
+        lap_row: ``N x nnz``: the lap row of each node's local nonzero.
+        lap_col: ``N x nnz``: its lap column.
+        shape: The lap matrix's shape.
+        upper: Keep only the upper triangle (a symmetric Hessian); entries that two
+            nodes share are summed.
+
+    Returns:
+        ``(sparsity, A)``; ``node_nonzeros`` are the nodes' local nonzeros, node after node.
+    """
+    n_nodes, nnz = lap_row.shape
+    source = np.arange(n_nodes * nnz).reshape(n_nodes, nnz)
+    keep = lap_row <= lap_col if upper else np.ones(lap_row.shape, dtype=bool)
+    lap_row, lap_col, source = lap_row[keep], lap_col[keep], source[keep]
+    linear, position = np.unique(lap_col * shape[0] + lap_row, return_inverse=True)
+    sparsity = ca.Sparsity.triplet(shape[0], shape[1], (linear % shape[0]).tolist(), (linear // shape[0]).tolist())
+    A = sps.csc_matrix((np.ones(source.size), (position, source)), shape=(linear.size, n_nodes * nnz))
+    return sparsity, ca.DM(ca.Sparsity(A.shape[0], A.shape[1], A.indptr.tolist(), A.indices.tolist()), A.data)
+
+
+def lap_derivatives(
+    node: ca.Function, n_nodes: int, node_data: Array, h: float, cache_dir: Path | None = None,
+) -> dict[str, ca.Function]:
+    r"""``nlpsol`` options ``grad_f``, ``jac_g`` and ``hess_lag`` of the lap NLP, compiled.
+
+    Args:
+        node: :func:`planner.ocp.lap_node_function` (``z, kappa_ref, h, theta -> cost, g``).
+        n_nodes: ``N``.
+        node_data: ``2 x N`` reference curvatures (``LapOCP.node_kappa_ref``).
+        h: Step length (m).
+        cache_dir: Folder of compiled libraries.
+
+    Returns:
+        The three functions, with the signatures of CasADi's own ``nlp_grad_f``,
+        ``nlp_jac_g`` and ``nlp_hess_l``.
+
+    Raises:
+        CompileError: If the node derivatives cannot be compiled.
+    """
+    z, kappa_ref, step, theta = (node.sx_in(i) for i in range(4))
+    cost, g = node(z, kappa_ref, step, theta)
+    n_vars, n_g = z.numel() // 2, g.numel()
+    sigma, lam = ca.SX.sym("sigma"), ca.SX.sym("lam", n_g)
+    hessian = ca.hessian(sigma * cost + ca.dot(lam, g), z)[0]
+    jacobian = ca.jacobian(g, z)
+    nonzeros = lambda matrix: ca.vertcat(*matrix.nonzeros())  # noqa: E731
+    inputs = [z, kappa_ref, step, theta]
+    local = [
+        ca.Function("lap_node_grad", inputs, [cost, ca.gradient(cost, z)]),
+        ca.Function("lap_node_jac", inputs, [g, nonzeros(jacobian)]),
+        ca.Function("lap_node_hess", [*inputs, sigma, lam], [nonzeros(hessian)]),
+    ]
+    mapped = [f.map(n_nodes, "serial") for f in local]
+    compiled = compile_functions(mapped, cache_dir)
+    grad_nodes, jac_nodes, hess_nodes = (compiled[f.name()] for f in mapped)
+
+    x, p = ca.MX.sym("x", n_vars * n_nodes), ca.MX.sym("p", theta.numel())
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g * n_nodes)
+    X = ca.reshape(x, n_vars, n_nodes)
+    Z = ca.vertcat(X, ca.horzcat(X[:, 1:], X[:, :1]))
+    data = (Z, ca.DM(node_data), ca.DM(h), p)
+
+    costs, G = grad_nodes(*data)
+    gradient = ca.vec(G[:n_vars, :] + ca.horzcat(G[n_vars:, -1:], G[n_vars:, :-1]))  # node k's and k-1's share
+    jac_rows, jac_cols = (np.asarray(i, dtype=np.int64) for i in jacobian.sparsity().get_triplet())
+    constraint_row = jac_rows[None, :] * n_nodes + np.arange(n_nodes)[:, None]  # g is ordered constraint by constraint
+    jac_sparsity, jac_scatter = _scatter(constraint_row, _lap_index(jac_cols, n_nodes, n_vars),
+                                         (n_g * n_nodes, x.numel()), upper=False)
+    hess_rows, hess_cols = (np.asarray(i, dtype=np.int64) for i in hessian.sparsity().get_triplet())
+    hess_sparsity, hess_scatter = _scatter(_lap_index(hess_rows, n_nodes, n_vars),
+                                           _lap_index(hess_cols, n_nodes, n_vars), (x.numel(), x.numel()), upper=True)
+    constraints, J = jac_nodes(*data)
+    H = hess_nodes(*data, lam_f, ca.reshape(lam_g, n_nodes, n_g).T)
+    return {
+        "grad_f": ca.Function("nlp_grad_f", [x, p], [ca.sum2(costs), gradient], ["x", "p"], ["f", "grad_f_x"]),
+        "jac_g": ca.Function("nlp_jac_g", [x, p], [ca.vec(constraints.T), ca.MX(jac_sparsity, ca.mtimes(jac_scatter, ca.vec(J)))],
+                             ["x", "p"], ["g", "jac_g_x"]),
+        "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.MX(hess_sparsity, ca.mtimes(hess_scatter, ca.vec(H)))],
+                                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+    }
