@@ -66,6 +66,23 @@ def theta_key(theta: Array) -> str:
     return hashlib.sha1(rounded.tobytes()).hexdigest()[:20]
 
 
+def worker_context() -> multiprocessing.context.BaseContext:
+    r"""How the bank starts its worker processes: forked from a fork server that has
+    imported only :mod:`planner.bank`, where the platform has one, else spawned.
+
+    A spawned worker re-imports the parent's main script, and the command line's and
+    the benchmarks' import torch and BoTorch: about 2 s per worker before its first
+    solve (more than 20 laps' worth on the 48-theta benchmark bank). A worker forked
+    from the fork server starts with the planner's modules loaded, and never from a
+    parent with threads (torch's), which plain ``fork`` would risk.
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["planner.bank"])
+    return context
+
+
 def solve_in_worker(config: PlannerConfig, theta: Array) -> Trajectory:
     r"""Solve one ``theta`` with the worker process's planner (built once per process)."""
     key = config.key()
@@ -109,7 +126,7 @@ class TrajectoryBank:
         Args:
             thetas: ``n x 5`` weight exponents.
             executor: Any ``concurrent.futures.Executor``; by default a process pool
-                of ``workers`` (default: all cores) spawned processes.
+                of ``workers`` (default: all cores) processes (:func:`worker_context`).
             workers: Size of the default pool.
             progress: Show a tqdm progress bar.
 
@@ -121,8 +138,7 @@ class TrajectoryBank:
         if todo:
             own = executor is None
             if own:
-                context = multiprocessing.get_context("spawn")
-                executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=context)
+                executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=worker_context())
             try:
                 futures: dict[Future, Array] = {
                     executor.submit(solve_in_worker, self.config, theta): theta for theta in todo
