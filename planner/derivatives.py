@@ -33,8 +33,6 @@ import scipy.sparse as sps
 
 Array = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
-#: Where compiled libraries are kept unless ``PKPBO_COMPILE_CACHE`` names a folder.
-DEFAULT_COMPILE_CACHE = Path.home() / ".cache" / "botorch-pkpbo" / "compiled"
 COMPILE_FLAGS = ("-O2", "-fPIC", "-shared")
 
 
@@ -51,8 +49,12 @@ def c_compiler() -> str | None:
 
 
 def compile_cache_dir() -> Path:
-    r"""``$PKPBO_COMPILE_CACHE`` if set, else :data:`DEFAULT_COMPILE_CACHE`."""
-    return Path(os.environ.get("PKPBO_COMPILE_CACHE", DEFAULT_COMPILE_CACHE))
+    r"""Where compiled libraries are kept: ``$PKPBO_COMPILE_CACHE`` if set, else
+    ``botorch-pkpbo/compiled`` in the user's cache folder (``$XDG_CACHE_HOME``, else
+    ``~/.cache``)."""
+    if "PKPBO_COMPILE_CACHE" in os.environ:
+        return Path(os.environ["PKPBO_COMPILE_CACHE"])
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "botorch-pkpbo" / "compiled"
 
 
 def compile_functions(functions: list[ca.Function], cache_dir: Path | None = None) -> dict[str, ca.Function]:
@@ -71,7 +73,8 @@ def compile_functions(functions: list[ca.Function], cache_dir: Path | None = Non
         ``name -> ca.external`` for each function.
 
     Raises:
-        CompileError: No C compiler is found, or compiling failed (its message included).
+        CompileError: No C compiler is found, compiling failed (its message included),
+            or the library cannot be written.
     """
     compiler = c_compiler()
     if compiler is None:
@@ -84,7 +87,10 @@ def compile_functions(functions: list[ca.Function], cache_dir: Path | None = Non
     folder = Path(cache_dir) if cache_dir is not None else compile_cache_dir()
     library = folder / f"pkpbo_nodes_{key}.so"
     if not library.exists():
-        _compile(source, compiler, library)
+        try:
+            _compile(source, compiler, library)
+        except OSError as error:  # an unwritable cache folder, a full disk
+            raise CompileError(f"cannot write the compiled library to {folder}: {error}") from error
     return {function.name(): ca.external(function.name(), str(library)) for function in functions}
 
 

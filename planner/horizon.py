@@ -59,6 +59,8 @@ class HorizonOCP:
         self.nlp, self.is_equality = self._nlp()
         self.lbg = np.where(self.is_equality, 0.0, -np.inf)
         self.ubg = np.where(self.is_equality, 0.0, 1.0)
+        self._fixed_lower, self._fixed_upper = self._fixed_bounds()
+        self._d_index = np.array([self._stage(k) + STATES.index("d") for k in range(horizon + 1)])
 
     def _nlp(self) -> tuple[dict, Array]:
         H, m = self.horizon, self.model
@@ -118,6 +120,14 @@ class HorizonOCP:
         Returns:
             ``(lbx, ubx)``.
         """
+        lower, upper = self._fixed_lower.copy(), self._fixed_upper.copy()
+        lower[self._d_index], upper[self._d_index] = d_min, d_max
+        upper[self._stage(self.horizon)] = np.clip(v_terminal_max, self.limits.v_min, self.limits.v_max) ** 2
+        lower[:N_X] = upper[:N_X] = x0
+        return lower, upper
+
+    def _fixed_bounds(self) -> tuple[Array, Array]:
+        r"""The bounds that are the same in every window (all but ``d``, ``x_0`` and ``v_H``)."""
         lim, H, h = self.limits, self.horizon, self.h
         shared = node_bounds(lim)
         carried = {  # the carried previous-step values are only loosely bounded
@@ -125,17 +135,11 @@ class HorizonOCP:
             "a_y_prev": (-2 * lim.a_y_max, 2 * lim.a_y_max),
             "dt_prev": (0.5 * h / lim.v_max, 10 * h / lim.v_min),
         }
-        lower, upper = np.empty(self.n_w), np.empty(self.n_w)
-        for k in range(H + 1):
-            i = self._stage(k)
-            state_bounds = {**shared, **carried, "d": (d_min[k], d_max[k])}
-            lower[i:i + N_X], upper[i:i + N_X] = np.array([state_bounds[name] for name in STATES]).T
-            if k < H:
-                lower[i + N_X:i + N_X + N_U], upper[i + N_X:i + N_X + N_U] = np.array(
-                    [shared[name] for name in INPUTS]).T
-        terminal = np.clip(v_terminal_max, lim.v_min, lim.v_max) ** 2
-        upper[self._stage(H)] = terminal
-        lower[:N_X] = upper[:N_X] = x0
+        state_bounds = np.array([{**shared, **carried, "d": (-np.inf, np.inf)}[name] for name in STATES]).T
+        input_bounds = np.array([shared[name] for name in INPUTS]).T
+        stage = np.hstack([state_bounds, input_bounds])
+        lower = np.concatenate([np.tile(stage[0], H), state_bounds[0]])
+        upper = np.concatenate([np.tile(stage[1], H), state_bounds[1]])
         return lower, upper
 
     def shift(self, w: Array) -> Array:

@@ -111,3 +111,11 @@ def test_a_compiled_library_is_reused_not_recompiled(monkeypatch, tmp_path):
     other = ca.Function("thrice", [x], [3 * x + 1])
     with pytest.raises(AssertionError, match="compiled again"):
         compile_functions([other], tmp_path)
+
+
+def test_an_unwritable_cache_folder_is_a_compile_error(tmp_path):
+    blocked = tmp_path / "a-file"
+    blocked.write_text("not a folder")
+    function = ca.Function("once", [x := ca.SX.sym("x")], [x])
+    with pytest.raises(CompileError, match="cannot write the compiled library"):
+        compile_functions([function], blocked / "compiled")
