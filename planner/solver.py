@@ -51,9 +51,9 @@ IPOPT_WINDOW_OPTIONS = {
 #: the central path (small barrier, bound pushes) instead of Ipopt's default ``mu_init
 #: = 0.1``, which throws a good guess away. The best of the settings tried (``mu_init``
 #: 1e-4 / 1e-6, primal only), but **no faster than a cold solve** from a grid neighbour
-#: (one grid step = a factor 10 in one weight): 1.2x the cold time, 37 vs 32 iterations
-#: over 100 random pairs on the built-in course (``benchmarks/bench_planner.py``,
-#: ``warm_*`` keys).
+#: (one grid step = a factor 10 in one weight): 1.3x the cold time, 35.5 vs 29 median
+#: iterations over 100 random pairs on the built-in course (``benchmarks/bench_planner.py``,
+#: ``warm_*`` keys; 1.2x, 37 vs 32, before the cold lap's ``barrier_tol_factor``).
 IPOPT_WARM_OPTIONS = {
     **IPOPT_OPTIONS, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
     "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
