@@ -42,7 +42,7 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from pkpbo.pipeline import DEFAULT_CACHE
+from pkpbo.pipeline import DEFAULT_CACHE, grid_bank
 from pkpbo.study import report
 from pkpbo.study.experiment import QUICK, git_commit, method_runner
 from pkpbo.study.setup import StudyConfig, StudySetup, build_setup
@@ -361,12 +361,23 @@ def _write_runs_commits(folder: Path, commits: dict[str, str | None]) -> None:
     (folder / "runs_commit.txt").unlink(missing_ok=True)  # the single-commit file it replaces
 
 
+def _one_config_per_bank(configs: list[StudyConfig]) -> list[StudyConfig]:
+    r"""One of ``configs`` for each distinct trajectory bank (the cases share theirs)."""
+    banks: dict[str, StudyConfig] = {}
+    for config in configs:
+        banks.setdefault(config.key("track", "step_m", "points_per_dim", "free_dims", "fixed_theta"), config)
+    return list(banks.values())
+
+
 def _run_all(base: StudyConfig, methods: list[str], chosen: list[Case], folder: Path, cache: Path,
              workers: int) -> None:
     jobs = [(case, method, trial) for trial in range(base.trials) for case in chosen for method in methods]
     todo = [(c, m, t) for c, m, t in jobs if not (folder / "runs" / c.name / f"{m}-trial{t}.csv").exists()]
     if not todo:
         return
+    for config in _one_config_per_bank([c.config(base) for c, _, _ in todo]):
+        # on all workers, before the setups: setups running side by side would each solve the same bank
+        grid_bank(config.planner_spec, config.space, config.points_per_dim, cache, workers=workers)
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         needed = {c.config(base).passenger_style + "|" + ",".join(c.dm_styles): c for c, _, _ in todo}

@@ -1,3 +1,4 @@
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -6,6 +7,7 @@ import pytest
 
 from pkpbo.study import scorecard
 from pkpbo.study.scorecard import MISLEADING_DM, STYLES, cases, final_recommendation_metrics, markdown
+from pkpbo.study.setup import StudyConfig
 
 
 def test_cases_cover_every_passenger_and_the_misleading_prior_at_both_noise_levels():
@@ -68,3 +70,12 @@ def test_scorecard_refuses_unknown_cases_and_methods(tmp_path, capsys, argv, mat
         scorecard.main(argv + ["--output", str(tmp_path)])
     assert match in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()
+
+
+def test_every_case_shares_one_bank_which_is_built_once_before_the_setups():
+    base = StudyConfig()
+    configs = [case.config(base) for case in scorecard.cases()]
+    assert len({c.passenger_style for c in configs}) > 1
+    assert scorecard._one_config_per_bank(configs) == [configs[0]]
+    coarser = [replace(c, step_m=10.0) for c in configs[:2]]
+    assert len(scorecard._one_config_per_bank(configs + coarser)) == 2
