@@ -1,14 +1,19 @@
+import os
+
 import casadi as ca
 import numpy as np
 import pytest
 
 from planner import LapPlanner, Track
 from planner import derivatives as derivatives_module
-from planner.derivatives import CompileError, compile_functions, lap_derivatives
+from planner.derivatives import CompileError, c_compiler, compile_functions, lap_derivatives
 from planner.ocp import LapOCP
 from planner.solver import IPOPT_OPTIONS
 
 STEP = 20.0
+#: CI installs gcc and sets PKPBO_REQUIRE_COMPILER, so these never skip there.
+needs_compiler = pytest.mark.skipif(c_compiler() is None and not os.environ.get("PKPBO_REQUIRE_COMPILER"),
+                                    reason="no C compiler on this machine")
 
 
 @pytest.fixture(scope="module")
@@ -37,6 +42,7 @@ def _dense(value):
     return np.asarray(ca.densify(ca.DM(value)))
 
 
+@needs_compiler
 @pytest.mark.parametrize("seed", [0, 1])
 def test_compiled_derivatives_equal_casadis_own(ocp, casadi_oracle, compiled, seed):
     x, theta, lam_g, lam_f = _point(ocp, seed)
@@ -55,6 +61,7 @@ def test_compiled_derivatives_equal_casadis_own(ocp, casadi_oracle, compiled, se
             np.testing.assert_allclose(have, want, rtol=1e-10, atol=1e-9 * max(1.0, np.abs(want).max()))
 
 
+@needs_compiler
 def test_compiled_hessian_is_the_upper_triangle(ocp, compiled):
     x, theta, lam_g, lam_f = _point(ocp, 2)
     hessian = ca.DM(compiled["hess_lag"](x, theta, lam_f, lam_g))
@@ -62,6 +69,7 @@ def test_compiled_hessian_is_the_upper_triangle(ocp, compiled):
     assert np.all(np.asarray(rows) <= np.asarray(cols))
 
 
+@needs_compiler
 def test_compiled_and_symbolic_planners_plan_the_same_lap():
     track = Track.handling_course()
     symbolic = LapPlanner(track, step_m=STEP, derivatives="symbolic")
@@ -97,6 +105,7 @@ def test_a_failing_compiler_is_reported_with_its_output(monkeypatch, tmp_path):
     assert list(tmp_path.iterdir()) == []  # no half-written library is left behind
 
 
+@needs_compiler
 def test_a_compiled_library_is_reused_not_recompiled(monkeypatch, tmp_path):
     function = ca.Function("thrice", [x := ca.SX.sym("x")], [3 * x])
     assert float(compile_functions([function], tmp_path)["thrice"](2.0)) == 6.0
@@ -113,7 +122,8 @@ def test_a_compiled_library_is_reused_not_recompiled(monkeypatch, tmp_path):
         compile_functions([other], tmp_path)
 
 
-def test_an_unwritable_cache_folder_is_a_compile_error(tmp_path):
+def test_an_unwritable_cache_folder_is_a_compile_error(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", "true")  # found, and never run: writing fails first
     blocked = tmp_path / "a-file"
     blocked.write_text("not a folder")
     function = ca.Function("once", [x := ca.SX.sym("x")], [x])
