@@ -4,10 +4,9 @@ Measures, in one run:
 
 * full-lap (periodic NLP, Ipopt) solve time over the 32 box corners and 100 random
   thetas: median, failures, and the largest Euler vs trapezoidal lap-time deviation;
-* the cold full-lap solve against the previous release's on the same thetas (its
-  CasADi-generated derivatives and Ipopt options), interleaved theta by theta, with
-  the symbolic derivatives and the new options alone in between, and the time to
-  build each planner's lap NLP;
+* the cold full-lap solve with compiled derivatives against the previous releases'
+  (CasADi's symbolic derivatives, the same Ipopt options) on the same thetas,
+  interleaved theta by theta, and the time to build each planner's lap NLP;
 * warm starts: for ``--warm-pairs`` random grid points of the 5^5 grid and a neighbour
   one grid step away in one coordinate, the neighbour's cold solve against its solve
   warm-started from the grid point's lap (same thetas, same run): medians, their
@@ -40,7 +39,7 @@ from botorch_pkpbo.prior_data import grid
 from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Track
 from planner.bank import PlannerConfig, TrajectoryBank
 from planner.ocp import LapOCP
-from planner.solver import IPOPT_OPTIONS, NLPSolver
+from planner.solver import NLPSolver
 
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_planner.json"
 
@@ -70,24 +69,17 @@ def full_laps(planner: LapPlanner, thetas: np.ndarray) -> dict:
     }
 
 
-def _lap_solver(track: Track, step_m: float, name: str) -> tuple[LapOCP, NLPSolver]:
-    if name == "previous":  # the first releases' lap: CasADi's derivatives, IPOPT_OPTIONS
-        ocp = LapOCP(track, step_m)
-        return ocp, NLPSolver("lap", ocp.nlp, "ipopt", IPOPT_OPTIONS)
-    planner = LapPlanner(track, step_m, derivatives=name)
-    return planner.lap_ocp, planner.lap_solver
-
-
 def _lap_solvers(track: Track, step_m: float) -> dict[str, tuple[LapOCP, NLPSolver, float]]:
-    r"""The lap solvers compared, with the time to build each (median of 3; compiled code is cached)."""
+    r"""The symbolic lap (the previous releases') and the compiled one, with the time to build
+    each (median of 3; the compiled library is cached after the first)."""
     solvers = {}
-    for name in ("previous", "symbolic", "compiled"):
+    for name in ("symbolic", "compiled"):
         builds = []
         for _ in range(3):
             start = time.perf_counter()
-            ocp, solver = _lap_solver(track, step_m, name)
+            planner = LapPlanner(track, step_m, derivatives=name)
             builds.append(time.perf_counter() - start)
-        solvers[name] = (ocp, solver, statistics.median(builds))
+        solvers[name] = (planner.lap_ocp, planner.lap_solver, statistics.median(builds))
     return solvers
 
 
@@ -97,7 +89,7 @@ def cold_against_previous(track: Track, step_m: float, thetas: np.ndarray) -> di
     iterations = {name: [] for name in solvers}
     objectives = {name: [] for name in solvers}
     failures = dict.fromkeys(solvers, 0)
-    for i, theta in enumerate(tqdm(thetas, desc="cold: previous vs now")):
+    for i, theta in enumerate(tqdm(thetas, desc="cold: symbolic vs compiled")):
         order = list(solvers) if i % 2 == 0 else list(solvers)[::-1]  # alternate, so drift hits all alike
         for name in order:
             ocp, solver, _ = solvers[name]
@@ -109,10 +101,9 @@ def cold_against_previous(track: Track, step_m: float, thetas: np.ndarray) -> di
             objectives[name].append(float(result["f"][0]))
     out = {name: {"median_solve_s": statistics.median(times[name]), "median_iterations": statistics.median(iterations[name]),
                   "failures": failures[name], "nlp_build_s": solvers[name][2]} for name in solvers}
-    previous = np.array(objectives["previous"])
-    for name in ("symbolic", "compiled"):
-        out[name]["over_previous"] = out[name]["median_solve_s"] / out["previous"]["median_solve_s"]
-        out[name]["max_objective_difference"] = float(np.max(np.abs(np.array(objectives[name]) / previous - 1)))
+    out["compiled"]["over_symbolic"] = out["compiled"]["median_solve_s"] / out["symbolic"]["median_solve_s"]
+    out["compiled"]["max_objective_difference"] = float(np.max(np.abs(
+        np.array(objectives["compiled"]) / np.array(objectives["symbolic"]) - 1)))
     return out
 
 
@@ -207,7 +198,7 @@ def main() -> None:
     # the default window solver (FATROP, Ipopt fallback), and Ipopt's, the default until round 2
     result["closed_loop_s_per_lap"] = result["closed_loop"]["fatrop"]["median_lap_wall_s"]
     result["closed_loop_ipopt_s_per_lap"] = result["closed_loop"]["ipopt"]["median_lap_wall_s"]
-    result["cold_over_previous"] = result["cold_vs_previous"]["compiled"]["over_previous"]
+    result["cold_over_previous"] = result["cold_vs_previous"]["compiled"]["over_symbolic"]
     result["bank_thetas_per_s"] = {str(b["workers"]): b["thetas_per_s"] for b in result["bank"]}
     print(json.dumps(result, indent=2))
     args.output.parent.mkdir(parents=True, exist_ok=True)

@@ -11,10 +11,12 @@ scattered into the lap's sparse matrices by a constant matrix. They are handed t
 ``nlpsol`` as its ``grad_f``, ``jac_g`` and ``hess_lag`` options; the problem itself
 (cost, constraints, bounds) is unchanged.
 
-A compiled library depends on the node function (model and limits) and on the number
-of nodes (the mapping's loop is compiled too: 0.82x the symbolic oracle's solve time
-against 0.87x with the loop in CasADi's virtual machine), not on the track's curvature,
-which enters as an input.
+A lap solve takes about 0.85x the time with CasADi's own derivatives, with the same
+iterates up to rounding (``benchmarks/bench_planner.py``, ``cold_vs_previous``); what
+is left is mostly Ipopt's linear algebra (MUMPS). A compiled library depends on the node
+function (model and limits) and on the number of nodes, because the loop over the nodes
+is compiled too (with the loop in CasADi's virtual machine a solve took 0.87x instead of
+0.83x, 40 thetas, one run each), but not on the track's curvature, which is an input.
 """
 
 from __future__ import annotations

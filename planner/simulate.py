@@ -16,7 +16,7 @@ from planner.model import SpatialKinematicModel
 from planner.ocp import LapOCP, safe_speed
 from planner.solver import (
     FATROP_OPTIONS,
-    IPOPT_LAP_OPTIONS,
+    IPOPT_OPTIONS,
     IPOPT_WARM_OPTIONS,
     IPOPT_WINDOW_OPTIONS,
     SOLVERS,
@@ -78,7 +78,7 @@ class LapPlanner:
         self._derivative_options = self._lap_derivatives(derivatives)
         #: ``"compiled"`` or ``"symbolic"``: how this planner's lap derivatives are evaluated.
         self.derivatives = "compiled" if self._derivative_options else "symbolic"
-        self.lap_solver = NLPSolver("lap", self.lap_ocp.nlp, "ipopt", {**IPOPT_LAP_OPTIONS, **self._derivative_options})
+        self.lap_solver = NLPSolver("lap", self.lap_ocp.nlp, "ipopt", {**IPOPT_OPTIONS, **self._derivative_options})
         self._lap_warm_solver: NLPSolver | None = None  # built on the first warm start
         self.grid = self.lap_ocp.grid
         self._horizons: dict[int, tuple[HorizonOCP, NLPSolver]] = {}

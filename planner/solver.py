@@ -16,6 +16,12 @@ import numpy.typing as npt
 
 Array = npt.NDArray[np.float64]
 
+#: The full lap (and the base of the other Ipopt settings). ``barrier_tol_factor = 100``
+#: (Ipopt: 10) would solve the cold lap in 29 instead of 31 median iterations, 0.88-0.95x
+#: the time over the 132 benchmark thetas, but it moves laps by up to 1.4e-6, and that
+#: was enough to change the committed scorecard's runs from their second answer on
+#: (``loo-brisk-none``, all 5 trials of ``pk_pbo``), so it is not used. ``tol = 1e-6``
+#: (0.87x) moves laps by 2e-5.
 IPOPT_OPTIONS = {
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
@@ -24,10 +30,6 @@ IPOPT_OPTIONS = {
     "ipopt.tol": 1e-8,
     "ipopt.max_iter": 1000,
 }
-#: The full lap, solved cold. ``barrier_tol_factor = 100`` (Ipopt: 10) leaves each barrier
-#: subproblem once its error is below ``100 mu``: over the 132 benchmark thetas 29 instead
-#: of 31 median iterations, 0.88x the time, 0 failures, objectives within 1.4e-6.
-IPOPT_LAP_OPTIONS = {**IPOPT_OPTIONS, "ipopt.barrier_tol_factor": 100}
 #: FATROP on receding-horizon windows. At ``tol = 1e-7`` FATROP reached the solution
 #: of some windows (primal infeasibility 1e-13, dual 5e-8) and then, short of its
 #: complementarity tolerance, its inertia correction regularized the Hessian by up to
@@ -51,9 +53,9 @@ IPOPT_WINDOW_OPTIONS = {
 #: the central path (small barrier, bound pushes) instead of Ipopt's default ``mu_init
 #: = 0.1``, which throws a good guess away. The best of the settings tried (``mu_init``
 #: 1e-4 / 1e-6, primal only), but **no faster than a cold solve** from a grid neighbour
-#: (one grid step = a factor 10 in one weight): 1.3x the cold time, 35.5 vs 29 median
+#: (one grid step = a factor 10 in one weight): 1.2x the cold time, 37 vs 32 median
 #: iterations over 100 random pairs on the built-in course (``benchmarks/bench_planner.py``,
-#: ``warm_*`` keys; 1.2x, 37 vs 32, before the cold lap's ``barrier_tol_factor``).
+#: ``warm_*`` keys).
 IPOPT_WARM_OPTIONS = {
     **IPOPT_OPTIONS, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
     "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
