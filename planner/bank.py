@@ -68,13 +68,15 @@ def theta_key(theta: Array) -> str:
 
 def worker_context() -> multiprocessing.context.BaseContext:
     r"""How the bank starts its worker processes: forked from a fork server that has
-    imported only :mod:`planner.bank`, where the platform has one, else spawned.
+    imported :mod:`planner.bank`, where the platform has one, else spawned.
 
-    A spawned worker re-imports the parent's main script, and the command line's and
-    the benchmarks' import torch and BoTorch: about 2 s per worker before its first
-    solve (more than 20 laps' worth on the 48-theta benchmark bank). A worker forked
-    from the fork server starts with the planner's modules loaded, and never from a
-    parent with threads (torch's), which plain ``fork`` would risk.
+    A spawned worker starts a fresh interpreter and imports the planner (CasADi, pandas,
+    pyarrow). A worker forked from the fork server has those imported already, and it is
+    never forked from a parent with threads (torch's), which plain ``fork`` would risk.
+    Either way it re-runs the parent's main script, as multiprocessing does for every
+    start method but ``fork``. Measured with a main script that imports torch, like the
+    command line's: starting 2 workers and solving one lap in each took 2.7 s (1.7 s once
+    the fork server runs) against 3.2-3.4 s spawned.
     """
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")

@@ -140,10 +140,6 @@ def weights(theta: ca.SX) -> ca.SX:
     return ca.exp(math.log(10.0) * theta)
 
 
-#: Number of constraints per lap node: three dynamics residuals and the friction ellipse.
-N_NODE_CONSTRAINTS = 4
-
-
 def lap_node_function(model: SpatialKinematicModel, limits: Limits) -> ca.Function:
     r"""One node's share of the lap NLP: its stage cost and its constraints.
 
