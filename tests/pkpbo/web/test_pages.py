@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.pkpbo.web.conftest import wait_for
+from tests.pkpbo.web.conftest import make_session, wait_for
 from tests.pkpbo.web.test_app import free_port, http, rows, start_server, _try
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
@@ -49,9 +49,16 @@ def server(session_file):
 
 
 @pytest.fixture
-def planning_server(session_file):
-    r"""A server that plans the next pair only after the answer, so that planning can be seen."""
-    yield from serving(session_file, "--no-precompute")
+def planning_server(tmp_path):
+    r"""A server that plans the next pair only after the answer, so that planning can be seen.
+
+    Its rides are planned at 2 m steps (1196 nodes), so that planning after an answer
+    lasts seconds, not the fraction of a second a reload takes: at 10 m, with the
+    planner's compiled derivatives, the next pair was ready before the reloaded page
+    asked for it."""
+    path = tmp_path / "alice.pkpbo"
+    make_session(path, step_m=2.0)
+    yield from serving(path, "--no-precompute")
 
 
 def tablet(browser):
