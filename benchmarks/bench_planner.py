@@ -90,7 +90,7 @@ def cold_against_previous(track: Track, step_m: float, thetas: np.ndarray) -> di
     objectives = {name: [] for name in solvers}
     failures = dict.fromkeys(solvers, 0)
     for i, theta in enumerate(tqdm(thetas, desc="cold: symbolic vs compiled")):
-        order = list(solvers) if i % 2 == 0 else list(solvers)[::-1]  # alternate, so drift hits all alike
+        order = list(solvers) if i % 2 == 0 else list(solvers)[::-1]  # alternate, so drift hits both alike
         for name in order:
             ocp, solver, _ = solvers[name]
             start = time.perf_counter()
