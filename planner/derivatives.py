@@ -33,6 +33,8 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sps
 
+from planner.ocp import with_successor
+
 Array = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 COMPILE_FLAGS = ("-O2", "-fPIC", "-shared")
@@ -178,9 +180,7 @@ def lap_derivatives(
 
     x, p = ca.MX.sym("x", n_vars * n_nodes), ca.MX.sym("p", theta.numel())
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g * n_nodes)
-    X = ca.reshape(x, n_vars, n_nodes)
-    Z = ca.vertcat(X, ca.horzcat(X[:, 1:], X[:, :1]))
-    data = (Z, ca.DM(node_data), ca.DM(h), p)
+    data = (with_successor(ca.reshape(x, n_vars, n_nodes)), ca.DM(node_data), ca.DM(h), p)
 
     costs, G = grad_nodes(*data)
     gradient = ca.vec(G[:n_vars, :] + ca.horzcat(G[n_vars:, -1:], G[n_vars:, :-1]))  # node k's and k-1's share

@@ -176,6 +176,12 @@ def lap_node_function(model: SpatialKinematicModel, limits: Limits) -> ca.Functi
                        ["z", "kappa_ref", "h", "theta"], ["cost", "g"])
 
 
+def with_successor(X: ca.SX | ca.MX) -> ca.SX | ca.MX:
+    r"""``2 * 6 x N``: each node's variables stacked on its successor's (node ``N`` is ``0``),
+    the ``z`` of :func:`lap_node_function` for every node."""
+    return ca.vertcat(X, ca.horzcat(X[:, 1:], X[:, :1]))
+
+
 def _fingerprint(*arrays: Array) -> str:
     digest = hashlib.sha256()
     for array in arrays:
@@ -218,8 +224,7 @@ class LapOCP:
     def _nlp(self) -> dict:
         X = ca.SX.sym("X", N_VARS, self.n)
         theta = ca.SX.sym("theta", N_WEIGHTS)
-        cost, constraints = self.node_function.map(self.n)(
-            ca.vertcat(X, ca.horzcat(X[:, 1:], X[:, :1])), self.node_kappa_ref, self.grid.h, theta)
+        cost, constraints = self.node_function.map(self.n)(with_successor(X), self.node_kappa_ref, self.grid.h, theta)
         return {"x": ca.vec(X), "p": theta, "f": ca.sum2(cost), "g": ca.vec(constraints.T)}
 
     def _variable_bounds(self) -> tuple[Array, Array]:
