@@ -4,9 +4,10 @@ Measures, in one run:
 
 * full-lap (periodic NLP, Ipopt) solve time over the 32 box corners and 100 random
   thetas: median, failures, and the largest Euler vs trapezoidal lap-time deviation;
-* the cold full-lap solve with compiled derivatives against the previous releases'
-  (CasADi's symbolic derivatives, the same Ipopt options) on the same thetas,
-  interleaved theta by theta, and the time to build each planner's lap NLP;
+* the cold full-lap solve of the default planner (compiled derivatives, our LDL^T
+  factorization) against the previous releases' (CasADi's symbolic derivatives, MUMPS)
+  and the last release's (compiled derivatives, MUMPS), the same Ipopt options, on the
+  same thetas, interleaved theta by theta, and the time to build each planner's lap NLP;
 * warm starts: for ``--warm-pairs`` random grid points of the 5^5 grid and a neighbour
   one grid step away in one coordinate, the neighbour's cold solve against its solve
   warm-started from the grid point's lap (same thetas, same run): medians, their
@@ -69,15 +70,20 @@ def full_laps(planner: LapPlanner, thetas: np.ndarray) -> dict:
     }
 
 
+#: The lap solvers compared: ``name -> (derivatives, linear_solver)``; the first is the
+#: previous releases', the last the default.
+LAP_SOLVERS = {"symbolic": ("symbolic", "mumps"), "compiled": ("compiled", "mumps"), "compiled_ldl": ("compiled", "ldl")}
+
+
 def _lap_solvers(track: Track, step_m: float) -> dict[str, tuple[LapOCP, NLPSolver, float]]:
-    r"""The symbolic lap (the previous releases') and the compiled one, with the time to build
-    each (median of 3; the compiled library is cached after the first)."""
+    r"""The lap solvers of :data:`LAP_SOLVERS`, with the time to build each (median of 3;
+    the compiled libraries are cached after the first)."""
     solvers = {}
-    for name in ("symbolic", "compiled"):
+    for name, (derivatives, linear_solver) in LAP_SOLVERS.items():
         builds = []
         for _ in range(3):
             start = time.perf_counter()
-            planner = LapPlanner(track, step_m, derivatives=name)
+            planner = LapPlanner(track, step_m, derivatives=derivatives, linear_solver=linear_solver)
             builds.append(time.perf_counter() - start)
         solvers[name] = (planner.lap_ocp, planner.lap_solver, statistics.median(builds))
     return solvers
@@ -89,8 +95,8 @@ def cold_against_previous(track: Track, step_m: float, thetas: np.ndarray) -> di
     iterations = {name: [] for name in solvers}
     objectives = {name: [] for name in solvers}
     failures = dict.fromkeys(solvers, 0)
-    for i, theta in enumerate(tqdm(thetas, desc="cold: symbolic vs compiled")):
-        order = list(solvers) if i % 2 == 0 else list(solvers)[::-1]  # alternate, so drift hits both alike
+    for i, theta in enumerate(tqdm(thetas, desc="cold: " + " vs ".join(solvers))):
+        order = list(solvers) if i % 2 == 0 else list(solvers)[::-1]  # alternate, so drift hits all alike
         for name in order:
             ocp, solver, _ = solvers[name]
             start = time.perf_counter()
@@ -101,9 +107,12 @@ def cold_against_previous(track: Track, step_m: float, thetas: np.ndarray) -> di
             objectives[name].append(float(result["f"][0]))
     out = {name: {"median_solve_s": statistics.median(times[name]), "median_iterations": statistics.median(iterations[name]),
                   "failures": failures[name], "nlp_build_s": solvers[name][2]} for name in solvers}
-    out["compiled"]["over_symbolic"] = out["compiled"]["median_solve_s"] / out["symbolic"]["median_solve_s"]
-    out["compiled"]["max_objective_difference"] = float(np.max(np.abs(
-        np.array(objectives["compiled"]) / np.array(objectives["symbolic"]) - 1)))
+    for name in list(solvers)[1:]:
+        out[name]["over_symbolic"] = out[name]["median_solve_s"] / out["symbolic"]["median_solve_s"]
+        out[name]["max_objective_difference"] = float(np.max(np.abs(
+            np.array(objectives[name]) / np.array(objectives["symbolic"]) - 1)))
+    out["compiled_ldl"]["over_compiled"] = out["compiled_ldl"]["median_solve_s"] / out["compiled"]["median_solve_s"]
+    out["compiled_ldl"]["iterations_equal_to_compiled"] = iterations["compiled_ldl"] == iterations["compiled"]
     return out
 
 
@@ -198,7 +207,7 @@ def main() -> None:
     # the default window solver (FATROP, Ipopt fallback), and Ipopt's, the default until round 2
     result["closed_loop_s_per_lap"] = result["closed_loop"]["fatrop"]["median_lap_wall_s"]
     result["closed_loop_ipopt_s_per_lap"] = result["closed_loop"]["ipopt"]["median_lap_wall_s"]
-    result["cold_over_previous"] = result["cold_vs_previous"]["compiled"]["over_symbolic"]
+    result["cold_over_previous"] = result["cold_vs_previous"]["compiled_ldl"]["over_symbolic"]
     result["bank_thetas_per_s"] = {str(b["workers"]): b["thetas_per_s"] for b in result["bank"]}
     print(json.dumps(result, indent=2))
     args.output.parent.mkdir(parents=True, exist_ok=True)

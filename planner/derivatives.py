@@ -13,7 +13,7 @@ scattered into the lap's sparse matrices by a constant matrix. They are handed t
 
 A lap solve takes about 0.85x the time with CasADi's own derivatives, with the same
 iterates up to rounding (``benchmarks/bench_planner.py``, ``cold_vs_previous``); what
-is left is mostly Ipopt's linear algebra (MUMPS). A compiled library depends on the node
+was left was mostly Ipopt's linear algebra (MUMPS, see :mod:`planner.linear_solver`). A compiled library depends on the node
 function (model and limits) and on the number of nodes, because the loop over the nodes
 is compiled too (with the loop in CasADi's virtual machine a solve took 0.87x instead of
 0.83x, 40 thetas, one run each), but not on the track's curvature, which is an input.
@@ -21,11 +21,6 @@ is compiled too (with the loop in CasADi's virtual machine a solve took 0.87x in
 
 from __future__ import annotations
 
-import hashlib
-import os
-import shutil
-import subprocess
-import tempfile
 from pathlib import Path
 
 import casadi as ca
@@ -33,84 +28,11 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sps
 
+from planner.compiling import compile_functions
 from planner.ocp import with_successor
 
 Array = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
-COMPILE_FLAGS = ("-O2", "-fPIC", "-shared")
-
-
-class CompileError(RuntimeError):
-    r"""No C compiler, or the generated code did not compile."""
-
-
-def c_compiler() -> str | None:
-    r"""The C compiler used (``$CC``, else ``gcc``, else ``cc``), or ``None`` if none is found."""
-    for candidate in (os.environ.get("CC"), "gcc", "cc"):
-        if candidate and shutil.which(candidate):
-            return candidate
-    return None
-
-
-def compile_cache_dir() -> Path:
-    r"""Where compiled libraries are kept: ``$PKPBO_COMPILE_CACHE`` if set, else
-    ``botorch-pkpbo/compiled`` in the user's cache folder (``$XDG_CACHE_HOME``, else
-    ``~/.cache``)."""
-    if "PKPBO_COMPILE_CACHE" in os.environ:
-        return Path(os.environ["PKPBO_COMPILE_CACHE"])
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "botorch-pkpbo" / "compiled"
-
-
-def compile_functions(functions: list[ca.Function], cache_dir: Path | None = None) -> dict[str, ca.Function]:
-    r"""Generate C for ``functions``, compile it once, and load the compiled functions.
-
-    The library's file name is a hash of the generated code and the compiler command,
-    so a changed function is compiled anew and an unchanged one is loaded. It is
-    written under a temporary name and renamed, so processes that compile the same
-    code at once (bank workers) never load a half-written file.
-
-    Args:
-        functions: CasADi functions (distinct names).
-        cache_dir: Folder of compiled libraries (default :func:`compile_cache_dir`).
-
-    Returns:
-        ``name -> ca.external`` for each function.
-
-    Raises:
-        CompileError: No C compiler is found, compiling failed (its message included),
-            or the library cannot be written.
-    """
-    compiler = c_compiler()
-    if compiler is None:
-        raise CompileError("no C compiler found (set CC, or install gcc)")
-    generator = ca.CodeGenerator("pkpbo_nodes.c")
-    for function in functions:
-        generator.add(function)
-    source = generator.dump()
-    key = hashlib.sha256("\n".join([source, compiler, *COMPILE_FLAGS]).encode()).hexdigest()[:16]
-    folder = Path(cache_dir) if cache_dir is not None else compile_cache_dir()
-    library = folder / f"pkpbo_nodes_{key}.so"
-    if not library.exists():
-        try:
-            _compile(source, compiler, library)
-        except OSError as error:  # an unwritable cache folder, a full disk
-            raise CompileError(f"cannot write the compiled library to {folder}: {error}") from error
-    return {function.name(): ca.external(function.name(), str(library)) for function in functions}
-
-
-def _compile(source: str, compiler: str, library: Path) -> None:
-    library.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=library.parent) as work:
-        c_file, partial = Path(work) / "nodes.c", Path(work) / library.name
-        c_file.write_text(source)
-        try:
-            run = subprocess.run([compiler, *COMPILE_FLAGS, str(c_file), "-o", str(partial)],
-                                 capture_output=True, text=True, timeout=300)
-        except (OSError, subprocess.TimeoutExpired) as error:
-            raise CompileError(f"{compiler} failed to run: {error}") from error
-        if run.returncode != 0:
-            raise CompileError(f"{compiler} exited with {run.returncode}: {run.stderr.strip()[-2000:]}")
-        os.replace(partial, library)
 
 
 def _lap_index(local: IntArray, n_nodes: int, n_vars: int) -> IntArray:

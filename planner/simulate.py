@@ -9,9 +9,11 @@ import warnings
 import numpy as np
 import numpy.typing as npt
 
-from planner.derivatives import CompileError, lap_derivatives
+from planner.compiling import CompileError
+from planner.derivatives import lap_derivatives
 from planner.horizon import HorizonOCP
 from planner.limits import DEFAULT_THETA_BOUNDS, Limits, check_theta
+from planner.linear_solver import LINEAR_SOLVERS, ldl_options
 from planner.model import SpatialKinematicModel
 from planner.ocp import LapOCP, safe_speed
 from planner.solver import (
@@ -55,6 +57,11 @@ class LapPlanner:
             C compiler), ``"symbolic"`` (CasADi's own oracle over the whole lap, as in
             earlier releases) or ``"auto"`` (compiled if that works, else symbolic
             with a warning). Both give the same lap up to rounding.
+        linear_solver: How Ipopt factorizes the lap's KKT systems: ``"ldl"`` (our
+            sparse LDL^T, :mod:`planner.linear_solver`; needs a C++ compiler), ``"mumps"``
+            (as in earlier releases) or ``"auto"`` (``"ldl"`` if it compiles, else MUMPS
+            with a warning). Both give the same lap up to rounding; with ``"ldl"`` a lap
+            that does not converge is solved again with MUMPS before it counts as failed.
 
     Example:
         >>> planner = LapPlanner(Track.handling_course(), step_m=10.0)
@@ -65,12 +72,14 @@ class LapPlanner:
 
     def __init__(
         self, track: Track, step_m: float = 5.0, limits: Limits = Limits(), solver: str = "fatrop",
-        theta_bounds: Array = DEFAULT_THETA_BOUNDS, derivatives: str = "auto",
+        theta_bounds: Array = DEFAULT_THETA_BOUNDS, derivatives: str = "auto", linear_solver: str = "auto",
     ) -> None:
         if solver not in SOLVERS:
             raise ValueError(f"unknown solver {solver!r}; available: {', '.join(SOLVERS)}.")
         if derivatives not in DERIVATIVES:
             raise ValueError(f"unknown derivatives {derivatives!r}; use one of {', '.join(DERIVATIVES)}.")
+        if linear_solver not in LINEAR_SOLVERS:
+            raise ValueError(f"unknown linear_solver {linear_solver!r}; use one of {', '.join(LINEAR_SOLVERS)}.")
         self.track, self.step_m, self.limits, self.solver = track, step_m, limits, solver
         self.theta_bounds = np.asarray(theta_bounds, dtype=np.float64)
         self.model = SpatialKinematicModel()
@@ -78,7 +87,10 @@ class LapPlanner:
         self._derivative_options = self._lap_derivatives(derivatives)
         #: ``"compiled"`` or ``"symbolic"``: how this planner's lap derivatives are evaluated.
         self.derivatives = "compiled" if self._derivative_options else "symbolic"
-        self.lap_solver = NLPSolver("lap", self.lap_ocp.nlp, "ipopt", {**IPOPT_OPTIONS, **self._derivative_options})
+        self._ldl_options = self._ldl(linear_solver)
+        #: ``"ldl"`` or ``"mumps"``: how this planner's lap KKT systems are factorized.
+        self.linear_solver = "ldl" if self._ldl_options else "mumps"
+        self.lap_solver = self._lap_nlp_solver("lap", IPOPT_OPTIONS)
         self._lap_warm_solver: NLPSolver | None = None  # built on the first warm start
         self.grid = self.lap_ocp.grid
         self._horizons: dict[int, tuple[HorizonOCP, NLPSolver]] = {}
@@ -128,9 +140,30 @@ class LapPlanner:
 
     def _warm_solver(self) -> NLPSolver:
         if self._lap_warm_solver is None:
-            self._lap_warm_solver = NLPSolver("lap_warm", self.lap_ocp.nlp, "ipopt",
-                                              {**IPOPT_WARM_OPTIONS, **self._derivative_options})
+            self._lap_warm_solver = self._lap_nlp_solver("lap_warm", IPOPT_WARM_OPTIONS)
         return self._lap_warm_solver
+
+    def _lap_nlp_solver(self, name: str, options: dict) -> NLPSolver:
+        r"""Ipopt on the lap NLP with this planner's derivatives and factorization; with
+        ``"ldl"``, MUMPS re-solves what does not converge."""
+        def mumps() -> NLPSolver:
+            return NLPSolver(name, self.lap_ocp.nlp, "ipopt", {**options, **self._derivative_options})
+
+        if not self._ldl_options:
+            return mumps()
+        return NLPSolver(name, self.lap_ocp.nlp, "ipopt", {**options, **self._derivative_options, **self._ldl_options},
+                         fallback=mumps)
+
+    def _ldl(self, linear_solver: str) -> dict:
+        if linear_solver == "mumps":
+            return {}
+        try:
+            return ldl_options()
+        except CompileError as error:
+            if linear_solver == "ldl":
+                raise
+            warnings.warn(f"lap KKT systems are factorized with MUMPS (slower): {error}", RuntimeWarning, stacklevel=3)
+            return {}
 
     def _lap_derivatives(self, derivatives: str) -> dict:
         if derivatives == "symbolic":

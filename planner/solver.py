@@ -8,7 +8,7 @@ CasADi ``nlpsol`` built from a problem's NLP with one solver's options, as
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
 import casadi as ca
 import numpy as np
@@ -22,6 +22,8 @@ Array = npt.NDArray[np.float64]
 #: was enough to change the committed scorecard's runs from their second answer on
 #: (``loo-brisk-none``, all 5 trials of ``pk_pbo``), so it is not used. ``tol = 1e-6``
 #: (0.87x) moves laps by 2e-5.
+#: :class:`planner.simulate.LapPlanner` replaces MUMPS by :mod:`planner.linear_solver`'s
+#: LDL^T where it compiles (the same iterates up to rounding).
 IPOPT_OPTIONS = {
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
@@ -74,11 +76,14 @@ class NLPSolver:
         solver: ``"ipopt"`` or ``"fatrop"``.
         options: The solver's options (complete: nothing is merged here).
         fallback: A solver that re-solves a problem this one does not converge on,
-            from the same guess; its results carry ``stats["fallback"] = True``.
+            from the same guess; its results carry ``stats["fallback"] = True``. A
+            function that returns one builds it on the first failure instead (and
+            keeps it).
     """
 
     def __init__(
-        self, name: str, nlp: dict, solver: str, options: dict[str, Any], fallback: NLPSolver | None = None,
+        self, name: str, nlp: dict, solver: str, options: dict[str, Any],
+        fallback: NLPSolver | Callable[[], NLPSolver] | None = None,
     ) -> None:
         if solver not in SOLVERS:
             raise ValueError(f"unknown solver {solver!r}; use one of {', '.join(SOLVERS)}.")
@@ -111,6 +116,8 @@ class NLPSolver:
         raw = self.function(**args)
         stats = self.function.stats()
         if not stats["success"] and self.fallback is not None:
+            if not isinstance(self.fallback, NLPSolver):
+                self.fallback = self.fallback()
             result, stats = self.fallback.solve(**args)
             return result, {**stats, "fallback": True}
         return {key: np.asarray(raw[key]).ravel() for key in ("x", "f", "lam_x", "lam_g")}, stats

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from planner import LapPlanner, Track
-from planner import derivatives as derivatives_module
-from planner.derivatives import CompileError, c_compiler, compile_functions, lap_derivatives
+from planner import compiling as compiling_module
+from planner.compiling import CompileError, c_compiler, compile_functions
+from planner.derivatives import lap_derivatives
 from planner.ocp import LapOCP
 from planner.solver import IPOPT_OPTIONS
 
@@ -88,7 +89,7 @@ def test_unknown_derivatives_are_refused():
 
 
 def test_without_a_compiler_auto_falls_back_with_a_warning_and_compiled_raises(monkeypatch):
-    monkeypatch.setattr(derivatives_module, "c_compiler", lambda: None)
+    monkeypatch.setattr(compiling_module, "c_compiler", lambda: None)
     with pytest.warns(RuntimeWarning, match="no C compiler found"):
         planner = LapPlanner(Track.handling_course(), step_m=STEP)
     assert planner.derivatives == "symbolic"
@@ -115,7 +116,7 @@ def test_a_compiled_library_is_reused_not_recompiled(monkeypatch, tmp_path):
     def no_compiling(*args, **kwargs):
         raise AssertionError("compiled again")
 
-    monkeypatch.setattr(derivatives_module, "_compile", no_compiling)
+    monkeypatch.setattr(compiling_module, "_compile", no_compiling)
     assert float(compile_functions([function], tmp_path)["thrice"](4.0)) == 12.0
     other = ca.Function("thrice", [x], [3 * x + 1])
     with pytest.raises(AssertionError, match="compiled again"):
