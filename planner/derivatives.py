@@ -11,9 +11,10 @@ scattered into the lap's sparse matrices by a constant matrix. They are handed t
 ``nlpsol`` as its ``grad_f``, ``jac_g`` and ``hess_lag`` options; the problem itself
 (cost, constraints, bounds) is unchanged.
 
-A lap solve takes about 0.85x the time with CasADi's own derivatives, with the same
-iterates up to rounding (``benchmarks/bench_planner.py``, ``cold_vs_previous``); what
-was left was mostly Ipopt's linear algebra (MUMPS, see :mod:`planner.linear_solver`). A compiled library depends on the node
+With MUMPS, a lap solve took about 0.83x the time with CasADi's own derivatives, with
+the same iterates up to rounding (``benchmarks/bench_planner.py``, ``cold_vs_previous``,
+``compiled``); what was left was mostly Ipopt's linear algebra, which
+:mod:`planner.linear_solver` then made faster. A compiled library depends on the node
 function (model and limits) and on the number of nodes, because the loop over the nodes
 is compiled too (with the loop in CasADi's virtual machine a solve took 0.87x instead of
 0.83x, 40 thetas, one run each), but not on the track's curvature, which is an input.
