@@ -194,7 +194,10 @@ CHILD = textwrap.dedent(
     elif mode == "record":
         for i in range(100000):
             session.record(np.random.rand(2), np.random.rand(2), "ab"[i % 2])
-            print("committed", i + 1, flush=True)
+            # one write per line: print's pieces are separate writes when stdout is
+            # unbuffered (PYTHONUNBUFFERED), and a kill between them left "committed" alone
+            sys.stdout.write(f"committed {i + 1}\\n")
+            sys.stdout.flush()
     elif mode == "race":
         print("ready", flush=True)
         while not __import__("os").path.exists(sys.argv[3]):
