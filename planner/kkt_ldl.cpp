@@ -30,10 +30,11 @@ constexpr int kMagic = 0x4c444c31;  // "LDL1": IW holds a factor of ours
 constexpr int kHeader = 16;
 
 // What the numbers do not change: the order, the permuted upper triangle's structure
-// (by columns; entry p of the input goes to slot[p]), the elimination tree and the
-// column counts of L.
+// (by columns; entry p of the input goes to slot[p]), and the structure of L, by
+// columns (lp, li: rows in increasing order) and by rows (rp, rcol: the columns of
+// row k's nonzeros in increasing order, rpos: where each is stored in li/lx).
 struct Analysis {
-    std::vector<int> order, cp, ci, slot, parent, counts;
+    std::vector<int> order, cp, ci, slot, lp, li, rp, rcol, rpos;
     int lnz = 0;
 };
 
@@ -156,12 +157,9 @@ std::shared_ptr<const Analysis> analyse(int n, int nz, const int* irn, const int
         ci[q] = std::min(i, j);
         analysis->slot[p] = q;
     }
-    // Elimination tree and column counts of L.
-    std::vector<int>& parent = analysis->parent;
-    std::vector<int>& counts = analysis->counts;
-    parent.assign(n, -1);
-    counts.assign(n, 0);
-    std::vector<int> flag(n);
+    // Elimination tree and column counts, then the row patterns (each row's reach in
+    // the tree, sorted), filling the columns in increasing row order.
+    std::vector<int> parent(n, -1), counts(n, 0), flag(n);
     for (int k = 0; k < n; ++k) {
         flag[k] = k;
         for (int p = cp[k]; p < cp[k + 1]; ++p) {
@@ -172,9 +170,34 @@ std::shared_ptr<const Analysis> analyse(int n, int nz, const int* irn, const int
             }
         }
     }
-    long total = 0;
-    for (int k = 0; k < n; ++k) total += counts[k];
-    analysis->lnz = static_cast<int>(total);
+    std::vector<int>& lp = analysis->lp;
+    lp.assign(n + 1, 0);
+    for (int k = 0; k < n; ++k) lp[k + 1] = lp[k] + counts[k];
+    analysis->lnz = lp[n];
+    analysis->li.resize(lp[n]);
+    analysis->rp.assign(n + 1, 0);
+    analysis->rcol.clear();
+    analysis->rpos.clear();
+    analysis->rcol.reserve(lp[n]);
+    analysis->rpos.reserve(lp[n]);
+    std::vector<int> filled(lp.begin(), lp.end() - 1), row;
+    for (int k = 0; k < n; ++k) {
+        flag[k] = k;
+        row.clear();
+        for (int p = cp[k]; p < cp[k + 1]; ++p) {
+            for (int i = ci[p]; flag[i] != k; i = parent[i]) {
+                row.push_back(i);
+                flag[i] = k;
+            }
+        }
+        std::sort(row.begin(), row.end());
+        for (int i : row) {
+            analysis->rcol.push_back(i);
+            analysis->rpos.push_back(filled[i]);
+            analysis->li[filled[i]++] = k;
+        }
+        analysis->rp[k + 1] = static_cast<int>(analysis->rcol.size());
+    }
     return analysis;
 }
 
@@ -250,7 +273,6 @@ void ma27bd(int* n_, int* nz_, const int* irn, const int* icn, double* a, int* l
     const auto analysis = cached_analysis(n, nz, irn, icn, a);
     const std::vector<int>& cp = analysis->cp;
     const std::vector<int>& ci = analysis->ci;
-    const std::vector<int>& parent = analysis->parent;
     std::vector<double> cx(nz);
     for (int p = 0; p < nz; ++p) cx[analysis->slot[p]] = a[p];
     Layout layout{n, nz, analysis->lnz};
@@ -268,46 +290,32 @@ void ma27bd(int* n_, int* nz_, const int* irn, const int* icn, double* a, int* l
     int* li = iw + layout.li();
     double* d = a + layout.d();
     double* lx = a + layout.lx();
-    lp[0] = 0;
-    for (int k = 0; k < n; ++k) lp[k + 1] = lp[k] + analysis->counts[k];
+    std::copy(analysis->lp.begin(), analysis->lp.end(), lp);
+    std::copy(analysis->li.begin(), analysis->li.end(), li);
+    const int* rp = analysis->rp.data();
+    const int* rcol = analysis->rcol.data();
+    const int* rpos = analysis->rpos.data();
 
-    // Up-looking numeric factorization: row k of L from a sparse triangular solve.
+    // Up-looking numeric factorization: row k of L from a sparse triangular solve with
+    // the rows above it, in the precomputed pattern's (increasing, topological) order.
     std::vector<double> y(n, 0.0);
-    std::vector<int> pattern(n), flag(n), lnz(n);
-    int negative = 0, rank = n;
+    int negative = 0;
     for (int k = 0; k < n; ++k) {
-        y[k] = 0.0;
-        int top = n;
-        flag[k] = k;
-        lnz[k] = 0;
-        for (int p = cp[k]; p < cp[k + 1]; ++p) {
-            int i = ci[p];
-            y[i] += cx[p];
-            int len = 0;
-            for (; flag[i] != k; i = parent[i]) {
-                pattern[len++] = i;
-                flag[i] = k;
-            }
-            while (len > 0) pattern[--top] = pattern[--len];
-        }
+        for (int p = cp[k]; p < cp[k + 1]; ++p) y[ci[p]] += cx[p];
         double dk = y[k];
         y[k] = 0.0;
-        for (; top < n; ++top) {
-            int i = pattern[top];
-            double yi = y[i];
+        for (int t = rp[k]; t < rp[k + 1]; ++t) {
+            const int i = rcol[t], end = rpos[t];
+            const double yi = y[i];
             y[i] = 0.0;
-            int end = lp[i] + lnz[i];
             for (int p = lp[i]; p < end; ++p) y[li[p]] -= lx[p] * yi;
-            double lki = yi / d[i];
+            const double lki = yi / d[i];
             dk -= lki * yi;
-            li[end] = k;
             lx[end] = lki;
-            ++lnz[i];
         }
         if (dk == 0.0 || !std::isfinite(dk)) {
-            rank = k;
             info[0] = 3;
-            info[1] = rank;
+            info[1] = k;  // the rank found so far
             break;
         }
         if (dk < 0.0) ++negative;
