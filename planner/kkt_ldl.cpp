@@ -6,8 +6,8 @@
 // one constraint (see constrained_minimum_degree), and the inertia Ipopt asks for is the
 // count of negative pivots (Sylvester's law of inertia). A zero pivot is reported as a
 // singular matrix (MA27's IFLAG = 3), which makes Ipopt regularize, as it does for MA27.
-// It is written for the planner's banded lap NLPs, where MUMPS spent about 3 ms per
-// factorization on analysis, scaling and small fronts; this takes about 1 ms. It is not
+// It is written for the planner's banded lap NLPs, where MUMPS spent about 2 ms per
+// factorization on analysis, scaling and small fronts; this takes about 0.6 ms. It is not
 // a general-purpose replacement of MA27: without pivoting, a matrix whose leading blocks
 // of the order are nearly singular is factorized inaccurately (the planner re-solves a
 // lap that fails with MUMPS).

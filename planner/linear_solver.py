@@ -1,10 +1,11 @@
 r"""The KKT factorization Ipopt uses for the lap: MUMPS, or our sparse LDL^T.
 
 Ipopt spends most of a lap solve factorizing its KKT system, one factorization per
-iteration. MUMPS took about 3 ms per factorization of the 5 m lap (5,258 unknowns),
+iteration. MUMPS took about 2 ms per factorization of the 5 m lap (5,258 unknowns),
 mostly on work that does not pay at this size (its analysis, scaling and many small
 fronts). ``planner/kkt_ldl.cpp`` is a plain sparse LDL^T with a fill-reducing order
-fixed in advance and no pivoting, about 1 ms per factorization. It is compiled once
+fixed in advance and no pivoting, about 0.6 ms per factorization (its structure is
+analysed once per process and problem). It is compiled once
 (:func:`planner.compiling.compile_library`) and handed to Ipopt through its HSL loader:
 it has MA27's calling convention, so Ipopt's options are ``linear_solver = "ma27"`` and
 ``hsllib = <library>``. It is not HSL's MA27.
@@ -12,8 +13,9 @@ it has MA27's calling convention, so Ipopt's options are ``linear_solver = "ma27
 Without pivoting the order must avoid leading blocks that are singular by their
 structure: a constraint's multiplier (a zero diagonal) is eliminated only after a
 variable it couples to, and each variable admits one multiplier. Ipopt's iterates are
-then those of MUMPS up to rounding: the same iterations and objectives within 4e-16
-over the benchmark's thetas (``benchmarks/bench_planner.py``, ``cold_vs_previous``).
+then those of MUMPS up to rounding: the same iterations and objectives within 7e-16
+over the benchmark's 132 thetas, and a lap solve in about 0.57x the time
+(``benchmarks/bench_planner.py``, ``cold_vs_previous``).
 Where a factorization is inaccurate all the same, Ipopt's solve would not converge, and
 :class:`planner.simulate.LapPlanner` re-solves such a lap with MUMPS.
 """
