@@ -1,4 +1,4 @@
-r"""The KKT factorization Ipopt uses for the lap: MUMPS, or our sparse LDL^T.
+r"""The KKT factorization Ipopt uses in the planner: MUMPS, or our sparse LDL^T.
 
 Ipopt spends most of a lap solve factorizing its KKT system, one factorization per
 iteration. MUMPS took about 2 ms per factorization of the 5 m lap (5,258 unknowns),
@@ -17,7 +17,9 @@ then those of MUMPS up to rounding: the same iterations and objectives within 7e
 over the benchmark's 132 thetas, and a lap solve in about 0.57x the time
 (``benchmarks/bench_planner.py``, ``cold_vs_previous``).
 Where a factorization is inaccurate all the same, Ipopt's solve would not converge, and
-:class:`planner.simulate.LapPlanner` re-solves such a lap with MUMPS.
+:class:`planner.simulate.LapPlanner` re-solves such a lap with MUMPS. The planner's
+receding-horizon windows use it too when Ipopt solves them (``solver="ipopt"``, and
+FATROP's fallback).
 """
 
 from __future__ import annotations

@@ -44,7 +44,7 @@ class LapPlanner:
         step_m: Spatial step (m).
         limits: Vehicle limits.
         solver: The receding-horizon windows' solver (staged problems):
-            ``"fatrop"`` (the default) or ``"ipopt"`` (with MUMPS). A window FATROP
+            ``"fatrop"`` (the default) or ``"ipopt"`` (see ``linear_solver``). A window FATROP
             does not converge on is re-solved by Ipopt (counted in the closed-loop
             trajectory's ``fallback_windows``). The periodic lap NLP is not staged
             and always uses Ipopt, as in the paper. Measured with
@@ -57,11 +57,13 @@ class LapPlanner:
             C compiler), ``"symbolic"`` (CasADi's own oracle over the whole lap, as in
             earlier releases) or ``"auto"`` (compiled if that works, else symbolic
             with a warning). Both give the same lap up to rounding.
-        linear_solver: How Ipopt factorizes the lap's KKT systems: ``"ldl"`` (our
+        linear_solver: How Ipopt factorizes its KKT systems, the lap's and the
+            receding-horizon windows': ``"ldl"`` (our
             sparse LDL^T, :mod:`planner.linear_solver`; needs a C++ compiler), ``"mumps"``
             (as in earlier releases) or ``"auto"`` (``"ldl"`` if it compiles, else MUMPS
             with a warning). Both give the same lap up to rounding; with ``"ldl"`` a lap
-            that does not converge is solved again with MUMPS before it counts as failed.
+            or window that does not converge is solved again with MUMPS before it counts
+            as failed.
 
     Example:
         >>> planner = LapPlanner(Track.handling_course(), step_m=10.0)
@@ -90,7 +92,7 @@ class LapPlanner:
         self._ldl_options = self._ldl(linear_solver)
         #: ``"ldl"`` or ``"mumps"``: how this planner's lap KKT systems are factorized.
         self.linear_solver = "ldl" if self._ldl_options else "mumps"
-        self.lap_solver = self._lap_nlp_solver("lap", IPOPT_OPTIONS)
+        self.lap_solver = self._ipopt("lap", self.lap_ocp.nlp, {**IPOPT_OPTIONS, **self._derivative_options})
         self._lap_warm_solver: NLPSolver | None = None  # built on the first warm start
         self.grid = self.lap_ocp.grid
         self._horizons: dict[int, tuple[HorizonOCP, NLPSolver]] = {}
@@ -140,19 +142,19 @@ class LapPlanner:
 
     def _warm_solver(self) -> NLPSolver:
         if self._lap_warm_solver is None:
-            self._lap_warm_solver = self._lap_nlp_solver("lap_warm", IPOPT_WARM_OPTIONS)
+            self._lap_warm_solver = self._ipopt("lap_warm", self.lap_ocp.nlp,
+                                                {**IPOPT_WARM_OPTIONS, **self._derivative_options})
         return self._lap_warm_solver
 
-    def _lap_nlp_solver(self, name: str, options: dict) -> NLPSolver:
-        r"""Ipopt on the lap NLP with this planner's derivatives and factorization; with
-        ``"ldl"``, MUMPS re-solves what does not converge."""
+    def _ipopt(self, name: str, nlp: dict, options: dict) -> NLPSolver:
+        r"""Ipopt with this planner's factorization; with ``"ldl"``, MUMPS (built on the
+        first need) re-solves what does not converge."""
         def mumps() -> NLPSolver:
-            return NLPSolver(name, self.lap_ocp.nlp, "ipopt", {**options, **self._derivative_options})
+            return NLPSolver(name, nlp, "ipopt", options)
 
         if not self._ldl_options:
             return mumps()
-        return NLPSolver(name, self.lap_ocp.nlp, "ipopt", {**options, **self._derivative_options, **self._ldl_options},
-                         fallback=mumps)
+        return NLPSolver(name, nlp, "ipopt", {**options, **self._ldl_options}, fallback=mumps)
 
     def _ldl(self, linear_solver: str) -> dict:
         if linear_solver == "mumps":
@@ -243,7 +245,7 @@ class LapPlanner:
     def _horizon(self, H: int) -> tuple[HorizonOCP, NLPSolver]:
         if H not in self._horizons:
             ocp = HorizonOCP(H, self.grid.h, self.limits, self.model)
-            ipopt = NLPSolver("window_ipopt", ocp.nlp, "ipopt", IPOPT_WINDOW_OPTIONS)
+            ipopt = self._ipopt("window_ipopt", ocp.nlp, IPOPT_WINDOW_OPTIONS)
             if self.solver == "ipopt":
                 solver = ipopt
             else:

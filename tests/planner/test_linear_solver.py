@@ -197,3 +197,14 @@ def test_without_a_cxx_compiler_auto_uses_mumps_with_a_warning_and_ldl_raises(mo
     assert planner.solve([-1.0, -1.0, -1.0, -2.0, -2.0]).success
     with pytest.raises(CompileError, match="no C\\+\\+ compiler found"):
         LapPlanner(Track.handling_course(), step_m=STEP, linear_solver="ldl")
+
+
+@needs_cxx
+def test_ldl_and_mumps_drive_the_same_closed_loop_with_ipopt_windows():
+    track, theta = Track.handling_course(), np.array([-2.0, -1.0, -1.0, -2.0, -1.0])
+    laps = [LapPlanner(track, step_m=STEP, solver="ipopt", linear_solver=name).closed_loop(theta)
+            for name in ("ldl", "mumps")]
+    assert laps[0].success and laps[1].success
+    assert laps[0].iterations == laps[1].iterations
+    assert laps[0].lap_time_s == pytest.approx(laps[1].lap_time_s, rel=1e-12)
+    np.testing.assert_allclose(laps[0].df.v, laps[1].df.v, rtol=1e-9)
