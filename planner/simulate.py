@@ -49,7 +49,8 @@ class LapPlanner:
             trajectory's ``fallback_windows``). The periodic lap NLP is not staged
             and always uses Ipopt, as in the paper. Measured with
             ``benchmarks/bench_planner.py``: FATROP drives a closed-loop lap in
-            about 0.45x Ipopt's wall time, lap times within 2e-5 (see
+            about 0.8x the wall time of Ipopt with the LDL^T factorization (0.4x of
+            Ipopt with MUMPS), lap times within 2e-5 (see
             :data:`planner.solver.FATROP_OPTIONS` for its tolerance).
         theta_bounds: ``2 x 5`` box that ``theta`` must lie in.
         derivatives: How the lap NLP's derivatives are evaluated: ``"compiled"``
