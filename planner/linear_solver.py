@@ -29,7 +29,7 @@ from typing import Any
 
 from planner.compiling import compile_library
 
-#: The factorizations a lap solver can use.
+#: The factorizations :class:`planner.simulate.LapPlanner`'s Ipopt can use.
 LINEAR_SOLVERS = ("auto", "ldl", "mumps")
 SOURCE = Path(__file__).with_name("kkt_ldl.cpp")
 

@@ -91,7 +91,7 @@ class LapPlanner:
         #: ``"compiled"`` or ``"symbolic"``: how this planner's lap derivatives are evaluated.
         self.derivatives = "compiled" if self._derivative_options else "symbolic"
         self._ldl_options = self._ldl(linear_solver)
-        #: ``"ldl"`` or ``"mumps"``: how this planner's lap KKT systems are factorized.
+        #: ``"ldl"`` or ``"mumps"``: how this planner's Ipopt factorizes its KKT systems.
         self.linear_solver = "ldl" if self._ldl_options else "mumps"
         self.lap_solver = self._ipopt("lap", self.lap_ocp.nlp, {**IPOPT_OPTIONS, **self._derivative_options})
         self._lap_warm_solver: NLPSolver | None = None  # built on the first warm start
@@ -165,7 +165,7 @@ class LapPlanner:
         except CompileError as error:
             if linear_solver == "ldl":
                 raise
-            warnings.warn(f"lap KKT systems are factorized with MUMPS (slower): {error}", RuntimeWarning, stacklevel=3)
+            warnings.warn(f"Ipopt's KKT systems are factorized with MUMPS (slower): {error}", RuntimeWarning, stacklevel=3)
             return {}
 
     def _lap_derivatives(self, derivatives: str) -> dict:

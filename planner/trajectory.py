@@ -62,7 +62,8 @@ class Trajectory:
         solve_time_s: Wall time of the solve(s).
         kappa_ref: Reference curvature at the nodes (for the trapezoidal recount).
         step_m: Spatial step ``h``.
-        fallback_windows: Closed loop with FATROP: windows re-solved by Ipopt.
+        fallback_windows: Closed loop: windows re-solved by a fallback solver (FATROP's
+            by Ipopt; Ipopt's with the LDL^T by Ipopt with MUMPS).
         solution: The solver's solution (full-lap solves only; not kept in files),
             which :meth:`planner.LapPlanner.solve` takes as a warm start.
         warm_started: Whether the solve started from another lap's solution (and
