@@ -11,7 +11,9 @@ Measures, in one run:
 * warm starts: for ``--warm-pairs`` random grid points of the 5^5 grid and a neighbour
   one grid step away in one coordinate, the neighbour's cold solve against its solve
   warm-started from the grid point's lap (same thetas, same run): medians, their
-  ratio, iterations, failures and the largest relative lap-time difference;
+  ratio, iterations, failures and the largest relative lap-time difference, and the
+  previous release's warm start on the same pairs; ``warm_by_distance`` repeats this
+  for ``--warm-distance-pairs`` pairs at each of 0.02-1 grid steps;
 * closed-loop lap wall time (200 m horizon) with Ipopt and with FATROP (Ipopt
   fallback), median over a few thetas, and their ratio;
 * trajectory-bank throughput with 1 and 2 worker processes, and optionally the full
@@ -116,32 +118,53 @@ def cold_against_previous(track: Track, step_m: float, thetas: np.ndarray) -> di
     return out
 
 
-def warm_starts(planner: LapPlanner, pairs: int, seed: int = 2) -> dict:
+#: The previous release's warm start (one barrier for every distance), measured beside
+#: the distance-scaled one of :data:`planner.solver.WARM_BARRIERS`.
+PREVIOUS_WARM_BARRIER = (1e-4, 1e-6)
+#: Distances of ``warm_by_distance``, in grid steps along one coordinate.
+WARM_FRACTIONS = (0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 1.0)
+
+
+def warm_starts(planner: LapPlanner, pairs: int, fraction: float = 1.0, seed: int = 2) -> dict:
+    r"""Cold against warm solves of a theta ``fraction`` grid steps (of the 5^5 grid) from a
+    random grid point, in one random coordinate, warm-started from the grid point's lap;
+    also the previous release's warm start (:data:`PREVIOUS_WARM_BARRIER`) on the same pairs."""
     rng = np.random.default_rng(seed)
     levels = np.linspace(DEFAULT_THETA_BOUNDS[0, 0], DEFAULT_THETA_BOUNDS[1, 0], 5)
-    step = levels[1] - levels[0]
-    cold_s, warm_s, cold_it, warm_it, differences, failures, not_warm = [], [], [], [], [], 0, 0
-    for _ in tqdm(range(pairs), desc="warm starts"):
+    step = fraction * (levels[1] - levels[0])
+    ocp, previous_solver = planner.lap_ocp, planner._warm_solver(PREVIOUS_WARM_BARRIER)
+    times, iterations = {"cold": [], "warm": [], "previous": []}, {"cold": [], "warm": [], "previous": []}
+    differences, failures, not_warm = [], 0, 0
+    for _ in tqdm(range(pairs), desc=f"warm starts ({fraction:g} grid steps)"):
         theta = rng.choice(levels, size=5)
         neighbour = theta.copy()
         dim = rng.integers(5)
         neighbour[dim] += step if theta[dim] + step <= levels[-1] + 1e-9 else -step
-        previous = planner.solve(theta, allow_failure=True)
+        start = planner.solve(theta, allow_failure=True)
         cold = planner.solve(neighbour, allow_failure=True)
-        warm = planner.solve(neighbour, allow_failure=True, warm_start=previous)
-        if not (previous.success and cold.success and warm.success):
+        warm = planner.solve(neighbour, allow_failure=True, warm_start=start)
+        began = time.perf_counter()
+        _, stats = previous_solver.solve(start.solution.x, neighbour, ocp.lbx, ocp.ubx, ocp.lbg, ocp.ubg,
+                                         start.solution.lam_x, start.solution.lam_g)
+        previous_s = time.perf_counter() - began
+        if not (start.success and cold.success and warm.success and stats["success"]):
             failures += 1
             continue
         not_warm += int(not warm.warm_started)
-        cold_s.append(cold.solve_time_s)
-        warm_s.append(warm.solve_time_s)
-        cold_it.append(cold.iterations)
-        warm_it.append(warm.iterations)
+        for name, seconds, count in (("cold", cold.solve_time_s, cold.iterations),
+                                     ("warm", warm.solve_time_s, warm.iterations),
+                                     ("previous", previous_s, stats["iter_count"])):
+            times[name].append(seconds)
+            iterations[name].append(count)
         differences.append(abs(warm.lap_time_s - cold.lap_time_s) / cold.lap_time_s)
-    return {"pairs": pairs, "failures": failures, "warm_solves_redone_cold": not_warm,
-            "cold_median_s": statistics.median(cold_s), "warm_median_s": statistics.median(warm_s),
-            "warm_over_cold": statistics.median(warm_s) / statistics.median(cold_s),
-            "cold_iterations_median": statistics.median(cold_it), "warm_iterations_median": statistics.median(warm_it),
+    medians = {name: statistics.median(values) for name, values in times.items()}
+    return {"pairs": pairs, "grid_steps": fraction, "failures": failures, "warm_solves_redone_cold": not_warm,
+            "cold_median_s": medians["cold"], "warm_median_s": medians["warm"],
+            "warm_over_cold": medians["warm"] / medians["cold"],
+            "previous_warm_over_cold": medians["previous"] / medians["cold"],
+            "cold_iterations_median": statistics.median(iterations["cold"]),
+            "warm_iterations_median": statistics.median(iterations["warm"]),
+            "previous_warm_iterations_median": statistics.median(iterations["previous"]),
             "max_lap_time_difference": max(differences)}
 
 
@@ -178,6 +201,8 @@ def main() -> None:
     parser.add_argument("--step", type=float, default=5.0)
     parser.add_argument("--random", type=int, default=100)
     parser.add_argument("--warm-pairs", type=int, default=100)
+    parser.add_argument("--warm-distance-pairs", type=int, default=20,
+                        help="pairs per distance of warm_by_distance")
     parser.add_argument("--closed-loop-thetas", type=int, default=3)
     parser.add_argument("--bank-thetas", type=int, default=48)
     parser.add_argument("--full-bank", action="store_true", help="also build the 3125-theta grid bank")
@@ -191,6 +216,8 @@ def main() -> None:
     result["full_lap"] = full_laps(planner, thetas)
     result["cold_vs_previous"] = cold_against_previous(track, args.step, thetas)
     result["warm_start"] = warm_starts(planner, args.warm_pairs)
+    result["warm_by_distance"] = [warm_starts(planner, args.warm_distance_pairs, fraction, seed=3)
+                                  for fraction in WARM_FRACTIONS]
     result["closed_loop"] = closed_loops(track, args.step, thetas[32:32 + args.closed_loop_thetas])
     full_grid = grid(DEFAULT_THETA_BOUNDS, 5)
     # a random subset of the 5^5 grid itself: its extremes solve slower than random thetas

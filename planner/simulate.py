@@ -19,10 +19,11 @@ from planner.ocp import LapOCP, safe_speed
 from planner.solver import (
     FATROP_OPTIONS,
     IPOPT_OPTIONS,
-    IPOPT_WARM_OPTIONS,
     IPOPT_WINDOW_OPTIONS,
     SOLVERS,
     NLPSolver,
+    ipopt_warm_options,
+    warm_barrier,
 )
 from planner.track import Track
 from planner.trajectory import PlannerError, SolverSolution, Trajectory
@@ -94,7 +95,7 @@ class LapPlanner:
         #: ``"ldl"`` or ``"mumps"``: how this planner's Ipopt factorizes its KKT systems.
         self.linear_solver = "ldl" if self._ldl_options else "mumps"
         self.lap_solver = self._ipopt("lap", self.lap_ocp.nlp, {**IPOPT_OPTIONS, **self._derivative_options})
-        self._lap_warm_solver: NLPSolver | None = None  # built on the first warm start
+        self._lap_warm_solvers: dict[tuple[float, float], NLPSolver] = {}  # by barrier, built on first use
         self.grid = self.lap_ocp.grid
         self._horizons: dict[int, tuple[HorizonOCP, NLPSolver]] = {}
 
@@ -107,11 +108,14 @@ class LapPlanner:
             allow_failure: Return a failed result (``success=False``) instead of
                 raising :class:`PlannerError`.
             warm_start: A lap this planner solved before, of any theta: its primal and
-                dual solution start Ipopt (:data:`~planner.solver.IPOPT_WARM_OPTIONS`).
-                If the warm solve does not converge, the lap is solved cold. A lap of
-                another track, step or limits is refused (``ValueError``). It gives the
-                cold lap (lap times within 1e-5) but, from a grid neighbour, not in fewer
-                iterations (see :data:`~planner.solver.IPOPT_WARM_OPTIONS`).
+                dual solution start Ipopt, with a starting barrier that grows with the
+                distance to its theta (:data:`~planner.solver.WARM_BARRIERS`). If the
+                warm solve does not converge, the lap is solved cold. A lap of another
+                track, step or limits is refused (``ValueError``). It gives the cold lap
+                (lap times within 1e-5); measured on the built-in course, a start
+                0.02 grid steps away takes about 0.3x the cold time, one a grid step
+                (a factor 10 in one weight) away about 0.8x
+                (``benchmarks/bench_planner.py``, ``warm_by_distance``).
 
         Returns:
             The lap (``warm_started`` tells whether the warm start was used).
@@ -122,8 +126,9 @@ class LapPlanner:
         result = stats = None
         if warm_start is not None:
             previous = self._check_warm_start(warm_start)
-            result, stats = self._warm_solver().solve(previous.x, theta, ocp.lbx, ocp.ubx, ocp.lbg, ocp.ubg,
-                                                      previous.lam_x, previous.lam_g)
+            barrier = warm_barrier(float(np.linalg.norm(theta - warm_start.theta)))
+            result, stats = self._warm_solver(barrier).solve(previous.x, theta, ocp.lbx, ocp.ubx, ocp.lbg, ocp.ubg,
+                                                             previous.lam_x, previous.lam_g)
         warm = stats is not None and bool(stats["success"])
         if not warm:
             # From the same guess every time, so that a cold lap depends on theta only.
@@ -141,11 +146,12 @@ class LapPlanner:
         )
         return self._checked(trajectory, allow_failure)
 
-    def _warm_solver(self) -> NLPSolver:
-        if self._lap_warm_solver is None:
-            self._lap_warm_solver = self._ipopt("lap_warm", self.lap_ocp.nlp,
-                                                {**IPOPT_WARM_OPTIONS, **self._derivative_options})
-        return self._lap_warm_solver
+    def _warm_solver(self, barrier: tuple[float, float]) -> NLPSolver:
+        if barrier not in self._lap_warm_solvers:
+            self._lap_warm_solvers[barrier] = self._ipopt(
+                f"lap_warm_{len(self._lap_warm_solvers)}", self.lap_ocp.nlp,
+                {**ipopt_warm_options(*barrier), **self._derivative_options})
+        return self._lap_warm_solvers[barrier]
 
     def _ipopt(self, name: str, nlp: dict, options: dict) -> NLPSolver:
         r"""Ipopt with this planner's factorization; with ``"ldl"``, MUMPS (built on the

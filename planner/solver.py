@@ -8,6 +8,7 @@ CasADi ``nlpsol`` built from a problem's NLP with one solver's options, as
 
 from __future__ import annotations
 
+import math
 from typing import Any, Callable
 
 import casadi as ca
@@ -51,19 +52,51 @@ IPOPT_WINDOW_OPTIONS = {
     "ipopt.warm_start_bound_push": 1e-8, "ipopt.warm_start_mult_bound_push": 1e-8,
     "ipopt.warm_start_slack_bound_push": 1e-8,
 }
-#: A full lap warm-started from another theta's primal and dual solution: start close to
-#: the central path (small barrier, bound pushes) instead of Ipopt's default ``mu_init
-#: = 0.1``, which throws a good guess away. The best of the settings tried (``mu_init``
-#: 1e-4 / 1e-6, primal only), but **no faster than a cold solve** from a grid neighbour
-#: (one grid step = a factor 10 in one weight): 1.2x the cold time, 37 vs 32 median
-#: iterations over 100 random pairs on the built-in course (``benchmarks/bench_planner.py``,
-#: ``warm_*`` keys).
-IPOPT_WARM_OPTIONS = {
-    **IPOPT_OPTIONS, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
-    "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
-    "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_bound_frac": 1e-6,
-    "ipopt.warm_start_slack_bound_frac": 1e-6,
-}
+#: A full lap warm-started from another theta's primal and dual solution: Ipopt's
+#: starting barrier ``mu_init`` and its bound pushes, by the distance
+#: ``||theta - theta_start||_2`` (decades of the weights) up to which they are used.
+#: A near solution needs a small barrier (a large one throws it away), a far one a
+#: larger barrier (a small one makes Ipopt crawl along the bounds its active set
+#: leaves: 100 median iterations from a grid neighbour at ``mu_init = 1e-6``, 24 at
+#: ``1e-2``, against 32 cold). Chosen from a sweep of ``mu_init`` 1e-6 to 1e-2 (bound
+#: pushes 1e-9 to 1e-2) over 40 random grid points, each with a neighbour 0.02-1 grid
+#: steps away in one weight: each level had the fewest mean iterations over its
+#: distances. ``benchmarks/bench_planner.py`` measures the result (``warm_by_distance``).
+WARM_BARRIERS: tuple[tuple[float, float, float], ...] = (
+    (0.07, 1e-6, 1e-9), (0.14, 1e-5, 1e-6), (0.27, 1e-4, 1e-4), (0.7, 1e-3, 1e-3), (math.inf, 1e-2, 1e-2),
+)
+
+
+def warm_barrier(distance: float) -> tuple[float, float]:
+    r"""``(mu_init, bound_push)`` of :data:`WARM_BARRIERS` for a warm start ``distance`` away.
+
+    Args:
+        distance: ``||theta - theta_start||_2``, non-negative.
+
+    Returns:
+        Ipopt's starting barrier and the push of the warm start off its bounds.
+    """
+    if not distance >= 0:
+        raise ValueError(f"a warm start's distance must be non-negative, got {distance}.")
+    return next((mu, push) for limit, mu, push in WARM_BARRIERS if distance <= limit)
+
+
+def ipopt_warm_options(mu_init: float, bound_push: float) -> dict[str, Any]:
+    r"""Ipopt's options for a full lap started from a solution's primal and dual values.
+
+    Args:
+        mu_init: The starting barrier.
+        bound_push: How far the start is pushed off its bounds (primal, multipliers
+            and slacks; absolute and relative).
+
+    Returns:
+        :data:`IPOPT_OPTIONS` with Ipopt's warm start on.
+    """
+    push = {f"ipopt.warm_start_{name}": bound_push for name in (
+        "bound_push", "mult_bound_push", "slack_bound_push", "bound_frac", "slack_bound_frac")}
+    return {**IPOPT_OPTIONS, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": mu_init, **push}
+
+
 SOLVERS = ("ipopt", "fatrop")
 
 

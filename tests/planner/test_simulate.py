@@ -147,6 +147,18 @@ def test_warm_start_from_a_grid_neighbour_gives_the_cold_lap(planner, theta, dim
     np.testing.assert_array_equal(again.df.v.to_numpy(), cold.df.v.to_numpy())
 
 
+@pytest.mark.parametrize("distance, share", [(0.02, 0.5), (0.3, 1.0)])
+def test_a_near_warm_start_gives_the_cold_lap_in_fewer_iterations(planner, distance, share):
+    theta = np.array([-1.0, -2.0, -1.0, -2.0, -1.0])
+    neighbour = theta + np.array([0.0, 0.0, distance, 0.0, 0.0])
+    cold = planner.solve(neighbour)
+    warm = planner.solve(neighbour, warm_start=planner.solve(theta))
+    assert warm.warm_started
+    # one barrier for all distances (mu_init = 1e-2) took 20 of 25 cold iterations at 0.02
+    assert warm.iterations < share * cold.iterations
+    assert warm.lap_time_s == pytest.approx(cold.lap_time_s, rel=1e-5)
+
+
 def test_bad_warm_starts_are_refused(planner, tmp_path):
     theta = np.array([-1.0, -1.0, -1.0, -2.0, -2.0])
     other_step = LapPlanner(Track.handling_course(), step_m=STEP * 2).solve(theta)
