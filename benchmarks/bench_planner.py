@@ -17,7 +17,9 @@ Measures, in one run:
 * closed-loop lap wall time (200 m horizon) with Ipopt and with FATROP (Ipopt
   fallback), median over a few thetas, and their ratio;
 * trajectory-bank throughput with 1 and 2 worker processes, and optionally the full
-  5^5 = 3125-theta bank with 2 workers (``--full-bank``).
+  5^5 = 3125-theta bank with 2 workers (``--full-bank``);
+* a bank of ``--bank-lines`` grid lines along the last weight, solved cold and as
+  warm-start chains (2 workers, alternately, twice each): throughput and their ratio.
 
 Timings on a shared 2-core machine are noisy: medians, and ratios measured in the
 same run. Writes ``benchmarks/results/bench_planner.json``.
@@ -196,6 +198,31 @@ def bank_throughput(track: Track, step_m: float, thetas: np.ndarray, workers: in
             "thetas_per_s": len(thetas) / elapsed, "failures": int((~summary.success).sum())}
 
 
+def bank_warm_chains(track: Track, step_m: float, lines: int, repeats: int = 2, seed: int = 4) -> dict:
+    r"""Cold against warm-chained banks (:attr:`PlannerConfig.warm_start`) on ``lines``
+    random lines of the 5^5 grid along the last weight, 2 workers, built alternately
+    ``repeats`` times each from empty folders: medians, their ratio, lap-time agreement."""
+    levels = np.linspace(DEFAULT_THETA_BOUNDS[0, 0], DEFAULT_THETA_BOUNDS[1, 0], 5)
+    heads = np.random.default_rng(seed).choice(levels, size=(lines, 4))
+    thetas = np.array([[*head, level] for head in heads for level in levels])
+    walls: dict[bool, list[float]] = {False: [], True: []}
+    lap_times: dict[bool, np.ndarray] = {}
+    for _ in range(repeats):
+        for warm in (False, True):
+            with tempfile.TemporaryDirectory() as folder:
+                bank = TrajectoryBank(PlannerConfig(track, step_m, warm_start=warm), folder)
+                start = time.perf_counter()
+                summary = bank.build(thetas, workers=2)
+                walls[warm].append(time.perf_counter() - start)
+                lap_times[warm] = summary.lap_time_s.to_numpy()
+    cold_s, warm_s = statistics.median(walls[False]), statistics.median(walls[True])
+    return {"thetas": len(thetas), "lines": lines, "workers": 2, "repeats": repeats,
+            "cold_thetas_per_s": len(thetas) / cold_s, "warm_thetas_per_s": len(thetas) / warm_s,
+            "warm_over_cold_wall": warm_s / cold_s,
+            "max_lap_time_difference": float(np.nanmax(np.abs(lap_times[True] / lap_times[False] - 1))),
+            "failures": {"cold": int(np.isnan(lap_times[False]).sum()), "warm": int(np.isnan(lap_times[True]).sum())}}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--step", type=float, default=5.0)
@@ -205,6 +232,7 @@ def main() -> None:
                         help="pairs per distance of warm_by_distance")
     parser.add_argument("--closed-loop-thetas", type=int, default=3)
     parser.add_argument("--bank-thetas", type=int, default=48)
+    parser.add_argument("--bank-lines", type=int, default=16, help="grid lines of the warm-chain bank comparison")
     parser.add_argument("--full-bank", action="store_true", help="also build the 3125-theta grid bank")
     parser.add_argument("--output", type=Path, default=RESULTS)
     args = parser.parse_args()
@@ -223,6 +251,7 @@ def main() -> None:
     # a random subset of the 5^5 grid itself: its extremes solve slower than random thetas
     bank_thetas = full_grid[np.random.default_rng(1).choice(len(full_grid), args.bank_thetas, replace=False)]
     result["bank"] = [bank_throughput(track, args.step, bank_thetas, w) for w in (1, 2)]
+    result["bank_warm_chains"] = bank_warm_chains(track, args.step, args.bank_lines)
     result["bank_speedup_2_over_1"] = result["bank"][1]["thetas_per_s"] / result["bank"][0]["thetas_per_s"]
     result["bank_3125_extrapolated_from_grid_subset_s"] = 3125 / result["bank"][1]["thetas_per_s"]
     if args.full_bank:

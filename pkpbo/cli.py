@@ -43,7 +43,7 @@ class UserError(Exception):
 def _grid_bank(args, spec: PlannerSpec, track: Track):
     with dask_executor(args.scheduler) as executor:
         bank, points = grid_bank(spec, ALL_DIMS, args.grid, args.cache, workers=args.workers,
-                                 executor=executor, track=track)
+                                 executor=executor, track=track, warm_start=args.warm_start)
     return bank, points
 
 
@@ -209,6 +209,8 @@ def _bank_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores)")
     p.add_argument("--scheduler", help="dask.distributed scheduler address, e.g. tcp://10.0.0.5:8786")
     p.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="cache folder (default ./pkpbo-cache)")
+    p.add_argument("--warm-start", action="store_true",
+                   help="solve the grid's lines as warm-start chains (faster; a bank of its own, laps within 1e-5)")
 
 
 def parser() -> argparse.ArgumentParser:

@@ -12,7 +12,7 @@ import logging
 import math
 from collections.abc import Iterator, Sequence
 from concurrent.futures import Executor
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -152,14 +152,17 @@ def check_styles(styles: Sequence[str], laps: pd.DataFrame | None = None) -> lis
 
 def grid_bank(
     spec: PlannerSpec, space: ThetaSpace, points_per_dim: int, cache: Path, workers: int | None = None,
-    executor: Executor | None = None, track: Track | None = None,
+    executor: Executor | None = None, track: Track | None = None, warm_start: bool = False,
 ) -> tuple[TrajectoryBank, Array]:
     r"""Build (or resume) the trajectory bank over the grid of the free dimensions.
+
+    ``warm_start`` solves the grid's lines as warm-start chains, into a bank of its own
+    (:attr:`planner.bank.PlannerConfig.warm_start`).
 
     Returns:
         ``(bank, points)``: the bank and the ``N x d_free`` grid points.
     """
-    bank = TrajectoryBank(spec.config(track), cache / "bank")
+    bank = TrajectoryBank(replace(spec.config(track), warm_start=warm_start), cache / "bank")
     points = grid(space.bounds, points_per_dim)
     bank.build(np.array([space.full(p) for p in points]), executor=executor, workers=workers)
     return bank, points

@@ -4,13 +4,16 @@ Every ``theta`` is solved in a worker process through any
 :class:`concurrent.futures.Executor` (a local process pool by default, or a
 ``dask.distributed`` cluster through ``Client.get_executor()``). Each result is
 written as its own Parquet file (a failure as a small JSON record) under a folder
-keyed by the planner's configuration (track, step, limits, solver), named by a hash
-of ``theta``. A build that is interrupted resumes without recomputing finished
-thetas; a failed solve is recorded, never fatal.
+keyed by the planner's configuration (track, step, limits, solver, warm starts),
+named by a hash of ``theta``. A build that is interrupted resumes without recomputing
+finished thetas; a failed solve is recorded, never fatal. With warm starts, a grid's
+lines along the last weight are solved as chains, each lap warm-started from the one
+before it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import multiprocessing
@@ -51,9 +54,15 @@ class PlannerConfig:
     step_m: float = 5.0
     limits: Limits = Limits()
     solver: str = "ipopt"
+    #: Solve a grid's lines as warm-start chains (:func:`warm_chains`); such a bank has
+    #: its own folder, as its laps differ from cold ones within the warm start's
+    #: tolerance (lap times within 1e-5).
+    warm_start: bool = False
 
     def key(self) -> str:
         text = f"{self.track.cache_key()}|{self.step_m!r}|{self.limits!r}|{self.solver}"
+        if self.warm_start:  # appended, so that the keys of cold banks stay as they were
+            text += "|warm-chains"
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def planner(self) -> LapPlanner:
@@ -85,12 +94,54 @@ def worker_context() -> multiprocessing.context.BaseContext:
     return context
 
 
-def solve_in_worker(config: PlannerConfig, theta: Array) -> Trajectory:
-    r"""Solve one ``theta`` with the worker process's planner (built once per process)."""
+def _worker_planner(config: PlannerConfig) -> LapPlanner:
     key = config.key()
     if key not in _PLANNERS:
         _PLANNERS[key] = config.planner()
-    return _PLANNERS[key].solve(theta, allow_failure=True)
+    return _PLANNERS[key]
+
+
+def solve_in_worker(config: PlannerConfig, theta: Array) -> Trajectory:
+    r"""Solve one ``theta`` with the worker process's planner (built once per process)."""
+    return _worker_planner(config).solve(theta, allow_failure=True)
+
+
+def warm_chains(thetas: Array) -> list[Array]:
+    r"""The thetas grouped into lines along the last weight, each ordered along it.
+
+    Thetas that agree in all other weights (to 1e-12) form one line: on a grid, a line
+    of grid neighbours, each one grid step from the one before it.
+
+    Args:
+        thetas: ``n x 5`` weight exponents.
+
+    Returns:
+        ``m_i x 5`` chains, in the order of their first theta in ``thetas``.
+    """
+    lines: dict[bytes, list[Array]] = {}
+    for theta in thetas:
+        lines.setdefault((np.round(theta[:-1], 12) + 0.0).tobytes(), []).append(theta)
+    return [np.array(sorted(line, key=lambda theta: theta[-1])) for line in lines.values()]
+
+
+def solve_chain_in_worker(config: PlannerConfig, chain: Array) -> list[Trajectory | Exception]:
+    r"""Solve a chain of thetas, each warm-started from the lap before it (the first, and
+    any after a failure, cold), with the worker process's planner.
+
+    Returns:
+        Per theta its lap (without its solver solution) or the exception its solve raised.
+    """
+    planner, outcomes, previous = _worker_planner(config), [], None
+    for theta in chain:
+        try:
+            lap = planner.solve(theta, allow_failure=True, warm_start=previous)
+        except Exception as exc:  # recorded as this theta's failure, like solve_in_worker's
+            outcomes.append(exc)
+            previous = None
+            continue
+        previous = lap if lap.success else None
+        outcomes.append(dataclasses.replace(lap, solution=None))  # the duals are not stored
+    return outcomes
 
 
 class TrajectoryBank:
@@ -125,6 +176,9 @@ class TrajectoryBank:
     ) -> pd.DataFrame:
         r"""Solve every ``theta`` not yet stored and return the summary of all.
 
+        Each theta is solved cold, or with :attr:`PlannerConfig.warm_start` the thetas
+        are solved as :func:`warm_chains`, one chain per task.
+
         Args:
             thetas: ``n x 5`` weight exponents.
             executor: Any ``concurrent.futures.Executor``; by default a process pool
@@ -136,25 +190,52 @@ class TrajectoryBank:
             :meth:`summary` of ``thetas``.
         """
         thetas = np.atleast_2d(np.asarray(thetas, dtype=np.float64))
-        todo = [theta for theta in _unique_rows(thetas) if not self.is_done(theta)]
-        if todo:
+        unique = _unique_rows(thetas)
+        tasks = self._tasks(unique)
+        if tasks:
             own = executor is None
             if own:
                 executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=worker_context())
             try:
-                futures: dict[Future, Array] = {
-                    executor.submit(solve_in_worker, self.config, theta): theta for theta in todo
-                }
-                bar = tqdm(total=len(thetas), initial=len(thetas) - len(todo), disable=not progress,
-                           desc="trajectory bank", unit="theta")
+                futures = {executor.submit(function, self.config, argument): argument for function, argument in tasks}
+                done = sum(self.is_done(theta) for theta in unique)
+                bar = tqdm(total=len(unique), initial=done, disable=not progress, desc="trajectory bank", unit="theta")
                 for future in as_completed(futures):
-                    self._store(futures[future], future)
-                    bar.update()
+                    bar.update(self._store_task(futures[future], future))
                 bar.close()
             finally:
                 if own:
                     executor.shutdown(cancel_futures=True)
         return self.summary(thetas)
+
+    def _tasks(self, thetas: list[Array]) -> list[tuple]:
+        r"""``(function, argument)`` for the workers: each theta not yet stored, or with
+        :attr:`PlannerConfig.warm_start` each chain with a theta not yet stored, solved
+        whole (the stored ones again too), so that its laps do not depend on where an
+        earlier build was interrupted."""
+        if not self.config.warm_start:
+            return [(solve_in_worker, theta) for theta in thetas if not self.is_done(theta)]
+        return [(solve_chain_in_worker, chain) for chain in warm_chains(np.array(thetas))
+                if not all(self.is_done(theta) for theta in chain)]
+
+    def _store_task(self, argument: Array, future: Future) -> int:
+        r"""Store a finished task's results; returns how many thetas it newly stored."""
+        if argument.ndim == 1:
+            self._store(argument, future)
+            return 1
+        outcomes = future.result() if future.exception() is None else [future.exception()] * len(argument)
+        stored = 0
+        for theta, outcome in zip(argument, outcomes):
+            if self.is_done(theta):
+                continue
+            single: Future = Future()
+            if isinstance(outcome, BaseException):
+                single.set_exception(outcome)
+            else:
+                single.set_result(outcome)
+            self._store(theta, single)
+            stored += 1
+        return stored
 
     def _store(self, theta: Array, future: Future) -> None:
         ok, failed = self._paths(theta)
@@ -175,8 +256,8 @@ class TrajectoryBank:
             _atomic_write_text(failed, json.dumps(record))
 
     def trajectory(self, theta: npt.ArrayLike) -> Trajectory | None:
-        r"""The stored trajectory of ``theta``, solving (in this process) and storing it
-        first if it is not in the bank; ``None`` if the solve failed."""
+        r"""The stored trajectory of ``theta``, solving (in this process, cold) and storing
+        it first if it is not in the bank; ``None`` if the solve failed."""
         theta = np.asarray(theta, dtype=np.float64)
         if not self.is_done(theta):
             future: Future = Future()

@@ -6,6 +6,8 @@ import pandas as pd
 import pytest
 
 from pkpbo.cli import main
+from planner import Track
+from planner.bank import PlannerConfig
 
 
 @pytest.fixture(scope="module")
@@ -93,6 +95,17 @@ def test_bank_build_on_a_dask_scheduler(tmp_path, capsys):
                      "--cache", str(tmp_path)])
     assert code == 0
     assert "32 thetas, 0 failed" in capsys.readouterr().out
+
+
+def test_bank_build_with_warm_starts_has_a_bank_of_its_own(tmp_path, capsys):
+    argv = ["bank", "build", "--grid", "2", "--step", "10", "--workers", "1", "--cache", str(tmp_path)]
+    assert main([*argv, "--warm-start"]) == 0
+    warm = capsys.readouterr().out
+    assert "32 thetas, 0 failed" in warm
+    folders = list((tmp_path / "bank").iterdir())
+    assert len(folders) == 1 and len(list(folders[0].glob("*.parquet"))) == 32
+    assert folders[0].name in warm
+    assert folders[0].name == PlannerConfig(Track.handling_course(), 10.0, warm_start=True).key()
 
 
 def test_missing_extra_names_it(monkeypatch):

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 from concurrent.futures import Future, ThreadPoolExecutor
 
@@ -6,7 +7,7 @@ import pandas as pd
 import pytest
 
 from planner import Limits, Track
-from planner.bank import PlannerConfig, TrajectoryBank, solve_in_worker, theta_key
+from planner.bank import PlannerConfig, TrajectoryBank, solve_chain_in_worker, solve_in_worker, theta_key, warm_chains
 
 THETAS = np.array([[-2.0, -2.0, -1.0, -2.0, -2.0], [-1.0, -1.0, 0.0, -1.0, -1.0], [0.0, 0.0, 0.0, 0.0, 0.0]])
 
@@ -112,3 +113,57 @@ def test_a_broken_pool_is_raised_and_never_cached(config, tmp_path):
     assert not any(bank.is_done(theta) for theta in THETAS[:2])  # a re-run retries them
     summary = bank.build(THETAS[:1], executor=ThreadPoolExecutor(1), progress=False)
     assert summary.success.all()
+
+
+#: A line of three grid neighbours along the last weight, and a theta of its own.
+LINE = np.array([[-1.0, -2.0, -1.0, -2.0, w] for w in (-1.0, -3.0, -2.0)])
+LONE = np.array([[-2.0, -1.0, -1.0, -2.0, -2.0]])
+
+
+def test_warm_chains_are_lines_along_the_last_weight():
+    chains = warm_chains(np.vstack([LINE[:1], LONE, LINE[1:]]))
+    assert len(chains) == 2
+    np.testing.assert_array_equal(chains[0], LINE[[1, 2, 0]])  # ordered along the last weight
+    np.testing.assert_array_equal(chains[1], LONE)
+
+
+def test_a_warm_bank_has_the_cold_laps_and_its_own_folder(config, tmp_path):
+    warm_config = dataclasses.replace(config, warm_start=True)
+    assert warm_config.key() != config.key()
+    assert PlannerConfig(config.track, step_m=10.0).key() == config.key()  # cold keys as before
+    cold_bank, warm_bank = TrajectoryBank(config, tmp_path), TrajectoryBank(warm_config, tmp_path)
+    thetas = np.vstack([LINE, LONE])
+    cold_bank.build(thetas, executor=ThreadPoolExecutor(1), progress=False)
+    executor = CountingExecutor()
+    summary = warm_bank.build(thetas, executor=executor, progress=False)
+    assert summary.success.all() and len(executor.submitted) == 2  # the line and the lone theta
+    for theta in thetas:
+        warm, cold = warm_bank.load(theta), cold_bank.load(theta)
+        assert warm.lap_time_s == pytest.approx(cold.lap_time_s, rel=1e-5)
+    chain = warm_chains(LINE)[0]
+    first, second = warm_bank.load(chain[0]), warm_bank.load(chain[1])
+    assert first.iterations == cold_bank.load(chain[0]).iterations  # the chain starts cold
+    assert second.iterations < cold_bank.load(chain[1]).iterations  # and goes on warm
+
+
+def test_a_warm_bank_resumes_a_chain_with_the_same_laps(config, tmp_path):
+    bank = TrajectoryBank(dataclasses.replace(config, warm_start=True), tmp_path)
+    bank.build(LINE, executor=ThreadPoolExecutor(1), progress=False)
+    middle = warm_chains(LINE)[0][1]
+    before = bank.load(middle)
+    (bank.folder / f"{theta_key(middle)}.parquet").unlink()  # as if interrupted before storing it
+    executor = CountingExecutor()
+    bank.build(LINE, executor=executor, progress=False)
+    assert len(executor.submitted) == 1 and len(executor.submitted[0]) == 3  # the whole chain again
+    pd.testing.assert_frame_equal(bank.load(middle).df, before.df, check_exact=True)
+    again = CountingExecutor()
+    bank.build(LINE, executor=again, progress=False)
+    assert again.submitted == []
+
+
+def test_a_chain_goes_on_cold_after_a_theta_that_raises(config):
+    chain = np.array([[-1.0, -2.0, -1.0, -2.0, w] for w in (-5.0, -2.0, -1.0)])  # -5 is out of bounds
+    outcomes = solve_chain_in_worker(config, chain)
+    assert isinstance(outcomes[0], ValueError)
+    assert not outcomes[1].warm_started and outcomes[2].warm_started
+    assert outcomes[2].solution is None  # the duals stay in the worker
