@@ -13,7 +13,12 @@
 // lap that fails with MUMPS).
 //
 // Orders are cached for the process (the library is linked with -z nodelete, so Ipopt's
-// dlclose after each solve keeps it): laps of one track share their structure.
+// dlclose after each solve keeps it): laps of one track share their structure. An order
+// is computed from the values of the first matrix of its structure the process sees (the
+// coupling strengths of the admission rule below), so a lap's last digits (1e-16 in lap
+// time) depend on what the process solved before it. A rule by index alone removed that
+// and kept MUMPS's iterations on 132 full laps, but not on receding-horizon windows
+// (1249 against 1205 iterations over one closed-loop lap), so it is not used.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
