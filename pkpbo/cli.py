@@ -210,7 +210,8 @@ def _bank_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", help="dask.distributed scheduler address, e.g. tcp://10.0.0.5:8786")
     p.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="cache folder (default ./pkpbo-cache)")
     p.add_argument("--warm-start", action="store_true",
-                   help="solve the grid's lines as warm-start chains (faster; a bank of its own, laps within 1e-5)")
+                   help="solve the grid's lines as warm-start chains (faster; a bank of its own, "
+                        "whose laps differ slightly from cold ones)")
 
 
 def parser() -> argparse.ArgumentParser:

@@ -55,8 +55,8 @@ class PlannerConfig:
     limits: Limits = Limits()
     solver: str = "ipopt"
     #: Solve a grid's lines as warm-start chains (:func:`warm_chains`); such a bank has
-    #: its own folder, as its laps differ from cold ones within the warm start's
-    #: tolerance (lap times within 1e-5).
+    #: its own folder, as its laps differ from cold ones (lap times by about 1e-5, more
+    #: where a warm start ends in another local optimum: ``docs/pipeline.rst``).
     warm_start: bool = False
 
     def key(self) -> str:

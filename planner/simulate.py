@@ -112,9 +112,10 @@ class LapPlanner:
                 distance to its theta (:data:`~planner.solver.WARM_BARRIERS`). If the
                 warm solve does not converge, the lap is solved cold. A lap of another
                 track, step or limits is refused (``ValueError``). It gives the cold lap
-                (lap times within 1e-5); measured on the built-in course, a start
-                0.02 grid steps away takes about 0.3x the cold time, one a grid step
-                (a factor 10 in one weight) away about 0.8x
+                (lap times within about 1e-5) unless it ends in another local optimum
+                (seen once in 2500 grid neighbours). Measured on the built-in course, a
+                start 0.02 grid steps away takes about 0.3x the cold time, one a grid
+                step (a factor 10 in one weight) away about 0.8x
                 (``benchmarks/bench_planner.py``, ``warm_by_distance``).
 
         Returns:
