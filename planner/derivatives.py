@@ -18,6 +18,9 @@ the same iterates up to rounding (``benchmarks/bench_planner.py``, ``cold_vs_pre
 function (model and limits) and on the number of nodes, because the loop over the nodes
 is compiled too (with the loop in CasADi's virtual machine a solve took 0.87x instead of
 0.83x, 40 thetas, one run each), but not on the track's curvature, which is an input.
+
+A receding-horizon window is small enough for CasADi's own derivatives to be compiled
+as they are (:func:`compiled_oracle`).
 """
 
 from __future__ import annotations
@@ -123,3 +126,31 @@ def lap_derivatives(
         "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.MX(hess_sparsity, ca.mtimes(hess_scatter, ca.vec(H)))],
                                 ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
     }
+
+
+#: The derivatives an ``nlpsol`` evaluates at every iteration (:func:`compiled_oracle`).
+ORACLE_DERIVATIVES = ("nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
+
+
+def compiled_oracle(solver: ca.Function, cache_dir: Path | None = None) -> dict[str, ca.Function]:
+    r"""An ``nlpsol``'s own derivative functions, compiled to C, for its ``cache`` option.
+
+    A solver of the same NLP built with ``{"cache": compiled_oracle(solver)}`` evaluates
+    the compiled functions instead of CasADi's virtual machine: the same operations, so
+    the same iterates. For a 40-stage window (FATROP, 5 m steps: 36,000 SX instructions)
+    the library compiles in about 6 s at ``-O1``, once per window size and model (it is
+    cached on disk), and a closed-loop lap took 0.82x the time (``-O2``: 12 s to
+    compile, no faster; ``-O0``: 0.98x).
+
+    Args:
+        solver: A CasADi ``nlpsol`` (any plugin).
+        cache_dir: Folder of compiled libraries.
+
+    Returns:
+        ``name -> compiled function`` for :data:`ORACLE_DERIVATIVES`.
+
+    Raises:
+        CompileError: If they cannot be compiled.
+    """
+    functions = [solver.get_function(name) for name in ORACLE_DERIVATIVES]
+    return compile_functions(functions, cache_dir, stem="pkpbo_oracle", extra_flags=("-O1",))

@@ -7,9 +7,11 @@ import pytest
 from planner import LapPlanner, Track
 from planner import compiling as compiling_module
 from planner.compiling import CompileError, c_compiler, compile_functions
-from planner.derivatives import lap_derivatives
+from planner import simulate as simulate_module
+from planner.derivatives import ORACLE_DERIVATIVES, compiled_oracle, lap_derivatives
+from planner.horizon import HorizonOCP
 from planner.ocp import LapOCP
-from planner.solver import IPOPT_OPTIONS
+from planner.solver import FATROP_OPTIONS, IPOPT_OPTIONS
 
 STEP = 20.0
 #: CI installs gcc and sets PKPBO_REQUIRE_COMPILER, so these never skip there.
@@ -130,3 +132,46 @@ def test_an_unwritable_cache_folder_is_a_compile_error(tmp_path, monkeypatch):
     function = ca.Function("once", [x := ca.SX.sym("x")], [x])
     with pytest.raises(CompileError, match="cannot write the compiled library"):
         compile_functions([function], blocked / "compiled")
+
+
+@needs_compiler
+def test_compiled_oracle_equals_casadis_own(tmp_path):
+    window = HorizonOCP(8, 20.0)
+    solver = ca.nlpsol("window", "fatrop", window.nlp, {**FATROP_OPTIONS, "structure_detection": "auto",
+                                                         "equality": [bool(e) for e in window.is_equality]})
+    compiled = compiled_oracle(solver, tmp_path)
+    assert sorted(compiled) == sorted(ORACLE_DERIVATIVES)
+    rng = np.random.default_rng(0)
+    for name in ORACLE_DERIVATIVES:
+        own = solver.get_function(name)
+        inputs = [rng.uniform(0.5, 2.0, own.size_in(i)) for i in range(own.n_in())]
+        for a, b in zip(own(*inputs) if own.n_out() > 1 else [own(*inputs)],
+                        compiled[name](*inputs) if own.n_out() > 1 else [compiled[name](*inputs)]):
+            assert a.sparsity() == b.sparsity()
+            np.testing.assert_allclose(_dense(b), _dense(a), rtol=1e-13, atol=1e-13)
+
+
+@needs_compiler
+def test_compiled_and_symbolic_planners_drive_the_same_closed_loop():
+    track, theta = Track.handling_course(), np.array([-2.0, -1.0, -1.0, -2.0, -1.0])
+    symbolic = LapPlanner(track, step_m=STEP, derivatives="symbolic").closed_loop(theta)
+    compiled = LapPlanner(track, step_m=STEP, derivatives="compiled").closed_loop(theta)
+    assert symbolic.success and compiled.success
+    assert compiled.iterations == symbolic.iterations
+    assert compiled.lap_time_s == pytest.approx(symbolic.lap_time_s, rel=1e-9)
+    np.testing.assert_allclose(compiled.df.v, symbolic.df.v, atol=1e-7)
+
+
+@needs_compiler
+def test_a_window_that_does_not_compile_is_differentiated_symbolically_or_raises(monkeypatch):
+    def no_compiling(solver, cache_dir=None):
+        raise CompileError("gcc ran out of memory")
+
+    theta = np.array([-2.0, -1.0, -1.0, -2.0, -1.0])
+    auto = LapPlanner(Track.handling_course(), step_m=STEP)
+    compiled = LapPlanner(Track.handling_course(), step_m=STEP, derivatives="compiled")
+    monkeypatch.setattr(simulate_module, "compiled_oracle", no_compiling)
+    with pytest.warns(RuntimeWarning, match="windows are differentiated symbolically"):
+        assert auto.closed_loop(theta).success
+    with pytest.raises(CompileError, match="out of memory"):
+        compiled.closed_loop(theta)
