@@ -59,7 +59,7 @@ class LapPlanner:
             C compiler), ``"symbolic"`` (CasADi's own oracle over the whole lap, as in
             earlier releases) or ``"auto"`` (compiled if that works, else symbolic
             with a warning). Both give the same lap up to rounding. With
-            ``"compiled"`` FATROP's receding-horizon windows evaluate CasADi's own
+            ``"compiled"`` the receding-horizon windows evaluate CasADi's own
             derivatives compiled to C as well (compiled on the first closed loop of a
             horizon, about 6 s at 200 m and 5 m steps, then cached on disk):
             the same closed-loop laps, in about 0.8x the time.
@@ -181,7 +181,7 @@ class LapPlanner:
             return {}
 
     def _window_derivatives(self, solver: NLPSolver) -> dict:
-        r"""FATROP's window derivatives compiled (:func:`planner.derivatives.compiled_oracle`),
+        r"""A window solver's derivatives compiled (:func:`planner.derivatives.compiled_oracle`),
         if this planner compiles its derivatives; ``{}`` for CasADi's virtual machine."""
         if self.derivatives == "symbolic":
             return {}
@@ -274,10 +274,13 @@ class LapPlanner:
             ocp = HorizonOCP(H, self.grid.h, self.limits, self.model)
             ipopt = self._ipopt("window_ipopt", ocp.nlp, IPOPT_WINDOW_OPTIONS)
             if self.solver == "ipopt":
-                solver = ipopt
+                compiled = self._window_derivatives(ipopt)
+                solver = self._ipopt("window_ipopt", ocp.nlp, {**IPOPT_WINDOW_OPTIONS, "cache": compiled}) \
+                    if compiled else ipopt
             else:
                 # FATROP stops (status 1) on some windows of the quickest thetas that
-                # Ipopt solves; such a window is re-solved by Ipopt from the same guess.
+                # Ipopt solves; such a window is re-solved by Ipopt from the same guess
+                # (in CasADi's virtual machine: it is rarely needed).
                 options = {**FATROP_OPTIONS, "structure_detection": "auto",
                            "equality": [bool(e) for e in ocp.is_equality]}
                 solver = NLPSolver("window", ocp.nlp, "fatrop", options, fallback=ipopt)

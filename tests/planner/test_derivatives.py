@@ -152,10 +152,15 @@ def test_compiled_oracle_equals_casadis_own(tmp_path):
 
 
 @needs_compiler
-def test_compiled_and_symbolic_planners_drive_the_same_closed_loop():
+@pytest.mark.parametrize("solver", ["fatrop", "ipopt"])
+def test_compiled_and_symbolic_planners_drive_the_same_closed_loop(solver, monkeypatch):
+    compiles = []
+    monkeypatch.setattr(simulate_module, "compiled_oracle", lambda f: compiles.append(f) or compiled_oracle(f))
     track, theta = Track.handling_course(), np.array([-2.0, -1.0, -1.0, -2.0, -1.0])
-    symbolic = LapPlanner(track, step_m=STEP, derivatives="symbolic").closed_loop(theta)
-    compiled = LapPlanner(track, step_m=STEP, derivatives="compiled").closed_loop(theta)
+    symbolic = LapPlanner(track, step_m=STEP, solver=solver, derivatives="symbolic").closed_loop(theta)
+    assert compiles == []
+    compiled = LapPlanner(track, step_m=STEP, solver=solver, derivatives="compiled").closed_loop(theta)
+    assert len(compiles) == 1  # the window solver's, once
     assert symbolic.success and compiled.success
     assert compiled.iterations == symbolic.iterations
     assert compiled.lap_time_s == pytest.approx(symbolic.lap_time_s, rel=1e-9)
