@@ -15,7 +15,8 @@ Measures, in one run:
   previous release's warm start on the same pairs; ``warm_by_distance`` repeats this
   for ``--warm-distance-pairs`` pairs at each of 0.02-1 grid steps;
 * closed-loop lap wall time (200 m horizon) with Ipopt and with FATROP (Ipopt
-  fallback), median over a few thetas, and their ratio;
+  fallback), median over a few thetas, and their ratio; and FATROP with CasADi's
+  virtual machine for the derivatives (the previous release's);
 * trajectory-bank throughput with 1 and 2 worker processes, and optionally the full
   5^5 = 3125-theta bank with 2 workers (``--full-bank``);
 * a bank of ``--bank-lines`` grid lines along the last weight, solved cold and as
@@ -170,21 +171,28 @@ def warm_starts(planner: LapPlanner, pairs: int, fraction: float = 1.0, seed: in
             "max_lap_time_difference": max(differences)}
 
 
+#: Closed-loop configurations: ``name -> (window solver, derivatives)``. ``fatrop_symbolic``
+#: is the previous release's (CasADi's virtual machine for the lap's and the windows'
+#: derivatives), measured in the same run.
+CLOSED_LOOPS = {"ipopt": ("ipopt", "auto"), "fatrop": ("fatrop", "auto"), "fatrop_symbolic": ("fatrop", "symbolic")}
+
+
 def closed_loops(track: Track, step_m: float, thetas: np.ndarray) -> dict:
     out = {}
-    for solver in ("ipopt", "fatrop"):
-        planner = LapPlanner(track, step_m, solver=solver)
+    for name, (solver, derivatives) in CLOSED_LOOPS.items():
+        planner = LapPlanner(track, step_m, solver=solver, derivatives=derivatives)
         planner.closed_loop(thetas[0], allow_failure=True)  # builds the window solver
         times, failures, fallbacks = [], 0, 0
-        for theta in tqdm(thetas, desc=f"closed loop ({solver})"):
+        for theta in tqdm(thetas, desc=f"closed loop ({name})"):
             start = time.perf_counter()
             lap = planner.closed_loop(theta, allow_failure=True)
             times.append(time.perf_counter() - start)
             failures += not lap.success
             fallbacks += lap.fallback_windows
-        out[solver] = {"median_lap_wall_s": statistics.median(times), "failures": failures,
-                       "fallback_windows": fallbacks, "thetas": len(thetas)}
+        out[name] = {"median_lap_wall_s": statistics.median(times), "failures": failures,
+                     "fallback_windows": fallbacks, "thetas": len(thetas)}
     out["fatrop_over_ipopt_ratio"] = out["fatrop"]["median_lap_wall_s"] / out["ipopt"]["median_lap_wall_s"]
+    out["fatrop_over_fatrop_symbolic"] = out["fatrop"]["median_lap_wall_s"] / out["fatrop_symbolic"]["median_lap_wall_s"]
     return out
 
 
