@@ -58,8 +58,8 @@ class LapPlanner:
             (one node's derivatives compiled to C, :mod:`planner.derivatives`; needs a
             C compiler), ``"symbolic"`` (CasADi's own oracle over the whole lap, as in
             earlier releases) or ``"auto"`` (compiled if that works, else symbolic
-            with a warning). Both give the same lap up to rounding. With
-            ``"compiled"`` the receding-horizon windows evaluate CasADi's own
+            with a warning). Both give the same lap up to rounding. With compiled
+            derivatives the receding-horizon windows evaluate CasADi's own
             derivatives compiled to C as well (compiled on the first closed loop of a
             horizon, about 6 s at 200 m and 5 m steps, then cached on disk):
             the same closed-loop laps, in about 0.8x the time.
