@@ -191,15 +191,16 @@ class TrajectoryBank:
         """
         thetas = np.atleast_2d(np.asarray(thetas, dtype=np.float64))
         unique = _unique_rows(thetas)
-        tasks = self._tasks(unique)
+        stored = [self.is_done(theta) for theta in unique]
+        tasks = self._tasks(unique, stored)
         if tasks:
             own = executor is None
             if own:
                 executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=worker_context())
             try:
                 futures = {executor.submit(function, self.config, argument): argument for function, argument in tasks}
-                done = sum(self.is_done(theta) for theta in unique)
-                bar = tqdm(total=len(unique), initial=done, disable=not progress, desc="trajectory bank", unit="theta")
+                bar = tqdm(total=len(unique), initial=sum(stored), disable=not progress, desc="trajectory bank",
+                           unit="theta")
                 for future in as_completed(futures):
                     bar.update(self._store_task(futures[future], future))
                 bar.close()
@@ -208,22 +209,24 @@ class TrajectoryBank:
                     executor.shutdown(cancel_futures=True)
         return self.summary(thetas)
 
-    def _tasks(self, thetas: list[Array]) -> list[tuple]:
+    def _tasks(self, thetas: list[Array], stored: list[bool]) -> list[tuple]:
         r"""``(function, argument)`` for the workers: each theta not yet stored, or with
         :attr:`PlannerConfig.warm_start` each chain with a theta not yet stored, solved
         whole (the stored ones again too), so that its laps do not depend on where an
         earlier build was interrupted."""
         if not self.config.warm_start:
-            return [(solve_in_worker, theta) for theta in thetas if not self.is_done(theta)]
+            return [(solve_in_worker, theta) for theta, done in zip(thetas, stored) if not done]
+        pending = {theta_key(theta) for theta, done in zip(thetas, stored) if not done}
         return [(solve_chain_in_worker, chain) for chain in warm_chains(np.array(thetas))
-                if not all(self.is_done(theta) for theta in chain)]
+                if any(theta_key(theta) in pending for theta in chain)]
 
     def _store_task(self, argument: Array, future: Future) -> int:
         r"""Store a finished task's results; returns how many thetas it newly stored."""
         if argument.ndim == 1:
             self._store(argument, future)
             return 1
-        outcomes = future.result() if future.exception() is None else [future.exception()] * len(argument)
+        error = future.exception()
+        outcomes = future.result() if error is None else [error] * len(argument)
         stored = 0
         for theta, outcome in zip(argument, outcomes):
             if self.is_done(theta):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from typing import Callable
 
 import numpy as np
 import numpy.typing as npt
@@ -31,6 +32,19 @@ from planner.trajectory import PlannerError, SolverSolution, Trajectory
 Array = npt.NDArray[np.float64]
 #: How :class:`LapPlanner` evaluates the lap NLP's derivatives.
 DERIVATIVES = ("auto", "compiled", "symbolic")
+
+
+def _compiled_or_fallback(build: Callable[[], dict], required: bool, fallback: str, stacklevel: int) -> dict:
+    r"""``build()`` (solver options of compiled code), or, if it raises
+    :class:`~planner.compiling.CompileError`, ``{}`` with a ``RuntimeWarning`` that says
+    what is used instead (``fallback``); the error itself if the compiled code is ``required``."""
+    try:
+        return build()
+    except CompileError as error:
+        if required:
+            raise
+        warnings.warn(f"{fallback}: {error}", RuntimeWarning, stacklevel=stacklevel)
+        return {}
 
 
 class LapPlanner:
@@ -172,39 +186,24 @@ class LapPlanner:
     def _ldl(self, linear_solver: str) -> dict:
         if linear_solver == "mumps":
             return {}
-        try:
-            return ldl_options()
-        except CompileError as error:
-            if linear_solver == "ldl":
-                raise
-            warnings.warn(f"Ipopt's KKT systems are factorized with MUMPS (slower): {error}", RuntimeWarning, stacklevel=3)
-            return {}
+        return _compiled_or_fallback(ldl_options, linear_solver == "ldl",
+                                     "Ipopt's KKT systems are factorized with MUMPS (slower)", stacklevel=4)
 
     def _window_derivatives(self, solver: NLPSolver) -> dict:
         r"""A window solver's derivatives compiled (:func:`planner.derivatives.compiled_oracle`),
         if this planner compiles its derivatives; ``{}`` for CasADi's virtual machine."""
         if self.derivatives == "symbolic":
             return {}
-        try:
-            return compiled_oracle(solver.function)
-        except CompileError as error:
-            if self._derivatives_asked == "compiled":
-                raise
-            warnings.warn(f"receding-horizon windows are differentiated symbolically (slower): {error}",
-                          RuntimeWarning, stacklevel=4)
-            return {}
+        return _compiled_or_fallback(lambda: compiled_oracle(solver.function), self._derivatives_asked == "compiled",
+                                     "receding-horizon windows are differentiated symbolically (slower)", stacklevel=5)
 
     def _lap_derivatives(self, derivatives: str) -> dict:
         if derivatives == "symbolic":
             return {}
         ocp = self.lap_ocp
-        try:
-            return lap_derivatives(ocp.node_function, ocp.n, ocp.node_kappa_ref, ocp.grid.h)
-        except CompileError as error:
-            if derivatives == "compiled":
-                raise
-            warnings.warn(f"lap derivatives are evaluated symbolically (slower): {error}", RuntimeWarning, stacklevel=3)
-            return {}
+        return _compiled_or_fallback(lambda: lap_derivatives(ocp.node_function, ocp.n, ocp.node_kappa_ref, ocp.grid.h),
+                                     derivatives == "compiled", "lap derivatives are evaluated symbolically (slower)",
+                                     stacklevel=4)
 
     def _check_warm_start(self, warm_start: Trajectory) -> SolverSolution:
         solution = getattr(warm_start, "solution", None)
