@@ -7,16 +7,32 @@ Thin, documented wrappers around ``optimize_acqf`` on
 * :func:`next_pair`: both rides by EUBO (``q = 2``), as in the paper;
 * :func:`next_pair_against_incumbent`: the model's incumbent (its posterior-mean
   argmax) against EUBO's best challenger (``q = 1`` with ``previous_winner``), so that
-  every pair, the first one included, contains what the model believes is best.
+  every pair, the first one included, contains what the model believes is best;
+  optionally prior-guided (piBO [Hvarfner2022pibo]_): the challenger's EUBO times
+  ``pi(x)^gamma_n`` through BoTorch's
+  :class:`~botorch.acquisition.prior_guided.PriorGuidedAcquisitionFunction`, with
+  ``pi`` a :class:`ThetaPrior` from the virtual DM's utilities. piBO's product needs a
+  non-negative acquisition: BoTorch's EUBO against a ``previous_winner`` is
+  ``E[(f(x) - f(w))^+] >= 0`` (it leaves out the winner's mean), while the ``q = 2``
+  EUBO is not (a utility has no zero), so only the challenger is prior-guided.
+
+.. [Hvarfner2022pibo] C. Hvarfner, D. Stoll, A. Souza, M. Lindauer, F. Hutter,
+   L. Nardi. piBO: Augmenting Acquisition Functions with User Beliefs for Bayesian
+   Optimization. ICLR 2022.
 """
 
 from __future__ import annotations
 
 import torch
+from botorch.acquisition import AcquisitionFunction
 from botorch.acquisition.preference import AnalyticExpectedUtilityOfBestOption
+from botorch.acquisition.prior_guided import PriorGuidedAcquisitionFunction
 from botorch.models import PairwiseGP
 from botorch.optim import optimize_acqf
 from torch import Tensor
+from torch.nn import Module
+
+from botorch_pkpbo.utility_prior import UtilityPrior
 
 # Two rides closer than this (in the model's raw input units, max-norm) would be
 # merged by PairwiseGP's duplicate consolidation (atol 1e-4) into a self-comparison.
@@ -54,6 +70,45 @@ def next_pair(
     return _distinct(pair[0], pair[1], bounds, generator)
 
 
+class ThetaPrior(Module):
+    r"""piBO's belief ``pi(x) = exp(g(x) / temperature)`` over raw ``theta`` (unnormalized).
+
+    ``g`` is a :class:`~botorch_pkpbo.utility_prior.UtilityPrior`'s standardized,
+    interpolated virtual-DM utility (rank normal scores, standard deviation about 1 on
+    the grid), so ``pi`` is largest where the virtual DM's best rides are. A
+    normalizing constant would only scale every weight alike, so it is left out.
+
+    Args:
+        utility_prior: The interpolated DM utilities (on the unit cube).
+        bounds: ``2 x d`` box that maps raw ``theta`` to the unit cube.
+        temperature: Divides ``g``; larger flattens the belief.
+    """
+
+    def __init__(self, utility_prior: UtilityPrior, bounds: Tensor, temperature: float = 1.0) -> None:
+        super().__init__()
+        if not temperature > 0:
+            raise ValueError(f"temperature must be positive, got {temperature}.")
+        self.utility_prior = utility_prior
+        self.register_buffer("bounds", torch.as_tensor(bounds, dtype=torch.float64))
+        self.temperature = float(temperature)
+
+    def log_prob(self, X: Tensor) -> Tensor:
+        r"""``log pi`` of ``batch_shape x q x d`` raw points (``batch_shape x q``)."""
+        unit = (X - self.bounds[0]) / (self.bounds[1] - self.bounds[0])
+        return self.utility_prior.standardized(unit) / self.temperature
+
+    def forward(self, X: Tensor) -> Tensor:
+        r"""``pi`` of ``batch_shape x q x d`` raw points (``batch_shape x q``)."""
+        return self.log_prob(X).exp()
+
+
+def prior_guided_exponent(gamma: float, n_comparisons: int) -> float:
+    r"""piBO's decaying exponent ``gamma / (n + 1)`` after ``n`` comparisons [Hvarfner2022pibo]_."""
+    if gamma < 0 or n_comparisons < 0:
+        raise ValueError(f"gamma and n_comparisons must be >= 0, got {gamma} and {n_comparisons}.")
+    return gamma / (n_comparisons + 1)
+
+
 def next_pair_against_incumbent(
     model: PairwiseGP,
     bounds: Tensor,
@@ -61,6 +116,8 @@ def next_pair_against_incumbent(
     num_restarts: int = 8,
     raw_samples: int = 256,
     generator: torch.Generator | None = None,
+    prior: ThetaPrior | None = None,
+    prior_exponent: float = 1.0,
 ) -> Tensor:
     r"""The incumbent and the challenger maximizing EUBO against it.
 
@@ -71,11 +128,18 @@ def next_pair_against_incumbent(
         num_restarts: Restarts of ``optimize_acqf``.
         raw_samples: Raw samples of ``optimize_acqf``.
         generator: Torch generator for the fallback draw (see :func:`next_pair`).
+        prior: If given, the challenger maximizes piBO's
+            ``EUBO(x) * prior(x)^prior_exponent`` (BoTorch's
+            ``PriorGuidedAcquisitionFunction``) instead of EUBO.
+        prior_exponent: piBO's exponent (see :func:`prior_guided_exponent`).
 
     Returns:
         A ``2 x d`` tensor ``[incumbent, challenger]``.
     """
-    acqf = AnalyticExpectedUtilityOfBestOption(pref_model=model, previous_winner=incumbent.reshape(1, -1))
+    acqf: AcquisitionFunction = AnalyticExpectedUtilityOfBestOption(
+        pref_model=model, previous_winner=incumbent.reshape(1, -1))
+    if prior is not None:
+        acqf = PriorGuidedAcquisitionFunction(acqf, prior, prior_exponent=prior_exponent)
     challenger, _ = optimize_acqf(
         acqf, bounds=bounds, q=1, num_restarts=num_restarts, raw_samples=raw_samples
     )
@@ -88,3 +152,9 @@ def _distinct(first: Tensor, second: Tensor, bounds: Tensor, generator: torch.Ge
         u = torch.rand(bounds.shape[-1], generator=generator, dtype=bounds.dtype)
         second = bounds[0] + u * (bounds[1] - bounds[0])
     return torch.stack([first, second]).detach()
+
+
+def pair_eubo(model: PairwiseGP, pair: Tensor) -> float:
+    r"""Analytic EUBO ``E[max(f(a), f(b))]`` of a ``2 x d`` pair under ``model`` (a diagnostic)."""
+    with torch.no_grad():
+        return float(AnalyticExpectedUtilityOfBestOption(pref_model=model)(pair.reshape(1, 2, -1)))

@@ -42,7 +42,13 @@ from botorch.optim import optimize_acqf
 from gpytorch.kernels import ScaleKernel
 from gpytorch.priors import LogNormalPrior
 
-from botorch_pkpbo.acquisition import next_pair, next_pair_against_incumbent
+from botorch_pkpbo.acquisition import (
+    ThetaPrior,
+    next_pair,
+    next_pair_against_incumbent,
+    pair_eubo,
+    prior_guided_exponent,
+)
 from botorch_pkpbo.laplace import laplace_log_evidence
 from botorch_pkpbo.models import PriorInformedPairwiseGP, default_covar_module
 from botorch_pkpbo.prior_data import PriorData
@@ -132,6 +138,8 @@ class PBOLoop:
                 u = torch.rand(2, self.d, generator=torch.Generator().manual_seed(self.settings.seed),
                                dtype=torch.float64)
                 pair = self.bounds[0] + u * (self.bounds[1] - self.bounds[0])
+            elif not self.settings.model_uses_prior() and len(self.C) == 0:
+                pair = self._first_pair_from_belief()
             else:
                 pair = self._acquire()
             pair = self._away_from_ties(pair)
@@ -188,17 +196,39 @@ class PBOLoop:
             pair = torch.stack([pair[0], self.bounds[0] + u * (self.bounds[1] - self.bounds[0])])
         return pair
 
+    def _first_pair_from_belief(self) -> torch.Tensor:
+        r"""piBO's first design from the belief alone (no model yet): the virtual DM's best
+        grid point and a grid point drawn with probability ``pi(x)``."""
+        grid = torch.as_tensor(self.prior.grid)
+        best = int(np.argmax(self.prior.utilities))
+        weights = self.theta_prior().log_prob(grid.unsqueeze(-2)).squeeze(-1).softmax(-1)
+        weights[best] = 0.0
+        generator = torch.Generator().manual_seed(self.settings.seed * 100_003)
+        other = int(torch.multinomial(weights, 1, generator=generator))
+        return torch.stack([grid[best], grid[other]])
+
+    def theta_prior(self) -> ThetaPrior:
+        r"""piBO's belief over ``theta`` from the virtual DM's utilities (see :class:`ThetaPrior`)."""
+        if self.prior is None:
+            raise LoopError("a prior-guided acquisition needs prior data.")
+        if self._utility_prior_template is None:  # the interpolation is solved once per loop
+            self._utility_prior_template = UtilityPrior.from_grid(
+                self.prior.grid, self.prior.utilities, self.settings.bounds_array)
+        return ThetaPrior(self._utility_prior_template, self.bounds)
+
     def _acquire(self) -> torch.Tensor:
         s = self.settings
         generator = torch.Generator().manual_seed(s.seed * 100_003 + self.n_answers)
         against_incumbent = s.acquisition == "eubo_incumbent" or (
             s.acquisition == "incumbent_first" and len(self.C) == 0)
-        if against_incumbent and self.prior is not None:
+        if against_incumbent:
             incumbent = torch.as_tensor(self.best()[0])  # the DM's best grid point before any answer
             model = self.model()
+            prior = self.theta_prior() if s.prior_exponent > 0 else None
+            exponent = prior_guided_exponent(s.prior_exponent, len(self.C))
             with isolated_rng(self._step_seed(_ASK)):
                 return next_pair_against_incumbent(model, self.bounds, incumbent, s.num_restarts,
-                                                   s.raw_samples, generator)
+                                                   s.raw_samples, generator, prior=prior, prior_exponent=exponent)
         model = self.model()
         with isolated_rng(self._step_seed(_ASK)):
             return next_pair(model, self.bounds, s.num_restarts, s.raw_samples, generator)
@@ -273,13 +303,11 @@ class PBOLoop:
     def _utility_prior(self) -> UtilityPrior | None:
         if not self.settings.prior_mean or self.prior is None:
             return None
-        if self._utility_prior_template is None:  # the interpolation is solved once per loop
-            self._utility_prior_template = UtilityPrior.from_grid(
-                self.prior.grid, self.prior.utilities, self.settings.bounds_array)
+        self.theta_prior()  # builds the interpolation once per loop
         return copy.deepcopy(self._utility_prior_template)  # a fresh scale each fit: results depend on data only
 
     def _fitted_model(self) -> PairwiseGP:
-        if self.prior is None:
+        if self.prior is None or not self.settings.model_uses_prior():
             self.selected_model = "plain"
             return _fit(PairwiseGP(self.X, self.C, input_transform=self._transform()))
         model = self._prior_model()
@@ -332,16 +360,23 @@ class PBOLoop:
 
         Before the passenger's first comparison, a prior-informed loop recommends the
         virtual DM's best grid point: a utility the DM computed, not an interpolation
-        of it. Afterwards: the ``theta`` maximizing the posterior mean.
+        of it (its value is NaN where the model holds no prior). Afterwards: the
+        ``theta`` maximizing the posterior mean, over the box or among the rides judged
+        (``settings.recommendation``).
         """
         if self._best is None:
-            model = self.model()
             if len(self.C) == 0 and self.prior is not None:
                 theta = torch.as_tensor(self.prior.grid[int(np.argmax(self.prior.utilities))]).reshape(1, -1)
-                with torch.no_grad():
-                    value = PosteriorMean(model)(theta.unsqueeze(0))
-                self._best = (theta[0].numpy().copy(), float(value))
+                value = float("nan")
+                if self.settings.model_uses_prior():
+                    model = self.model()  # fitted outside no_grad: the fit needs gradients
+                    with torch.no_grad():
+                        value = float(PosteriorMean(model)(theta.unsqueeze(0)))
+                self._best = (theta[0].numpy().copy(), value)
+            elif self.settings.recommendation == "asked":
+                self._best = self._best_asked()
             else:
+                model = self.model()
                 with isolated_rng(self._step_seed(_BEST)):
                     candidate, value = optimize_acqf(
                         PosteriorMean(model), bounds=self.bounds, q=1,
@@ -350,6 +385,40 @@ class PBOLoop:
                 self._best = (candidate[0].detach().numpy().copy(), float(value))
         best, value = self._best
         return best.copy(), value
+
+    def _best_asked(self) -> tuple[Array, float]:
+        r"""The judged ride of largest posterior mean (the first of equals: stable order)."""
+        rides = torch.unique(self.X, dim=0)
+        model = self.model()  # fitted outside no_grad: the fit needs gradients
+        with torch.no_grad():
+            mean = model.posterior(rides).mean.reshape(-1)
+        index = int(torch.argmax(mean))
+        return rides[index].numpy().copy(), float(mean[index])
+
+    def diagnostics(self) -> dict[str, float | str | None]:
+        r"""What the pending pair was chosen with: the fitted kernel, beta, the model, EUBO.
+
+        Returns:
+            ``outputscale``, ``lengthscale_0..d-1`` (unit cube), ``beta`` (NaN for a
+            plain model), ``selected_model`` and ``acquisition_value`` (analytic EUBO
+            of the pending pair); NaN / ``None`` where no model chose the pair (the
+            random or belief-drawn first pair).
+        """
+        out: dict[str, float | str | None] = {"outputscale": math.nan, "beta": math.nan, "selected_model": None,
+                                              "acquisition_value": math.nan}
+        out.update({f"lengthscale_{i}": math.nan for i in range(self.d)})
+        model = self._model
+        if model is None or self.pending is None:
+            return out
+        covar = model.covar_module
+        out["outputscale"] = float(covar.outputscale.detach()) if hasattr(covar, "outputscale") else math.nan
+        base = covar.base_kernel if hasattr(covar, "base_kernel") else covar
+        out.update({f"lengthscale_{i}": float(v) for i, v in enumerate(base.lengthscale.detach().reshape(-1))})
+        beta = getattr(model.likelihood, "beta", None)
+        out["beta"] = math.nan if beta is None or self.selected_model == "plain" else float(torch.as_tensor(beta).detach())
+        out["selected_model"] = self.selected_model
+        out["acquisition_value"] = pair_eubo(model, torch.as_tensor(np.stack(self.pending)))
+        return out
 
 
 def _same_pair(pair: torch.Tensor, tie: tuple[Array, Array], atol: float = 1e-3) -> bool:

@@ -19,6 +19,7 @@ from botorch_pkpbo.models import OUTPUTSCALE_PRIORS
 
 ACQUISITIONS = ("eubo", "eubo_incumbent", "incumbent_first")
 MODEL_SELECTIONS = ("none", "evidence")
+RECOMMENDATIONS = ("box", "asked")
 
 
 class SettingsError(ValueError):
@@ -63,6 +64,16 @@ class PBOSettings:
         outputscale_prior: The kernel's outputscale prior, a key of
             :data:`~botorch_pkpbo.models.OUTPUTSCALE_PRIORS` (``"moderate"``, the
             default, or ``"wide"``, the first releases' and ``pk_pbo_paper``'s).
+        prior_exponent: piBO's ``gamma`` [Hvarfner2022pibo]_: if positive, the
+            challenger of ``"eubo_incumbent"`` maximizes its expected improvement
+            over the incumbent times ``pi(x)^(gamma / (n + 1))``, ``pi`` the virtual
+            DM's belief (:class:`~botorch_pkpbo.acquisition.ThetaPrior`), ``n`` the
+            passenger's comparisons: the prior steers early and fades by
+            construction. ``0``: off.
+        recommendation: ``"box"``: the posterior-mean argmax over the box (the
+            paper's); ``"asked"``: the posterior-mean argmax among the rides the
+            passenger has judged, so the recommendation is a ride they know and moves
+            only when an answer moves the posterior.
     """
 
     bounds: tuple[tuple[float, ...], tuple[float, ...]]
@@ -78,6 +89,8 @@ class PBOSettings:
     beta_prior_scale: float = 1.0
     model_selection: str = "evidence"
     outputscale_prior: str = "moderate"
+    prior_exponent: float = 0.0
+    recommendation: str = "box"
 
     def __post_init__(self) -> None:
         bounds = np.asarray(self.bounds, dtype=np.float64)
@@ -101,7 +114,12 @@ class PBOSettings:
         if self.outputscale_prior not in OUTPUTSCALE_PRIORS:
             raise SettingsError(f"outputscale_prior must be one of {sorted(OUTPUTSCALE_PRIORS)}, "
                                 f"got {self.outputscale_prior!r}.")
-        for name in ("beta_doubling_answers", "beta_prior_scale"):
+        if self.recommendation not in RECOMMENDATIONS:
+            raise SettingsError(f"recommendation must be one of {RECOMMENDATIONS}, got {self.recommendation!r}.")
+        if self.prior_exponent and self.acquisition != "eubo_incumbent":
+            raise SettingsError("prior_exponent (piBO) weights a single challenger: it needs "
+                                f"acquisition='eubo_incumbent', got {self.acquisition!r}.")
+        for name in ("beta_doubling_answers", "beta_prior_scale", "prior_exponent"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise SettingsError(f"{name} must be a finite number >= 0, got {value!r}.")
@@ -129,6 +147,10 @@ class PBOSettings:
 
     def uses_prior(self) -> bool:
         r"""Whether the settings use the prior data at all."""
+        return self.model_uses_prior() or self.prior_exponent > 0
+
+    def model_uses_prior(self) -> bool:
+        r"""Whether the preference model itself holds prior knowledge (else BoTorch's ``PairwiseGP``)."""
         return self.prior_mean or self.simulated_comparisons
 
     @property
@@ -159,13 +181,25 @@ class PBOSettings:
         return cls(**values)
 
 
-#: Named methods: field values over the defaults. ``pk_pbo`` is the library's default;
-#: ``pk_pbo_paper`` is the paper's method [Theiner2025prior]_ (243 simulated comparisons
-#: with fixed ``beta = 10``, both rides by EUBO, zero prior mean; the first releases'
-#: wide outputscale prior).
+#: The round-2 default, kept by name: the DM's best grid point against EUBO's challenger
+#: in the first pair, then both rides by EUBO; evidence-based model selection.
+_PK_PBO_R2: dict[str, Any] = {"acquisition": "incumbent_first", "model_selection": "evidence",
+                              "prior_exponent": 0.0, "recommendation": "box"}
+
+#: Named methods: field values over the defaults. ``pk_pbo`` is the library's default
+#: (see ``docs/methods.rst`` for how it was measured); ``pk_pbo_r2`` the previous
+#: default; ``pk_pbo_paper`` is the paper's method [Theiner2025prior]_ (243 simulated
+#: comparisons with fixed ``beta = 10``, both rides by EUBO, zero prior mean; the first
+#: releases' wide outputscale prior); ``pibo_pbo`` is standard PBO (BoTorch's
+#: ``PairwiseGP``, no simulated comparisons) whose challenger is chosen by piBO
+#: [Hvarfner2022pibo]_ with the virtual DM's belief, against the incumbent.
 METHODS: dict[str, dict[str, Any]] = {
-    "pk_pbo": {},
+    "pk_pbo": {"acquisition": "eubo_incumbent", "model_selection": "evidence", "prior_exponent": 0.0,
+               "recommendation": "asked"},
+    "pk_pbo_r2": dict(_PK_PBO_R2),
     "pk_pbo_paper": {"beta": 10.0, "learn_beta": False, "acquisition": "eubo", "prior_mean": False,
                      "simulated_comparisons": True, "beta_doubling_answers": 0.0, "model_selection": "none",
                      "outputscale_prior": "wide"},
+    "pibo_pbo": {"acquisition": "eubo_incumbent", "prior_mean": False, "simulated_comparisons": False,
+                 "model_selection": "none", "prior_exponent": 3.0, "recommendation": "box"},
 }

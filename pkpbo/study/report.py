@@ -1,8 +1,10 @@
 r"""Regret bookkeeping, the summary table and the paper's Figs. 3-6 from tidy run data.
 
 **Regret** = best achievable utility - utility of the queried theta. The best
-achievable utility is the grid-plus-refinement maximum of the passenger's utility,
-raised to any better utility a run found, so regret is never negative. **Simple
+achievable utility is searched once per passenger and track
+(:func:`pkpbo.study.setup.best_achievable_utility`) and never moved by runs: a run
+that beats it raises :class:`OptimumBeatenError`, so regrets of every case and every
+method are on one scale. **Simple
 regret** after ``k`` planner evaluations = regret of the best theta queried so far;
 PBO iteration ``i`` is ``2 i`` evaluations (GLISp queries one theta per comparison).
 A query is **uncomfortable** if its regret exceeds the regret of the median grid
@@ -26,10 +28,32 @@ COLORS = {"pk_pbo": "tab:red", "pk_pbo_paper": "tab:purple", "standard_pbo": "bl
 THETA_COLUMNS = [f"theta_{i}" for i in range(5)]
 
 
+#: A ride may beat the searched optimum by this much (relative), the planner's solve tolerance.
+OPTIMUM_TOLERANCE = 1e-6
+
+
+class OptimumBeatenError(RuntimeError):
+    r"""A run found a better ride than the searched optimum: the regret scale is wrong."""
+
+
 def add_regret(runs: pd.DataFrame, best_utility: float) -> tuple[pd.DataFrame, float]:
-    r"""Regret columns, with the best utility raised to the best one found."""
-    best = max(best_utility, float(runs.utility.max()))
-    return runs.assign(regret=best - runs.utility), best
+    r"""A ``regret`` column against ``best_utility``, which is never raised (a ride
+    within the tolerance of the optimum has regret 0).
+
+    Raises:
+        OptimumBeatenError: If a row's utility beats ``best_utility`` by more than
+            :data:`OPTIMUM_TOLERANCE` (relative): strengthen the optimum search
+            (``refine_starts``, ``refine_evaluations``) rather than move the scale.
+    """
+    beaten = runs.utility > best_utility + OPTIMUM_TOLERANCE * max(1.0, abs(best_utility))
+    if beaten.any():
+        row = runs[beaten].sort_values("utility").iloc[-1]
+        where = ", ".join(f"{k}={row[k]}" for k in ("method", "trial", "iteration") if k in row.index)
+        raise OptimumBeatenError(
+            f"{int(beaten.sum())} ride(s) beat the searched optimum {best_utility:.6g}, the best by "
+            f"{row.utility - best_utility:.4g} ({where}); regret would be negative. Strengthen the search "
+            "(StudyConfig.refine_starts / refine_evaluations) instead of raising the optimum from runs.")
+    return runs.assign(regret=(best_utility - runs.utility).clip(lower=0.0)), float(best_utility)
 
 
 def simple_regret(runs: pd.DataFrame, iterations: int) -> pd.DataFrame:

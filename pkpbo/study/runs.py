@@ -3,7 +3,14 @@ r"""One trial of one method: PK-PBO, standard PBO or GLISp, logged as tidy rows.
 Every row is one planner evaluation (a queried ride) or one recommendation:
 ``method, trial, iteration, evaluation, kind (query | recommendation), side (a | b),
 won, utility, theta_0..theta_4``. Regret is derived later from the utilities
-(:mod:`pkpbo.study.report`), once the best achievable utility is final.
+(:mod:`pkpbo.study.report`) against the passenger's searched optimum.
+
+Diagnostics on every query row (NaN where a method has no such thing, e.g. GLISp's
+kernel): ``face_share`` (share of the ride's free coordinates on a face of the box),
+``nearest_distance`` (unit-cube distance to the nearest ride asked before this pair),
+``repeat`` (that distance below :data:`REPEAT_DISTANCE`), and of the model that chose
+the pair (:meth:`~botorch_pkpbo.loop.PBOLoop.diagnostics`): ``outputscale``,
+``lengthscale_<i>``, ``beta``, ``selected_model``, ``acquisition_value``.
 """
 
 from __future__ import annotations
@@ -20,7 +27,38 @@ from pkpbo.pipeline import require_extra
 
 #: Study methods that run through :class:`~botorch_pkpbo.loop.PBOLoop`: name -> settings preset
 #: (``None``: standard PBO, no prior).
-PBO_METHODS = {"pk_pbo": "pk_pbo", "pk_pbo_paper": "pk_pbo_paper", "standard_pbo": None}
+PBO_METHODS = {"pk_pbo": "pk_pbo", "pk_pbo_r2": "pk_pbo_r2", "pk_pbo_paper": "pk_pbo_paper",
+               "pibo_pbo": "pibo_pbo", "standard_pbo": None}
+#: A ride closer than this (unit cube, Euclidean) to an earlier one repeats it.
+REPEAT_DISTANCE = 1e-3
+#: A coordinate within this share of the box width from a bound lies on a face.
+FACE_TOLERANCE = 1e-6
+
+
+def add_ride_diagnostics(table: pd.DataFrame, lower: np.ndarray, upper: np.ndarray) -> pd.DataFrame:
+    r"""``face_share``, ``nearest_distance`` and ``repeat`` of every query row.
+
+    Args:
+        table: Rows of one trial; queries carry ``theta_<free dim>`` columns.
+        lower: Lower bounds of the free dimensions.
+        upper: Upper bounds of the free dimensions.
+
+    Returns:
+        ``table`` with the three columns (NaN / False on recommendation rows).
+    """
+    free = [c for c in table.columns if c.startswith("free_")]
+    unit = (table[free].to_numpy() - lower) / (upper - lower)
+    on_face = (unit <= FACE_TOLERANCE) | (unit >= 1 - FACE_TOLERANCE)
+    queries = (table.kind == "query").to_numpy()
+    iterations = table.iteration.to_numpy()
+    face, nearest = np.full(len(table), np.nan), np.full(len(table), np.nan)
+    for i in np.flatnonzero(queries):
+        face[i] = on_face[i].mean()
+        earlier = queries & (iterations < iterations[i])
+        if earlier.any():
+            nearest[i] = float(np.min(np.linalg.norm(unit[earlier] - unit[i], axis=1)))
+    return table.assign(face_share=face, nearest_distance=nearest,
+                        repeat=np.nan_to_num(nearest, nan=np.inf) < REPEAT_DISTANCE).drop(columns=free)
 
 
 def _row(setup, method, trial, iteration, evaluation, kind, side, won, theta):
@@ -28,6 +66,7 @@ def _row(setup, method, trial, iteration, evaluation, kind, side, won, theta):
     row = {"method": method, "trial": trial, "iteration": iteration, "evaluation": evaluation,
            "kind": kind, "side": side, "won": won, "utility": float(setup.passenger.utility(theta))}
     row.update({f"theta_{i}": value for i, value in enumerate(full)})
+    row.update({f"free_{i}": value for i, value in enumerate(np.asarray(theta, dtype=np.float64).reshape(-1))})
     return row
 
 
@@ -65,13 +104,14 @@ def run_pbo(setup, method: str, trial: int, preset: str | None, progress: bool =
         for it in tqdm(range(1, setup.config.iterations + 1), desc=f"{method} trial {trial}", leave=False,
                        disable=not progress):
             a, b = loop.ask()
+            chosen_with = loop.diagnostics()
             a_wins = bool(setup.passenger.prefer(a, b))
             loop.tell("a" if a_wins else "b")
-            rows.append(_row(setup, method, trial, it, 2 * it - 1, "query", "a", a_wins, a))
-            rows.append(_row(setup, method, trial, it, 2 * it, "query", "b", not a_wins, b))
+            rows.append({**_row(setup, method, trial, it, 2 * it - 1, "query", "a", a_wins, a), **chosen_with})
+            rows.append({**_row(setup, method, trial, it, 2 * it, "query", "b", not a_wins, b), **chosen_with})
             recommendation, _ = loop.best()
             rows.append(_row(setup, method, trial, it, 2 * it, "recommendation", "", False, recommendation))
-    table = pd.DataFrame(rows)
+    table = add_ride_diagnostics(pd.DataFrame(rows), *setup.space.bounds)
     table["wall_time_s"] = time.perf_counter() - start
     return table
 
@@ -121,6 +161,6 @@ def run_glisp(setup, trial: int, progress: bool = True) -> pd.DataFrame:
         warnings.simplefilter("ignore")
         solver.solve(preference, max_prefs=evaluations - 1)
     bar.close()
-    table = pd.DataFrame(rows)
+    table = add_ride_diagnostics(pd.DataFrame(rows), lower, upper)
     table["wall_time_s"] = time.perf_counter() - start
     return table

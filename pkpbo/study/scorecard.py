@@ -31,6 +31,7 @@ import argparse
 import json
 import multiprocessing
 import shlex
+import shutil
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -44,11 +45,19 @@ from tqdm.auto import tqdm
 
 from pkpbo.pipeline import DEFAULT_CACHE, grid_bank
 from pkpbo.study import report
+from pkpbo.study import scorecard_summary as summary
 from pkpbo.study.experiment import QUICK, git_commit, method_runner
 from pkpbo.study.setup import StudyConfig, StudySetup, build_setup
 
 STYLES = ("relaxed", "smooth", "brisk", "sporty", "racing")
-METHODS = ("pk_pbo", "pk_pbo_paper", "standard_pbo", "glisp")
+METHODS = ("pk_pbo", "pk_pbo_r2", "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")
+#: The baselines the goals compare against (the best of them, per budget).
+BASELINES = ("standard_pbo", "glisp", "pibo_pbo")
+#: Methods that ignore the virtual DM: their runs depend on the passenger, noise and
+#: trial only, so a case that shares those with another reuses its runs.
+PRIOR_FREE = ("standard_pbo", "glisp")
+#: Answers at which the summary reports intervals and win shares.
+REPORTED = (1, 5, 10, 20, 30, 50)
 NOISES = ("none", "noisy")
 MISLEADING_DM = ("relaxed", "smooth", "brisk")
 
@@ -126,6 +135,12 @@ def _median_list(values: pd.Series, iterations: int) -> list[float | None]:
     return [None if not np.isfinite(v) else float(v) for v in values.reindex(range(iterations + 1))]
 
 
+def _intervals(per_trial: pd.DataFrame, column: str, iterations: int) -> dict[str, list[float] | None]:
+    return {str(i): (lambda ci: None if ci is None else list(ci))(
+        summary.median_interval(per_trial[per_trial.iteration == i][column].to_numpy()))
+        for i in REPORTED if i <= iterations}
+
+
 def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path) -> dict | None:
     r"""The case's entry of ``scorecard.json`` from its runs (``None`` without runs)."""
     paths = sorted((folder / "runs" / case.name).glob("*.csv"))
@@ -140,100 +155,107 @@ def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path) -
     for method in [m for m in METHODS if m in set(runs.method)]:
         mine = runs[runs.method == method]
         queries, recs = mine[mine.kind == "query"], mine[mine.kind == "recommendation"]
-        simple = curves[curves.method == method].groupby("iteration").simple_regret.median()
+        mine_curves = curves[curves.method == method]
+        simple = mine_curves.groupby("iteration").simple_regret.median()
         final = recs[recs.iteration == recs.iteration.max()]
         metrics = np.array([final_recommendation_metrics(setup, row) for row in final[theta_columns].to_numpy()])
+        rec_per_trial = recs.groupby(["trial", "iteration"]).regret.first().reset_index()
         methods[method] = {
             "trials": int(mine.trial.nunique()),
             "simple_regret_median": _median_list(simple, config.iterations),
+            "simple_regret_ci90": _intervals(mine_curves, "simple_regret", config.iterations),
             "recommendation_regret_median": _median_list(recs.groupby("iteration").regret.median(), config.iterations),
+            "recommendation_regret_ci90": _intervals(rec_per_trial, "regret", config.iterations),
             "rms_speed_error_kmh": float(np.nanmedian(metrics[:, 0])) if len(metrics) else None,
             "within_2sigma_share": float(np.nanmedian(metrics[:, 1])) if len(metrics) else None,
             "uncomfortable_share": float((queries.regret > setup.uncomfortable_threshold).mean()),
             "wall_time_per_trial_median_s": float(mine.groupby("trial").wall_time_s.first().median()),
+            "diagnostics": summary.diagnostics_summary(queries),
         }
+    compared = curves[curves.method.isin([m for m in methods if m in ("pk_pbo", *BASELINES)])]
+    wins = {str(i): summary.win_shares(compared, i) for i in (10, 20) if i <= config.iterations}
     dm_best = setup.prior.grid[int(np.argmax(setup.prior.utilities))]
     first_pair = runs[(runs.method == "pk_pbo") & (runs.kind == "query") & (runs.iteration == 1)]
     first_ride = first_pair.groupby("trial").regret.min().median() if len(first_pair) else float("nan")
     return {
-        "study": case.study, "track": config.track or "handling_course", "passenger": case.passenger,
+        "study": case.study, "track": track_name(config.track), "passenger": case.passenger,
         "dm_styles": list(case.dm_styles), "noise": case.noise,
         "noise_std": float(setup.passenger.noise_std), "best_utility": best,
         "uncomfortable_regret_threshold": float(setup.uncomfortable_threshold),
         "dm_best_grid_regret": float(best - setup.passenger.utility(dm_best)),
         "pk_pbo_first_pair_better_ride_regret": None if not np.isfinite(first_ride) else float(first_ride),
+        "win_share": wins,
         "methods": methods,
     }
+
+
+def track_name(track: str | None) -> str:
+    r"""The track as committed results name it: the built-in course, or the file's name."""
+    return "handling_course" if track is None else Path(track).name
 
 
 INTERIOR = ("smooth", "brisk", "sporty")
 
 
 def goals(case: dict) -> list[tuple[str, bool | None, str]]:
-    r"""The issue's goals for one case: ``(goal, met, numbers)`` (``met`` None if undecidable)."""
-    m = case["methods"]
-    if "pk_pbo" not in m:
-        return []
-    pk = m["pk_pbo"]["simple_regret_median"]
-    baselines = [b for b in ("standard_pbo", "glisp") if b in m]
-    out = []
-
-    def against(i: int, factor: float) -> None:
-        if i >= len(pk) or pk[i] is None:
-            return
-        others = [m[b]["simple_regret_median"][i] for b in baselines if m[b]["simple_regret_median"][i] is not None]
-        if not others:
-            return
-        best = min(others)
-        out.append((f"simple regret @{i} <= {factor:g} x best baseline", pk[i] <= factor * best + 1e-9,
-                    f"{pk[i]:.4g} vs {best:.4g} ({pk[i] / best if best > 0 else float('inf'):.2f}x)"))
-
+    r"""The keep-learning issue's goals for one case (see :func:`scorecard_summary.goals`)."""
     interior = case["study"] == "loo" and case["passenger"] in INTERIOR
-    for i, factor in ([(1, 1.0), (5, 1.0), (10, 1.0), (20, 1.0), (50, 1.1)] if interior else [(20, 1.25), (50, 1.25)]):
-        against(i, factor)
-    if interior and "standard_pbo" in m and len(pk) > 1 and pk[1] is not None:
-        curve = m["standard_pbo"]["simple_regret_median"]
-        reached = [i for i, v in enumerate(curve) if v is not None and v <= pk[1]]
-        first = reached[0] if reached else None
-        out.append(("standard PBO needs >= 20 iterations to reach pk_pbo's iteration-1 regret",
-                    first is None or first >= 20, f"reached at iteration {first}" if first else "never reached"))
-    ride, dm = case.get("pk_pbo_first_pair_better_ride_regret"), case["dm_best_grid_regret"]
-    if ride is not None:
-        out.append(("first pair's better ride within 5% of the DM's best grid theta's regret",
-                    ride <= 1.05 * dm + 1e-9, f"{ride:.4g} vs {dm:.4g}"))
-    return out
+    return summary.goals(case, BASELINES, interior)
 
 
 def markdown(scorecard: dict) -> str:
-    r"""``scorecard.md``: simple regret at 1, 5, 10, 20, 50 answers and the person's view."""
-    its = [i for i in (1, 5, 10, 20, 50) if i <= scorecard["iterations"]]
+    r"""``scorecard.md``: medians with 90% intervals, win shares, diagnostics and goals."""
+    its = [i for i in REPORTED if i <= scorecard["iterations"]]
     commits = scorecard.get("runs_git_commits") or {"all methods": scorecard["git_commit"]}
     runs_by = ", ".join(f"{method} {commit}" for method, commit in commits.items())
     lines = [f"# Scorecard\n\nCommand: `{scorecard['command']}` (runs by commit: {runs_by}; "
              f"summary by {scorecard.get('summary_git_commit')}; wall time of this call "
              f"{scorecard['wall_time_s']:.0f} s with {scorecard['workers']} worker(s)).\n",
-             "Simple regret (median over trials) after n answers; recommendation regret at the last "
-             "iteration; RMS speed error and 2-sigma share of the final recommendation; uncomfortable "
-             "share of all queried rides.\n",
+             "Simple regret (median over trials, [90% bootstrap interval of the median]) after n answers, "
+             "against one searched optimum per passenger and track; recommendation regret at 10 and 20 "
+             "answers and at the last; uncomfortable share of all queried rides; share of ride coordinates on a "
+             "face of the box after answer 5.\n",
              "| case | method | trials | " + " | ".join(f"@{i}" for i in its)
-             + " | rec. @last | RMS km/h | in 2 sigma | uncomf. |",
-             "|---|---|---|" + "---|" * (len(its) + 4)]
+             + " | rec. @10 | rec. @20 | rec. @last | uncomf. | on faces |",
+             "|---|---|---|" + "---|" * (len(its) + 5)]
 
     def fmt(value):
         return "-" if value is None else f"{value:.4g}"
 
+    def with_ci(m: dict, key: str, i: int) -> str:
+        values = m[key]
+        cell = fmt(values[i] if i < len(values) else None)
+        ci = m.get(key.replace("median", "ci90"), {}).get(str(i))
+        return cell if not ci else f"{cell} [{ci[0]:.3g}, {ci[1]:.3g}]"
+
     for case in scorecard["cases"]:
         for method, m in case["methods"].items():
-            cells = [fmt(m["simple_regret_median"][i]) for i in its]
+            cells = [with_ci(m, "simple_regret_median", i) for i in its]
+            recs = [with_ci(m, "recommendation_regret_median", i) if i <= scorecard["iterations"] else "-"
+                    for i in (10, 20)]
+            face = (m.get("diagnostics") or {}).get("face_share_after_5")
             lines.append(f"| {case['study']} {case['passenger']} {case['noise']} | {method} | {m['trials']} | "
-                         + " | ".join(cells) + f" | {fmt(m['recommendation_regret_median'][-1])} | "
-                         f"{fmt(m['rms_speed_error_kmh'])} | {fmt(m['within_2sigma_share'])} | "
-                         f"{m['uncomfortable_share']:.2f} |")
-    lines += ["\n## Goals of the issue, per case\n", "| case | goal | met | numbers |", "|---|---|---|---|"]
+                         + " | ".join(cells + recs) + f" | {fmt(m['recommendation_regret_median'][-1])} | "
+                         f"{m['uncomfortable_share']:.2f} | {fmt(face)} |")
+    lines += ["\n## Share of trials won (lowest simple regret among pk_pbo and the baselines)\n",
+              "| case | answers | " + " | ".join(("pk_pbo",) + BASELINES) + " |",
+              "|---|---|" + "---|" * (1 + len(BASELINES))]
+    for case in scorecard["cases"]:
+        for i, shares in (case.get("win_share") or {}).items():
+            if shares:
+                lines.append(f"| {case['study']} {case['passenger']} {case['noise']} | {i} | "
+                             + " | ".join(fmt(shares.get(m)) for m in ("pk_pbo",) + BASELINES) + " |")
+    lines += ["\n## Goals, per case\n", "| case | goal | met | numbers |", "|---|---|---|---|"]
+    shortfalls = 0
     for case in scorecard["cases"]:
         for goal, met, numbers in goals(case):
+            shortfalls += not met
             lines.append(f"| {case['study']} {case['passenger']} {case['noise']} | {goal} | "
                          f"{'yes' if met else 'no'} | {numbers} |")
+    for goal, met, numbers in summary.one_optimum_per_passenger(scorecard["cases"]):
+        shortfalls += not met
+        lines.append(f"| all | {goal} | {'yes' if met else 'no'} | {numbers} |")
+    lines.append(f"\nShortfalls: {shortfalls}.")
     lines.append("\nThe virtual DM's own best grid theta, regret for the passenger: "
                  + ", ".join(f"{c['passenger']} ({c['study']}, {c['noise']}) {c['dm_best_grid_regret']:.4g}"
                              for c in scorecard["cases"]) + ".")
@@ -271,10 +293,10 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
     parser.add_argument("--iterations", type=int, default=50)
     parser.add_argument("--track", type=str, help="TUMFTM-format centreline CSV (default: built-in course)")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
-    parser.add_argument("--num-restarts", type=int, default=4,
-                        help="optimize_acqf restarts of every PBO method (default 4; the library's is 8)")
-    parser.add_argument("--raw-samples", type=int, default=128,
-                        help="optimize_acqf raw samples of every PBO method (default 128; the library's is 256)")
+    parser.add_argument("--num-restarts", type=int, default=8,
+                        help="optimize_acqf restarts of every PBO method (default 8, the library's)")
+    parser.add_argument("--raw-samples", type=int, default=256,
+                        help="optimize_acqf raw samples of every PBO method (default 256, the library's)")
     parser.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ", ".join(METHODS))
     parser.add_argument("--output", type=Path, default=output, help=f"results folder (default {output})")
     parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"cache folder (default {DEFAULT_CACHE})")
@@ -295,7 +317,7 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
     if unknown_cases:
         parser.error(f"unknown case(s) {unknown_cases}; choose from {names}")
     command = f"{prog} " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-    base = StudyConfig(track=None if args.track is None else str(Path(args.track).resolve()),
+    base = StudyConfig(track=args.track,
                        iterations=args.iterations, trials=args.trials, num_restarts=args.num_restarts,
                        raw_samples=args.raw_samples)
     if args.quick:
@@ -369,23 +391,55 @@ def _one_config_per_bank(configs: list[StudyConfig]) -> list[StudyConfig]:
     return list(banks.values())
 
 
+def _twin_key(case: Case, method: str, trial: int) -> tuple:
+    r"""Runs with equal keys are equal: a prior-free method ignores the virtual DM."""
+    dm = () if method in PRIOR_FREE else case.dm_styles
+    return (case.passenger, case.noise, dm, method, trial)
+
+
 def _run_all(base: StudyConfig, methods: list[str], chosen: list[Case], folder: Path, cache: Path,
              workers: int) -> None:
     jobs = [(case, method, trial) for trial in range(base.trials) for case in chosen for method in methods]
-    todo = [(c, m, t) for c, m, t in jobs if not (folder / "runs" / c.name / f"{m}-trial{t}.csv").exists()]
+
+    def path_of(case: Case, method: str, trial: int) -> Path:
+        return folder / "runs" / case.name / f"{method}-trial{trial}.csv"
+
+    todo = [(c, m, t) for c, m, t in jobs if not path_of(c, m, t).exists()]
     if not todo:
         return
+    done = {_twin_key(c, m, t): path_of(c, m, t) for c, m, t in jobs if path_of(c, m, t).exists()}
     for config in _one_config_per_bank([c.config(base) for c, _, _ in todo]):
         # on all workers, before the setups: setups running side by side would each solve the same bank
         grid_bank(config.planner_spec, config.space, config.points_per_dim, cache, workers=workers)
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         needed = {c.config(base).passenger_style + "|" + ",".join(c.dm_styles): c for c, _, _ in todo}
-        # caches first (one job per distinct passenger and DM), so the run jobs only read them
-        for future in tqdm(as_completed([pool.submit(prepare_case, c.config(base), cache) for c in needed.values()]),
-                           total=len(needed), desc="scorecard: setups"):
-            future.result()
-        futures = {pool.submit(run_job, c.config(base), m, t, folder / "runs" / c.name / f"{m}-trial{t}.csv",
-                               cache): (c, m, t) for c, m, t in todo}
+        # one setup per passenger first: it searches the passenger's optimum, which the
+        # passenger's other setups then read from the cache instead of searching again
+        first = {c.passenger: c for c in needed.values()}
+        for wave in (list(first.values()), [c for c in needed.values() if c not in first.values()]):
+            for future in tqdm(as_completed([pool.submit(prepare_case, c.config(base), cache) for c in wave]),
+                               total=len(wave), desc="scorecard: setups"):
+                future.result()
+        twins: dict[tuple, list[Path]] = {}
+        futures = {}
+        for c, m, t in todo:
+            key = _twin_key(c, m, t)
+            if key in done:
+                _copy_atomically(done[key], path_of(c, m, t))
+            elif key in twins:
+                twins[key].append(path_of(c, m, t))
+            else:
+                twins[key] = []
+                futures[pool.submit(run_job, c.config(base), m, t, path_of(c, m, t), cache)] = key
         for future in tqdm(as_completed(futures), total=len(futures), desc="scorecard: runs"):
-            future.result()
+            written = future.result()
+            for twin in twins[futures[future]]:
+                _copy_atomically(written, twin)
+
+
+def _copy_atomically(source: Path, target: Path) -> None:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_suffix(".tmp")
+    shutil.copyfile(source, tmp)
+    tmp.replace(target)

@@ -47,8 +47,8 @@ class StudyConfig:
     pair_strategy: str = "largest_difference"
     noise: str = "none"  # "none" or "noisy" (calibrated_noise_std with wrong_answer_rate)
     wrong_answer_rate: float = 0.2
-    refine_starts: int = 3
-    refine_evaluations: int = 60
+    refine_starts: int = 8
+    refine_evaluations: int = 300
     num_restarts: int = 8
     raw_samples: int = 256
     seed: int = 0
@@ -147,26 +147,54 @@ def best_achievable_utility(
     config: StudyConfig, space: ThetaSpace, points: Array, utilities: Array,
     passenger: VirtualDecisionMaker, cache: Path,
 ) -> float:
-    r"""Max of the passenger's utility: the grid, then Nelder-Mead from the best grid
-    points (clipped to the box; cached as JSON). Runs raise it to any better utility
-    they find (see :func:`experiment_report.summarize`)."""
+    r"""Max of the passenger's utility over the box, searched once per passenger and track.
+
+    The search: the grid, then bounded Nelder-Mead from the ``refine_starts`` best grid
+    points (``refine_evaluations`` planner solves each), then a second Nelder-Mead from
+    the best point found with a small simplex (a restart, so a simplex that collapsed
+    early does not end the search). It depends on the passenger, the track, the planner
+    and the grid only, never on the noise, the virtual DM or any run, so every case of
+    a study measures regret on the same scale. Cached as JSON (value and ``theta``).
+    A run that finds a better ride makes the study fail (:func:`report.add_regret`).
+    """
     key = config.key("passenger_style", "track", "step_m", "points_per_dim", "free_dims",
                      "fixed_theta", "refine_starts", "refine_evaluations", "seed")
-    path = cache / f"best_utility-{key}.json"
+    path = cache / f"best_utility-{OPTIMUM_SEARCH}-{key}.json"
     if path.exists():
         return float(json.loads(path.read_text())["best_utility"])
+    theta, best = search_optimum(passenger, space, points, utilities, config.refine_starts, config.refine_evaluations)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps({"best_utility": best, "theta": theta.tolist(), "grid_best": float(utilities.max()),
+                               "search": OPTIMUM_SEARCH, "config": asdict(config)}))
+    os.replace(tmp, path)
+    return best
+
+
+#: Name of the optimum search (part of its cache key: a new search never reads an old result).
+OPTIMUM_SEARCH = "nm-restart-v2"
+
+
+def search_optimum(passenger: VirtualDecisionMaker, space: ThetaSpace, points: Array, utilities: Array,
+                   starts: int, evaluations: int) -> tuple[Array, float]:
+    r"""``(theta, utility)`` of the best point found by :func:`best_achievable_utility`'s search."""
     lower, upper = space.bounds
+    box = list(zip(lower, upper))
 
     def negative(theta: Array) -> float:
         return -float(passenger.utility(np.clip(theta, lower, upper)))
 
-    best = float(utilities.max())
-    for start in points[np.argsort(-utilities)[: config.refine_starts]]:
-        result = minimize(negative, start, method="Nelder-Mead",
-                          options={"maxfev": config.refine_evaluations, "xatol": 1e-3, "fatol": 1e-3})
-        best = max(best, -float(result.fun))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")
-    tmp.write_text(json.dumps({"best_utility": best, "grid_best": float(utilities.max()), "config": asdict(config)}))
-    os.replace(tmp, path)
-    return best
+    order = np.argsort(-utilities)
+    best_theta, best = points[order[0]].copy(), float(utilities[order[0]])
+    for start in points[order[:starts]]:
+        result = minimize(negative, start, method="Nelder-Mead", bounds=box,
+                          options={"maxfev": evaluations, "xatol": 1e-4, "fatol": 1e-6})
+        if -result.fun > best:
+            best_theta, best = np.clip(result.x, lower, upper), -float(result.fun)
+    step = 0.05 * (upper - lower)
+    simplex = np.vstack([best_theta] + [np.clip(best_theta + step * e, lower, upper) for e in np.eye(len(lower))])
+    result = minimize(negative, best_theta, method="Nelder-Mead", bounds=box,
+                      options={"maxfev": evaluations, "xatol": 1e-5, "fatol": 1e-7, "initial_simplex": simplex})
+    if -result.fun > best:
+        best_theta, best = np.clip(result.x, lower, upper), -float(result.fun)
+    return best_theta, best

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import torch
 from botorch.exceptions.warnings import OptimizationWarning
+from botorch.models import PairwiseGP
 
 from botorch_pkpbo import (
     OUTPUTSCALE_PRIORS,
@@ -286,3 +287,56 @@ def test_a_pair_answered_none_is_not_asked_again(monkeypatch, with_prior):
     second = loop.ask()
     assert not (np.allclose(first[0], second[0]) and np.allclose(first[1], second[1]))
     assert not (np.allclose(first[0], second[1]) and np.allclose(first[1], second[0]))
+
+
+def test_pibo_pbo_uses_botorchs_pairwise_gp_and_starts_from_the_belief():
+    prior = quadratic_prior()
+    loop = PBOLoop(PBOSettings.for_method("pibo_pbo", BOUNDS, num_restarts=2, raw_samples=32, seed=3), prior)
+    dm_best = prior.grid[np.argmax(prior.utilities)]
+    first = loop.ask()
+    np.testing.assert_array_equal(first[0], dm_best)
+    assert any(np.array_equal(first[1], p) for p in prior.grid) and not np.array_equal(first[1], dm_best)
+    assert np.isnan(loop.diagnostics()["outputscale"])  # no model chose the first pair
+    np.testing.assert_array_equal(loop.best()[0], dm_best)
+    loop.tell(answer(first))
+    second = loop.ask()
+    assert type(loop.model()) is PairwiseGP  # BoTorch's own model: no simulated comparisons
+    np.testing.assert_array_equal(second[0], loop.best()[0])  # the incumbent is challenged
+    diagnostics = loop.diagnostics()
+    assert diagnostics["selected_model"] == "plain" and np.isnan(diagnostics["beta"])
+    assert np.isfinite(diagnostics["acquisition_value"]) and diagnostics["outputscale"] > 0
+
+
+def test_asked_recommendation_is_the_judged_ride_of_largest_posterior_mean():
+    loop = PBOLoop(PBOSettings.for_method("pk_pbo", BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior())
+    for _ in range(3):
+        loop.tell(answer(loop.ask()))
+    best, value = loop.best()
+    rides = torch.unique(loop.X, dim=0)
+    assert any(np.array_equal(best, r.numpy()) for r in rides)
+    with torch.no_grad():
+        means = loop.model().posterior(rides).mean.reshape(-1)
+    assert value == pytest.approx(float(means.max()))
+
+
+def test_diagnostics_report_the_kernel_and_beta_of_the_model_that_chose_the_pair():
+    loop = PBOLoop(PBOSettings.for_method("pk_pbo_paper", BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior())
+    pair = loop.ask()
+    d = loop.diagnostics()
+    kernel = loop.model().covar_module
+    assert d["outputscale"] == pytest.approx(float(kernel.outputscale))
+    assert [d["lengthscale_0"], d["lengthscale_1"]] == pytest.approx(kernel.base_kernel.lengthscale.reshape(-1).tolist())
+    assert d["beta"] == pytest.approx(10.0) and d["selected_model"] == "prior"
+    from botorch.acquisition.preference import AnalyticExpectedUtilityOfBestOption
+    expected = AnalyticExpectedUtilityOfBestOption(pref_model=loop.model())(torch.as_tensor(np.stack(pair)).unsqueeze(0))
+    assert d["acquisition_value"] == pytest.approx(float(expected))
+
+
+def test_prior_exponent_needs_a_single_challenger_and_recommendation_a_known_rule():
+    with pytest.raises(SettingsError, match="eubo_incumbent"):
+        settings(prior_exponent=2.0, acquisition="eubo")
+    with pytest.raises(SettingsError, match="recommendation"):
+        settings(recommendation="anywhere")
+    with pytest.raises(SettingsError, match="prior_exponent"):
+        settings(prior_exponent=-1.0, acquisition="eubo_incumbent")
+    assert PBOSettings.for_method("pk_pbo_r2", BOUNDS) == PBOSettings(bounds=BOUNDS)  # the previous default

@@ -7,7 +7,7 @@ from pkpbo.study.setup import StudyConfig
 from pkpbo.study.experiment import method_runner, run_study
 
 TINY = StudyConfig(free_dims=[2, 3], points_per_dim=3, iterations=3, trials=1, step_m=10.0,
-                   refine_starts=1, refine_evaluations=6, num_restarts=2, raw_samples=32)
+                   refine_starts=3, refine_evaluations=40, num_restarts=2, raw_samples=32)
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +59,7 @@ def test_other_configuration_is_refused(tiny_study):
 
 
 def test_regret_bookkeeping_on_known_utilities():
-    # two methods, best achievable 10 from the search, but a run finds 12
+    # two methods, best achievable 12 from the search
     rows = []
     for method, utilities in (("pk_pbo", [9, 11, 12, 5]), ("standard_pbo", [1, 2, 3, 4])):
         for k, u in enumerate(utilities, start=1):
@@ -67,13 +67,23 @@ def test_regret_bookkeeping_on_known_utilities():
                          "kind": "query", "side": "ab"[(k + 1) % 2], "won": k % 2 == 1, "utility": u,
                          "wall_time_s": 1.0})
     runs = pd.DataFrame(rows)
-    summary = report.summarize(runs, best_utility=10.0, threshold=6.0, iterations=2, command="x")
+    summary = report.summarize(runs, best_utility=12.0, threshold=6.0, iterations=2, command="x")
     assert summary["best_utility"] == 12.0
     assert summary["pk_pbo"]["simple_regret_median"] == [None, 1.0, 0.0]
     assert summary["standard_pbo"]["simple_regret_median"] == [None, 10.0, 8.0]
     assert summary["standard_pbo"]["uncomfortable_share"] == 1.0
     assert summary["pk_pbo"]["uncomfortable_share"] == 0.25
     assert summary["std_iterations_to_reach_pk_iteration1"] is None
+
+
+def test_a_run_that_beats_the_searched_optimum_fails_loudly():
+    runs = pd.DataFrame({"method": ["glisp", "pk_pbo"], "trial": [3, 0], "iteration": [7, 1],
+                         "utility": [12.5, 9.0]})
+    with pytest.raises(report.OptimumBeatenError, match=r"beat the searched optimum 12.*glisp.*trial=3"):
+        report.add_regret(runs, 12.0)
+    # within the planner's tolerance it is the optimum, not a better ride
+    same = report.add_regret(runs.assign(utility=[12.0 + 1e-9, 9.0]), 12.0)[0]
+    assert same.regret.tolist() == pytest.approx([0.0, 3.0])
 
 
 def test_noisy_study_passenger_is_calibrated(tiny_study):

@@ -38,10 +38,11 @@ def test_markdown_lists_every_method_of_every_case():
     method = {"trials": 2, "simple_regret_median": [None, 5.0, 4.0], "recommendation_regret_median": [None, 6.0, 3.0],
               "rms_speed_error_kmh": 1.5, "within_2sigma_share": 0.9, "uncomfortable_share": 0.1}
     case = {"study": "loo", "passenger": "brisk", "noise": "none", "dm_best_grid_regret": 12.0,
-            "methods": {"pk_pbo": method, "glisp": method}}
+            "track": "handling_course", "best_utility": 1.0, "methods": {"pk_pbo": method, "glisp": method}}
     text = markdown({"command": "c", "git_commit": "x", "wall_time_s": 1.0, "workers": 2, "iterations": 2,
                      "cases": [case]})
     assert "| loo brisk none | pk_pbo | 2 | 5 |" in text and "| loo brisk none | glisp |" in text
+    assert "one optimum for brisk on handling_course | yes" in text
 
 
 def test_rerun_deletes_only_that_methods_runs_and_commit(tmp_path, monkeypatch):
@@ -60,7 +61,7 @@ def test_rerun_deletes_only_that_methods_runs_and_commit(tmp_path, monkeypatch):
     assert not (tmp_path / "runs_commit.txt").exists()
     text = markdown({"command": "c", "git_commit": "new", "runs_git_commits": commits, "wall_time_s": 1.0,
                      "workers": 2, "iterations": 2, "cases": []})
-    assert "pk_pbo new, pk_pbo_paper old" in text
+    assert "pk_pbo new, pk_pbo_r2 old, pk_pbo_paper old" in text
 
 
 @pytest.mark.parametrize("argv, match", [(["--cases", "loo-brisk-nope"], "unknown case"),

@@ -1,0 +1,154 @@
+r"""The scorecard's numbers from its runs: medians with intervals, win shares, goals.
+
+Everything here is a function of run tables (one row per query or recommendation,
+see :mod:`pkpbo.study.runs`) and of the passenger's searched optimum; nothing runs a
+planner. Intervals are percentile bootstraps of the median over trials (seeded, so a
+summary is reproducible); a method *wins* a trial at ``n`` answers if its simple regret
+there is the lowest of the methods compared (ties share the win).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+#: Bootstrap resamples of the median's interval, and its seed.
+BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED = 2000, 0
+#: Regret ratios may exceed a goal by this much (rounding of medians).
+_SLACK = 1e-9
+
+
+def median_interval(values: np.ndarray, level: float = 0.9) -> tuple[float, float] | None:
+    r"""Percentile-bootstrap ``level`` interval of the median of ``values`` (``None`` if empty).
+
+    Args:
+        values: One value per trial (NaN dropped).
+        level: Coverage of the interval.
+
+    Returns:
+        ``(low, high)``.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return None
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    medians = np.median(rng.choice(values, size=(BOOTSTRAP_RESAMPLES, values.size)), axis=1)
+    tail = 100 * (1 - level) / 2
+    return float(np.percentile(medians, tail)), float(np.percentile(medians, 100 - tail))
+
+
+def win_shares(curves: pd.DataFrame, iteration: int) -> dict[str, float]:
+    r"""Each method's share of trials won at ``iteration`` (ties split; trials all methods ran).
+
+    Args:
+        curves: ``method, trial, iteration, simple_regret`` rows
+            (:func:`pkpbo.study.report.simple_regret`).
+        iteration: Answers after which the trials are compared.
+
+    Returns:
+        ``{method: share}``, shares summing to 1 over the methods (empty if no trial
+        was run by every method).
+    """
+    at = curves[curves.iteration == iteration].pivot_table(index="trial", columns="method", values="simple_regret")
+    at = at.dropna()
+    if at.empty:
+        return {}
+    best = at.min(axis=1)
+    winners = at.le(best + 1e-9 * best.abs().clip(lower=1.0), axis=0)
+    return {m: float((winners[m] / winners.sum(axis=1)).mean()) for m in at.columns}
+
+
+def diagnostics_summary(queries: pd.DataFrame) -> dict[str, float | None]:
+    r"""Face share, repeats, distances and the fitted kernel of one method's queries.
+
+    Args:
+        queries: The method's query rows (all trials); diagnostics columns may be
+            missing (runs from before they were recorded), giving ``None``.
+
+    Returns:
+        ``face_share_after_5`` (mean share of coordinates on a face, rides after answer
+        5), ``repeat_share``, ``nearest_distance_median_after_5``,
+        ``outputscale_last_median`` and ``outputscale_at_bound_share`` (fits within
+        1% of the moderate prior's bound 50, or of 200 for the wide one).
+    """
+    def mean_of(column: str, rows: pd.DataFrame, how: str = "mean") -> float | None:
+        if column not in rows or rows[column].isna().all():
+            return None
+        return float(getattr(rows[column].astype(float), how)())
+
+    later = queries[queries.iteration > 5]
+    last = queries[queries.iteration == queries.iteration.max()]
+    out = {"face_share_after_5": mean_of("face_share", later),
+           "repeat_share": mean_of("repeat", queries),
+           "nearest_distance_median_after_5": mean_of("nearest_distance", later, "median"),
+           "outputscale_last_median": mean_of("outputscale", last, "median"),
+           "outputscale_at_bound_share": None}
+    if "outputscale" in queries and queries.outputscale.notna().any():
+        scale = queries.outputscale.dropna()
+        out["outputscale_at_bound_share"] = float(((scale > 0.99 * 50) & (scale < 50.01) | (scale > 0.99 * 200)).mean())
+    return out
+
+
+def best_baseline(methods: dict, key: str, i: int, baselines: tuple[str, ...]) -> tuple[str, float] | None:
+    r"""``(name, value)`` of the lowest median ``key`` at ``i`` answers among ``baselines``."""
+    values = [(b, methods[b][key][i]) for b in baselines
+              if b in methods and i < len(methods[b][key]) and methods[b][key][i] is not None]
+    return min(values, key=lambda bv: bv[1]) if values else None
+
+
+def goals(case: dict, baselines: tuple[str, ...], interior: bool, method: str = "pk_pbo") -> list[tuple[str, bool, str]]:
+    r"""The keep-learning issue's goals for one case: ``(goal, met, numbers)``.
+
+    Args:
+        case: A ``scorecard.json`` case entry.
+        baselines: Methods whose best (per budget) is the reference.
+        interior: Whether the passenger is interior (tighter goals, headline).
+        method: The method judged.
+
+    Returns:
+        One entry per goal that the case's runs can decide.
+    """
+    m = case["methods"]
+    if method not in m:
+        return []
+    out: list[tuple[str, bool, str]] = []
+
+    def against(key: str, label: str, i: int, factor: float) -> None:
+        mine = m[method][key]
+        reference = best_baseline(m, key, i, baselines)
+        if i >= len(mine) or mine[i] is None or reference is None:
+            return
+        name, best = reference
+        ratio = mine[i] / best if best > 0 else (1.0 if mine[i] <= 0 else float("inf"))
+        out.append((f"{label} @{i} <= {factor:g}x best baseline", mine[i] <= factor * best + _SLACK,
+                    f"{mine[i]:.4g} vs {best:.4g} ({name}, {ratio:.2f}x)"))
+
+    simple = [(1, 1.0), (5, 1.0), (10, 1.0), (20, 1.0), (30, 1.1), (50, 1.1)] if interior else \
+        [(10, 1.25), (20, 1.25), (30, 1.25), (50, 1.25)]
+    for i, factor in simple:
+        against("simple_regret_median", "simple regret", i, factor)
+    for i in (10, 20):
+        against("recommendation_regret_median", "recommendation regret", i, 1.0 if interior else 1.25)
+    curve = m[method]["simple_regret_median"]
+    reference = best_baseline(m, "simple_regret_median", 20, baselines)
+    if len(curve) > 20 and curve[20] is not None and curve[5] is not None and reference is not None:
+        behind = curve[20] > reference[1] + _SLACK
+        out.append(("no stall: behind the best baseline @20 => regret @20 < @5", (not behind) or curve[20] < curve[5],
+                    f"@5 {curve[5]:.4g}, @20 {curve[20]:.4g}, best baseline @20 {reference[1]:.4g}"))
+    if interior and "standard_pbo" in m and len(curve) > 10 and curve[10] is not None:
+        std = [v for v in m["standard_pbo"]["simple_regret_median"] if v is not None]
+        if std:
+            out.append(("headline: @10 <= standard PBO @last", curve[10] <= std[-1] + _SLACK,
+                        f"{curve[10]:.4g} vs {std[-1]:.4g}"))
+    return out
+
+
+def one_optimum_per_passenger(cases: list[dict]) -> list[tuple[str, bool, str]]:
+    r"""The goal "one optimum per passenger and track": the same ``best_utility`` in every case."""
+    by_passenger: dict[tuple[str, str], set[float]] = {}
+    for case in cases:
+        by_passenger.setdefault((case["track"], case["passenger"]), set()).add(case["best_utility"])
+    return [(f"one optimum for {passenger} on {track}", len(values) == 1,
+             ", ".join(f"{v:.6g}" for v in sorted(values)))
+            for (track, passenger), values in by_passenger.items()]

@@ -1,0 +1,52 @@
+import numpy as np
+import pandas as pd
+import pytest
+
+from pkpbo.study.scorecard_summary import goals, median_interval, one_optimum_per_passenger, win_shares
+
+
+def test_median_interval_brackets_the_median_and_is_reproducible():
+    values = np.array([5.0, 1.0, 3.0, 100.0, 2.0, 4.0, np.nan])
+    low, high = median_interval(values)
+    assert low <= np.nanmedian(values) <= high and low >= 1.0 and high <= 100.0
+    assert median_interval(values) == (low, high)
+    assert median_interval(np.array([7.0, 7.0])) == (7.0, 7.0)
+    assert median_interval(np.array([np.nan])) is None
+
+
+def test_win_shares_split_ties_and_skip_unfinished_trials():
+    curves = pd.DataFrame([
+        {"method": m, "trial": t, "iteration": 10, "simple_regret": r}
+        for m, t, r in [("pk_pbo", 0, 1.0), ("glisp", 0, 2.0), ("pk_pbo", 1, 3.0), ("glisp", 1, 3.0),
+                        ("pk_pbo", 2, 5.0)]])
+    shares = win_shares(curves, 10)
+    assert shares == {"glisp": pytest.approx(0.25), "pk_pbo": pytest.approx(0.75)}
+    assert win_shares(curves, 20) == {}
+
+
+def method(simple, rec=None):
+    return {"simple_regret_median": simple, "recommendation_regret_median": rec or simple}
+
+
+def test_goals_compare_with_the_best_baseline_per_budget_and_flag_a_stall():
+    flat = [None] + [10.0] * 30
+    learning = [None] + [20.0] * 9 + [5.0] * 21
+    case = {"methods": {"pk_pbo": method(flat), "glisp": method(learning),
+                        "standard_pbo": method([None] + [50.0] * 30)}}
+    result = {g: (met, numbers) for g, met, numbers in goals(case, ("standard_pbo", "glisp"), interior=True)}
+    assert result["simple regret @5 <= 1x best baseline"][0] is True
+    assert result["simple regret @10 <= 1x best baseline"] == (False, "10 vs 5 (glisp, 2.00x)")
+    assert result["no stall: behind the best baseline @20 => regret @20 < @5"][0] is False
+    assert result["headline: @10 <= standard PBO @last"][0] is True
+    extreme = {g: met for g, met, _ in goals(case, ("standard_pbo", "glisp"), interior=False)}
+    assert "simple regret @1 <= 1x best baseline" not in extreme
+    assert extreme["simple regret @30 <= 1.25x best baseline"] is False
+
+
+def test_one_optimum_per_passenger_and_track():
+    cases = [{"track": "t", "passenger": "brisk", "best_utility": 1.0},
+             {"track": "t", "passenger": "brisk", "best_utility": 1.0},
+             {"track": "t", "passenger": "relaxed", "best_utility": 2.0},
+             {"track": "t", "passenger": "relaxed", "best_utility": 2.5}]
+    met = {goal: ok for goal, ok, _ in one_optimum_per_passenger(cases)}
+    assert met == {"one optimum for brisk on t": True, "one optimum for relaxed on t": False}
