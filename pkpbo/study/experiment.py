@@ -28,9 +28,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
+import os
 import shlex
 import subprocess
 import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -42,11 +45,13 @@ from botorch_pkpbo.prior_data import PriorData, select_pairs
 from pkpbo.pipeline import DEFAULT_CACHE
 from pkpbo.study import report
 from pkpbo.study.runs import PBO_METHODS, run_glisp, run_pbo
-from pkpbo.study.setup import StudyConfig, build_setup
+from pkpbo.study.setup import StudyConfig, StudySetup, build_setup
 
 DEFAULT_RESULTS = Path("results")
-QUICK = {"trials": 1, "iterations": 15, "step_m": 10.0, "points_per_dim": 3, "refine_starts": 1,
-         "refine_evaluations": 20, "num_restarts": 4, "raw_samples": 128}
+#: Quick mode (the demo): coarse planner and grid, enough trials for an interval, the
+#: library's acquisition budget (8 x 256) and an optimum search strong enough for them.
+QUICK = {"trials": 5, "iterations": 15, "step_m": 10.0, "points_per_dim": 3, "refine_starts": 4,
+         "refine_evaluations": 150, "num_restarts": 8, "raw_samples": 256}
 
 
 def method_runner(name: str, preset: str | None = None, **overrides):
@@ -62,24 +67,33 @@ def method_runner(name: str, preset: str | None = None, **overrides):
 
 def run_study(config: StudyConfig, methods: dict, folder: Path, command: str, workers: int | None,
               cache: Path = DEFAULT_CACHE, figures: bool = True) -> dict:
-    r"""Run (or resume) every method x trial, then write the summary and figures."""
+    r"""Run (or resume) every method x trial, then write the summary and figures.
+
+    With ``workers > 1`` and only named methods (:data:`PBO_METHODS` or ``glisp``),
+    the runs go to a process pool; each run depends only on its method and trial
+    seed, so the rows are the same either way (wall times aside).
+    """
     folder.mkdir(parents=True, exist_ok=True)
     stored = folder / "config.json"
     if stored.exists() and json.loads(stored.read_text()) != asdict(config):
         raise SystemExit(f"{folder} holds runs of another configuration; delete it or choose --output.")
     stored.write_text(json.dumps(asdict(config), indent=2))
     setup = build_setup(config, workers=workers, cache=cache)
-    runs = []
     jobs = [(name, trial) for name in methods for trial in range(config.trials)]
-    for name, trial in tqdm(jobs, desc=f"{folder.name}: runs"):
-        path = folder / "runs" / f"{name}-trial{trial}.csv"
-        if not path.exists():
-            path.parent.mkdir(exist_ok=True)
-            table = methods[name](setup, trial).assign(method=name)
-            table.to_csv(path.with_suffix(".tmp"), index=False)
-            path.with_suffix(".tmp").replace(path)
-        runs.append(pd.read_csv(path))
-    runs = pd.concat(runs, ignore_index=True)
+    paths = {job: folder / "runs" / f"{job[0]}-trial{job[1]}.csv" for job in jobs}
+    todo = [job for job in jobs if not paths[job].exists()]
+    named = all(name in PBO_METHODS or name == "glisp" for name, _ in todo)
+    if todo and named and (workers or 1) > 1:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            futures = [pool.submit(run_named_job, config, name, trial, paths[(name, trial)], cache)
+                       for name, trial in todo]
+            for future in tqdm(as_completed(futures), total=len(futures), desc=f"{folder.name}: runs"):
+                future.result()
+    else:
+        for name, trial in tqdm(todo, desc=f"{folder.name}: runs"):
+            write_atomically(methods[name](setup, trial).assign(method=name), paths[(name, trial)])
+    runs = pd.concat([pd.read_csv(paths[job]) for job in jobs], ignore_index=True)
     with_regret, _ = report.add_regret(runs, setup.best_utility)
     with_regret.to_csv(folder / "queries.csv", index=False)
     summary = report.summarize(runs, setup.best_utility, setup.uncomfortable_threshold, config.iterations, command)
@@ -89,6 +103,33 @@ def run_study(config: StudyConfig, methods: dict, folder: Path, command: str, wo
     if figures:
         write_figures(with_regret, setup, config, folder)
     return summary
+
+
+def write_atomically(table: pd.DataFrame, path: Path) -> Path:
+    r"""Write ``table`` as CSV through a temporary file, so a killed writer leaves all or nothing."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    table.to_csv(tmp, index=False)
+    tmp.replace(path)
+    return path
+
+
+_SETUPS: dict[str, StudySetup] = {}
+
+
+def cached_setup(config: StudyConfig, cache: Path) -> StudySetup:
+    r"""The study setup of ``config``, built once per process (a worker's runs share it)."""
+    key = json.dumps(asdict(config), sort_keys=True)
+    if key not in _SETUPS:
+        _SETUPS[key] = build_setup(config, workers=1, cache=cache)
+    return _SETUPS[key]
+
+
+def run_named_job(config: StudyConfig, method: str, trial: int, path: Path, cache: Path) -> Path:
+    r"""Run one named method x trial in a worker and write its rows atomically to ``path``."""
+    torch.set_num_threads(1)  # more threads made PairwiseGP fits far slower on 2 cores
+    table = method_runner(method)(cached_setup(config, cache), trial).assign(method=method)
+    return write_atomically(table, path)
 
 
 def git_commit() -> str | None:
@@ -118,17 +159,19 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0],
                                      epilog=f"example: {prog} --quick")
     parser.add_argument("--study", choices=["paper", "misleading", "loo", "ablation"], default="paper")
-    parser.add_argument("--quick", action="store_true", help="1 trial, 15 iterations, 10 m steps, 3^5 grid")
+    parser.add_argument("--quick", action="store_true", help="5 trials, 15 iterations, 10 m steps, 3^5 grid")
     parser.add_argument("--trials", type=int)
     parser.add_argument("--iterations", type=int)
     parser.add_argument("--track", type=str, help="centreline CSV (x_m,y_m,w_tr_right_m,w_tr_left_m)")
     parser.add_argument("--passenger", type=str, help="passenger style (paper study)")
-    parser.add_argument("--workers", type=int, default=None, help="trajectory-bank worker processes")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes of the bank and of the runs (default: all cores)")
     parser.add_argument("--output", type=Path, help="results folder of this study")
     parser.add_argument("--results", type=Path, default=results, help=f"parent of the results folders (default {results})")
     parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"cache folder (default {DEFAULT_CACHE})")
     parser.add_argument("--no-figures", action="store_true")
     args = parser.parse_args(argv)
+    args.workers = args.workers or os.cpu_count() or 1
     torch.set_num_threads(1)
     command = f"{prog} " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     config = StudyConfig(track=args.track)
@@ -143,7 +186,7 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
     figures = not args.no_figures
     if args.study == "paper":
         folder = args.output or args.results / f"paper_experiment{suffix}"
-        methods = {name: method_runner(name) for name in ("pk_pbo", "pk_pbo_paper", "standard_pbo", "glisp")}
+        methods = {name: method_runner(name) for name in ("pk_pbo", "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")}
         summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=figures)
         print(report.markdown_table(summary, list(methods)))
         return summary

@@ -24,6 +24,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 COLORS = {"pk_pbo": "tab:red", "pk_pbo_paper": "tab:purple", "standard_pbo": "black", "glisp": "tab:cyan",
+          "pk_pbo_r2": "tab:pink", "pibo_pbo": "tab:green",
           "pk_pbo_fixed_beta": "tab:red", "pk_pbo_learned_beta": "tab:orange"}
 THETA_COLUMNS = [f"theta_{i}" for i in range(5)]
 
@@ -93,6 +94,8 @@ def summarize(runs: pd.DataFrame, best_utility: float, threshold: float, iterati
             "wall_time_s": float(runs[runs.method == method].groupby("trial").wall_time_s.first().sum()),
             "wall_time_per_trial_median_s": float(runs[runs.method == method].groupby("trial").wall_time_s.first().median()),
             "trials": int(group.trial.nunique()),
+            "simple_regret_ci90": {str(i): _interval(group[group.iteration == i].simple_regret)
+                                   for i in _budgets(iterations)},
         }
     reference = next((m for m in ("pk_pbo", "pk_pbo_fixed_beta") if m in summary), None)
     if reference is not None and "standard_pbo" in summary:
@@ -103,15 +106,58 @@ def summarize(runs: pd.DataFrame, best_utility: float, threshold: float, iterati
     return summary
 
 
+def _budgets(iterations: int) -> list[int]:
+    return [i for i in (1, 5, 10, 15, 20, 30, 50) if i <= iterations]
+
+
+def _interval(values: pd.Series) -> list[float] | None:
+    from pkpbo.study.scorecard_summary import median_interval
+
+    ci = median_interval(values.to_numpy(dtype=float))
+    return None if ci is None else list(ci)
+
+
+def standing(summary: dict, methods: list[str], reference: str = "pk_pbo") -> list[str]:
+    r"""Plain sentences: where ``reference`` stands against each other method, per budget.
+
+    "ahead" / "behind" compare medians; "clearly" is added where the 90% intervals of
+    the two medians do not overlap, "(intervals overlap)" otherwise.
+    """
+    if reference not in summary:
+        return []
+    mine = summary[reference]
+    out = []
+    for other in [m for m in methods if m != reference and m in summary]:
+        parts = []
+        for i in _budgets(summary["iterations"]):
+            a, b = mine["simple_regret_median"][i], summary[other]["simple_regret_median"][i]
+            ca, cb = mine.get("simple_regret_ci90", {}).get(str(i)), summary[other].get("simple_regret_ci90", {}).get(str(i))
+            if a is None or b is None:
+                continue
+            word = "ahead" if a < b else "behind" if a > b else "level"
+            separate = ca is not None and cb is not None and (ca[1] < cb[0] or cb[1] < ca[0])
+            parts.append(f"@{i} {word}{' clearly' if separate and word != 'level' else ''} ({a:.4g} vs {b:.4g})")
+        out.append(f"- {reference} against {other}: " + ", ".join(parts) + ".")
+    return out
+
+
 def markdown_table(summary: dict, methods: list[str]) -> str:
-    r"""Simple regret at iterations 1, 10, 25, 50 (median [min, max]) and the rest."""
-    its = [i for i in (1, 10, 25, 50) if i <= summary["iterations"]]
-    head = "| method | " + " | ".join(f"simple regret @ {i}" for i in its) + " | uncomfortable share | wall time (s) |"
-    lines = [head, "|" + "---|" * (len(its) + 3)]
+    r"""Simple regret per budget (median [90% interval of the median]), standing and the rest."""
+    its = _budgets(summary["iterations"])
+    head = "| method | trials | " + " | ".join(f"simple regret @ {i}" for i in its) + " | uncomfortable share | wall time (s) |"
+    lines = [head, "|" + "---|" * (len(its) + 4)]
     for m in methods:
         s = summary[m]
-        cells = [f"{s['simple_regret_median'][i]:.4g} [{s['simple_regret_min'][i]:.4g}, {s['simple_regret_max'][i]:.4g}]" for i in its]
-        lines.append(f"| {m} | " + " | ".join(cells) + f" | {s['uncomfortable_share']:.2f} | {s['wall_time_s']:.0f} |")
+
+        def cell(i: int) -> str:
+            ci = s.get("simple_regret_ci90", {}).get(str(i))
+            return f"{s['simple_regret_median'][i]:.4g}" + ("" if ci is None else f" [{ci[0]:.4g}, {ci[1]:.4g}]")
+
+        lines.append(f"| {m} | {s['trials']} | " + " | ".join(cell(i) for i in its)
+                     + f" | {s['uncomfortable_share']:.2f} | {s['wall_time_s']:.0f} |")
+    if standing(summary, methods):
+        lines += ["", "Where pk_pbo stands (median simple regret; 'clearly' = the 90% intervals do not overlap):", ""]
+        lines += standing(summary, methods)
     if "std_iterations_to_reach_pk_iteration1" in summary:
         lines.append("")
         lines.append(f"Standard PBO first reaches PK-PBO's iteration-1 simple regret at iteration "
@@ -205,3 +251,44 @@ def fig6_final_laps(runs: pd.DataFrame, trajectory, passenger_model, dm_model, t
 def write_summary(summary: dict, methods: list[str], folder) -> None:
     (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (folder / "summary.md").write_text(markdown_table(summary, methods))
+
+
+#: Per-iteration diagnostics of :func:`fig_diagnostics`: column, axis label, log scale.
+DIAGNOSTICS_PANELS = (("simple_regret", "simple regret", True), ("face_share", "share of coordinates on a face", False),
+                      ("nearest_distance", "distance to nearest earlier ride (unit cube)", True),
+                      ("outputscale", "fitted outputscale", True), ("acquisition_value", "EUBO of the pair", False))
+
+
+def fig_diagnostics(runs: pd.DataFrame, iterations: int, title: str = ""):
+    r"""Medians over trials, per answer, of the run CSVs' diagnostics, one line per method.
+
+    Args:
+        runs: Run rows with a ``regret`` column (:func:`add_regret`) and the
+            diagnostics columns of :mod:`pkpbo.study.runs`.
+        iterations: Answers shown.
+        title: Figure title (e.g. the case).
+
+    Returns:
+        A matplotlib figure with one panel per :data:`DIAGNOSTICS_PANELS` entry.
+    """
+    curves = simple_regret(runs, iterations)
+    queries = runs[runs.kind == "query"]
+    fig, axes = plt.subplots(1, len(DIAGNOSTICS_PANELS), figsize=(3.3 * len(DIAGNOSTICS_PANELS), 3.0))
+    for ax, (column, label, log) in zip(axes, DIAGNOSTICS_PANELS):
+        for method in sorted(set(runs.method)):
+            if column == "simple_regret":
+                series = curves[curves.method == method].groupby("iteration").simple_regret.median()
+            elif column in queries and queries[queries.method == method][column].notna().any():
+                series = queries[queries.method == method].groupby("iteration")[column].median()
+            else:
+                continue
+            ax.plot(series.index, series.to_numpy(dtype=float), label=method, color=COLORS.get(method), linewidth=1.2)
+        ax.set_xlabel("answers")
+        ax.set_title(label, fontsize=9)
+        if log:
+            ax.set_yscale("symlog", linthresh=1e-3 if column == "nearest_distance" else 1.0)
+    axes[0].legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig

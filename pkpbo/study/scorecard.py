@@ -46,8 +46,8 @@ from tqdm.auto import tqdm
 from pkpbo.pipeline import DEFAULT_CACHE, grid_bank
 from pkpbo.study import report
 from pkpbo.study import scorecard_summary as summary
-from pkpbo.study.experiment import QUICK, git_commit, method_runner
-from pkpbo.study.setup import StudyConfig, StudySetup, build_setup
+from pkpbo.study.experiment import QUICK, cached_setup, git_commit, run_named_job
+from pkpbo.study.setup import StudyConfig
 
 STYLES = ("relaxed", "smooth", "brisk", "sporty", "racing")
 METHODS = ("pk_pbo", "pk_pbo_r2", "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")
@@ -90,33 +90,16 @@ def cases() -> list[Case]:
     return out
 
 
-_SETUPS: dict[str, StudySetup] = {}
-
-
-def _setup(config: StudyConfig, cache: Path) -> StudySetup:
-    key = json.dumps(asdict(config), sort_keys=True)
-    if key not in _SETUPS:
-        _SETUPS[key] = build_setup(config, workers=1, cache=cache)
-    return _SETUPS[key]
-
-
 def prepare_case(config: StudyConfig, cache: Path) -> str:
     r"""Build a case's cached setup (grid utilities, best utility) in a worker."""
     torch.set_num_threads(1)
-    _setup(config, cache)
+    cached_setup(config, cache)
     return config.passenger_style
 
 
 def run_job(config: StudyConfig, method: str, trial: int, path: Path, cache: Path) -> Path:
     r"""Run one method x trial of a case and write its rows atomically to ``path``."""
-    torch.set_num_threads(1)  # more threads made PairwiseGP fits far slower on 2 cores
-    setup = _setup(config, cache)
-    table = method_runner(method)(setup, trial).assign(method=method)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    table.to_csv(tmp, index=False)
-    tmp.replace(path)
-    return path
+    return run_named_job(config, method, trial, path, cache)
 
 
 def final_recommendation_metrics(setup: StudySetup, theta: np.ndarray) -> tuple[float, float]:
@@ -146,7 +129,7 @@ def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path) -
     paths = sorted((folder / "runs" / case.name).glob("*.csv"))
     if not paths:
         return None
-    setup = _setup(config, cache)
+    setup = cached_setup(config, cache)
     runs = pd.concat([pd.read_csv(p) for p in paths], ignore_index=True)
     runs, best = report.add_regret(runs, setup.best_utility)
     curves = report.simple_regret(runs, config.iterations)

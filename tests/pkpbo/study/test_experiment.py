@@ -37,6 +37,29 @@ def test_tiny_end_to_end_writes_data_and_figures(tiny_study):
     assert np.allclose(queries[queries.kind == "query"][["theta_0", "theta_1", "theta_4"]], TINY.fixed_theta)
 
 
+def test_run_csvs_carry_the_diagnostics(tiny_study):
+    folder, _, _ = tiny_study
+    pk = pd.read_csv(folder / "runs" / "pk_pbo-trial0.csv")
+    queries = pk[pk.kind == "query"]
+    for column in ("face_share", "nearest_distance", "repeat", "outputscale", "lengthscale_0", "lengthscale_1",
+                   "beta", "selected_model", "acquisition_value"):
+        assert column in pk, column
+    assert queries.face_share.between(0, 1).all() and queries.outputscale.gt(0).all()
+    assert queries[queries.iteration > 1].nearest_distance.ge(0).all()
+    glisp = pd.read_csv(folder / "runs" / "glisp-trial0.csv")
+    assert glisp[glisp.kind == "query"].face_share.notna().all() and "outputscale" not in glisp
+
+
+def test_a_process_pool_gives_the_same_runs(tiny_study, tmp_path):
+    folder, cache, _ = tiny_study
+    names = ("pk_pbo", "glisp")
+    run_study(TINY, {n: method_runner(n) for n in names}, tmp_path, "test", workers=2, cache=cache, figures=False)
+    for name in names:
+        pooled = pd.read_csv(tmp_path / "runs" / f"{name}-trial0.csv").drop(columns="wall_time_s")
+        local = pd.read_csv(folder / "runs" / f"{name}-trial0.csv").drop(columns="wall_time_s")
+        pd.testing.assert_frame_equal(pooled, local)
+
+
 def test_resume_recomputes_only_missing_runs(tiny_study):
     folder, cache, _ = tiny_study
     (folder / "runs" / "glisp-trial0.csv").unlink()
