@@ -102,6 +102,30 @@ class ThetaPrior(Module):
         return self.log_prob(X).exp()
 
 
+def trust_region(center: Tensor, bounds: Tensor, half_width: float) -> Tensor:
+    r"""The box of ``half_width`` (a share of each side of ``bounds``) around ``center``, clipped.
+
+    Args:
+        center: A ``d`` tensor inside ``bounds``.
+        bounds: A ``2 x d`` tensor of box bounds.
+        half_width: Half the side of the region, as a share of the box's side (``> 0``).
+
+    Returns:
+        A ``2 x d`` tensor of the region's bounds (within ``bounds``).
+    """
+    if not half_width > 0:
+        raise ValueError(f"half_width must be positive, got {half_width}.")
+    span = (bounds[1] - bounds[0]) * half_width
+    return torch.stack([torch.maximum(center - span, bounds[0]), torch.minimum(center + span, bounds[1])])
+
+
+def refine_half_width(n_comparisons: int, initial: float = 0.25, floor: float = 0.05) -> float:
+    r"""Half-width of the refinement region after ``n`` comparisons: ``initial / (1 + n / 10)``, at least ``floor``."""
+    if n_comparisons < 0:
+        raise ValueError(f"n_comparisons must be >= 0, got {n_comparisons}.")
+    return max(initial / (1.0 + n_comparisons / 10.0), floor)
+
+
 def prior_guided_exponent(gamma: float, n_comparisons: int) -> float:
     r"""piBO's decaying exponent ``gamma / (n + 1)`` after ``n`` comparisons [Hvarfner2022pibo]_."""
     if gamma < 0 or n_comparisons < 0:
@@ -118,6 +142,7 @@ def next_pair_against_incumbent(
     generator: torch.Generator | None = None,
     prior: ThetaPrior | None = None,
     prior_exponent: float = 1.0,
+    region: Tensor | None = None,
 ) -> Tensor:
     r"""The incumbent and the challenger maximizing EUBO against it.
 
@@ -132,6 +157,8 @@ def next_pair_against_incumbent(
             ``EUBO(x) * prior(x)^prior_exponent`` (BoTorch's
             ``PriorGuidedAcquisitionFunction``) instead of EUBO.
         prior_exponent: piBO's exponent (see :func:`prior_guided_exponent`).
+        region: A ``2 x d`` box within ``bounds`` the challenger is searched in
+            (e.g. :func:`trust_region` around the incumbent); ``bounds`` if ``None``.
 
     Returns:
         A ``2 x d`` tensor ``[incumbent, challenger]``.
@@ -141,7 +168,7 @@ def next_pair_against_incumbent(
     if prior is not None:
         acqf = PriorGuidedAcquisitionFunction(acqf, prior, prior_exponent=prior_exponent)
     challenger, _ = optimize_acqf(
-        acqf, bounds=bounds, q=1, num_restarts=num_restarts, raw_samples=raw_samples
+        acqf, bounds=bounds if region is None else region, q=1, num_restarts=num_restarts, raw_samples=raw_samples
     )
     return _distinct(incumbent.reshape(-1).to(challenger), challenger[0], bounds, generator)
 

@@ -48,6 +48,8 @@ from botorch_pkpbo.acquisition import (
     next_pair_against_incumbent,
     pair_eubo,
     prior_guided_exponent,
+    refine_half_width,
+    trust_region,
 )
 from botorch_pkpbo.laplace import laplace_log_evidence
 from botorch_pkpbo.models import PriorInformedPairwiseGP, default_covar_module
@@ -119,6 +121,7 @@ class PBOLoop:
         self.pending: tuple[Array, Array] | None = None
         self.n_answers = 0
         self._model: PairwiseGP | None = None
+        self._answers_model: PairwiseGP | None = None
         self._best: tuple[Array, float] | None = None
         self._ties: list[tuple[Array, Array]] = []  # pairs answered "none"
         #: Which model the last fit used: ``"prior"`` or ``"plain"`` (evidence selection).
@@ -167,7 +170,7 @@ class PBOLoop:
         clone.X, clone.C, clone._ties = self.X.clone(), self.C.clone(), list(self._ties)
         # refit as a loop restored from these answers would (after "none" too: the fit's
         # seed depends on the answer count), so the pair is exactly the one it asks
-        clone._speculated, clone._model, clone._best = {}, None, None
+        clone._speculated, clone._model, clone._best, clone._answers_model = {}, None, None, None
         clone.tell(winner)
         key = clone.state_key()
         if key not in self._speculated:  # asked again (e.g. after an interruption): the memo answers
@@ -219,16 +222,19 @@ class PBOLoop:
     def _acquire(self) -> torch.Tensor:
         s = self.settings
         generator = torch.Generator().manual_seed(s.seed * 100_003 + self.n_answers)
-        against_incumbent = s.acquisition == "eubo_incumbent" or (
-            s.acquisition == "incumbent_first" and len(self.C) == 0)
+        first = len(self.C) == 0
+        refine = s.acquisition == "eubo_refine" and not first and self.n_answers % 2 == 0
+        against_incumbent = s.acquisition == "eubo_incumbent" or refine or (
+            s.acquisition in ("incumbent_first", "eubo_refine") and first)
         if against_incumbent:
             incumbent = torch.as_tensor(self.best()[0])  # the DM's best grid point before any answer
             model = self.model()
             prior = self.theta_prior() if s.prior_exponent > 0 else None
             exponent = prior_guided_exponent(s.prior_exponent, len(self.C))
+            region = trust_region(incumbent, self.bounds, refine_half_width(len(self.C))) if refine else None
             with isolated_rng(self._step_seed(_ASK)):
-                return next_pair_against_incumbent(model, self.bounds, incumbent, s.num_restarts,
-                                                   s.raw_samples, generator, prior=prior, prior_exponent=exponent)
+                return next_pair_against_incumbent(model, self.bounds, incumbent, s.num_restarts, s.raw_samples,
+                                                   generator, prior=prior, prior_exponent=exponent, region=region)
         model = self.model()
         with isolated_rng(self._step_seed(_ASK)):
             return next_pair(model, self.bounds, s.num_restarts, s.raw_samples, generator)
@@ -260,7 +266,7 @@ class PBOLoop:
         order = [0, 1] if winner == "a" else [1, 0]
         self.C = torch.cat([self.C, torch.tensor([order]) + len(self.X)])
         self.X = torch.cat([self.X, pair])
-        self._model, self._best = None, None
+        self._model, self._best, self._answers_model = None, None, None
 
     def restore(self, answers: Sequence[Answer], pending: tuple[npt.ArrayLike, npt.ArrayLike] | None = None) -> None:
         r"""Replace the loop's state by recorded answers and an optional pending pair.
@@ -272,7 +278,7 @@ class PBOLoop:
         """
         self.X = torch.empty(0, self.d, dtype=torch.float64)
         self.C = torch.empty(0, 2, dtype=torch.long)
-        self._model, self._best, self._ties = None, None, []
+        self._model, self._best, self._ties, self._answers_model = None, None, [], None
         for theta_a, theta_b, winner in answers:
             if winner not in WINNERS:
                 raise LoopError(f"winner must be one of {WINNERS}, got {winner!r}.")
@@ -313,14 +319,36 @@ class PBOLoop:
         model = self._prior_model()
         self.selected_model = "prior"
         if self.settings.model_selection == "evidence" and len(self.C) > 0:
-            plain = _fit(PriorInformedPairwiseGP(self.X, self.C, covar_module=self._covar_module(),
-                                                 input_transform=self._transform()))
+            plain = self._answers_model = self._fit_answers_model()
             gain = self._evidence_given_prior(model) - float(laplace_log_evidence(plain))
             logger.info("log p(D | prior) - log p(D) = %.3f after %d comparisons", gain, len(self.C))
             if gain < 0:
                 self.selected_model = "plain"
                 return plain
         return model
+
+    def answers_model(self) -> PairwiseGP:
+        r"""A model of the passenger's comparisons alone (the kernel of :meth:`model`, no prior; cached).
+
+        The prior-informed model's posterior carries the virtual DM's comparisons; this
+        one says what the passenger's answers alone support (the evidence selection's
+        alternative and the ``recommendation="answers"`` ranking).
+        """
+        if len(self.C) == 0:
+            raise LoopError("no comparisons yet: the answers model needs at least one answer.")
+        if self._answers_model is None:
+            if self.prior is None or not self.settings.model_uses_prior():
+                self._answers_model = self.model()
+            else:
+                self.model()  # with evidence selection, its fit makes the answers model too
+                if self._answers_model is None:
+                    with isolated_rng(self._step_seed(_FIT)):
+                        self._answers_model = self._fit_answers_model()
+        return self._answers_model
+
+    def _fit_answers_model(self) -> PriorInformedPairwiseGP:
+        return _fit(PriorInformedPairwiseGP(self.X, self.C, covar_module=self._covar_module(),
+                                            input_transform=self._transform()))
 
     def _transform(self) -> Normalize:
         return Normalize(self.d, bounds=self.bounds)
@@ -373,8 +401,9 @@ class PBOLoop:
                     with torch.no_grad():
                         value = float(PosteriorMean(model)(theta.unsqueeze(0)))
                 self._best = (theta[0].numpy().copy(), value)
-            elif self.settings.recommendation == "asked":
-                self._best = self._best_asked()
+            elif self.settings.recommendation in ("asked", "answers"):
+                self._best = self._best_asked(self.model() if self.settings.recommendation == "asked"
+                                              else self.answers_model())
             else:
                 model = self.model()
                 with isolated_rng(self._step_seed(_BEST)):
@@ -386,10 +415,9 @@ class PBOLoop:
         best, value = self._best
         return best.copy(), value
 
-    def _best_asked(self) -> tuple[Array, float]:
-        r"""The judged ride of largest posterior mean (the first of equals: stable order)."""
+    def _best_asked(self, model: PairwiseGP) -> tuple[Array, float]:
+        r"""The judged ride of largest posterior mean under ``model`` (the first of equals: stable order)."""
         rides = torch.unique(self.X, dim=0)
-        model = self.model()  # fitted outside no_grad: the fit needs gradients
         with torch.no_grad():
             mean = model.posterior(rides).mean.reshape(-1)
         index = int(torch.argmax(mean))

@@ -17,9 +17,9 @@ import numpy.typing as npt
 from botorch_pkpbo.models import OUTPUTSCALE_PRIORS
 
 
-ACQUISITIONS = ("eubo", "eubo_incumbent", "incumbent_first")
+ACQUISITIONS = ("eubo", "eubo_incumbent", "incumbent_first", "eubo_refine")
 MODEL_SELECTIONS = ("none", "evidence")
-RECOMMENDATIONS = ("box", "asked")
+RECOMMENDATIONS = ("box", "asked", "answers")
 
 
 class SettingsError(ValueError):
@@ -43,9 +43,14 @@ class PBOSettings:
         acquisition: ``"eubo"``: both rides by EUBO (``q = 2``, the paper's);
             ``"eubo_incumbent"``: every pair is the incumbent against EUBO's best
             challenger; ``"incumbent_first"``: only the first pair is, later pairs
-            are EUBO's. The incumbent is the posterior-mean argmax, and before any
-            answer the virtual DM's best grid point, so the first ride already uses
-            what the prior knows.
+            are EUBO's; ``"eubo_refine"``: like ``"incumbent_first"``, but every
+            second pair after the first is the incumbent against EUBO's best
+            challenger in a region around it
+            (:func:`~botorch_pkpbo.acquisition.refine_half_width`), so the winner
+            keeps being challenged nearby while EUBO's pairs keep exploring. The
+            incumbent is the recommendation (:meth:`~botorch_pkpbo.loop.PBOLoop.best`),
+            and before any answer the virtual DM's best grid point, so the first
+            ride already uses what the prior knows.
         prior_mean: Use the virtual DM's utilities as the GP's prior mean
             (:class:`~botorch_pkpbo.utility_prior.UtilityPrior`, its scale fitted).
         simulated_comparisons: Use the virtual DM's comparisons (split probit
@@ -73,7 +78,10 @@ class PBOSettings:
         recommendation: ``"box"``: the posterior-mean argmax over the box (the
             paper's); ``"asked"``: the posterior-mean argmax among the rides the
             passenger has judged, so the recommendation is a ride they know and moves
-            only when an answer moves the posterior.
+            only when an answer moves the posterior; ``"answers"``: the same under a
+            model of the passenger's comparisons alone
+            (:meth:`~botorch_pkpbo.loop.PBOLoop.answers_model`), so the prior chooses
+            rides to ask but never outvotes what the passenger said.
     """
 
     bounds: tuple[tuple[float, ...], tuple[float, ...]]
@@ -194,9 +202,9 @@ _PK_PBO_R2: dict[str, Any] = {"acquisition": "incumbent_first", "model_selection
 #: ``PairwiseGP``, no simulated comparisons) whose challenger is chosen by piBO
 #: [Hvarfner2022pibo]_ with the virtual DM's belief, against the incumbent.
 METHODS: dict[str, dict[str, Any]] = {
-    "pk_pbo": {"acquisition": "eubo_incumbent", "model_selection": "evidence", "prior_exponent": 0.0,
-               "recommendation": "asked"},
+    "pk_pbo": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked"},
     "pk_pbo_r2": dict(_PK_PBO_R2),
+    "pk_pbo_refine": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked"},
     "pk_pbo_paper": {"beta": 10.0, "learn_beta": False, "acquisition": "eubo", "prior_mean": False,
                      "simulated_comparisons": True, "beta_doubling_answers": 0.0, "model_selection": "none",
                      "outputscale_prior": "wide"},

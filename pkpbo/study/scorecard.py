@@ -31,7 +31,6 @@ import argparse
 import json
 import multiprocessing
 import shlex
-import shutil
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -46,11 +45,13 @@ from tqdm.auto import tqdm
 from pkpbo.pipeline import DEFAULT_CACHE, grid_bank
 from pkpbo.study import report
 from pkpbo.study import scorecard_summary as summary
-from pkpbo.study.experiment import QUICK, cached_setup, git_commit, run_named_job
+from botorch_pkpbo.settings import METHODS as PBO_SETTINGS
+from pkpbo.study.experiment import QUICK, cached_setup, git_commit, run_named_job, write_atomically
+from pkpbo.study.runs import PBO_METHODS
 from pkpbo.study.setup import StudyConfig
 
 STYLES = ("relaxed", "smooth", "brisk", "sporty", "racing")
-METHODS = ("pk_pbo", "pk_pbo_r2", "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")
+METHODS = ("pk_pbo", "pk_pbo_refine", "pk_pbo_r2", "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")
 #: The baselines the goals compare against (the best of them, per budget).
 BASELINES = ("standard_pbo", "glisp", "pibo_pbo")
 #: Methods that ignore the virtual DM: their runs depend on the passenger, noise and
@@ -375,9 +376,12 @@ def _one_config_per_bank(configs: list[StudyConfig]) -> list[StudyConfig]:
 
 
 def _twin_key(case: Case, method: str, trial: int) -> tuple:
-    r"""Runs with equal keys are equal: a prior-free method ignores the virtual DM."""
+    r"""Runs with equal keys are equal: a prior-free method ignores the virtual DM, and
+    two named PBO methods with the same settings make the same run."""
     dm = () if method in PRIOR_FREE else case.dm_styles
-    return (case.passenger, case.noise, dm, method, trial)
+    preset = PBO_METHODS.get(method, method)
+    settings = json.dumps(PBO_SETTINGS.get(preset), sort_keys=True) if preset in PBO_SETTINGS else method
+    return (case.passenger, case.noise, dm, settings, trial)
 
 
 def _run_all(base: StudyConfig, methods: list[str], chosen: list[Case], folder: Path, cache: Path,
@@ -422,7 +426,6 @@ def _run_all(base: StudyConfig, methods: list[str], chosen: list[Case], folder: 
 
 
 def _copy_atomically(source: Path, target: Path) -> None:
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_suffix(".tmp")
-    shutil.copyfile(source, tmp)
-    tmp.replace(target)
+    r"""A twin's run under the target's method name (``<method>-trial<k>.csv``)."""
+    method = target.stem.rsplit("-trial", 1)[0]
+    write_atomically(pd.read_csv(source).assign(method=method), target)
