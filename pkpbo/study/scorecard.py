@@ -125,7 +125,8 @@ def _intervals(per_trial: pd.DataFrame, column: str, iterations: int) -> dict[st
         for i in REPORTED if i <= iterations}
 
 
-def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path) -> dict | None:
+def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path,
+                   judged: str = "pk_pbo") -> dict | None:
     r"""The case's entry of ``scorecard.json`` from its runs (``None`` without runs)."""
     paths = sorted((folder / "runs" / case.name).glob("*.csv"))
     if not paths:
@@ -156,10 +157,10 @@ def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path) -
             "wall_time_per_trial_median_s": float(mine.groupby("trial").wall_time_s.first().median()),
             "diagnostics": summary.diagnostics_summary(queries),
         }
-    compared = curves[curves.method.isin([m for m in methods if m in ("pk_pbo", *BASELINES)])]
+    compared = curves[curves.method.isin([m for m in methods if m in (judged, *BASELINES)])]
     wins = {str(i): summary.win_shares(compared, i) for i in (10, 20) if i <= config.iterations}
     dm_best = setup.prior.grid[int(np.argmax(setup.prior.utilities))]
-    first_pair = runs[(runs.method == "pk_pbo") & (runs.kind == "query") & (runs.iteration == 1)]
+    first_pair = runs[(runs.method == judged) & (runs.kind == "query") & (runs.iteration == 1)]
     first_ride = first_pair.groupby("trial").regret.min().median() if len(first_pair) else float("nan")
     return {
         "study": case.study, "track": track_name(config.track), "passenger": case.passenger,
@@ -181,15 +182,16 @@ def track_name(track: str | None) -> str:
 INTERIOR = ("smooth", "brisk", "sporty")
 
 
-def goals(case: dict) -> list[tuple[str, bool | None, str]]:
-    r"""The keep-learning issue's goals for one case (see :func:`scorecard_summary.goals`)."""
+def goals(case: dict, judged: str = "pk_pbo") -> list[tuple[str, bool | None, str]]:
+    r"""The keep-learning issue's goals of ``judged`` in one case (see :func:`scorecard_summary.goals`)."""
     interior = case["study"] == "loo" and case["passenger"] in INTERIOR
-    return summary.goals(case, BASELINES, interior)
+    return summary.goals(case, BASELINES, interior, judged)
 
 
 def markdown(scorecard: dict) -> str:
     r"""``scorecard.md``: medians with 90% intervals, win shares, diagnostics and goals."""
     its = [i for i in REPORTED if i <= scorecard["iterations"]]
+    judged = scorecard.get("judged_method", "pk_pbo")
     commits = scorecard.get("runs_git_commits") or {"all methods": scorecard["git_commit"]}
     runs_by = ", ".join(f"{method} {commit}" for method, commit in commits.items())
     lines = [f"# Scorecard\n\nCommand: `{scorecard['command']}` (runs by commit: {runs_by}; "
@@ -221,18 +223,18 @@ def markdown(scorecard: dict) -> str:
             lines.append(f"| {case['study']} {case['passenger']} {case['noise']} | {method} | {m['trials']} | "
                          + " | ".join(cells + recs) + f" | {fmt(m['recommendation_regret_median'][-1])} | "
                          f"{m['uncomfortable_share']:.2f} | {fmt(face)} |")
-    lines += ["\n## Share of trials won (lowest simple regret among pk_pbo and the baselines)\n",
-              "| case | answers | " + " | ".join(("pk_pbo",) + BASELINES) + " |",
+    lines += [f"\n## Share of trials won (lowest simple regret among {judged} and the baselines)\n",
+              "| case | answers | " + " | ".join((judged,) + BASELINES) + " |",
               "|---|---|" + "---|" * (1 + len(BASELINES))]
     for case in scorecard["cases"]:
         for i, shares in (case.get("win_share") or {}).items():
             if shares:
                 lines.append(f"| {case['study']} {case['passenger']} {case['noise']} | {i} | "
-                             + " | ".join(fmt(shares.get(m)) for m in ("pk_pbo",) + BASELINES) + " |")
-    lines += ["\n## Goals, per case\n", "| case | goal | met | numbers |", "|---|---|---|---|"]
+                             + " | ".join(fmt(shares.get(m)) for m in (judged,) + BASELINES) + " |")
+    lines += [f"\n## Goals of {judged}, per case\n", "| case | goal | met | numbers |", "|---|---|---|---|"]
     shortfalls = 0
     for case in scorecard["cases"]:
-        for goal, met, numbers in goals(case):
+        for goal, met, numbers in goals(case, judged):
             shortfalls += not met
             lines.append(f"| {case['study']} {case['passenger']} {case['noise']} | {goal} | "
                          f"{'yes' if met else 'no'} | {numbers} |")
@@ -288,6 +290,7 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
     parser.add_argument("--cases", default="",
                         help="comma-separated case names to run, e.g. loo-brisk-none (default: all 12)")
     parser.add_argument("--rerun", default="", help="comma-separated methods whose runs are deleted and run again")
+    parser.add_argument("--judge", default="pk_pbo", help="the method the goals table judges (default pk_pbo)")
     parser.add_argument("--quick", action="store_true", help="3^5 grid, 10 m steps, fewer restarts (a smoke test)")
     args = parser.parse_args(argv)
     methods = [m for m in args.methods.split(",") if m]
@@ -318,9 +321,10 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
         record_runs_commit(folder, methods)
         _run_all(base, methods, [c for c in cases() if c.name in chosen], folder, args.cache, args.workers)
     commits = runs_commits(folder)
-    entries = [summarize_case(case, case.config(base), folder, args.cache) for case in tqdm(cases(), desc="summary")]
+    entries = [summarize_case(case, case.config(base), folder, args.cache, args.judge)
+               for case in tqdm(cases(), desc="summary")]
     scorecard = {"command": command, "git_commit": commits.get(METHODS[0]), "runs_git_commits": commits,
-                 "summary_git_commit": git_commit(),
+                 "summary_git_commit": git_commit(), "judged_method": args.judge,
                  "iterations": args.iterations,
                  "workers": args.workers, "wall_time_s": time.perf_counter() - start,
                  "cases": [e for e in entries if e is not None]}

@@ -97,3 +97,25 @@ def test_pair_eubo_equals_botorch_eubo(model):
     expected = AnalyticExpectedUtilityOfBestOption(pref_model=model)(pair.unsqueeze(0))
     assert pair_eubo(model, pair) == pytest.approx(float(expected))
     assert np.isfinite(pair_eubo(model, pair))
+
+
+def test_trust_region_is_clipped_to_the_box_and_shrinks_with_the_answers():
+    from botorch_pkpbo.acquisition import refine_half_width, trust_region
+
+    region = trust_region(torch.tensor([0.5, -3.0], dtype=torch.float64), BOUNDS, 0.25)
+    torch.testing.assert_close(region, torch.tensor([[-0.5, -3.0], [1.0, -2.0]], dtype=torch.float64))
+    assert refine_half_width(0) == 0.25 and refine_half_width(10) == pytest.approx(0.125)
+    assert refine_half_width(1000) == 0.05
+    with pytest.raises(ValueError):
+        trust_region(BOUNDS[0], BOUNDS, 0.0)
+    with pytest.raises(ValueError):
+        refine_half_width(-1)
+
+
+def test_a_challenger_in_a_region_stays_in_it(model):
+    from botorch_pkpbo.acquisition import trust_region
+
+    incumbent = torch.tensor([-1.0, -1.0], dtype=torch.float64)
+    region = trust_region(incumbent, BOUNDS, 0.1)
+    pair = next_pair_against_incumbent(model, BOUNDS, incumbent, 2, 32, region=region)
+    assert ((pair[1] >= region[0] - 1e-12) & (pair[1] <= region[1] + 1e-12)).all()

@@ -340,3 +340,35 @@ def test_prior_exponent_needs_a_single_challenger_and_recommendation_a_known_rul
     with pytest.raises(SettingsError, match="prior_exponent"):
         settings(prior_exponent=-1.0, acquisition="eubo_incumbent")
     assert PBOSettings.for_method("pk_pbo_r2", BOUNDS) == PBOSettings(bounds=BOUNDS)  # the previous default
+
+
+def test_eubo_refine_challenges_the_incumbent_nearby_every_second_pair():
+    from botorch_pkpbo.acquisition import refine_half_width
+
+    loop = PBOLoop(settings(acquisition="eubo_refine", recommendation="asked"), quadratic_prior())
+    dm_best = loop.prior.grid[np.argmax(loop.prior.utilities)]
+    first = loop.ask()
+    np.testing.assert_array_equal(first[0], dm_best)
+    for n in range(1, 5):
+        loop.tell(answer(loop.ask()))
+        incumbent = loop.best()[0]
+        pair = loop.ask()
+        if n % 2 == 0:  # a refinement pair: the incumbent and a challenger near it
+            np.testing.assert_array_equal(pair[0], incumbent)
+            width = refine_half_width(len(loop.C)) * (np.array(BOUNDS[1]) - np.array(BOUNDS[0]))
+            assert (np.abs(pair[1] - incumbent) <= width + 1e-9).all()
+
+
+def test_answers_recommendation_ranks_by_the_passengers_comparisons_alone():
+    loop = PBOLoop(settings(recommendation="answers", model_selection="none"), quadratic_prior(sign=-1.0))
+    for _ in range(3):
+        loop.tell(answer(loop.ask()))
+    plain = loop.answers_model()
+    assert plain.simulated is None or not bool(plain.simulated.any())
+    assert len(plain.comparisons) == len(loop.C)  # no simulated comparisons in it
+    best, value = loop.best()
+    rides = torch.unique(loop.X, dim=0)
+    with torch.no_grad():
+        means = plain.posterior(rides).mean.reshape(-1)
+    assert value == pytest.approx(float(means.max()))
+    np.testing.assert_array_equal(best, rides[int(torch.argmax(means))].numpy())
