@@ -223,7 +223,8 @@ class PBOLoop:
         s = self.settings
         generator = torch.Generator().manual_seed(s.seed * 100_003 + self.n_answers)
         first = len(self.C) == 0
-        refine = s.acquisition == "eubo_refine" and not first and self.n_answers % 2 == 0
+        refine = (s.acquisition == "eubo_refine" and not first and self.n_answers >= s.refine_from
+                  and self.n_answers % 2 == 0)
         against_incumbent = s.acquisition == "eubo_incumbent" or refine or (
             s.acquisition in ("incumbent_first", "eubo_refine") and first)
         if against_incumbent:

@@ -75,6 +75,8 @@ class PBOSettings:
             DM's belief (:class:`~botorch_pkpbo.acquisition.ThetaPrior`), ``n`` the
             passenger's comparisons: the prior steers early and fades by
             construction. ``0``: off.
+        refine_from: With ``"eubo_refine"``, the number of answers from which on every
+            second pair is a refinement pair (before it, EUBO's pairs explore).
         recommendation: ``"box"``: the posterior-mean argmax over the box (the
             paper's); ``"asked"``: the posterior-mean argmax among the rides the
             passenger has judged, so the recommendation is a ride they know and moves
@@ -99,6 +101,7 @@ class PBOSettings:
     outputscale_prior: str = "moderate"
     prior_exponent: float = 0.0
     recommendation: str = "box"
+    refine_from: int = 2
 
     def __post_init__(self) -> None:
         bounds = np.asarray(self.bounds, dtype=np.float64)
@@ -109,6 +112,8 @@ class PBOSettings:
         object.__setattr__(self, "bounds", tuple(tuple(float(v) for v in row) for row in bounds))
         if not (isinstance(self.beta, (int, float)) and math.isfinite(self.beta) and self.beta > 0):
             raise SettingsError(f"beta must be a positive finite number, got {self.beta!r}.")
+        if isinstance(self.refine_from, bool) or not isinstance(self.refine_from, int) or self.refine_from < 1:
+            raise SettingsError(f"refine_from must be a positive integer, got {self.refine_from!r}.")
         for name in ("num_restarts", "raw_samples"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -205,6 +210,7 @@ METHODS: dict[str, dict[str, Any]] = {
     "pk_pbo": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked"},
     "pk_pbo_r2": dict(_PK_PBO_R2),
     "pk_pbo_refine": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked"},
+    "pk_pbo_refine10": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked", "refine_from": 10},
     "pk_pbo_paper": {"beta": 10.0, "learn_beta": False, "acquisition": "eubo", "prior_mean": False,
                      "simulated_comparisons": True, "beta_doubling_answers": 0.0, "model_selection": "none",
                      "outputscale_prior": "wide"},

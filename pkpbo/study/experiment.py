@@ -186,7 +186,10 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
     figures = not args.no_figures
     if args.study == "paper":
         folder = args.output or args.results / f"paper_experiment{suffix}"
-        methods = {name: method_runner(name) for name in ("pk_pbo", "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")}
+        # quick mode (the demo) leaves out the paper's method, the slowest to fit, to stay near 10 minutes
+        names = ("pk_pbo", "pibo_pbo", "standard_pbo", "glisp") if args.quick else (
+            "pk_pbo", "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")
+        methods = {name: method_runner(name) for name in names}
         summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=figures)
         print(report.markdown_table(summary, list(methods)))
         return summary

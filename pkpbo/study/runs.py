@@ -27,7 +27,8 @@ from pkpbo.pipeline import require_extra
 
 #: Study methods that run through :class:`~botorch_pkpbo.loop.PBOLoop`: name -> settings preset
 #: (``None``: standard PBO, no prior).
-PBO_METHODS = {"pk_pbo": "pk_pbo", "pk_pbo_refine": "pk_pbo_refine", "pk_pbo_r2": "pk_pbo_r2",
+PBO_METHODS = {"pk_pbo": "pk_pbo", "pk_pbo_refine": "pk_pbo_refine", "pk_pbo_refine10": "pk_pbo_refine10",
+               "pk_pbo_r2": "pk_pbo_r2",
                "pk_pbo_paper": "pk_pbo_paper", "pibo_pbo": "pibo_pbo", "standard_pbo": None}
 #: A ride closer than this (unit cube, Euclidean) to an earlier one repeats it.
 REPEAT_DISTANCE = 1e-3

@@ -51,7 +51,7 @@ from pkpbo.study.runs import PBO_METHODS
 from pkpbo.study.setup import StudyConfig
 
 STYLES = ("relaxed", "smooth", "brisk", "sporty", "racing")
-METHODS = ("pk_pbo", "pk_pbo_refine", "pk_pbo_r2", "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")
+METHODS = ("pk_pbo", "pk_pbo_refine", "pk_pbo_refine10", "pk_pbo_r2", "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")
 #: The baselines the goals compare against (the best of them, per budget).
 BASELINES = ("standard_pbo", "glisp", "pibo_pbo")
 #: Methods that ignore the virtual DM: their runs depend on the passenger, noise and
