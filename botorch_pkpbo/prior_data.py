@@ -11,6 +11,8 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import os
+import uuid
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -144,8 +146,13 @@ class PriorData:
         return torch.ones(len(self.comparisons), dtype=torch.bool)
 
     def save(self, path: str | Path) -> None:
-        r"""Write the grid, utilities and pairs to an ``.npz`` file."""
-        np.savez(path, grid=self.grid, utilities=self.utilities, pairs=self.pairs)
+        r"""Write the grid, utilities and pairs to an ``.npz`` file, through a temporary
+        file in the same folder, so a killed writer leaves the whole file or none."""
+        path = Path(path)
+        tmp = path.with_name(f"{path.name}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp")
+        with open(tmp, "wb") as stream:
+            np.savez(stream, grid=self.grid, utilities=self.utilities, pairs=self.pairs)
+        os.replace(tmp, path)
 
     @classmethod
     def from_pairs(cls, grid_points: npt.NDArray, utilities: npt.NDArray, pairs: npt.NDArray) -> PriorData:

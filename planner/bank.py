@@ -19,6 +19,8 @@ import json
 import multiprocessing
 import os
 import pickle
+import sys
+import uuid
 from concurrent.futures import BrokenExecutor, CancelledError, Executor, Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,8 +39,22 @@ from planner.trajectory import Trajectory
 
 Array = npt.NDArray[np.float64]
 _PLANNERS: dict[str, LapPlanner] = {}
-#: Exceptions that say the worker or the pool failed, not the theta: never cached.
+#: Exceptions that say the worker or the pool failed, not the theta: never cached
+#: (with :func:`lost_worker_errors`).
 INFRASTRUCTURE_ERRORS = (BrokenExecutor, CancelledError, pickle.PicklingError, EOFError, MemoryError, OSError)
+
+
+def lost_worker_errors() -> tuple[type[BaseException], ...]:
+    r"""The errors that say a task's worker was lost, not that the task failed: a broken
+    local pool, and, where ``dask.distributed`` is in use, a worker the scheduler gave up
+    on (``KilledWorker``) or a closed connection to it."""
+    errors: list[type[BaseException]] = [BrokenExecutor, CancelledError, EOFError]
+    if "distributed" in sys.modules:  # only a cluster's futures raise its errors
+        from distributed.comm.core import CommClosedError
+        from distributed.scheduler import KilledWorker
+
+        errors += [KilledWorker, CommClosedError]
+    return tuple(errors)
 
 
 class BankInfrastructureError(RuntimeError):
@@ -244,7 +260,7 @@ class TrajectoryBank:
         ok, failed = self._paths(theta)
         try:
             trajectory = future.result()
-        except INFRASTRUCTURE_ERRORS as exc:
+        except (*INFRASTRUCTURE_ERRORS, *lost_worker_errors()) as exc:
             raise BankInfrastructureError(
                 f"the worker solving theta {np.round(theta, 4).tolist()} failed ({exc!r}); nothing was recorded "
                 "for it. A process pool cannot start from a script read from standard input; re-run to resume."
@@ -320,9 +336,16 @@ def _write_trajectory(path: Path, trajectory: Trajectory) -> None:
     meta = {field: getattr(trajectory, field) for field in _META_FIELDS}
     meta["theta"] = trajectory.theta.tolist()
     table = table.replace_schema_metadata({**(table.schema.metadata or {}), b"pkpbo": json.dumps(meta).encode()})
-    tmp = path.with_suffix(".tmp")
+    tmp = temporary_beside(path)
     pq.write_table(table, tmp)
     os.replace(tmp, path)
+
+
+def temporary_beside(path: Path) -> Path:
+    r"""A temporary name next to ``path`` that no other process writes: two workers
+    solving the same theta at once (a shared cache) each rename a whole file of their own
+    over ``path``, and the last rename wins with an equal lap."""
+    return path.with_name(f"{path.name}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp")
 
 
 def _read_meta(path: Path) -> dict:
@@ -339,6 +362,6 @@ def _read_trajectory(path: Path) -> Trajectory:
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_suffix(".tmp")
+    tmp = temporary_beside(path)
     tmp.write_text(text)
     os.replace(tmp, path)

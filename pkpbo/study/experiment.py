@@ -28,12 +28,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
 import os
 import shlex
 import subprocess
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -44,7 +42,9 @@ from tqdm.auto import tqdm
 from botorch_pkpbo.prior_data import PriorData, select_pairs
 from pkpbo.pipeline import DEFAULT_CACHE
 from pkpbo.study import report
+from pkpbo.study.executor import StudyExecutor
 from pkpbo.study.runs import PBO_METHODS, run_glisp, run_pbo
+from planner.bank import temporary_beside
 from pkpbo.study.setup import StudyConfig, StudySetup, build_setup
 
 DEFAULT_RESULTS = Path("results")
@@ -66,33 +66,35 @@ def method_runner(name: str, preset: str | None = None, **overrides):
 
 
 def run_study(config: StudyConfig, methods: dict, folder: Path, command: str, workers: int | None,
-              cache: Path = DEFAULT_CACHE, figures: bool = True) -> dict:
+              cache: Path = DEFAULT_CACHE, figures: bool = True, scheduler: str | None = None) -> dict:
     r"""Run (or resume) every method x trial, then write the summary and figures.
 
-    With ``workers > 1`` and only named methods (:data:`PBO_METHODS` or ``glisp``),
-    the runs go to a process pool; each run depends only on its method and trial
-    seed, so the rows are the same either way (wall times aside).
+    The bank is built, and with ``workers > 1`` or a ``scheduler`` and only named
+    methods (:data:`PBO_METHODS` or ``glisp``) the runs go, through one
+    :class:`~pkpbo.study.executor.StudyExecutor`: a local pool or a Dask cluster. Each
+    run depends only on its method and trial seed, so the rows are the same either way
+    (wall times aside).
     """
     folder.mkdir(parents=True, exist_ok=True)
+    # workers write and read these: as absolute paths, as a worker's folder is not the driver's
+    folder, cache = folder.resolve(), Path(cache).resolve()
     stored = folder / "config.json"
     if stored.exists() and json.loads(stored.read_text()) != asdict(config):
         raise SystemExit(f"{folder} holds runs of another configuration; delete it or choose --output.")
     stored.write_text(json.dumps(asdict(config), indent=2))
-    setup = build_setup(config, workers=workers, cache=cache)
     jobs = [(name, trial) for name in methods for trial in range(config.trials)]
     paths = {job: folder / "runs" / f"{job[0]}-trial{job[1]}.csv" for job in jobs}
     todo = [job for job in jobs if not paths[job].exists()]
     named = all(name in PBO_METHODS or name == "glisp" for name, _ in todo)
-    if todo and named and (workers or 1) > 1:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            futures = [pool.submit(run_named_job, config, name, trial, paths[(name, trial)], cache)
-                       for name, trial in todo]
-            for future in tqdm(as_completed(futures), total=len(futures), desc=f"{folder.name}: runs"):
-                future.result()
-    else:
-        for name, trial in tqdm(todo, desc=f"{folder.name}: runs"):
-            write_atomically(methods[name](setup, trial).assign(method=name), paths[(name, trial)])
+    with StudyExecutor(workers=workers, scheduler=scheduler) as study:
+        setup = study.call(lambda executor: build_setup(config, cache=cache, executor=executor))
+        if todo and named and (scheduler is not None or (workers or 1) > 1):
+            arguments = [(config, name, trial, paths[(name, trial)], cache) for name, trial in todo]
+            for _ in study.map_jobs(run_named_job, arguments, desc=f"{folder.name}: runs"):
+                pass
+        else:
+            for name, trial in tqdm(todo, desc=f"{folder.name}: runs"):
+                write_atomically(methods[name](setup, trial).assign(method=name), paths[(name, trial)])
     runs = pd.concat([pd.read_csv(paths[job]) for job in jobs], ignore_index=True)
     with_regret, _ = report.add_regret(runs, setup.best_utility)
     with_regret.to_csv(folder / "queries.csv", index=False)
@@ -108,7 +110,7 @@ def run_study(config: StudyConfig, methods: dict, folder: Path, command: str, wo
 def write_atomically(table: pd.DataFrame, path: Path) -> Path:
     r"""Write ``table`` as CSV through a temporary file, so a killed writer leaves all or nothing."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp = temporary_beside(path)
     table.to_csv(tmp, index=False)
     tmp.replace(path)
     return path
@@ -165,7 +167,9 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
     parser.add_argument("--track", type=str, help="centreline CSV (x_m,y_m,w_tr_right_m,w_tr_left_m)")
     parser.add_argument("--passenger", type=str, help="passenger style (paper study)")
     parser.add_argument("--workers", type=int, default=None,
-                        help="worker processes of the bank and of the runs (default: all cores)")
+                        help="local worker processes of the bank and of the runs (default: all cores)")
+    parser.add_argument("--scheduler", help="dask.distributed scheduler address, e.g. tcp://10.0.0.5:8786 "
+                        "(instead of the local pool; docs: Running studies on a cluster)")
     parser.add_argument("--output", type=Path, help="results folder of this study")
     parser.add_argument("--results", type=Path, default=results, help=f"parent of the results folders (default {results})")
     parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"cache folder (default {DEFAULT_CACHE})")
@@ -190,7 +194,8 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
         names = ("pk_pbo", "pibo_pbo", "standard_pbo", "glisp") if args.quick else (
             "pk_pbo", "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")
         methods = {name: method_runner(name) for name in names}
-        summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=figures)
+        summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=figures,
+                            scheduler=args.scheduler)
         print(report.markdown_table(summary, list(methods)))
         return summary
     if args.study == "misleading":
@@ -200,7 +205,8 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
                    "pk_pbo_fixed_beta": method_runner("pk_pbo_fixed_beta", "pk_pbo_paper"),
                    "pk_pbo_learned_beta": method_runner("pk_pbo_learned_beta", "pk_pbo_paper", learn_beta=True),
                    "standard_pbo": method_runner("standard_pbo")}
-        summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=False)
+        summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=False,
+                            scheduler=args.scheduler)
         print(report.markdown_table(summary, list(methods)))
         return summary
     if args.study == "loo":
@@ -210,7 +216,8 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
             cfg = replace(config, passenger_style=style, dm_styles=[s for s in styles if s != style])
             folder = (args.output or args.results / f"loo{suffix}") / style
             methods = {name: method_runner(name) for name in ("pk_pbo", "pk_pbo_paper", "standard_pbo")}
-            out[style] = run_study(cfg, methods, folder, command, args.workers, args.cache, figures=False)
+            out[style] = run_study(cfg, methods, folder, command, args.workers, args.cache, figures=False,
+                            scheduler=args.scheduler)
             print(style, "\n", report.markdown_table(out[style], list(methods)))
         return out
     folder = args.output or args.results / f"ablation{suffix}"
@@ -220,7 +227,8 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
             name = f"beta_{beta if beta == 'learned' else int(beta)}-{strategy}"
             kwargs = {"learn_beta": True} if beta == "learned" else {"beta": beta, "learn_beta": False}
             methods[name] = _ablation_runner(name, strategy, **kwargs)
-    summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=False)
+    summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=False,
+                            scheduler=args.scheduler)
     print(report.markdown_table(summary, list(methods)))
     return summary
 

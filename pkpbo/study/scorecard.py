@@ -12,7 +12,8 @@ Methods: ``pk_pbo`` (the library's default, :data:`botorch_pkpbo.settings.METHOD
 ``pk_pbo_paper`` (beta 10, largest-difference pairs, EUBO), ``standard_pbo`` and
 ``glisp``, every method meeting the same passenger (same answer-noise stream per
 trial). Jobs (case x method x trial) run in a process pool (``--workers``, both cores
-by default), each written as it finishes to ``runs/<case>/<method>-trial<k>.csv``, so an
+by default) or on a ``dask.distributed`` cluster (``--scheduler``), through
+:class:`~pkpbo.study.executor.StudyExecutor` (a job whose worker is lost runs again), each written as it finishes to ``runs/<case>/<method>-trial<k>.csv``, so an
 interrupted scorecard resumes where it stopped; trial 0 of every case runs first.
 ``scorecard.json`` / ``scorecard.md`` and ``scorecard.png`` are written from the data at
 the end (``--summarize-only`` rewrites them from whatever runs exist). The commit that
@@ -29,11 +30,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
 import shlex
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -46,6 +45,7 @@ from pkpbo.pipeline import DEFAULT_CACHE, grid_bank
 from pkpbo.study import report
 from pkpbo.study import scorecard_summary as summary
 from botorch_pkpbo.settings import METHODS as PBO_SETTINGS
+from pkpbo.study.executor import StudyExecutor
 from pkpbo.study.experiment import QUICK, cached_setup, git_commit, run_named_job, write_atomically
 from pkpbo.study.runs import PBO_METHODS
 from pkpbo.study.setup import StudyConfig
@@ -278,7 +278,9 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
     parser.add_argument("--trials", type=int, default=5)
     parser.add_argument("--iterations", type=int, default=50)
     parser.add_argument("--track", type=str, help="TUMFTM-format centreline CSV (default: built-in course)")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    parser.add_argument("--scheduler", help="dask.distributed scheduler address, e.g. tcp://10.0.0.5:8786 "
+                        "(instead of the local pool; docs: Running studies on a cluster)")
     parser.add_argument("--num-restarts", type=int, default=8,
                         help="optimize_acqf restarts of every PBO method (default 8, the library's)")
     parser.add_argument("--raw-samples", type=int, default=256,
@@ -319,14 +321,15 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
     if not args.summarize_only:
         delete_runs(folder, rerun)
         record_runs_commit(folder, methods)
-        _run_all(base, methods, [c for c in cases() if c.name in chosen], folder, args.cache, args.workers)
+        with StudyExecutor(workers=args.workers, scheduler=args.scheduler) as study:
+            _run_all(base, methods, [c for c in cases() if c.name in chosen], folder, args.cache, study)
     commits = runs_commits(folder)
     entries = [summarize_case(case, case.config(base), folder, args.cache, args.judge)
                for case in tqdm(cases(), desc="summary")]
     scorecard = {"command": command, "git_commit": commits.get(METHODS[0]), "runs_git_commits": commits,
                  "summary_git_commit": git_commit(), "judged_method": args.judge,
                  "iterations": args.iterations,
-                 "workers": args.workers, "wall_time_s": time.perf_counter() - start,
+                 "workers": args.workers, "cluster": args.scheduler is not None, "wall_time_s": time.perf_counter() - start,
                  "cases": [e for e in entries if e is not None]}
     (folder / "scorecard.json").write_text(json.dumps(scorecard, indent=2) + "\n")
     (folder / "scorecard.md").write_text(markdown(scorecard))
@@ -389,7 +392,9 @@ def _twin_key(case: Case, method: str, trial: int) -> tuple:
 
 
 def _run_all(base: StudyConfig, methods: list[str], chosen: list[Case], folder: Path, cache: Path,
-             workers: int) -> None:
+             study: StudyExecutor) -> None:
+    # workers write and read these: as absolute paths, as a worker's folder is not the driver's
+    folder, cache = folder.resolve(), cache.resolve()
     jobs = [(case, method, trial) for trial in range(base.trials) for case in chosen for method in methods]
 
     def path_of(case: Case, method: str, trial: int) -> Path:
@@ -401,32 +406,29 @@ def _run_all(base: StudyConfig, methods: list[str], chosen: list[Case], folder: 
     done = {_twin_key(c, m, t): path_of(c, m, t) for c, m, t in jobs if path_of(c, m, t).exists()}
     for config in _one_config_per_bank([c.config(base) for c, _, _ in todo]):
         # on all workers, before the setups: setups running side by side would each solve the same bank
-        grid_bank(config.planner_spec, config.space, config.points_per_dim, cache, workers=workers)
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        needed = {c.config(base).passenger_style + "|" + ",".join(c.dm_styles): c for c, _, _ in todo}
-        # one setup per passenger first: it searches the passenger's optimum, which the
-        # passenger's other setups then read from the cache instead of searching again
-        first = {c.passenger: c for c in needed.values()}
-        for wave in (list(first.values()), [c for c in needed.values() if c not in first.values()]):
-            for future in tqdm(as_completed([pool.submit(prepare_case, c.config(base), cache) for c in wave]),
-                               total=len(wave), desc="scorecard: setups"):
-                future.result()
-        twins: dict[tuple, list[Path]] = {}
-        futures = {}
-        for c, m, t in todo:
-            key = _twin_key(c, m, t)
-            if key in done:
-                _copy_atomically(done[key], path_of(c, m, t))
-            elif key in twins:
-                twins[key].append(path_of(c, m, t))
-            else:
-                twins[key] = []
-                futures[pool.submit(run_job, c.config(base), m, t, path_of(c, m, t), cache)] = key
-        for future in tqdm(as_completed(futures), total=len(futures), desc="scorecard: runs"):
-            written = future.result()
-            for twin in twins[futures[future]]:
-                _copy_atomically(written, twin)
+        study.call(lambda executor: grid_bank(config.planner_spec, config.space, config.points_per_dim, cache,
+                                              executor=executor))
+    needed = {c.config(base).passenger_style + "|" + ",".join(c.dm_styles): c for c, _, _ in todo}
+    # one setup per passenger first: it searches the passenger's optimum, which the
+    # passenger's other setups then read from the cache instead of searching again
+    first = {c.passenger: c for c in needed.values()}
+    for wave in (list(first.values()), [c for c in needed.values() if c not in first.values()]):
+        for _ in study.map_jobs(prepare_case, [(c.config(base), cache) for c in wave], desc="scorecard: setups"):
+            pass
+    twins: dict[tuple, list[Path]] = {}
+    runs: list[tuple] = []
+    for c, m, t in todo:
+        key = _twin_key(c, m, t)
+        if key in done:
+            _copy_atomically(done[key], path_of(c, m, t))
+        elif key in twins:
+            twins[key].append(path_of(c, m, t))
+        else:
+            twins[key] = []
+            runs.append((key, (c.config(base), m, t, path_of(c, m, t), cache)))
+    for index, written in study.map_jobs(run_job, [job for _, job in runs], desc="scorecard: runs"):
+        for twin in twins[runs[index][0]]:
+            _copy_atomically(written, twin)
 
 
 def _copy_atomically(source: Path, target: Path) -> None:

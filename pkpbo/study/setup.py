@@ -22,7 +22,7 @@ from botorch_pkpbo.prior_data import PriorData, select_pairs
 from botorch_pkpbo.settings import PBOSettings
 from pkpbo.pipeline import DEFAULT_CACHE, PlannerSpec, ThetaSpace, check_styles, grid_bank, virtual_decision_maker
 from planner import Track
-from planner.bank import TrajectoryBank
+from planner.bank import TrajectoryBank, temporary_beside
 from planner.decision_makers import SimulatedPassenger, VirtualDecisionMaker, calibrated_noise_std
 from planner.demonstrations import synthetic_laps
 from planner.driver_model import DriverModel
@@ -100,15 +100,21 @@ class StudySetup:
         return np.maximum(self.best_utility - np.asarray(utility), 0.0)
 
 
-def build_setup(config: StudyConfig, workers: int | None = None, cache: Path = DEFAULT_CACHE) -> StudySetup:
-    r"""Build (or load from ``cache``) everything but the PBO runs."""
+def build_setup(config: StudyConfig, workers: int | None = None, cache: Path = DEFAULT_CACHE,
+                executor: Executor | None = None) -> StudySetup:
+    r"""Build (or load from ``cache``) everything but the PBO runs.
+
+    The trajectory bank is built on ``executor`` (e.g. a Dask cluster's), or else on a
+    local pool of ``workers`` processes.
+    """
     check_styles([config.passenger_style, *config.dm_styles])
     spec, space = config.planner_spec, config.space
     track = spec.load_track()
     laps = synthetic_laps(track, seed=config.seed)
     passenger_model = DriverModel.fit(laps, styles=[config.passenger_style])
     dm_model = DriverModel.fit(laps, styles=config.dm_styles)
-    bank, points = grid_bank(spec, space, config.points_per_dim, cache, workers=workers, track=track)
+    bank, points = grid_bank(spec, space, config.points_per_dim, cache, workers=workers,
+                              executor=executor, track=track)
     probe = virtual_decision_maker(passenger_model, bank, space)
     fn = probe.trajectory_fn
     grid_key = config.key("track", "step_m", "points_per_dim", "free_dims", "fixed_theta", "seed")
@@ -137,8 +143,9 @@ def cached_utilities(decision_maker: VirtualDecisionMaker, points: Array, path: 
         return np.load(path)
     utilities = np.asarray(decision_maker.utility(points), dtype=np.float64)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".{os.getpid()}.tmp.npy")
-    np.save(tmp, utilities)
+    tmp = temporary_beside(path)
+    with open(tmp, "wb") as stream:
+        np.save(stream, utilities)
     os.replace(tmp, path)  # studies may run in parallel on one cache
     return utilities
 
@@ -164,7 +171,7 @@ def best_achievable_utility(
         return float(json.loads(path.read_text())["best_utility"])
     theta, best = search_optimum(passenger, space, points, utilities, config.refine_starts, config.refine_evaluations)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp = temporary_beside(path)
     tmp.write_text(json.dumps({"best_utility": best, "theta": theta.tolist(), "grid_best": float(utilities.max()),
                                "search": OPTIMUM_SEARCH, "config": asdict(config)}))
     os.replace(tmp, path)
