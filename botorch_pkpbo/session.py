@@ -198,6 +198,12 @@ class PreferenceSession:
         r"""Answers recorded (``none`` included, undone ones excluded)."""
         return self._loop.n_answers
 
+    @property
+    def last_answer_id(self) -> int | None:
+        r"""The pair id of the last answer not undone (what :meth:`undo` withdraws), or ``None``."""
+        answered = self._store.active_rows(answered=True)
+        return answered[-1][0] if answered else None
+
     def ask(self) -> tuple[Array, Array]:
         r"""The pending pair, or the next one (committed before it is returned).
 

@@ -7,12 +7,16 @@ API (JSON; every answer names the pair it answers):
   ``peak_braking_g``, ``peak_cornering_g`` and ``comfort`` (or ``error``).
 * ``POST /api/answer`` ``{"pair_id": int, "winner": "a" | "b" | "none"}``: committed to
   the session file before the response; a pair that is not the pending one gets 409.
-* ``POST /api/undo``; ``POST /api/driving`` ``{"pair_id", "ride": "a" | "b" | null}``.
+* ``POST /api/undo`` ``{"pair_id": int}``: withdraws the last answer if it is that
+  pair's (409 otherwise); ``POST /api/driving`` ``{"pair_id", "ride": "a" | "b" | null}``.
 * ``GET /api/engineer`` (profiles, best theta, prior, settings), ``GET /api/history``,
   ``GET /api/export`` (zip of ``learned_theta.json`` and ``history.csv``).
 
-With a token, every request carries ``Authorization: Bearer TOKEN`` (pages and the
-export link may pass ``?token=TOKEN``).
+``GET /api/state`` also names ``last_answer_id``, the pair an undo withdraws. Every
+request is checked (:mod:`pkpbo.web.security`): its ``Host`` and origin, ``POST``
+bodies as ``application/json`` of at most 16 KB. With a token (off loopback), every
+request carries ``Authorization: Bearer TOKEN`` or the cookie a page opened once with
+``?token=TOKEN`` received.
 """
 
 from __future__ import annotations
@@ -21,31 +25,42 @@ import ipaddress
 import json
 import secrets
 import socket
+from collections.abc import Iterable
 from importlib import resources
 from typing import Any
 
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
 from starlette.middleware import Middleware
-from starlette.middleware.base import BaseHTTPMiddleware
 from starlette.requests import Request
-from starlette.responses import HTMLResponse, JSONResponse, Response
+from starlette.responses import JSONResponse, Response
 from starlette.routing import Route
 
 from botorch_pkpbo.session import AnswerError, ConcurrentAnswerError, SessionError
 from pkpbo.web.owner import ConflictError, SessionOwner
+from pkpbo.web.security import MAX_BODY_BYTES, SecurityMiddleware, TokenMiddleware
+
+#: What ``Host`` may say on loopback.
+LOOPBACK_NAMES = ("127.0.0.1", "localhost", "::1")
 
 
 class BadRequest(ValueError):
     r"""A request body that is not what the endpoint takes."""
 
 
-def create_app(owner: SessionOwner, token: str | None = None) -> Starlette:
+class BodyTooLarge(BadRequest):
+    r"""A request body beyond :data:`~pkpbo.web.security.MAX_BODY_BYTES`."""
+
+
+def create_app(owner: SessionOwner, token: str | None = None,
+               allowed_hosts: Iterable[str] = LOOPBACK_NAMES) -> Starlette:
     r"""The ASGI app serving ``owner``'s session.
 
     Args:
         owner: The session's owner.
-        token: If given, required as ``Authorization: Bearer TOKEN`` (or ``?token=``).
+        token: If given, required on every request (:class:`~pkpbo.web.security.TokenMiddleware`).
+        allowed_hosts: The names and addresses (no port) the server answers to in ``Host``
+            (:class:`~pkpbo.web.security.SecurityMiddleware`).
 
     Returns:
         A Starlette application.
@@ -65,7 +80,8 @@ def create_app(owner: SessionOwner, token: str | None = None) -> Starlette:
         return JSONResponse(await run_in_threadpool(owner.answer, body["pair_id"], body["winner"]))
 
     async def undo(request: Request) -> Response:
-        return JSONResponse(await run_in_threadpool(owner.undo))
+        body = await _json_body(request, {"pair_id": int})
+        return JSONResponse(await run_in_threadpool(owner.undo, body["pair_id"]))
 
     async def driving(request: Request) -> Response:
         body = await _json_body(request, {"pair_id": int, "ride": (str, type(None))})
@@ -77,16 +93,20 @@ def create_app(owner: SessionOwner, token: str | None = None) -> Starlette:
         return Response(content, media_type="application/zip",
                         headers={"Content-Disposition": f'attachment; filename="{name}"'})
 
-    def page(name: str):
-        html = resources.files("pkpbo.web").joinpath("pages", name).read_text(encoding="utf-8")  # read once
+    def page(name: str, media_type: str = "text/html"):
+        content = resources.files("pkpbo.web").joinpath("pages", name).read_bytes()  # read once
 
         async def serve_page(request: Request) -> Response:
-            return HTMLResponse(html)
+            return Response(content, media_type=media_type)
         return serve_page
 
     routes = [
         Route("/", page("passenger.html")),
         Route("/engineer", page("engineer.html")),
+        Route("/passenger.js", page("passenger.js", "text/javascript")),
+        Route("/engineer.js", page("engineer.js", "text/javascript")),
+        Route("/favicon.svg", page("favicon.svg", "image/svg+xml")),
+        Route("/favicon.ico", page("favicon.svg", "image/svg+xml")),
         Route("/api/state", state),
         Route("/api/engineer", engineer_state),
         Route("/api/history", history),
@@ -95,29 +115,28 @@ def create_app(owner: SessionOwner, token: str | None = None) -> Starlette:
         Route("/api/driving", driving, methods=["POST"]),
         Route("/api/export", export),
     ]
-    middleware = [Middleware(TokenMiddleware, token=token)] if token else []
+    middleware = [Middleware(SecurityMiddleware, allowed_hosts=allowed_hosts)]
+    if token:
+        middleware.append(Middleware(TokenMiddleware, token=token))
     return Starlette(routes=routes, middleware=middleware, exception_handlers=_ERROR_HANDLERS)
 
 
-class TokenMiddleware(BaseHTTPMiddleware):
-    r"""Refuse (401) every request without ``Authorization: Bearer TOKEN`` or ``?token=TOKEN``."""
-
-    def __init__(self, app: Any, token: str) -> None:
-        super().__init__(app)
-        self.token = token
-
-    async def dispatch(self, request: Request, call_next: Any) -> Response:
-        header = request.headers.get("authorization", "")
-        given = header[7:] if header.lower().startswith("bearer ") else request.query_params.get("token", "")
-        if not secrets.compare_digest(given.encode(), self.token.encode()):
-            return JSONResponse({"error": "missing or wrong token: send Authorization: Bearer TOKEN"},
-                                status_code=401)
-        return await call_next(request)
+async def _limited_body(request: Request) -> bytes:
+    r"""The body, read no further than :data:`MAX_BODY_BYTES` (a body sent without its
+    length is cut off there too)."""
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > MAX_BODY_BYTES:
+            raise BodyTooLarge(f"the body is larger than {MAX_BODY_BYTES} bytes.")
+        chunks.append(chunk)
+    return b"".join(chunks)
 
 
 async def _json_body(request: Request, fields: dict[str, type | tuple[type, ...]]) -> dict[str, Any]:
+    raw = await _limited_body(request)
     try:
-        body = json.loads(await request.body())
+        body = json.loads(raw)
     except (ValueError, UnicodeDecodeError) as exc:
         raise BadRequest(f"the body is not JSON ({exc}).") from exc
     if not isinstance(body, dict):
@@ -138,6 +157,7 @@ def _error(status: int):
 
 
 _ERROR_HANDLERS = {
+    BodyTooLarge: _error(413),
     BadRequest: _error(400),
     ConflictError: _error(409),
     ConcurrentAnswerError: _error(409),
@@ -167,30 +187,66 @@ def check_port_free(host: str, port: int) -> None:
             raise ValueError(f"cannot listen on {host}:{port} ({exc.strerror}); choose another --port.") from exc
 
 
+def lan_address() -> str | None:
+    r"""This machine's address on its local network (the one a phone there reaches), or
+    ``None`` without a network. No packet is sent: a UDP socket is only pointed at a
+    private address to learn which interface the machine would use."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.connect(("10.255.255.255", 1))
+            address = probe.getsockname()[0]
+        except OSError:
+            return None
+    return None if ipaddress.ip_address(address).is_loopback else address
+
+
+def served_names(host: str) -> tuple[list[str], str]:
+    r"""``(names the server answers to, the name to print)`` for the interface ``host``."""
+    if is_loopback(host):
+        return [*LOOPBACK_NAMES, host], host
+    names = [*LOOPBACK_NAMES, socket.gethostname(), f"{socket.gethostname()}.local"]
+    if host in ("0.0.0.0", "::"):
+        address = lan_address()
+        names += [address] if address else []
+        return names, address or "127.0.0.1"
+    return [*names, host], host
+
+
+def print_qr_code(url: str) -> None:
+    r"""The URL as a QR code in the terminal, for a phone's camera (if ``segno`` is installed)."""
+    try:
+        import segno
+    except ImportError:
+        print("(install the 'web' extra for a QR code of this address)", flush=True)
+        return
+    segno.make(url, error="m").terminal(compact=True)
+
+
 def serve(path: str, host: str = "127.0.0.1", port: int = 8000, token: str | None = None,
           precompute: bool = True) -> None:
     r"""Serve a session file until interrupted (``pkpbo serve``).
 
-    Serving beyond loopback requires a token; without ``token`` one is generated and
-    printed with the page's address. ``precompute``: see
-    :class:`~pkpbo.web.owner.SessionOwner`.
+    Serving beyond loopback requires a token; without ``token`` one is generated. The
+    printed passenger address (this machine's address on its network, and as a QR code)
+    carries it once: the page stores it in a cookie and drops it from the address bar.
+    ``precompute``: see :class:`~pkpbo.web.owner.SessionOwner`.
     """
     import uvicorn
 
     if not is_loopback(host) and not token:
         token = secrets.token_urlsafe(16)
     check_port_free(host, port)
+    names, shown = served_names(host)
     owner = SessionOwner(path, precompute=precompute)
     try:
         suffix = f"?token={token}" if token else ""
-        shown = socket.gethostname() if host in ("0.0.0.0", "::") else host
-        print(f"serving {path}: passenger page http://{shown}:{port}/{suffix} , "
-              f"engineer page http://{shown}:{port}/engineer{suffix}", flush=True)
-        if host in ("0.0.0.0", "::"):
-            print(f"(from another device use this machine's name or address on its network; "
-                  f"here: http://127.0.0.1:{port}/{suffix})", flush=True)
-        if token:
-            print(f"token: {token} (every request needs Authorization: Bearer {token})", flush=True)
-        uvicorn.run(create_app(owner, token), host=host, port=port, log_level="warning")
+        display = f"[{shown}]" if ":" in shown else shown
+        passenger = f"http://{display}:{port}/{suffix}"
+        print(f"serving {path}: passenger page {passenger} , engineer page http://{display}:{port}/engineer{suffix}",
+              flush=True)
+        if not is_loopback(host):
+            print_qr_code(passenger)
+            print(f"token: {token} (API clients send Authorization: Bearer {token})", flush=True)
+        uvicorn.run(create_app(owner, token, names), host=host, port=port, log_level="warning")
     finally:
         owner.close()

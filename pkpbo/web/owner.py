@@ -67,7 +67,7 @@ class SessionOwner:
         self._queue_lock = threading.Lock()
         self._rides: dict[bytes, tuple[dict[str, Any], Any]] = {}  # theta -> (summary, lap), recent ones
         self._guard = threading.Lock()  # guards the published snapshot
-        self._snapshot: dict[str, Any] = {"answers": 0, "planning": True, "pending": None, "driving": None,
+        self._snapshot: dict[str, Any] = {"answers": 0, "last_answer_id": None, "planning": True, "pending": None, "driving": None,
                                           "progress": {"stage": "opening the session", "step": 0, "steps": 3},
                                           "error": None}
         self._profiles: dict[str, dict[str, list[float]]] = {}  # of the presented rides
@@ -77,7 +77,7 @@ class SessionOwner:
         except BaseException:
             self._release()
             raise
-        self._publish(answers=self._session.n_answers)
+        self._run(self._publish_answers).result()  # the file is read on the worker's thread only
         self._plan_next()
 
     # ----------------------------------------------------------- lifecycle
@@ -108,7 +108,8 @@ class SessionOwner:
 
     # --------------------------------------------------------------- reads
     def state(self) -> dict[str, Any]:
-        r"""``{"answers", "planning", "pending", "driving", "progress", "error"}`` (never waits)."""
+        r"""``{"answers", "last_answer_id", "planning", "pending", "driving", "progress", "error"}``
+        (never waits)."""
         with self._guard:
             return dict(self._snapshot)
 
@@ -146,9 +147,15 @@ class SessionOwner:
             raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
         return self._run(lambda: self._commit_answer(pair_id, winner)).result()
 
-    def undo(self) -> dict[str, Any]:
-        r"""Withdraw the last answer (and the pending pair), then plan again."""
-        return self._run(self._commit_undo).result()
+    def undo(self, pair_id: int) -> dict[str, Any]:
+        r"""Withdraw the last answer, which must be pair ``pair_id``'s (and the pending
+        pair), then plan again.
+
+        Raises:
+            ConflictError: The last answer is not ``pair_id``'s (a stale page, a second
+                tap, nothing to undo); nothing withdrawn.
+        """
+        return self._run(lambda: self._commit_undo(pair_id)).result()
 
     def set_driving(self, pair_id: int, ride: str | None) -> dict[str, Any]:
         r"""Mark which ride of the pending pair is being driven (``a``, ``b`` or ``None``)."""
@@ -177,18 +184,25 @@ class SessionOwner:
             self._publish(pending=None)
             self._plan_next()
             raise ConflictError(str(exc)) from exc
-        self._publish(answers=self._session.n_answers, pending=None, driving=None)
+        self._publish_answers(pending=None, driving=None)
         self._plan_next()
         return {"recorded": winner, "pair_id": pair_id, "answers": self._session.n_answers}
 
-    def _commit_undo(self) -> dict[str, Any]:
+    def _commit_undo(self, pair_id: int) -> dict[str, Any]:
+        last = self._session.last_answer_id
+        if last != pair_id:
+            shown = "there is no answer to withdraw" if last is None else f"the last answer is pair {last}"
+            raise ConflictError(f"pair {pair_id} is not the last answer ({shown}); nothing was withdrawn.")
         try:
             self._session.undo()
         except AnswerError as exc:
             raise ConflictError(str(exc)) from exc
-        self._publish(answers=self._session.n_answers, pending=None, driving=None)
+        self._publish_answers(pending=None, driving=None)
         self._plan_next()
-        return {"answers": self._session.n_answers}
+        return {"withdrawn": pair_id, "answers": self._session.n_answers}
+
+    def _publish_answers(self, **changes: Any) -> None:
+        self._publish(answers=self._session.n_answers, last_answer_id=self._session.last_answer_id, **changes)
 
     def _plan_next(self) -> None:
         self._publish(planning=True, error=None, progress={"stage": "queued", "step": 0, "steps": 3})
@@ -207,8 +221,8 @@ class SessionOwner:
                 rides[name], laps[name] = self._plan_ride(theta)
             with self._guard:
                 self._profiles = {k: ride_profile(lap) for k, lap in laps.items() if lap is not None}
-            self._publish(planning=False, progress=None, answers=self._session.n_answers,
-                          pending={"pair_id": self._session.pending_id, **rides})
+            self._publish_answers(planning=False, progress=None,
+                                  pending={"pair_id": self._session.pending_id, **rides})
         except Exception as exc:  # shown on the pages; the next answer or undo plans again
             self._publish(planning=False, progress=None, error=f"planning the next pair failed: {exc}")
             return

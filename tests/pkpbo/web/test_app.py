@@ -22,6 +22,9 @@ from pkpbo.web.owner import OwnedElsewhereError, SessionOwner  # noqa: E402
 from tests.pkpbo.web.conftest import wait_for  # noqa: E402
 
 
+LOCAL = "http://127.0.0.1:8000"
+
+
 def rows(path):
     r"""The session file's rows, read directly: ``(id, answer, undone)``."""
     db = sqlite3.connect(path)
@@ -34,7 +37,7 @@ def rows(path):
 @pytest.fixture
 def served(session_file):
     owner = SessionOwner(session_file)
-    with TestClient(create_app(owner)) as client:
+    with TestClient(create_app(owner), base_url=LOCAL) as client:
         yield owner, client
     owner.close()
 
@@ -94,12 +97,17 @@ def test_bad_answers_are_refused_and_change_nothing(served, session_file, body, 
 
 def test_undo_withdraws_and_replans(served, session_file):
     _, client = served
-    nothing = client.post("/api/undo")
-    assert nothing.status_code == 409 and "nothing to undo" in nothing.json()["error"]
+    nothing = client.post("/api/undo", json={"pair_id": 1})
+    assert nothing.status_code == 409 and "no answer to withdraw" in nothing.json()["error"]
     pair = pending(client)
     client.post("/api/answer", json={"pair_id": pair["pair_id"], "winner": "a"})
     second = pending(client)
-    assert client.post("/api/undo").json() == {"answers": 0}
+    assert client.get("/api/state").json()["last_answer_id"] == pair["pair_id"]
+    for body in ({}, {"pair_id": second["pair_id"]}):  # no pair named, or not the last answer's
+        refused = client.post("/api/undo", json=body)
+        assert refused.status_code in (400, 409) and rows(session_file)[0] == (pair["pair_id"], "a", 0)
+    assert client.post("/api/undo", json={"pair_id": pair["pair_id"]}).json() == {
+        "withdrawn": pair["pair_id"], "answers": 0}
     withdrawn = [r for r in rows(session_file) if r[0] <= second["pair_id"]]
     assert withdrawn == [(pair["pair_id"], "a", 1), (second["pair_id"], None, 1)]
     assert pending(client)["pair_id"] > second["pair_id"]  # planned again, from no answers
@@ -124,13 +132,21 @@ def test_driving_and_export(served):
 def test_token_is_required_on_every_request(session_file):
     owner = SessionOwner(session_file)
     try:
-        with TestClient(create_app(owner, token="s3cret")) as client:
-            for url in ("/", "/engineer", "/api/state", "/api/export"):
+        with TestClient(create_app(owner, token="s3cret"), base_url=LOCAL) as client:
+            for url in ("/", "/engineer", "/api/state", "/api/export", "/api/state?token=s3cret"):
                 assert client.get(url).status_code == 401
+            assert "Open the full link" in client.get("/").text  # a page a person can act on
+            api = client.get("/api/state")
+            assert api.headers["www-authenticate"].startswith("Bearer") and "token" in api.json()["error"]
             assert client.post("/api/answer", json={"pair_id": 1, "winner": "a"}).status_code == 401
             assert client.get("/api/state", headers={"Authorization": "Bearer wrong"}).status_code == 401
             assert client.get("/api/state", headers={"Authorization": "Bearer s3cret"}).status_code == 200
-            assert client.get("/?token=s3cret").status_code == 200
+            first_load = client.get("/?token=s3cret", follow_redirects=False)
+            assert first_load.status_code == 303 and first_load.headers["location"] == "/"  # token off the address bar
+            cookie = first_load.headers["set-cookie"]
+            assert "HttpOnly" in cookie and "SameSite=Strict" in cookie
+            assert client.get("/").status_code == 200 and client.get("/api/state").status_code == 200  # by cookie
+            assert client.get("/api/export").status_code == 200  # the export link needs no token
             assert rows(session_file) == [] or all(r[1] is None for r in rows(session_file))
     finally:
         owner.close()
@@ -221,7 +237,7 @@ def test_the_next_pair_is_precomputed_while_the_passenger_rides(session_file):
 
     owner = SessionOwner(session_file, planner_factory=counting_planner)
     try:
-        with TestClient(create_app(owner)) as client:
+        with TestClient(create_app(owner), base_url=LOCAL) as client:
             first = pending(client)
             for _ in range(3):  # requests the worker serves first (as the engineer page's history poll)
                 assert client.get("/api/history").status_code == 200

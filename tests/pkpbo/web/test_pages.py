@@ -6,8 +6,13 @@ by ``.ci/run``, which installs it). ``PKPBO_SCREENSHOT_DIR`` also saves the scre
 there (the docs' are made so).
 """
 
+import functools
+import http.server as http_server
+import json
 import os
 import shutil
+import threading
+import urllib.request
 from pathlib import Path
 
 import pytest
@@ -132,3 +137,56 @@ def test_reload_mid_planning_shows_the_same_pending_pair(browser, planning_serve
     engineer.wait_for_selector("#best-speed polyline")
     engineer.wait_for_selector("#history td")
     screenshot(engineer, tmp_path, "serve_engineer.png")
+
+
+def test_a_page_of_another_site_cannot_answer(browser, server, tmp_path):
+    port, path = server
+    shown = http(port, "/api/state")["pending"]["pair_id"]
+    target = f"http://127.0.0.1:{port}/api/answer"
+    body = '{"pair_id": %d, "winner": "a", "pad": "' % shown
+    (tmp_path / "evil.html").write_text(f"""<!doctype html><html><body>
+<form id="f" method="POST" action="{target}" enctype="text/plain">
+<input name='{body}' value='"}}'></form>
+<script>
+fetch("{target}", {{method: "POST", mode: "no-cors", headers: {{"Content-Type": "text/plain"}},
+                    body: JSON.stringify({{pair_id: {shown}, winner: "b"}})}}).finally(() => f.submit());
+</script></body></html>""")
+    handler = functools.partial(http_server.SimpleHTTPRequestHandler, directory=str(tmp_path))
+    evil = http_server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=evil.serve_forever, daemon=True).start()
+    try:
+        page = tablet(browser)  # "localhost" is another site than 127.0.0.1
+        with page.expect_navigation(url=target):
+            page.goto(f"http://localhost:{evil.server_address[1]}/evil.html")
+        assert "other web sites" in page.content() or "application/json" in page.content()
+    finally:
+        evil.shutdown()
+    assert [r[1] for r in rows(path)] == [None]  # nothing recorded
+
+
+def test_the_token_leaves_the_address_bar_and_the_page_still_works(browser, session_file):
+    port = free_port()
+    process = start_server(session_file, port, "--token", "s3cret")
+
+    def ready():
+        request = urllib.request.Request(f"http://127.0.0.1:{port}/api/state",
+                                         headers={"Authorization": "Bearer s3cret"})
+        with urllib.request.urlopen(request, timeout=30) as reply:
+            return json.loads(reply.read())["pending"]
+
+    try:
+        wait_for(lambda: _try(ready))
+        page = tablet(browser)
+        page.goto(f"http://127.0.0.1:{port}/?token=s3cret")
+        assert page.url == f"http://127.0.0.1:{port}/"
+        page.wait_for_function("() => !document.getElementById('answer-a').disabled")
+        page.click("#answer-a")
+        page.wait_for_selector("text=Recorded: Ride A")
+        assert rows(session_file)[0][1] == "a"
+        assert page.evaluate("() => document.cookie") == ""  # HttpOnly: no script reads it
+        fresh = browser.new_page()
+        fresh.goto(f"http://127.0.0.1:{port}/")
+        assert "Open the full link" in fresh.content()
+    finally:
+        process.kill()
+        process.wait()
