@@ -4,53 +4,58 @@ A BoTorch plugin that knows nothing about driving: a preference GP whose simulat
 comparisons have their own probit noise, the Laplace MAP search, EUBO pair selection,
 the virtual decision maker's data (grid, pair selection), an ask/tell loop and durable
 sessions. The world enters only as comparison data and ``theta -> utility`` callables.
+
+Its names import on first use (PEP 562), so a program that needs one of them (the
+command line's ``--help``, a session file's settings) does not pay for torch and
+BoTorch until it uses the model.
 """
 
-from botorch_pkpbo.acquisition import next_pair, next_pair_against_incumbent
-from botorch_pkpbo.laplace import find_map_utility, laplace_log_evidence
-from botorch_pkpbo.likelihoods import SplitProbitLikelihood
-from botorch_pkpbo.loop import LoopError, PBOLoop, isolated_rng
-from botorch_pkpbo.models import OUTPUTSCALE_PRIORS, PriorInformedPairwiseGP, default_covar_module
-from botorch_pkpbo.prior_data import PAIR_STRATEGIES, PriorData, build_prior, grid, select_pairs
-from botorch_pkpbo.session import (
-    AnswerError,
-    ConcurrentAnswerError,
-    PreferenceSession,
-    PriorMismatchError,
-    SessionError,
-    SessionFileError,
-)
-from botorch_pkpbo.settings import METHODS, PBOSettings, SettingsError
-from botorch_pkpbo.utility_prior import UtilityPrior, rank_normal_scores
-from botorch_pkpbo.version import __version__
+from __future__ import annotations
 
-__all__ = [
-    "METHODS",
-    "PAIR_STRATEGIES",
-    "AnswerError",
-    "ConcurrentAnswerError",
-    "LoopError",
-    "PBOLoop",
-    "PBOSettings",
-    "PreferenceSession",
-    "PriorData",
-    "PriorInformedPairwiseGP",
-    "PriorMismatchError",
-    "SessionError",
-    "SessionFileError",
-    "SettingsError",
-    "SplitProbitLikelihood",
-    "UtilityPrior",
-    "__version__",
-    "build_prior",
-    "default_covar_module",
-    "OUTPUTSCALE_PRIORS",
-    "find_map_utility",
-    "grid",
-    "isolated_rng",
-    "laplace_log_evidence",
-    "next_pair",
-    "next_pair_against_incumbent",
-    "rank_normal_scores",
-    "select_pairs",
-]
+import importlib
+from typing import Any
+
+#: name -> the module that defines it
+_EXPORTS = {
+    "next_pair": "botorch_pkpbo.acquisition",
+    "next_pair_against_incumbent": "botorch_pkpbo.acquisition",
+    "find_map_utility": "botorch_pkpbo.laplace",
+    "laplace_log_evidence": "botorch_pkpbo.laplace",
+    "SplitProbitLikelihood": "botorch_pkpbo.likelihoods",
+    "LoopError": "botorch_pkpbo.loop",
+    "PBOLoop": "botorch_pkpbo.loop",
+    "isolated_rng": "botorch_pkpbo.loop",
+    "OUTPUTSCALE_PRIORS": "botorch_pkpbo.models",
+    "PriorInformedPairwiseGP": "botorch_pkpbo.models",
+    "default_covar_module": "botorch_pkpbo.models",
+    "PAIR_STRATEGIES": "botorch_pkpbo.prior_data",
+    "PriorData": "botorch_pkpbo.prior_data",
+    "build_prior": "botorch_pkpbo.prior_data",
+    "grid": "botorch_pkpbo.prior_data",
+    "select_pairs": "botorch_pkpbo.prior_data",
+    "AnswerError": "botorch_pkpbo.session",
+    "ConcurrentAnswerError": "botorch_pkpbo.session",
+    "PreferenceSession": "botorch_pkpbo.session",
+    "PriorMismatchError": "botorch_pkpbo.session",
+    "SessionError": "botorch_pkpbo.session",
+    "SessionFileError": "botorch_pkpbo.session",
+    "METHODS": "botorch_pkpbo.settings",
+    "PBOSettings": "botorch_pkpbo.settings",
+    "SettingsError": "botorch_pkpbo.settings",
+    "UtilityPrior": "botorch_pkpbo.utility_prior",
+    "rank_normal_scores": "botorch_pkpbo.utility_prior",
+    "__version__": "botorch_pkpbo.version",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    globals()[name] = value  # imported once
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_EXPORTS})

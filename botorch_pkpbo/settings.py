@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from botorch_pkpbo.models import OUTPUTSCALE_PRIORS
 
 
 ACQUISITIONS = ("eubo", "eubo_incumbent", "incumbent_first", "eubo_refine")
@@ -124,6 +123,8 @@ class PBOSettings:
             raise SettingsError(f"acquisition must be one of {ACQUISITIONS}, got {self.acquisition!r}.")
         if self.model_selection not in MODEL_SELECTIONS:
             raise SettingsError(f"model_selection must be one of {MODEL_SELECTIONS}, got {self.model_selection!r}.")
+        from botorch_pkpbo.models import OUTPUTSCALE_PRIORS  # torch: only when settings are checked
+
         if self.outputscale_prior not in OUTPUTSCALE_PRIORS:
             raise SettingsError(f"outputscale_prior must be one of {sorted(OUTPUTSCALE_PRIORS)}, "
                                 f"got {self.outputscale_prior!r}.")

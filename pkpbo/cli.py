@@ -13,42 +13,46 @@ import sys
 import warnings
 from pathlib import Path
 
-import numpy as np
+from botorch_pkpbo.settings import METHODS  # numpy only: the heavy imports wait for the command
+from pkpbo.defaults import DEFAULT_CACHE, MissingExtraError, require_extra
 
-from botorch_pkpbo.session import PreferenceSession, SessionError
-from botorch_pkpbo.settings import METHODS, PBOSettings, SettingsError
-from pkpbo.pipeline import (
-    DEFAULT_CACHE,
-    MissingExtraError,
-    PlannerSpec,
-    ThetaSpace,
-    dask_executor,
-    demonstration_laps,
-    grid_bank,
-    prior_from_laps,
-    require_extra,
-)
-from planner import DEFAULT_THETA_BOUNDS, PlannerError, Track, TrackError
-from planner.laps import LapDataError
 
-USER_ERRORS = (SessionError, SettingsError, TrackError, LapDataError, PlannerError, MissingExtraError,
-               ValueError, FileNotFoundError)
-ALL_DIMS = ThetaSpace(range(DEFAULT_THETA_BOUNDS.shape[1]), fixed_value=0.0)
+def user_errors() -> tuple[type[BaseException], ...]:
+    r"""The errors a user can fix, reported in one line (imported with the command's modules)."""
+    from botorch_pkpbo.session import SessionError
+    from botorch_pkpbo.settings import SettingsError
+    from planner import PlannerError, TrackError
+    from planner.laps import LapDataError
+
+    return (SessionError, SettingsError, TrackError, LapDataError, PlannerError, MissingExtraError,
+            ValueError, FileNotFoundError)
+
+
+def all_dims():
+    r"""All five weights free (the bank and prior commands' grid)."""
+    from pkpbo.pipeline import ThetaSpace
+    from planner import DEFAULT_THETA_BOUNDS
+
+    return ThetaSpace(range(DEFAULT_THETA_BOUNDS.shape[1]), fixed_value=0.0)
 
 
 class UserError(Exception):
     r"""A mistake on the command line, reported in one line."""
 
 
-def _grid_bank(args, spec: PlannerSpec, track: Track):
+def _grid_bank(args, spec, track):
+    from pkpbo.pipeline import dask_executor, grid_bank
+
     with dask_executor(args.scheduler) as executor:
-        bank, points = grid_bank(spec, ALL_DIMS, args.grid, args.cache, workers=args.workers,
+        bank, points = grid_bank(spec, all_dims(), args.grid, args.cache, workers=args.workers,
                                  executor=executor, track=track, warm_start=args.warm_start)
     return bank, points
 
 
 # ------------------------------------------------------------------ commands
 def cmd_bank_build(args) -> int:
+    from pkpbo.pipeline import PlannerSpec
+
     spec = PlannerSpec.from_user(args.track, args.step)
     bank, points = _grid_bank(args, spec, spec.load_track())
     summary = bank.summary(points)
@@ -58,13 +62,15 @@ def cmd_bank_build(args) -> int:
 
 
 def cmd_prior_build(args) -> int:
+    from pkpbo.pipeline import PlannerSpec, demonstration_laps, prior_from_laps
+
     spec = PlannerSpec.from_user(args.track, args.step)
     track = spec.load_track()
     laps = demonstration_laps(track, args.laps, seed=args.seed)  # checked before the bank is solved
     source = "synthetic laps" if args.laps is None else str(args.laps)
     styles = args.styles.split(",") if args.styles else None
     bank, _ = _grid_bank(args, spec, track)
-    prior, model = prior_from_laps(laps, styles, bank, ALL_DIMS, args.grid, args.pairs, args.strategy)
+    prior, model = prior_from_laps(laps, styles, bank, all_dims(), args.grid, args.pairs, args.strategy)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     prior.save(args.out)
     print(f"prior {args.out}: {len(prior.comparisons)} comparisons among {len(prior.datapoints)} grid points "
@@ -73,6 +79,11 @@ def cmd_prior_build(args) -> int:
 
 
 def cmd_session_new(args) -> int:
+    from botorch_pkpbo.session import PreferenceSession
+    from botorch_pkpbo.settings import PBOSettings
+    from pkpbo.pipeline import PlannerSpec
+    from planner import DEFAULT_THETA_BOUNDS
+
     spec = PlannerSpec.from_user(args.track, args.step)  # fail now, not at the first ride
     overrides = {"seed": args.seed, **({} if args.beta is None else {"beta": args.beta})}
     settings = PBOSettings.for_method(args.method, DEFAULT_THETA_BOUNDS, **overrides)
@@ -85,7 +96,9 @@ def cmd_session_new(args) -> int:
 
 
 def cmd_session_ask(args) -> int:
+    from botorch_pkpbo.session import PreferenceSession
     from pkpbo.rides import ride_report, session_planner, write_pair
+    from planner import PlannerError
 
     with PreferenceSession.open(args.file) as session:
         print(f"fitting the model to {session.n_answers} answer(s) and choosing the next pair ...", file=sys.stderr)
@@ -106,6 +119,8 @@ def cmd_session_ask(args) -> int:
 
 
 def cmd_session_answer(args) -> int:
+    from botorch_pkpbo.session import PreferenceSession
+
     with PreferenceSession.open(args.file) as session:
         if session.pending is None:
             raise UserError(f"no pending pair in {args.file}; run: pkpbo session ask {args.file}")
@@ -118,7 +133,7 @@ def cmd_session_answer(args) -> int:
     return 0
 
 
-def _simulated_answer(session: PreferenceSession, style: str) -> str:
+def _simulated_answer(session, style: str) -> str:
     from pkpbo.rides import session_planner
     from planner.decision_makers import SimulatedPassenger
     from planner.demonstrations import STYLES, synthetic_laps
@@ -134,6 +149,8 @@ def _simulated_answer(session: PreferenceSession, style: str) -> str:
 
 
 def cmd_session_undo(args) -> int:
+    from botorch_pkpbo.session import PreferenceSession
+
     with PreferenceSession.open(args.file) as session:
         session.undo()
         print(f"withdrew the last answer ({session.n_answers} answer(s) remain)")
@@ -141,17 +158,21 @@ def cmd_session_undo(args) -> int:
 
 
 def cmd_session_status(args) -> int:
+    from botorch_pkpbo.session import PreferenceSession
+
     with PreferenceSession.open(args.file) as session:
         history, settings = session.history(), session.settings
         print(f"{args.file}: {session.n_answers} answer(s), {int(history.undone.sum())} undone, "
               f"prior {session.config['prior_ref'] or 'none'}, beta {settings.beta}, seed {settings.seed}")
         if session.pending is not None:
             a, b = session.pending
-            print(f"pending pair: a = {np.round(a, 3).tolist()}, b = {np.round(b, 3).tolist()}")
+            print(f"pending pair: a = {[round(float(v), 3) for v in a]}, b = {[round(float(v), 3) for v in b]}")
     return 0
 
 
 def cmd_session_best(args) -> int:
+    from botorch_pkpbo.session import PreferenceSession
+
     with PreferenceSession.open(args.file) as session:
         theta, value = session.best()
         print(json.dumps({"theta": theta.tolist(), "posterior_mean": value, "answers": session.n_answers}))
@@ -161,6 +182,7 @@ def cmd_session_best(args) -> int:
 def cmd_session_export(args) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise UserError(f"--out {args.out} is a file; export writes a folder (learned_theta.json, history.csv).")
+    from botorch_pkpbo.session import PreferenceSession
     from pkpbo.rides import export_files
 
     with PreferenceSession.open(args.file) as session:
@@ -290,8 +312,8 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     top = parser()
-    if argv and argv[0] in ("experiment", "scorecard") and len(argv) > 1 and argv[1] not in ("-h", "--help"):
-        # these commands parse their own options (argparse's REMAINDER drops leading options)
+    if argv and argv[0] in ("experiment", "scorecard") and len(argv) > 1:
+        # these commands parse their own options, --help too (argparse's REMAINDER drops leading options)
         args = top.parse_args(argv[:1])
         args.rest = argv[1:]
     else:
@@ -305,7 +327,9 @@ def main(argv: list[str] | None = None) -> int:
             # GPyTorch's jitter retries are expected in these fits; a user cannot act on them.
             warnings.filterwarnings("ignore", module="linear_operator")
             return args.func(args)
-    except (UserError, *USER_ERRORS) as exc:
+    except Exception as exc:
+        if not isinstance(exc, (UserError, *user_errors())):
+            raise
         print(f"pkpbo: error: {exc}", file=sys.stderr)
         return 2
 

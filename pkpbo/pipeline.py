@@ -21,6 +21,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from botorch_pkpbo.prior_data import PriorData, build_prior, grid
+from pkpbo.defaults import DEFAULT_CACHE, MissingExtraError, require_extra
 from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Track
 from planner.bank import PlannerConfig, TrajectoryBank
 from planner.decision_makers import VirtualDecisionMaker
@@ -30,30 +31,6 @@ from planner.laps import load_laps
 
 Array = npt.NDArray[np.float64]
 logger = logging.getLogger(__name__)
-DEFAULT_CACHE = Path("pkpbo-cache")
-
-
-class MissingExtraError(ImportError):
-    r"""An optional dependency is not installed; the message names the extra."""
-
-
-def require_extra(module: str, extra: str, purpose: str) -> None:
-    r"""Import ``module`` or raise :class:`MissingExtraError` naming ``extra``.
-
-    Args:
-        module: The module to import, e.g. ``"glis"``.
-        extra: The project's extra that installs it, e.g. ``"bench"``.
-        purpose: What needs it, for the message.
-    """
-    try:
-        __import__(module)
-    except ImportError as exc:
-        raise MissingExtraError(
-            f"{purpose} needs the '{extra}' extra ({module} is not importable: {exc}); "
-            f"install it with: pip install 'botorch-pkpbo[{extra}]'"
-        ) from exc
-
-
 def load_track(path: str | Path | None) -> Track:
     r"""The built-in handling course (``None``) or a TUMFTM-style centreline CSV."""
     return Track.handling_course() if path is None else Track.from_csv(path)

@@ -152,3 +152,22 @@ def test_export_writes_the_folder_it_names_and_never_over_a_file(workdir, prior,
     err = capsys.readouterr().err.strip()
     assert err.startswith("pkpbo: error:") and "is a file" in err and "\n" not in err
     assert existing.read_text() == "keep me"
+
+
+def test_help_imports_neither_torch_nor_botorch():
+    script = ("import sys\nfrom pkpbo.cli import main\n"
+              "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+              "heavy = sorted(m for m in ('torch', 'botorch', 'gpytorch', 'casadi', 'pandas') if m in sys.modules)\n"
+              "print('HEAVY', heavy)")
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert "HEAVY []" in run.stdout and "scorecard" in run.stdout
+
+
+@pytest.mark.parametrize("command, option", [("scorecard", "--scheduler"), ("experiment", "--study")])
+def test_study_commands_show_their_own_options(command, option, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main([command, "--help"])
+    assert exit_.value.code == 0
+    shown = capsys.readouterr().out
+    assert option in shown and "positional arguments" not in shown  # not the wrapper's "rest"

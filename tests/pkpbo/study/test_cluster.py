@@ -100,7 +100,7 @@ def test_a_real_scheduler_finishes_the_study_when_a_worker_is_killed(local_runs,
             except BaseException as error:  # re-raised in the test's thread
                 errors.append(error)
 
-        driver = threading.Thread(target=study)
+        driver = threading.Thread(target=study, daemon=True)  # a failed test must not hang the run
         driver.start()
         wait_for(lambda: any((folder / "runs").rglob("*.csv")) or not driver.is_alive(), 300, "a first run")
         busy = busy_worker_pid(monitor)

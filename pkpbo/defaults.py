@@ -1,0 +1,29 @@
+r"""What the command line needs before anything heavy is imported: the default cache
+folder and the check for an optional dependency (re-exported by :mod:`pkpbo.pipeline`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+DEFAULT_CACHE = Path("pkpbo-cache")
+
+
+class MissingExtraError(ImportError):
+    r"""An optional dependency is not installed; the message names the extra."""
+
+
+def require_extra(module: str, extra: str, purpose: str) -> None:
+    r"""Import ``module`` or raise :class:`MissingExtraError` naming ``extra``.
+
+    Args:
+        module: The module to import, e.g. ``"glis"``.
+        extra: The project's extra that installs it, e.g. ``"bench"``.
+        purpose: What needs it, for the message.
+    """
+    try:
+        __import__(module)
+    except ImportError as exc:
+        raise MissingExtraError(
+            f"{purpose} needs the '{extra}' extra ({module} is not importable: {exc}); "
+            f"install it with: pip install 'botorch-pkpbo[{extra}]'"
+        ) from exc
