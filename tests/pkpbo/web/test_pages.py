@@ -71,7 +71,7 @@ def tablet(browser):
 
 
 def shown_lap_time(page, ride):
-    return page.locator(f"#ride-{ride} dl").inner_text()
+    return page.locator(f"#ride-{ride} ul").inner_text()
 
 
 def screenshot(page, tmp_path, name):
@@ -86,14 +86,14 @@ def test_tap_b_records_it_and_the_next_pair_appears(browser, server, tmp_path):
     port, path = server
     page = tablet(browser)
     page.goto(f"http://127.0.0.1:{port}/")
-    page.wait_for_selector("#ride-a dl dt")
+    page.wait_for_selector("#ride-a ul li")
     first = http(port, "/api/state")["pending"]
-    assert "lap time" in shown_lap_time(page, "a") and f"{first['b']['lap_time_s']:.1f} s" in shown_lap_time(page, "b")
+    assert "lap" in shown_lap_time(page, "a") and f"{first['b']['lap_time_s']:.1f} s" in shown_lap_time(page, "b")
     screenshot(page, tmp_path, "serve_passenger.png")
     page.click("#answer-b")
-    page.wait_for_selector("text=Recorded: Ride B")
+    page.wait_for_selector("text=Saved: Ride B")
     assert rows(path)[0] == (first["pair_id"], "b", 0)
-    page.wait_for_selector("text=1 answer(s) so far")
+    page.wait_for_selector("text=1 answer so far")
     wait_for(lambda: (s := http(port, "/api/state"))["pending"] and s["pending"]["pair_id"] != first["pair_id"])
     page.wait_for_function("() => !document.getElementById('answer-a').disabled")
     second = http(port, "/api/state")["pending"]
@@ -108,11 +108,11 @@ def test_two_fast_taps_record_one_answer_and_a_second_device_gets_told(browser, 
         p.wait_for_function("() => !document.getElementById('answer-a').disabled")
     shown = http(port, "/api/state")["pending"]["pair_id"]
     page.evaluate("() => { const b = document.getElementById('answer-a'); b.click(); b.click(); }")
-    page.wait_for_selector("text=Recorded: Ride A")
+    page.wait_for_selector("text=Saved: Ride A")
     # the other page answers the pair it showed; its next poll may already show the next pair
     # (precomputed, ready within milliseconds), so it answers through its own post() with the old id
-    other.evaluate("(id) => post('/api/answer', {pair_id: id, winner: 'b'})", shown)
-    other.wait_for_selector("text=not the pending pair")
+    other.evaluate("(id) => post('/api/answer', {pair_id: id, winner: 'b'}, 'Saving ...', () => 'Saved')", shown)
+    other.wait_for_selector("text=already answered")
     assert [r[1] for r in rows(path) if r[1] is not None] == ["a"]
 
 
@@ -123,7 +123,7 @@ def test_reload_mid_planning_shows_the_same_pending_pair(browser, planning_serve
     page.wait_for_function("() => !document.getElementById('answer-a').disabled")
     page.click("#answer-a")
     page.reload()
-    page.wait_for_selector("text=Planning the next rides", timeout=10_000)
+    page.wait_for_selector("text=Planning the next pair", timeout=10_000)
     page.wait_for_function("() => !document.getElementById('answer-b').disabled")
     shown = http(port, "/api/state")["pending"]
     page.reload()
@@ -181,7 +181,7 @@ def test_the_token_leaves_the_address_bar_and_the_page_still_works(browser, sess
         assert page.url == f"http://127.0.0.1:{port}/"
         page.wait_for_function("() => !document.getElementById('answer-a').disabled")
         page.click("#answer-a")
-        page.wait_for_selector("text=Recorded: Ride A")
+        page.wait_for_selector("text=Saved: Ride A")
         assert rows(session_file)[0][1] == "a"
         assert page.evaluate("() => document.cookie") == ""  # HttpOnly: no script reads it
         fresh = browser.new_page()
@@ -190,3 +190,48 @@ def test_the_token_leaves_the_address_bar_and_the_page_still_works(browser, sess
     finally:
         process.kill()
         process.wait()
+
+
+PHONES = [{"width": 390, "height": 844}, {"width": 360, "height": 640}]
+BUTTONS = ("#answer-a", "#answer-b", "#answer-none", "#undo")
+
+
+def assert_buttons_in_view(page, state):
+    viewport = page.viewport_size
+    for selector in BUTTONS:
+        box = page.eval_on_selector(selector, "e => { const r = e.getBoundingClientRect(); "
+                                              "return {top: r.top, bottom: r.bottom, left: r.left, right: r.right, "
+                                              "height: r.height, font: parseFloat(getComputedStyle(e).fontSize)}; }")
+        assert 0 <= box["top"] and box["bottom"] <= viewport["height"], (state, selector, box, viewport)
+        assert 0 <= box["left"] and box["right"] <= viewport["width"], (state, selector, box)
+        assert box["height"] >= 48 and box["font"] >= 16, (state, selector, box)
+
+
+@pytest.mark.parametrize("viewport", PHONES, ids=lambda v: f"{v['width']}x{v['height']}")
+def test_on_a_phone_the_answer_buttons_are_in_view_in_every_state(browser, planning_server, viewport, tmp_path):
+    port, path = planning_server
+    page = browser.new_page(viewport=viewport, has_touch=True, is_mobile=True)
+    page.goto(f"http://127.0.0.1:{port}/")
+    page.wait_for_function("() => !document.getElementById('answer-a').disabled")
+    assert_buttons_in_view(page, "pair shown")
+    screenshot(page, tmp_path, f"serve_phone_{viewport['width']}_pair.png")
+    page.evaluate("() => window.scrollTo(0, 60)")
+    before = page.evaluate("() => window.scrollY")
+    page.tap("#answer-a")
+    page.wait_for_selector("text=Planning the next pair", timeout=10_000)
+    assert page.evaluate("() => window.scrollY") == before  # the view kept its place
+    assert_buttons_in_view(page, "planning")
+    screenshot(page, tmp_path, f"serve_phone_{viewport['width']}_planning.png")
+    page.wait_for_function("() => !document.getElementById('answer-a').disabled", timeout=120_000)
+    page.tap("#undo")
+    page.wait_for_selector("text=Tap again to undo")
+    assert rows(path)[0][2] == 0  # one tap withdraws nothing
+    page.tap("#undo")
+    page.wait_for_selector("text=Last answer undone")
+    assert_buttons_in_view(page, "after undo")
+    assert rows(path)[0][2] == 1
+    page.evaluate("() => { state = {...state, error: 'planning the next pair failed: test'}; render(); }")
+    assert_buttons_in_view(page, "error")
+    assert "Tap Undo or No preference" in page.inner_text("#status")
+    body_font = page.evaluate("() => parseFloat(getComputedStyle(document.body).fontSize)")
+    assert body_font >= 16
