@@ -145,6 +145,8 @@ class SessionOwner:
         """
         if winner not in WINNERS:
             raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
+        with self._guard:  # a stale page or a late second tap gets its 409 now, not behind planning
+            self._check_presented(pair_id)
         return self._run(lambda: self._commit_answer(pair_id, winner)).result()
 
     def undo(self, pair_id: int) -> dict[str, Any]:
@@ -155,6 +157,10 @@ class SessionOwner:
             ConflictError: The last answer is not ``pair_id``'s (a stale page, a second
                 tap, nothing to undo); nothing withdrawn.
         """
+        with self._guard:  # a stale page gets its 409 now, not behind planning
+            last = self._snapshot["last_answer_id"]
+        if last != pair_id:
+            raise ConflictError(self._not_last_answer(pair_id, last))
         return self._run(lambda: self._commit_undo(pair_id)).result()
 
     def set_driving(self, pair_id: int, ride: str | None) -> dict[str, Any]:
@@ -191,8 +197,7 @@ class SessionOwner:
     def _commit_undo(self, pair_id: int) -> dict[str, Any]:
         last = self._session.last_answer_id
         if last != pair_id:
-            shown = "there is no answer to withdraw" if last is None else f"the last answer is pair {last}"
-            raise ConflictError(f"pair {pair_id} is not the last answer ({shown}); nothing was withdrawn.")
+            raise ConflictError(self._not_last_answer(pair_id, last))
         try:
             self._session.undo()
         except AnswerError as exc:
@@ -200,6 +205,11 @@ class SessionOwner:
         self._publish_answers(pending=None, driving=None)
         self._plan_next()
         return {"withdrawn": pair_id, "answers": self._session.n_answers}
+
+    @staticmethod
+    def _not_last_answer(pair_id: int, last: int | None) -> str:
+        shown = "there is no answer to withdraw" if last is None else f"the last answer is pair {last}"
+        return f"pair {pair_id} is not the last answer ({shown}); nothing was withdrawn."
 
     def _publish_answers(self, **changes: Any) -> None:
         self._publish(answers=self._session.n_answers, last_answer_id=self._session.last_answer_id, **changes)

@@ -257,3 +257,27 @@ def test_the_next_pair_is_precomputed_while_the_passenger_rides(session_file):
         np.testing.assert_array_equal(np.stack(reference.ask()), [second["a"]["theta"], second["b"]["theta"]])
     finally:
         reference.close()
+
+
+def test_a_stale_answer_and_a_stale_undo_get_409_without_waiting_for_the_worker(session_file):
+    import threading
+
+    from pkpbo.web.owner import ConflictError
+
+    owner = SessionOwner(session_file)
+    release = threading.Event()
+    try:
+        pair = wait_for(lambda: owner.state()["pending"])
+        owner._run(release.wait)  # the session's worker is busy, as while a fit runs
+        watchdog = threading.Timer(60, release.set)  # only if the 409 waited for the worker
+        watchdog.start()
+        with pytest.raises(ConflictError, match="not the pending pair"):
+            owner.answer(pair["pair_id"] + 1, "a")
+        with pytest.raises(ConflictError, match="no answer to withdraw"):
+            owner.undo(pair["pair_id"])
+        assert not release.is_set()  # both were refused while the worker was still busy
+        watchdog.cancel()
+    finally:
+        release.set()
+        owner.close()
+    assert rows(session_file)[0][1] is None

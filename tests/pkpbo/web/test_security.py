@@ -1,22 +1,12 @@
 import pytest
 
 pytest.importorskip("starlette", reason="pkpbo serve needs the 'web' extra")
-from starlette.testclient import TestClient  # noqa: E402
 
-from pkpbo.web.app import create_app, served_names  # noqa: E402
-from pkpbo.web.owner import SessionOwner  # noqa: E402
+from pkpbo.web.app import served_names  # noqa: E402
 from pkpbo.web.security import MAX_BODY_BYTES, host_name  # noqa: E402
-from tests.pkpbo.web.test_app import LOCAL, pending, rows  # noqa: E402
+from tests.pkpbo.web.test_app import LOCAL, pending, rows, served  # noqa: E402, F401 (served: a fixture)
 
 EVIL = "http://evil.example"
-
-
-@pytest.fixture
-def served(session_file):
-    owner = SessionOwner(session_file)
-    with TestClient(create_app(owner), base_url=LOCAL) as client:
-        yield owner, client
-    owner.close()
 
 
 def answer(client, pair, **kwargs):
