@@ -66,7 +66,7 @@ logger = logging.getLogger(__name__)
 # Offsets that give the fit, the acquisition and the recommendation of step n their
 # own seeds (kept from the first release, so results are reproduced exactly).
 _FIT, _ASK, _BEST, _SEED_STRIDE = 0, 1000, 2000, 7919
-_SPECULATED_KEPT = 8  # speculated next pairs remembered (two per answer are made)
+_SPECULATED_KEPT = 9  # speculated next pairs remembered (three per answer are made: a, b, none)
 
 
 class LoopError(ValueError):

@@ -34,7 +34,7 @@ from planner import PlannerError
 
 T = TypeVar("T")
 RIDES = ("a", "b")
-_RIDES_KEPT = 8  # planned rides remembered: the pending pair and both precomputed pairs
+_RIDES_KEPT = 8  # planned rides remembered: the pending pair and the three precomputed pairs
 
 
 class ConflictError(SessionError):
@@ -241,11 +241,11 @@ class SessionOwner:
             self._run(self._precompute_next)
 
     def _precompute_next(self) -> None:
-        r"""The next pair after an answer ``a`` and after ``b``, and their rides; a step at
+        r"""The next pair after an answer ``a``, ``b`` and ``none``, and their rides; a step at
         a time. When a request waits, it goes first and the precomputing resumes after it
         (finished steps are memoized by the loop and the ride cache), unless that request
         changed the pending pair."""
-        for winner in RIDES:
+        for winner in WINNERS:  # "none" too: a passenger who cannot tell waits no longer
             if self._session.pending is None or self._yield_to_request():
                 return
             try:

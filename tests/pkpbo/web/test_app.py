@@ -241,7 +241,11 @@ def test_the_next_pair_is_precomputed_while_the_passenger_rides(session_file):
             first = pending(client)
             for _ in range(3):  # requests the worker serves first (as the engineer page's history poll)
                 assert client.get("/api/history").status_code == 200
-            wait_for(lambda: len(solved) >= 6)  # the pair, then both rides of both possible next pairs
+            # the pair, then both rides of the next pairs after a, b and none (the loop's memo
+            # answers these speculations without a new fit; a ride two pairs share is solved once)
+            speculated = owner._run(lambda: [owner._session.speculate(w) for w in ("a", "b", "none")]).result()
+            expected = {np.asarray(t, dtype=np.float64).tobytes() for pair in speculated for t in pair}
+            wait_for(lambda: expected <= set(solved))
             before = list(solved)
             assert client.post("/api/answer", json={"pair_id": first["pair_id"], "winner": "a"}).status_code == 200
             second = pending(client)
