@@ -61,7 +61,7 @@ def test_rerun_deletes_only_that_methods_runs_and_commit(tmp_path, monkeypatch):
     assert not (tmp_path / "runs_commit.txt").exists()
     text = markdown({"command": "c", "git_commit": "new", "runs_git_commits": commits, "wall_time_s": 1.0,
                      "workers": 2, "iterations": 2, "cases": []})
-    assert "pk_pbo new, pk_pbo_refine old, pk_pbo_r2 old, pk_pbo_paper old" in text
+    assert "pk_pbo new, pk_pbo_refine old, pk_pbo_refine10 old, pk_pbo_r2 old, pk_pbo_paper old" in text
 
 
 @pytest.mark.parametrize("argv, match", [(["--cases", "loo-brisk-nope"], "unknown case"),
