@@ -10,7 +10,9 @@ API (JSON; every answer names the pair it answers):
 * ``POST /api/undo`` ``{"pair_id": int}``: withdraws the last answer if it is that
   pair's (409 otherwise); ``POST /api/driving`` ``{"pair_id", "ride": "a" | "b" | null}``.
 * ``GET /api/engineer`` (profiles, best theta, prior, settings), ``GET /api/history``,
-  ``GET /api/export`` (zip of ``learned_theta.json`` and ``history.csv``).
+  ``GET /api/export`` (zip of ``learned_theta.json`` and ``history.csv``);
+* ``GET /plots/pair-speed.svg``, ``/plots/pair-gg.svg``, ``/plots/best-speed.svg``: the
+  engineer page's plots (:mod:`pkpbo.web.plots`).
 
 ``GET /api/state`` also names ``last_answer_id``, the pair an undo withdraws. Every
 request is checked (:mod:`pkpbo.web.security`): its ``Host`` and origin, ``POST``
@@ -38,10 +40,36 @@ from starlette.routing import Route
 
 from botorch_pkpbo.session import AnswerError, ConcurrentAnswerError, SessionError
 from pkpbo.web.owner import ConflictError, SessionOwner
+from pkpbo.web.plots import Series, gg_plot, speed_plot
 from pkpbo.web.security import MAX_BODY_BYTES, SecurityMiddleware, TokenMiddleware
 
 #: What ``Host`` may say on loopback.
 LOOPBACK_NAMES = ("127.0.0.1", "localhost", "::1")
+
+
+def _pair_series(engineer: dict[str, Any]) -> list[Series]:
+    profiles = engineer["profiles"] if engineer["pending"] else {}
+    return [Series(f"ride {k.upper()}", profiles[k], color) for k, color in (("a", "#1f77b4"), ("b", "#ff7f0e"))
+            if k in profiles]
+
+
+def _best_series(engineer: dict[str, Any]) -> list[Series]:
+    def after(entry: dict[str, Any]) -> str:
+        return f"after {entry['answers']} answer{'' if entry['answers'] == 1 else 's'}"
+
+    best = engineer["best"]
+    out = [Series(f"previous best ({after(best[0])})", best[0]["profile"], "#888", dashed=True)] if len(best) > 1 else []
+    if best:
+        out.append(Series(f"best ({after(best[-1])})", best[-1]["profile"], "#2ca02c"))
+    return out
+
+
+#: The engineer page's plots: ``/plots/<name>.svg``.
+PLOTS = {
+    "pair-speed": lambda e: speed_plot(_pair_series(e), "pending pair"),
+    "pair-gg": lambda e: gg_plot(_pair_series(e), "pending pair: g-g"),
+    "best-speed": lambda e: speed_plot(_best_series(e), "best theta so far"),
+}
 
 
 class BadRequest(ValueError):
@@ -87,6 +115,13 @@ def create_app(owner: SessionOwner, token: str | None = None,
         body = await _json_body(request, {"pair_id": int, "ride": (str, type(None))})
         return JSONResponse(owner.set_driving(body["pair_id"], body["ride"]))
 
+    async def plot(request: Request) -> Response:
+        name = request.path_params["name"]
+        if name not in PLOTS:
+            return JSONResponse({"error": f"no plot {name!r}; there are {sorted(PLOTS)}."}, status_code=404)
+        svg = await run_in_threadpool(PLOTS[name], owner.engineer())
+        return Response(svg, media_type="image/svg+xml")
+
     async def export(request: Request) -> Response:
         content = await run_in_threadpool(owner.export)
         name = f"{owner.path.stem}-export.zip"
@@ -114,6 +149,7 @@ def create_app(owner: SessionOwner, token: str | None = None,
         Route("/api/undo", undo, methods=["POST"]),
         Route("/api/driving", driving, methods=["POST"]),
         Route("/api/export", export),
+        Route("/plots/{name}.svg", plot),
     ]
     middleware = [Middleware(SecurityMiddleware, allowed_hosts=allowed_hosts)]
     if token:

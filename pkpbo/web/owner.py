@@ -30,6 +30,7 @@ import numpy as np
 from botorch_pkpbo.loop import WINNERS
 from botorch_pkpbo.session import AnswerError, ConcurrentAnswerError, PreferenceSession, SessionError
 from pkpbo.rides import export_files, ride_profile, ride_summary, session_planner, zip_files
+from planner.limits import FEATURE_NAMES
 from planner import PlannerError
 
 T = TypeVar("T")
@@ -123,6 +124,7 @@ class SessionOwner:
         config = self._session.config
         out["prior"] = {"file": config.get("prior_ref"), "sha256": config.get("prior_sha256")}
         out["settings"] = config["settings"]
+        out["theta_names"] = list(FEATURE_NAMES)
         return out
 
     def history(self) -> list[dict[str, Any]]:

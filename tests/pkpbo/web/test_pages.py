@@ -131,12 +131,27 @@ def test_reload_mid_planning_shows_the_same_pending_pair(browser, planning_serve
     assert f"{shown['a']['lap_time_s']:.1f} s" in shown_lap_time(page, "a")
     assert http(port, "/api/state")["pending"]["pair_id"] == shown["pair_id"]
     assert [r for r in rows(path) if r[1] is None] == [(shown["pair_id"], None, 0)]
-    engineer = browser.new_page(viewport={"width": 1300, "height": 1100})
+    engineer = browser.new_page(viewport={"width": 1440, "height": 1100})
     engineer.goto(f"http://127.0.0.1:{port}/engineer")
-    engineer.wait_for_selector("#speed polyline")
-    engineer.wait_for_selector("#best-speed polyline")
+    for plot in ("pair-speed", "pair-gg", "best-speed"):
+        engineer.wait_for_function(f"() => document.getElementById('{plot}').naturalWidth > 0", timeout=60_000)
     engineer.wait_for_selector("#history td")
+    engineer.wait_for_selector("text=theta a_x_pos")  # theta with the weights' names
+    engineer.wait_for_selector("text=Best theta after")
+    engineer.wait_for_function("() => plotsKey && plotsKey.split('|')[1] !== '-'")  # the best's plot requested
+    engineer.wait_for_function("() => document.getElementById('best-speed').complete")
+    widths = engineer.evaluate("() => [...document.querySelectorAll('.scroll, .plots')]"
+                               ".map(e => e.getBoundingClientRect().right)")
+    assert max(widths) <= 1440  # tables scroll inside their own box
+    assert engineer.evaluate("() => document.documentElement.scrollWidth") <= 1440
+    engineer.click("button[data-ride='a']")
+    engineer.wait_for_selector("button[data-ride='a'][aria-pressed='true']")  # the ride being driven is shown
     screenshot(engineer, tmp_path, "serve_engineer.png")
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/plots/pair-speed.svg", timeout=60) as reply:
+        svg = reply.read().decode()
+    assert "speed [km/h]" in svg and "distance along the lap s [m]" in svg and "ride A" in svg
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/plots/pair-gg.svg", timeout=60) as reply:
+        assert "0.1 g" in reply.read().decode()
 
 
 def test_a_page_of_another_site_cannot_answer(browser, server, tmp_path):
