@@ -198,6 +198,11 @@ class PreferenceSession:
         r"""Answers recorded (``none`` included, undone ones excluded)."""
         return self._loop.n_answers
 
+    def refresh(self) -> None:
+        r"""Take in what another connection (an :class:`AnswerRecorder`, another process)
+        committed to the file: answers, undos, a pending pair."""
+        self._replay()
+
     @property
     def last_answer_id(self) -> int | None:
         r"""The pair id of the last answer not undone (what :meth:`undo` withdraws), or ``None``."""
@@ -318,6 +323,38 @@ class PreferenceSession:
     def pending_id(self) -> int | None:
         r"""The file's row id of the pending pair (stable across reopening), if any."""
         return self._pending_id
+
+
+class AnswerRecorder:
+    r"""Records an answer to a pending pair, or withdraws the last answer, through a
+    connection of its own, without the model: ``pkpbo serve`` saves a tap this way
+    while the session's thread is busy fitting, and the session then takes the change
+    in with :meth:`PreferenceSession.refresh`. Use it in one thread only (SQLite).
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        with _file_errors():
+            self._store = SessionStore.attach(Path(path))
+
+    def answer(self, pair_id: int, winner: str) -> bool:
+        r"""Commit ``winner`` for the pending pair ``pair_id``; False if it is not pending."""
+        if winner not in WINNERS:
+            raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
+        with _file_errors():
+            return self._store.answer(pair_id, winner)
+
+    def undo(self, pair_id: int) -> bool:
+        r"""Withdraw the last answer if it is pair ``pair_id``'s; False otherwise."""
+        with _file_errors():
+            return self._store.undo_last(pair_id)
+
+    def counts(self) -> tuple[int, int | None]:
+        r"""``(answers, last answer's pair id)`` in the file now."""
+        answered = self._store.active_rows(answered=True)
+        return len(answered), (answered[-1][0] if answered else None)
+
+    def close(self) -> None:
+        self._store.close()
 
 
 def _load_prior(path: Path) -> PriorData:

@@ -115,6 +115,12 @@ class SessionStore:
         return db
 
     @classmethod
+    def attach(cls, path: Path) -> SessionStore:
+        r"""A second connection to a store another object of this process opened (and
+        checked) already."""
+        return cls(path, cls._connect(path))
+
+    @classmethod
     def create(cls, path: Path, config: dict[str, Any]) -> SessionStore:
         r"""Create the file with its tables and ``config`` in one transaction.
 
@@ -289,13 +295,14 @@ class SessionStore:
                        (stamp, json.dumps(theta_a), json.dumps(theta_b), winner, stamp))
         self.checkpoint()
 
-    def undo_last(self) -> bool:
-        r"""Flag the last answer and any pending pair ``undone``; False if nothing to undo."""
+    def undo_last(self, query_id: int | None = None) -> bool:
+        r"""Flag the last answer and any pending pair ``undone``; False if nothing to undo,
+        or if ``query_id`` is given and the last answer is not that row's."""
         with self.transaction() as db:
             last = db.execute(
                 "SELECT id FROM queries WHERE undone = 0 AND answer IS NOT NULL ORDER BY id DESC LIMIT 1"
             ).fetchone()
-            if last is None:
+            if last is None or (query_id is not None and last[0] != query_id):
                 return False
             db.execute("UPDATE queries SET undone = 1 WHERE undone = 0 AND (id >= ? OR answer IS NULL)", (last[0],))
         self.checkpoint()

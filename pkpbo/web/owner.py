@@ -28,7 +28,7 @@ from typing import Any, Callable, TypeVar
 import numpy as np
 
 from botorch_pkpbo.loop import WINNERS
-from botorch_pkpbo.session import AnswerError, ConcurrentAnswerError, PreferenceSession, SessionError
+from botorch_pkpbo.session import AnswerError, AnswerRecorder, PreferenceSession, SessionError
 from pkpbo.rides import export_files, ride_profile, ride_summary, session_planner, zip_files
 from planner.limits import FEATURE_NAMES
 from planner import PlannerError
@@ -79,11 +79,17 @@ class SessionOwner:
             self._release()
             raise
         self._run(self._publish_answers).result()  # the file is read on the worker's thread only
+        # answers and undos are committed through a connection of their own, on a thread of
+        # their own: a tap is saved at once, even while the worker fits or plans a ride
+        self._recorder_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pkpbo-recorder")
+        self._recorder = self._recorder_thread.submit(AnswerRecorder, self.path).result()
         self._plan_next()
 
     # ----------------------------------------------------------- lifecycle
     def close(self) -> None:
         r"""Finish queued work, close the session and release the file."""
+        self._recorder_thread.submit(self._recorder.close).result()
+        self._recorder_thread.shutdown(wait=True)
         self._worker.submit(self._session.close).result()
         self._worker.shutdown(wait=True)
         self._release()
@@ -149,7 +155,14 @@ class SessionOwner:
             raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
         with self._guard:  # a stale page or a late second tap gets its 409 now, not behind planning
             self._check_presented(pair_id)
-        return self._run(lambda: self._commit_answer(pair_id, winner)).result()
+        if not self._recorder_thread.submit(self._recorder.answer, pair_id, winner).result():
+            self._publish(pending=None, driving=None)
+            self._run(self._take_in_and_plan)
+            raise ConflictError(f"pair {pair_id} was already answered (or withdrawn) elsewhere; nothing was recorded.")
+        answers, last = self._recorder_thread.submit(self._recorder.counts).result()
+        self._publish_planning(answers=answers, last_answer_id=last, pending=None, driving=None)
+        self._run(self._take_in_and_plan)  # record first, plan after
+        return {"recorded": winner, "pair_id": pair_id, "answers": answers}
 
     def undo(self, pair_id: int) -> dict[str, Any]:
         r"""Withdraw the last answer, which must be pair ``pair_id``'s (and the pending
@@ -163,7 +176,12 @@ class SessionOwner:
             last = self._snapshot["last_answer_id"]
         if last != pair_id:
             raise ConflictError(self._not_last_answer(pair_id, last))
-        return self._run(lambda: self._commit_undo(pair_id)).result()
+        if not self._recorder_thread.submit(self._recorder.undo, pair_id).result():
+            raise ConflictError(self._not_last_answer(pair_id, None))
+        answers, last = self._recorder_thread.submit(self._recorder.counts).result()
+        self._publish_planning(answers=answers, last_answer_id=last, pending=None, driving=None)
+        self._run(self._take_in_and_plan)
+        return {"withdrawn": pair_id, "answers": answers}
 
     def set_driving(self, pair_id: int, ride: str | None) -> dict[str, Any]:
         r"""Mark which ride of the pending pair is being driven (``a``, ``b`` or ``None``)."""
@@ -181,32 +199,11 @@ class SessionOwner:
             shown = "none (the next pair is being planned)" if pending is None else pending["pair_id"]
             raise ConflictError(f"pair {pair_id} is not the pending pair (pending: {shown}); nothing was recorded.")
 
-    def _commit_answer(self, pair_id: int, winner: str) -> dict[str, Any]:
-        with self._guard:
-            self._check_presented(pair_id)
-        if self._session.pending_id != pair_id:
-            raise ConflictError(f"pair {pair_id} was answered or withdrawn elsewhere; nothing was recorded.")
-        try:
-            self._session.tell(winner)  # committed to the file when this returns
-        except ConcurrentAnswerError as exc:
-            self._publish(pending=None)
-            self._plan_next()
-            raise ConflictError(str(exc)) from exc
+    def _take_in_and_plan(self) -> None:
+        r"""Take in the answers the recorder committed, then plan the next pair."""
+        self._session.refresh()
         self._publish_answers(pending=None, driving=None)
-        self._plan_next()
-        return {"recorded": winner, "pair_id": pair_id, "answers": self._session.n_answers}
-
-    def _commit_undo(self, pair_id: int) -> dict[str, Any]:
-        last = self._session.last_answer_id
-        if last != pair_id:
-            raise ConflictError(self._not_last_answer(pair_id, last))
-        try:
-            self._session.undo()
-        except AnswerError as exc:
-            raise ConflictError(str(exc)) from exc
-        self._publish_answers(pending=None, driving=None)
-        self._plan_next()
-        return {"withdrawn": pair_id, "answers": self._session.n_answers}
+        self._plan()
 
     @staticmethod
     def _not_last_answer(pair_id: int, last: int | None) -> str:
@@ -217,8 +214,11 @@ class SessionOwner:
         self._publish(answers=self._session.n_answers, last_answer_id=self._session.last_answer_id, **changes)
 
     def _plan_next(self) -> None:
-        self._publish(planning=True, error=None, progress={"stage": "queued", "step": 0, "steps": 3})
+        self._publish_planning()
         self._run(self._plan)
+
+    def _publish_planning(self, **changes: Any) -> None:
+        self._publish(planning=True, error=None, progress={"stage": "queued", "step": 0, "steps": 3}, **changes)
 
     def _plan(self) -> None:
         r"""Fit, choose (and commit) the next pair, plan both rides, publish; then the best."""

@@ -285,3 +285,30 @@ def test_a_stale_answer_and_a_stale_undo_get_409_without_waiting_for_the_worker(
         release.set()
         owner.close()
     assert rows(session_file)[0][1] is None
+
+
+def test_an_answer_and_an_undo_are_saved_while_the_worker_is_busy_planning(session_file):
+    import threading
+
+    owner = SessionOwner(session_file)
+    release = threading.Event()
+    try:
+        pair = wait_for(lambda: owner.state()["pending"])
+        owner._run(release.wait)  # the session's worker is busy, as while a fit runs
+        watchdog = threading.Timer(60, release.set)  # only if a reply waited for the worker
+        watchdog.start()
+        reply = owner.answer(pair["pair_id"], "b")
+        assert reply == {"recorded": "b", "pair_id": pair["pair_id"], "answers": 1}
+        assert rows(session_file)[0] == (pair["pair_id"], "b", 0)  # committed before the reply
+        state = owner.state()
+        assert state["planning"] and state["pending"] is None and state["last_answer_id"] == pair["pair_id"]
+        assert owner.undo(pair["pair_id"]) == {"withdrawn": pair["pair_id"], "answers": 0}
+        assert rows(session_file)[0] == (pair["pair_id"], "b", 1)
+        assert not release.is_set()  # all of it while the worker was still busy
+        watchdog.cancel()
+        release.set()
+        again = wait_for(lambda: owner.state()["pending"])  # the worker takes the changes in and plans
+        assert again["pair_id"] > pair["pair_id"] and owner.state()["answers"] == 0
+    finally:
+        release.set()
+        owner.close()

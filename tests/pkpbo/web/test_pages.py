@@ -245,8 +245,9 @@ def test_on_a_phone_the_answer_buttons_are_in_view_in_every_state(browser, plann
     page.wait_for_selector("text=Last answer undone")
     assert_buttons_in_view(page, "after undo")
     assert rows(path)[0][2] == 1
-    page.evaluate("() => { state = {...state, error: 'planning the next pair failed: test'}; render(); }")
+    failed = {**http(port, "/api/state"), "planning": False, "error": "planning the next pair failed: test."}
+    page.route("**/api/state", lambda route: route.fulfill(json=failed))  # the server reports an error
+    page.wait_for_selector("text=Tap Undo or No preference")
     assert_buttons_in_view(page, "error")
-    assert "Tap Undo or No preference" in page.inner_text("#status")
     body_font = page.evaluate("() => parseFloat(getComputedStyle(document.body).fontSize)")
     assert body_font >= 16
