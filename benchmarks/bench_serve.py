@@ -7,7 +7,8 @@ latency is the time from the tap until the next pair's buttons are enabled (fit,
 acquisition and both rides planned). The passenger takes ``--ride-seconds`` before each
 tap (the two laps), the time in which the server precomputes the next pair for either
 answer; the same session is then served again with ``--no-precompute``, and both are
-reported with their ratio (same run). Writes ``benchmarks/results/bench_serve.json``. Timings include whatever else the machine runs:
+reported with their ratio (same run); a third run taps as soon as each pair is shown
+(before the precomputing can end) and undoes every third answer (``tap_immediately``). Writes ``benchmarks/results/bench_serve.json``. Timings include whatever else the machine runs:
 the load average is recorded.
 
 Run: ``python benchmarks/bench_serve.py SESSION_FILE --answers 10 --ride-seconds 15`` (a copy
@@ -42,8 +43,11 @@ def state(port: int) -> dict | None:
         return None
 
 
-def drive(session: Path, answers: int, ride_seconds: float, precompute: bool) -> tuple[float, list[dict]]:
-    r"""Serve a copy of ``session`` and answer ``answers`` pairs on its passenger page.
+def drive(session: Path, answers: int, ride_seconds: float, precompute: bool,
+          undo_every: int = 0) -> tuple[float, list[dict]]:
+    r"""Serve a copy of ``session`` and answer ``answers`` pairs on its passenger page
+    (with ``undo_every`` > 0, every that many answers the passenger also undoes the
+    answer, with the page's two taps, and answers again).
 
     Returns:
         The seconds until the first pair was presented, and one row per answer.
@@ -79,10 +83,25 @@ def drive(session: Path, answers: int, ride_seconds: float, precompute: bool) ->
                 winner = "none" if abs(calm["a"] - calm["b"]) < 0.005 else min(calm, key=calm.get)
                 tap = time.perf_counter()
                 page.click(f"#answer-{winner}")
-                page.wait_for_function(f"() => document.body.innerText.includes('{count + 1} answer(s) so far')",
-                                       timeout=120_000)
+                page.wait_for_selector("text=Saved:", timeout=120_000)
+                saved = time.perf_counter() - tap
+                page.wait_for_function(f"() => document.getElementById('answers').textContent"
+                                       f".startsWith('{count + 1} answer')", timeout=120_000)
                 page.wait_for_function(enabled, timeout=120_000)
-                rows.append({"answers_before": count, "winner": winner, "tap_to_next_pair_s": time.perf_counter() - tap})
+                row = {"answers_before": count, "winner": winner, "tap_to_saved_s": saved,
+                       "tap_to_next_pair_s": time.perf_counter() - tap}
+                if undo_every and (count + 1) % undo_every == 0:
+                    page.click("#undo")
+                    tap = time.perf_counter()
+                    page.click("#undo")  # the second tap withdraws
+                    page.wait_for_selector("text=Last answer undone", timeout=120_000)
+                    row["tap_to_undone_s"] = time.perf_counter() - tap
+                    page.wait_for_function(enabled, timeout=120_000)
+                    page.click(f"#answer-{winner}")
+                    page.wait_for_function(f"() => document.getElementById('answers').textContent"
+                                           f".startsWith('{count + 1} answer')", timeout=120_000)
+                    page.wait_for_function(enabled, timeout=120_000)
+                rows.append(row)
             browser.close()
     finally:
         server.kill()
@@ -100,11 +119,19 @@ def main() -> None:
     parser.add_argument("--output", type=Path, default=RESULTS)
     args = parser.parse_args()
     result = {"session": args.session.name, "answers": args.answers, "ride_seconds": args.ride_seconds}
-    for mode, precompute in (("precompute", True), ("no_precompute", False)):
-        first_pair_s, rows = drive(args.session, args.answers, args.ride_seconds, precompute)
+    # "tap_immediately": the passenger taps as soon as a pair is shown, before its
+    # precomputing can have ended, and undoes every third answer
+    modes = (("precompute", True, args.ride_seconds, 0), ("no_precompute", False, args.ride_seconds, 0),
+             ("tap_immediately", True, 0.0, 3))
+    for mode, precompute, ride_seconds, undo_every in modes:
+        first_pair_s, rows = drive(args.session, args.answers, ride_seconds, precompute, undo_every)
         latencies = [r["tap_to_next_pair_s"] for r in rows]
         decided = [r["tap_to_next_pair_s"] for r in rows if r["winner"] != "none"]
+        undone = [r["tap_to_undone_s"] for r in rows if "tap_to_undone_s" in r]
         result[mode] = {"first_pair_after_start_s": first_pair_s,
+                        "tap_to_saved_median_s": statistics.median(r["tap_to_saved_s"] for r in rows),
+                        "tap_to_saved_max_s": max(r["tap_to_saved_s"] for r in rows),
+                        "tap_to_undone_median_s": statistics.median(undone) if undone else None,
                         "tap_to_next_pair_median_s": statistics.median(latencies),
                         "tap_to_next_pair_max_s": max(latencies),
                         "tap_to_next_pair_median_s_a_or_b": statistics.median(decided) if decided else None,
