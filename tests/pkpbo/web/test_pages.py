@@ -232,7 +232,16 @@ def test_on_a_phone_the_answer_buttons_are_in_view_in_every_state(browser, plann
     screenshot(page, tmp_path, f"serve_phone_{viewport['width']}_pair.png")
     page.evaluate("() => window.scrollTo(0, 60)")
     before = page.evaluate("() => window.scrollY")
+    held = []  # the answer's request is held back, so that the saving state can be seen
+    page.route("**/api/answer", held.append)
     page.tap("#answer-a")
+    page.wait_for_selector("text=Saving ...")
+    assert_buttons_in_view(page, "saving")
+    screenshot(page, tmp_path, f"serve_phone_{viewport['width']}_saving.png")
+    while not held:
+        page.wait_for_timeout(50)
+    held[0].continue_()
+    page.unroute("**/api/answer")
     page.wait_for_selector("text=Planning the next pair", timeout=10_000)
     assert page.evaluate("() => window.scrollY") == before  # the view kept its place
     assert_buttons_in_view(page, "planning")
@@ -249,5 +258,6 @@ def test_on_a_phone_the_answer_buttons_are_in_view_in_every_state(browser, plann
     page.route("**/api/state", lambda route: route.fulfill(json=failed))  # the server reports an error
     page.wait_for_selector("text=Tap Undo or No preference")
     assert_buttons_in_view(page, "error")
+    screenshot(page, tmp_path, f"serve_phone_{viewport['width']}_error.png")
     body_font = page.evaluate("() => parseFloat(getComputedStyle(document.body).fontSize)")
     assert body_font >= 16
