@@ -37,7 +37,7 @@ function render() {
   const status = document.getElementById("status");
   status.className = state && state.error ? "error" : "";
   if (!state) status.textContent = "Connecting ...";
-  else if (state.error) status.textContent = `${state.error} Tap Undo or No preference to go on.`;
+  else if (state.error) status.textContent = `${state.error} Tap Undo to go back one answer, or ask the engineer.`;
   else if (state.planning) status.textContent = planningText();
   else status.textContent = pending ? "After both rides, tap the one you preferred." : "";
   for (const name of ["a", "b"]) {

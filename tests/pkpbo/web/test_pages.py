@@ -256,7 +256,7 @@ def test_on_a_phone_the_answer_buttons_are_in_view_in_every_state(browser, plann
     assert rows(path)[0][2] == 1
     failed = {**http(port, "/api/state"), "planning": False, "error": "planning the next pair failed: test."}
     page.route("**/api/state", lambda route: route.fulfill(json=failed))  # the server reports an error
-    page.wait_for_selector("text=Tap Undo or No preference")
+    page.wait_for_selector("text=Tap Undo to go back one answer")
     assert_buttons_in_view(page, "error")
     screenshot(page, tmp_path, f"serve_phone_{viewport['width']}_error.png")
     body_font = page.evaluate("() => parseFloat(getComputedStyle(document.body).fontSize)")
