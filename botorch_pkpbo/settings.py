@@ -195,8 +195,9 @@ class PBOSettings:
         return cls(**values)
 
 
-#: The round-2 default, kept by name: the DM's best grid point against EUBO's challenger
-#: in the first pair, then both rides by EUBO; evidence-based model selection.
+#: The round-2 default, the default still (and kept by name as ``pk_pbo_r2``): the DM's
+#: best grid point against EUBO's challenger in the first pair, then both rides by EUBO;
+#: evidence-based model selection.
 _PK_PBO_R2: dict[str, Any] = {"acquisition": "incumbent_first", "model_selection": "evidence",
                               "prior_exponent": 0.0, "recommendation": "box"}
 
@@ -208,7 +209,7 @@ _PK_PBO_R2: dict[str, Any] = {"acquisition": "incumbent_first", "model_selection
 #: ``PairwiseGP``, no simulated comparisons) whose challenger is chosen by piBO
 #: [Hvarfner2022pibo]_ with the virtual DM's belief, against the incumbent.
 METHODS: dict[str, dict[str, Any]] = {
-    "pk_pbo": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked"},
+    "pk_pbo": dict(_PK_PBO_R2),  # round 3's scorecard kept round 2's default (docs/methods.rst)
     "pk_pbo_r2": dict(_PK_PBO_R2),
     "pk_pbo_refine": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked"},
     "pk_pbo_refine10": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked", "refine_from": 10},
