@@ -108,9 +108,9 @@ class StudyExecutor:
         Raises:
             LostWorkerError: If the executor broke more than :attr:`retries` times.
         """
-        lost = (BankInfrastructureError, *lost_worker_errors())
         for attempt in range(self.retries + 1):
             executor = self.executor
+            lost = (BankInfrastructureError, *lost_worker_errors())  # after the start: distributed's too
             try:
                 return task(executor)
             except lost as error:
@@ -135,6 +135,7 @@ class StudyExecutor:
         Raises:
             LostWorkerError: If a job's worker was lost more than :attr:`retries` times.
         """
+        _ = self.executor  # started first, so that a cluster's errors are known as lost workers
         lost = lost_worker_errors()
         attempts = [0] * len(jobs)
         pending: dict[Future, tuple[int, Executor]] = {}
