@@ -308,7 +308,7 @@ def test_pibo_pbo_uses_botorchs_pairwise_gp_and_starts_from_the_belief():
 
 
 def test_asked_recommendation_is_the_judged_ride_of_largest_posterior_mean():
-    loop = PBOLoop(PBOSettings.for_method("pk_pbo", BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior())
+    loop = PBOLoop(PBOSettings.for_method("pk_pbo_refine", BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior())
     for _ in range(3):
         loop.tell(answer(loop.ask()))
     best, value = loop.best()
