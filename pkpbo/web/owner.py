@@ -156,8 +156,12 @@ class SessionOwner:
         with self._guard:  # a stale page or a late second tap gets its 409 now, not behind planning
             self._check_presented(pair_id)
         if not self._recorder_thread.submit(self._recorder.answer, pair_id, winner).result():
-            self._publish(pending=None, driving=None)
-            self._run(self._take_in_and_plan)
+            with self._guard:  # answered elsewhere (not by a tap here, whose reply plans already)
+                shown = self._snapshot["pending"]
+                elsewhere = shown is not None and shown["pair_id"] == pair_id
+            if elsewhere:
+                self._publish(pending=None, driving=None)
+                self._run(self._take_in_and_plan)
             raise ConflictError(f"pair {pair_id} was already answered (or withdrawn) elsewhere; nothing was recorded.")
         answers, last = self._recorder_thread.submit(self._recorder.counts).result()
         self._publish_planning(answers=answers, last_answer_id=last, pending=None, driving=None)
