@@ -10,12 +10,14 @@ from __future__ import annotations
 import io
 import math
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from matplotlib import rc_context
 from matplotlib.backends.backend_svg import FigureCanvasSVG
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
 RING_STEP_G = 0.1
 _DRAWING = threading.Lock()  # matplotlib's text layout caches are not thread-safe
@@ -39,40 +41,38 @@ def _svg(figure: Figure, tight: bool = True) -> bytes:
     return stream.getvalue()
 
 
-def _empty(figure: Figure, message: str) -> None:
-    figure.text(0.5, 0.5, message, ha="center", va="center", color="#666")
+def _plot(size: tuple[float, float], series: Sequence[Series], draw: Callable[[Axes], None]) -> bytes:
+    r"""``draw`` on the axes of a new figure as SVG, or "no ride yet" without series."""
+    with _DRAWING:
+        figure = Figure(figsize=size)
+        if not series:
+            figure.text(0.5, 0.5, "no ride yet", ha="center", va="center", color="#666")
+            return _svg(figure, tight=False)
+        draw(figure.add_subplot())
+        return _svg(figure)
 
 
 def speed_plot(series: Sequence[Series], title: str) -> bytes:
     r"""Speed over the distance along the lap, one line per series."""
-    with _DRAWING:
-        figure = Figure(figsize=(7.2, 3.0))
-        if not series:
-            _empty(figure, "no ride yet")
-            return _svg(figure, tight=False)
-        axes = figure.add_subplot()
+    def draw(axes: Axes) -> None:
         for s in series:
             axes.plot(s.profile["s_m"], s.profile["v_kmh"], color=s.color, lw=1.4, ls="--" if s.dashed else "-",
                       label=s.label)
         axes.set(xlabel="distance along the lap s [m]", ylabel="speed [km/h]", title=title)
         axes.grid(alpha=0.3)
         axes.legend(loc="lower right", fontsize=8)
-        return _svg(figure)
+
+    return _plot((7.2, 3.0), series, draw)
 
 
 def gg_plot(series: Sequence[Series], title: str) -> bytes:
     r"""Longitudinal against lateral acceleration in g, equal scale, rings every 0.1 g."""
-    with _DRAWING:
-        figure = Figure(figsize=(3.6, 3.6))
-        if not series:
-            _empty(figure, "no ride yet")
-            return _svg(figure, tight=False)
-        axes = figure.add_subplot()
+    def draw(axes: Axes) -> None:
         reach = max([abs(v) for s in series for key in ("a_x_g", "a_y_g") for v in s.profile[key]] + [RING_STEP_G])
         rings = math.ceil(reach / RING_STEP_G)
         for k in range(1, rings + 1):
             radius = k * RING_STEP_G
-            axes.add_patch(_ring(radius))
+            axes.add_patch(Circle((0.0, 0.0), radius, fill=False, color="#bbb", lw=0.6))
             axes.annotate(f"{radius:.1f} g", (radius * 0.707, radius * 0.707), fontsize=6, color="#888")
         for s in series:
             axes.scatter(s.profile["a_y_g"][::2], s.profile["a_x_g"][::2], s=3, color=s.color, label=s.label)
@@ -82,10 +82,5 @@ def gg_plot(series: Sequence[Series], title: str) -> bytes:
         axes.axhline(0, color="#ccc", lw=0.6)
         axes.axvline(0, color="#ccc", lw=0.6)
         axes.legend(loc="upper right", fontsize=7, markerscale=3)
-        return _svg(figure)
 
-
-def _ring(radius: float):
-    from matplotlib.patches import Circle
-
-    return Circle((0.0, 0.0), radius, fill=False, color="#bbb", lw=0.6)
+    return _plot((3.6, 3.6), series, draw)

@@ -263,52 +263,48 @@ def test_the_next_pair_is_precomputed_while_the_passenger_rides(session_file):
         reference.close()
 
 
-def test_a_stale_answer_and_a_stale_undo_get_409_without_waiting_for_the_worker(session_file):
+@pytest.fixture
+def busy_worker(session_file):
+    r"""An owner whose session worker is blocked (as while a fit runs), with its pending
+    pair and the event that frees the worker (set by a watchdog only if a reply waited)."""
     import threading
-
-    from pkpbo.web.owner import ConflictError
 
     owner = SessionOwner(session_file)
     release = threading.Event()
+    watchdog = threading.Timer(60, release.set)
     try:
         pair = wait_for(lambda: owner.state()["pending"])
-        owner._run(release.wait)  # the session's worker is busy, as while a fit runs
-        watchdog = threading.Timer(60, release.set)  # only if the 409 waited for the worker
+        owner._run(release.wait)
         watchdog.start()
-        with pytest.raises(ConflictError, match="not the pending pair"):
-            owner.answer(pair["pair_id"] + 1, "a")
-        with pytest.raises(ConflictError, match="no answer to withdraw"):
-            owner.undo(pair["pair_id"])
-        assert not release.is_set()  # both were refused while the worker was still busy
-        watchdog.cancel()
+        yield owner, pair, release
     finally:
+        watchdog.cancel()
         release.set()
         owner.close()
+
+
+def test_a_stale_answer_and_a_stale_undo_get_409_without_waiting_for_the_worker(busy_worker, session_file):
+    from pkpbo.web.owner import ConflictError
+
+    owner, pair, release = busy_worker
+    with pytest.raises(ConflictError, match="not the pending pair"):
+        owner.answer(pair["pair_id"] + 1, "a")
+    with pytest.raises(ConflictError, match="no answer to withdraw"):
+        owner.undo(pair["pair_id"])
+    assert not release.is_set()  # both were refused while the worker was still busy
     assert rows(session_file)[0][1] is None
 
 
-def test_an_answer_and_an_undo_are_saved_while_the_worker_is_busy_planning(session_file):
-    import threading
-
-    owner = SessionOwner(session_file)
-    release = threading.Event()
-    try:
-        pair = wait_for(lambda: owner.state()["pending"])
-        owner._run(release.wait)  # the session's worker is busy, as while a fit runs
-        watchdog = threading.Timer(60, release.set)  # only if a reply waited for the worker
-        watchdog.start()
-        reply = owner.answer(pair["pair_id"], "b")
-        assert reply == {"recorded": "b", "pair_id": pair["pair_id"], "answers": 1}
-        assert rows(session_file)[0] == (pair["pair_id"], "b", 0)  # committed before the reply
-        state = owner.state()
-        assert state["planning"] and state["pending"] is None and state["last_answer_id"] == pair["pair_id"]
-        assert owner.undo(pair["pair_id"]) == {"withdrawn": pair["pair_id"], "answers": 0}
-        assert rows(session_file)[0] == (pair["pair_id"], "b", 1)
-        assert not release.is_set()  # all of it while the worker was still busy
-        watchdog.cancel()
-        release.set()
-        again = wait_for(lambda: owner.state()["pending"])  # the worker takes the changes in and plans
-        assert again["pair_id"] > pair["pair_id"] and owner.state()["answers"] == 0
-    finally:
-        release.set()
-        owner.close()
+def test_an_answer_and_an_undo_are_saved_while_the_worker_is_busy_planning(busy_worker, session_file):
+    owner, pair, release = busy_worker
+    reply = owner.answer(pair["pair_id"], "b")
+    assert reply == {"recorded": "b", "pair_id": pair["pair_id"], "answers": 1}
+    assert rows(session_file)[0] == (pair["pair_id"], "b", 0)  # committed before the reply
+    state = owner.state()
+    assert state["planning"] and state["pending"] is None and state["last_answer_id"] == pair["pair_id"]
+    assert owner.undo(pair["pair_id"]) == {"withdrawn": pair["pair_id"], "answers": 0}
+    assert rows(session_file)[0] == (pair["pair_id"], "b", 1)
+    assert not release.is_set()  # all of it while the worker was still busy
+    release.set()
+    again = wait_for(lambda: owner.state()["pending"])  # the worker takes the changes in and plans
+    assert again["pair_id"] > pair["pair_id"] and owner.state()["answers"] == 0
