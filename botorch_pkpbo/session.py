@@ -206,8 +206,7 @@ class PreferenceSession:
     @property
     def last_answer_id(self) -> int | None:
         r"""The pair id of the last answer not undone (what :meth:`undo` withdraws), or ``None``."""
-        answered = self._store.active_rows(answered=True)
-        return answered[-1][0] if answered else None
+        return self._store.answer_counts()[1]
 
     def ask(self) -> tuple[Array, Array]:
         r"""The pending pair, or the next one (committed before it is returned).
@@ -336,22 +335,26 @@ class AnswerRecorder:
         with _file_errors():
             self._store = SessionStore.attach(Path(path))
 
-    def answer(self, pair_id: int, winner: str) -> bool:
-        r"""Commit ``winner`` for the pending pair ``pair_id``; False if it is not pending."""
+    def answer(self, pair_id: int, winner: str) -> tuple[bool, int, int | None]:
+        r"""Commit ``winner`` for the pending pair ``pair_id``.
+
+        Returns:
+            ``(recorded, answers, last answer's pair id)``: ``recorded`` is False if
+            ``pair_id`` is not pending; the counts are the file's after the call.
+        """
         if winner not in WINNERS:
             raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
         with _file_errors():
-            return self._store.answer(pair_id, winner)
+            return (self._store.answer(pair_id, winner), *self._store.answer_counts())
 
-    def undo(self, pair_id: int) -> bool:
-        r"""Withdraw the last answer if it is pair ``pair_id``'s; False otherwise."""
+    def undo(self, pair_id: int) -> tuple[bool, int, int | None]:
+        r"""Withdraw the last answer if it is pair ``pair_id``'s.
+
+        Returns:
+            ``(withdrawn, answers, last answer's pair id)`` after the call.
+        """
         with _file_errors():
-            return self._store.undo_last(pair_id)
-
-    def counts(self) -> tuple[int, int | None]:
-        r"""``(answers, last answer's pair id)`` in the file now."""
-        answered = self._store.active_rows(answered=True)
-        return len(answered), (answered[-1][0] if answered else None)
+            return (self._store.undo_last(pair_id), *self._store.answer_counts())
 
     def close(self) -> None:
         self._store.close()

@@ -248,6 +248,12 @@ class SessionStore:
         ).fetchall()
         return [(i, json.loads(a), json.loads(b), answer) for i, a, b, answer in rows]
 
+    def answer_counts(self) -> tuple[int, int | None]:
+        r"""``(answers, id of the last answer)`` among the rows not undone (``None``: none)."""
+        count, last = self.db.execute(
+            "SELECT COUNT(*), MAX(id) FROM queries WHERE undone = 0 AND answer IS NOT NULL").fetchone()
+        return count, last
+
     def all_rows(self) -> list[tuple]:
         r"""Every row: ``(id, asked_at, theta_a, theta_b, answer, answered_at, undone)``."""
         rows = self.db.execute(

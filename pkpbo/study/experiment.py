@@ -27,6 +27,7 @@ directory; ``benchmarks/paper_experiment.py`` runs this with the repository's
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import shlex
@@ -188,14 +189,15 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
                          dm_styles=[s for s in ("relaxed", "smooth", "brisk", "sporty", "racing") if s != args.passenger])
     suffix = "-quick" if args.quick else ""
     figures = not args.no_figures
+    run = functools.partial(run_study, command=command, workers=args.workers, cache=args.cache,
+                              scheduler=args.scheduler)
     if args.study == "paper":
         folder = args.output or args.results / f"paper_experiment{suffix}"
         # quick mode (the demo) leaves out the paper's method, the slowest to fit, to stay near 10 minutes
         names = ("pk_pbo", "pibo_pbo", "standard_pbo", "glisp") if args.quick else (
             "pk_pbo", "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")
         methods = {name: method_runner(name) for name in names}
-        summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=figures,
-                            scheduler=args.scheduler)
+        summary = run(config, methods, folder, figures=figures)
         print(report.markdown_table(summary, list(methods)))
         return summary
     if args.study == "misleading":
@@ -205,8 +207,7 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
                    "pk_pbo_fixed_beta": method_runner("pk_pbo_fixed_beta", "pk_pbo_paper"),
                    "pk_pbo_learned_beta": method_runner("pk_pbo_learned_beta", "pk_pbo_paper", learn_beta=True),
                    "standard_pbo": method_runner("standard_pbo")}
-        summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=False,
-                            scheduler=args.scheduler)
+        summary = run(config, methods, folder, figures=False)
         print(report.markdown_table(summary, list(methods)))
         return summary
     if args.study == "loo":
@@ -216,8 +217,7 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
             cfg = replace(config, passenger_style=style, dm_styles=[s for s in styles if s != style])
             folder = (args.output or args.results / f"loo{suffix}") / style
             methods = {name: method_runner(name) for name in ("pk_pbo", "pk_pbo_paper", "standard_pbo")}
-            out[style] = run_study(cfg, methods, folder, command, args.workers, args.cache, figures=False,
-                            scheduler=args.scheduler)
+            out[style] = run(cfg, methods, folder, figures=False)
             print(style, "\n", report.markdown_table(out[style], list(methods)))
         return out
     folder = args.output or args.results / f"ablation{suffix}"
@@ -227,8 +227,7 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
             name = f"beta_{beta if beta == 'learned' else int(beta)}-{strategy}"
             kwargs = {"learn_beta": True} if beta == "learned" else {"beta": beta, "learn_beta": False}
             methods[name] = _ablation_runner(name, strategy, **kwargs)
-    summary = run_study(config, methods, folder, command, args.workers, args.cache, figures=False,
-                            scheduler=args.scheduler)
+    summary = run(config, methods, folder, figures=False)
     print(report.markdown_table(summary, list(methods)))
     return summary
 

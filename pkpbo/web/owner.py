@@ -155,7 +155,8 @@ class SessionOwner:
             raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
         with self._guard:  # a stale page or a late second tap gets its 409 now, not behind planning
             self._check_presented(pair_id)
-        if not self._recorder_thread.submit(self._recorder.answer, pair_id, winner).result():
+        recorded, answers, last = self._recorder_thread.submit(self._recorder.answer, pair_id, winner).result()
+        if not recorded:
             with self._guard:  # answered elsewhere (not by a tap here, whose reply plans already)
                 shown = self._snapshot["pending"]
                 elsewhere = shown is not None and shown["pair_id"] == pair_id
@@ -163,7 +164,6 @@ class SessionOwner:
                 self._publish(pending=None, driving=None)
                 self._run(self._take_in_and_plan)
             raise ConflictError(f"pair {pair_id} was already answered (or withdrawn) elsewhere; nothing was recorded.")
-        answers, last = self._recorder_thread.submit(self._recorder.counts).result()
         self._publish_planning(answers=answers, last_answer_id=last, pending=None, driving=None)
         self._run(self._take_in_and_plan)  # record first, plan after
         return {"recorded": winner, "pair_id": pair_id, "answers": answers}
@@ -180,9 +180,9 @@ class SessionOwner:
             last = self._snapshot["last_answer_id"]
         if last != pair_id:
             raise ConflictError(self._not_last_answer(pair_id, last))
-        if not self._recorder_thread.submit(self._recorder.undo, pair_id).result():
-            raise ConflictError(self._not_last_answer(pair_id, None))
-        answers, last = self._recorder_thread.submit(self._recorder.counts).result()
+        withdrawn, answers, last = self._recorder_thread.submit(self._recorder.undo, pair_id).result()
+        if not withdrawn:
+            raise ConflictError(self._not_last_answer(pair_id, last))
         self._publish_planning(answers=answers, last_answer_id=last, pending=None, driving=None)
         self._run(self._take_in_and_plan)
         return {"withdrawn": pair_id, "answers": answers}
