@@ -52,13 +52,13 @@ from botorch_pkpbo.acquisition import (
     trust_region,
 )
 from botorch_pkpbo.laplace import laplace_log_evidence
+from botorch_pkpbo.answers import WINNERS
 from botorch_pkpbo.models import PriorInformedPairwiseGP, default_covar_module
 from botorch_pkpbo.prior_data import PriorData
 from botorch_pkpbo.settings import PBOSettings
 from botorch_pkpbo.utility_prior import UtilityPrior
 
 Array = npt.NDArray[np.float64]
-WINNERS = ("a", "b", "none")
 #: One answer: ``(theta_a, theta_b, winner)`` with winner ``"a"``, ``"b"`` or ``"none"``.
 Answer = tuple[npt.ArrayLike, npt.ArrayLike, str]
 logger = logging.getLogger(__name__)

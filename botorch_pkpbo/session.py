@@ -14,59 +14,29 @@ The configuration stored with a session holds its :class:`~botorch_pkpbo.setting
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from botorch_pkpbo.loop import WINNERS, LoopError, PBOLoop
+from botorch_pkpbo.answers import (  # noqa: F401 (the errors are part of this module's API)
+    WINNERS, AnswerError, AnswerRecorder, ConcurrentAnswerError, PriorMismatchError, SessionError,
+    SessionFileError, check_winner, file_errors, open_session_store)
+from botorch_pkpbo.loop import LoopError, PBOLoop
 from botorch_pkpbo.prior_data import PriorData
-from botorch_pkpbo.session_store import SessionStore, StoreBusyError, StoreError, now
+from botorch_pkpbo.session_store import SessionStore, StoreError, now
 from botorch_pkpbo.settings import PBOSettings, SettingsError
 from botorch_pkpbo.version import __version__
 
 Array = npt.NDArray[np.float64]
 
 
-class SessionError(Exception):
-    r"""Base class of the errors of a preference session; nothing was changed."""
-
-
-class SessionFileError(SessionError):
-    r"""The file is missing, not a session, corrupted, or from a newer schema."""
-
-
-class PriorMismatchError(SessionError):
-    r"""The prior data file is missing or no longer matches the hash recorded."""
-
-
-class AnswerError(SessionError):
-    r"""An answer that cannot be recorded (no pending pair, unknown winner, ...)."""
-
-
-class ConcurrentAnswerError(AnswerError):
-    r"""Another process answered or changed this session first."""
-
-
 def file_sha256(path: str | Path) -> str:
     r"""SHA-256 of a file's bytes."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-@contextlib.contextmanager
-def _file_errors() -> Iterator[None]:
-    r"""A write the file refused (read-only, full disk, busy) as a :class:`SessionFileError`
-    (a busy file as :class:`ConcurrentAnswerError`), naming the cause."""
-    try:
-        yield
-    except StoreBusyError as exc:
-        raise ConcurrentAnswerError(str(exc)) from exc
-    except StoreError as exc:
-        raise SessionFileError(str(exc)) from exc
 
 
 class PreferenceSession:
@@ -145,18 +115,7 @@ class PreferenceSession:
     def open(cls, path: str | Path) -> PreferenceSession:
         r"""Reopen a session file and restore its state from the committed answers."""
         path = Path(path)
-        if path.is_dir():
-            raise SessionFileError(f"{path} is a folder, not a session file.")
-        if not path.is_file():
-            raise SessionFileError(f"session file not found: {path}")
-        try:
-            store, config = SessionStore.open(path, __version__)
-        except StoreError as exc:
-            raise SessionFileError(str(exc)) from exc
-        missing = [k for k in ("settings", "prior_ref", "prior_sha256") if not isinstance(config, dict) or k not in config]
-        if missing:
-            store.close()
-            raise SessionFileError(f"{path} has an incomplete session configuration (missing {missing}).")
+        store, config = open_session_store(path)
         try:
             PBOSettings.from_dict(config["settings"])
         except (SettingsError, TypeError) as exc:
@@ -221,7 +180,7 @@ class PreferenceSession:
                 return self._loop.pending
             basis = self._store.answer_basis()
             theta_a, theta_b = self._loop.ask()
-            with _file_errors():
+            with file_errors():
                 query_id = self._store.insert_pending(theta_a.tolist(), theta_b.tolist(), basis)
             if query_id is not None:
                 self._pending_id = query_id
@@ -235,11 +194,10 @@ class PreferenceSession:
         but adds no comparison to the model. Returns only after the answer is
         committed.
         """
-        if winner not in WINNERS:
-            raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
+        check_winner(winner)
         if self._pending_id is None:
             raise AnswerError("no pending pair to answer; ask for one first.")
-        with _file_errors():
+        with file_errors():
             updated = self._store.answer(self._pending_id, winner)
         if not updated:
             self._replay()
@@ -257,8 +215,7 @@ class PreferenceSession:
         the next pair needs no fit: :meth:`ask` then finds it, if the answers are
         exactly the speculated ones.
         """
-        if winner not in WINNERS:
-            raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
+        check_winner(winner)
         if self._loop.pending is None:
             raise AnswerError("no pending pair to speculate on; ask for one first.")
         return self._loop.speculate(winner)
@@ -273,19 +230,18 @@ class PreferenceSession:
             if theta.shape != (self.bounds.shape[1],) or not np.all(np.isfinite(theta)):
                 raise AnswerError(f"theta must be {self.bounds.shape[1]} finite numbers, got {theta.tolist()}.")
         _check_inside(np.stack([theta_a, theta_b]), self.bounds, "theta")
-        if winner not in WINNERS:
-            raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
+        check_winner(winner)
         self._replay()
         if self._loop.pending is not None:
             raise AnswerError("a pair is pending; answer it (or undo) before recording another comparison.")
-        with _file_errors():
+        with file_errors():
             self._store.insert_answered(theta_a.tolist(), theta_b.tolist(), winner)
         self._replay()
 
     def undo(self) -> None:
         r"""Withdraw the last answer (kept in the file, flagged ``undone``); a pending
         pair is withdrawn with it, since the next pair depends on the answers."""
-        with _file_errors():
+        with file_errors():
             undone = self._store.undo_last()
         if not undone:
             raise AnswerError("nothing to undo: no answer has been recorded.")
@@ -322,42 +278,6 @@ class PreferenceSession:
     def pending_id(self) -> int | None:
         r"""The file's row id of the pending pair (stable across reopening), if any."""
         return self._pending_id
-
-
-class AnswerRecorder:
-    r"""Records an answer to a pending pair, or withdraws the last answer, through a
-    connection of its own, without the model: ``pkpbo serve`` saves a tap this way
-    while the session's thread is busy fitting, and the session then takes the change
-    in with :meth:`PreferenceSession.refresh`. Use it in one thread only (SQLite).
-    """
-
-    def __init__(self, path: str | Path) -> None:
-        with _file_errors():
-            self._store = SessionStore.attach(Path(path))
-
-    def answer(self, pair_id: int, winner: str) -> tuple[bool, int, int | None]:
-        r"""Commit ``winner`` for the pending pair ``pair_id``.
-
-        Returns:
-            ``(recorded, answers, last answer's pair id)``: ``recorded`` is False if
-            ``pair_id`` is not pending; the counts are the file's after the call.
-        """
-        if winner not in WINNERS:
-            raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
-        with _file_errors():
-            return (self._store.answer(pair_id, winner), *self._store.answer_counts())
-
-    def undo(self, pair_id: int) -> tuple[bool, int, int | None]:
-        r"""Withdraw the last answer if it is pair ``pair_id``'s.
-
-        Returns:
-            ``(withdrawn, answers, last answer's pair id)`` after the call.
-        """
-        with _file_errors():
-            return (self._store.undo_last(pair_id), *self._store.answer_counts())
-
-    def close(self) -> None:
-        self._store.close()
 
 
 def _load_prior(path: Path) -> PriorData:

@@ -119,15 +119,29 @@ def cmd_session_ask(args) -> int:
 
 
 def cmd_session_answer(args) -> int:
+    if args.simulate:
+        return _answer_simulated(args)
+    from botorch_pkpbo.answers import AnswerError, AnswerRecorder  # stdlib only: the answer is saved at once
+
+    with AnswerRecorder.open(args.file) as recorder:
+        if recorder.pending_id() is None:
+            raise UserError(f"no pending pair in {args.file}; run: pkpbo session ask {args.file}")
+        try:
+            answers = recorder.answer_pending(args.winner)
+        except AnswerError as exc:
+            raise UserError(str(exc)) from exc
+    print(f"recorded answer {args.winner!r} ({answers} answer(s) so far)")
+    return 0
+
+
+def _answer_simulated(args) -> int:
     from botorch_pkpbo.session import PreferenceSession
 
     with PreferenceSession.open(args.file) as session:
         if session.pending is None:
             raise UserError(f"no pending pair in {args.file}; run: pkpbo session ask {args.file}")
-        winner = args.winner
-        if args.simulate:
-            winner = _simulated_answer(session, args.simulate)
-            print(f"simulated passenger ({args.simulate}, synthetic) prefers ride {winner}")
+        winner = _simulated_answer(session, args.simulate)
+        print(f"simulated passenger ({args.simulate}, synthetic) prefers ride {winner}")
         session.tell(winner)
         print(f"recorded answer {winner!r} ({session.n_answers} answer(s) so far)")
     return 0
@@ -203,6 +217,9 @@ def cmd_serve(args) -> int:
 
 
 def cmd_experiment(args) -> int:
+    from pkpbo.study.options import experiment_parser
+
+    experiment_parser().parse_args(args.rest)  # --help and mistakes answered before torch is imported
     from pkpbo.study.experiment import main as experiment
 
     experiment(args.rest)
@@ -210,6 +227,9 @@ def cmd_experiment(args) -> int:
 
 
 def cmd_scorecard(args) -> int:
+    from pkpbo.study.options import scorecard_parser
+
+    scorecard_parser().parse_args(args.rest)  # --help and mistakes answered before torch is imported
     from pkpbo.study.scorecard import main as scorecard
 
     scorecard(args.rest)

@@ -26,7 +26,6 @@ directory; ``benchmarks/paper_experiment.py`` runs this with the repository's
 
 from __future__ import annotations
 
-import argparse
 import functools
 import json
 import os
@@ -44,6 +43,7 @@ from botorch_pkpbo.prior_data import PriorData, select_pairs
 from pkpbo.pipeline import DEFAULT_CACHE
 from pkpbo.study import report
 from pkpbo.study.executor import StudyExecutor
+from pkpbo.study.options import experiment_parser
 from pkpbo.study.runs import PBO_METHODS, run_glisp, run_pbo
 from planner.bank import temporary_beside
 from pkpbo.study.setup import StudyConfig, StudySetup, build_setup
@@ -159,22 +159,7 @@ def write_figures(runs: pd.DataFrame, setup, config: StudyConfig, folder: Path) 
 
 
 def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: str = "pkpbo experiment") -> dict:
-    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0],
-                                     epilog=f"example: {prog} --quick")
-    parser.add_argument("--study", choices=["paper", "misleading", "loo", "ablation"], default="paper")
-    parser.add_argument("--quick", action="store_true", help="5 trials, 15 iterations, 10 m steps, 3^5 grid")
-    parser.add_argument("--trials", type=int)
-    parser.add_argument("--iterations", type=int)
-    parser.add_argument("--track", type=str, help="centreline CSV (x_m,y_m,w_tr_right_m,w_tr_left_m)")
-    parser.add_argument("--passenger", type=str, help="passenger style (paper study)")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="local worker processes of the bank and of the runs (default: all cores)")
-    parser.add_argument("--scheduler", help="dask.distributed scheduler address, e.g. tcp://10.0.0.5:8786 "
-                        "(instead of the local pool; docs: Running studies on a cluster)")
-    parser.add_argument("--output", type=Path, help="results folder of this study")
-    parser.add_argument("--results", type=Path, default=results, help=f"parent of the results folders (default {results})")
-    parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"cache folder (default {DEFAULT_CACHE})")
-    parser.add_argument("--no-figures", action="store_true")
+    parser = experiment_parser(prog, results)
     args = parser.parse_args(argv)
     args.workers = args.workers or os.cpu_count() or 1
     torch.set_num_threads(1)

@@ -28,7 +28,6 @@ TUMFTM-format centreline, ``--cases`` for a subset of the cases, ``--output``,
 
 from __future__ import annotations
 
-import argparse
 import json
 import shlex
 import sys
@@ -41,17 +40,18 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from pkpbo.pipeline import DEFAULT_CACHE, grid_bank
+from pkpbo.pipeline import grid_bank
 from pkpbo.study import report
 from pkpbo.study import scorecard_summary as summary
 from botorch_pkpbo.settings import METHODS as PBO_SETTINGS
 from pkpbo.study.executor import StudyExecutor
+from pkpbo.study.options import SCORECARD_METHODS, scorecard_parser
 from pkpbo.study.experiment import QUICK, cached_setup, git_commit, run_named_job, write_atomically
 from pkpbo.study.runs import PBO_METHODS
 from pkpbo.study.setup import StudyConfig
 
 STYLES = ("relaxed", "smooth", "brisk", "sporty", "racing")
-METHODS = ("pk_pbo", "pk_pbo_refine", "pk_pbo_refine10", "pk_pbo_r2", "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")
+METHODS = SCORECARD_METHODS
 #: The baselines the goals compare against (the best of them, per budget).
 BASELINES = ("standard_pbo", "glisp", "pibo_pbo")
 #: Methods that ignore the virtual DM: their runs depend on the passenger, noise and
@@ -273,27 +273,7 @@ def figure(scorecard: dict):
 
 def main(argv: list[str] | None = None, output: Path = Path("results") / "scorecard",
          prog: str = "pkpbo scorecard") -> dict:
-    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0],
-                                     epilog=f"example: {prog} --trials 5 --workers 2")
-    parser.add_argument("--trials", type=int, default=5)
-    parser.add_argument("--iterations", type=int, default=50)
-    parser.add_argument("--track", type=str, help="TUMFTM-format centreline CSV (default: built-in course)")
-    parser.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
-    parser.add_argument("--scheduler", help="dask.distributed scheduler address, e.g. tcp://10.0.0.5:8786 "
-                        "(instead of the local pool; docs: Running studies on a cluster)")
-    parser.add_argument("--num-restarts", type=int, default=8,
-                        help="optimize_acqf restarts of every PBO method (default 8, the library's)")
-    parser.add_argument("--raw-samples", type=int, default=256,
-                        help="optimize_acqf raw samples of every PBO method (default 256, the library's)")
-    parser.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ", ".join(METHODS))
-    parser.add_argument("--output", type=Path, default=output, help=f"results folder (default {output})")
-    parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"cache folder (default {DEFAULT_CACHE})")
-    parser.add_argument("--summarize-only", action="store_true", help="rewrite the summary from the runs there")
-    parser.add_argument("--cases", default="",
-                        help="comma-separated case names to run, e.g. loo-brisk-none (default: all 12)")
-    parser.add_argument("--rerun", default="", help="comma-separated methods whose runs are deleted and run again")
-    parser.add_argument("--judge", default="pk_pbo", help="the method the goals table judges (default pk_pbo)")
-    parser.add_argument("--quick", action="store_true", help="3^5 grid, 10 m steps, fewer restarts (a smoke test)")
+    parser = scorecard_parser(prog, output)
     args = parser.parse_args(argv)
     methods = [m for m in args.methods.split(",") if m]
     rerun = [m for m in args.rerun.split(",") if m]

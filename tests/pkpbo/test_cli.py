@@ -154,14 +154,42 @@ def test_export_writes_the_folder_it_names_and_never_over_a_file(workdir, prior,
     assert existing.read_text() == "keep me"
 
 
-def test_help_imports_neither_torch_nor_botorch():
+HEAVY_MODULES = ("torch", "botorch", "gpytorch", "casadi", "pandas")
+
+
+def heavy_imports_of(argv: list[str]) -> subprocess.CompletedProcess:
+    r"""Run ``pkpbo argv`` in a fresh interpreter; its stdout ends with the heavy modules it imported."""
     script = ("import sys\nfrom pkpbo.cli import main\n"
-              "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
-              "heavy = sorted(m for m in ('torch', 'botorch', 'gpytorch', 'casadi', 'pandas') if m in sys.modules)\n"
-              "print('HEAVY', heavy)")
-    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+              f"try:\n    code = main({argv!r})\nexcept SystemExit as e:\n    code = e.code\n"
+              f"print('HEAVY', sorted(m for m in {HEAVY_MODULES!r} if m in sys.modules), 'CODE', code)")
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("argv", [
+    ["--help"], ["bank", "build", "--help"], ["prior", "build", "--help"], ["session", "new", "--help"],
+    ["session", "ask", "--help"], ["session", "answer", "--help"], ["session", "best", "--help"],
+    ["serve", "--help"], ["experiment", "--help"], ["scorecard", "--help"], ["demo", "--help"],
+])
+def test_help_imports_neither_torch_nor_botorch(argv):
+    run = heavy_imports_of(argv)
     assert run.returncode == 0, run.stderr
-    assert "HEAVY []" in run.stdout and "scorecard" in run.stdout
+    assert "HEAVY [] CODE 0" in run.stdout and "usage: pkpbo" in run.stdout
+
+
+def test_answer_is_recorded_before_torch_is_imported(tmp_path):
+    from botorch_pkpbo.session import PreferenceSession
+
+    file = tmp_path / "quick.pkpbo"
+    with PreferenceSession.create(file, [[0.0, 0.0], [1.0, 1.0]], seed=3) as session:
+        session.ask()
+    run = heavy_imports_of(["session", "answer", str(file), "b"])
+    assert run.returncode == 0, run.stderr
+    assert "recorded answer 'b' (1 answer(s) so far)" in run.stdout and "HEAVY [] CODE 0" in run.stdout
+    with PreferenceSession.open(file) as session:
+        assert session.n_answers == 1 and session.pending is None
+        assert session.history().answer.tolist() == ["b"]
+    again = heavy_imports_of(["session", "answer", str(file), "a"])
+    assert "no pending pair" in again.stderr and "CODE 2" in again.stdout
 
 
 @pytest.mark.parametrize("command, option", [("scorecard", "--scheduler"), ("experiment", "--study")])
