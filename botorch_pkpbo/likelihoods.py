@@ -19,6 +19,17 @@ its Hessian are evaluated stably for any ``z`` (``log_ndtr`` and the inverse Mil
 ratio via ``erfcx``), so confidently satisfied comparisons keep informing the
 hyperparameters.
 
+:class:`SplitLogitLikelihood` is the same split for BoTorch's logistic (Bradley-Terry)
+link, :class:`~botorch.models.likelihoods.pairwise.PairwiseLogitLikelihood`:
+``P = sigmoid((g_i - g_j) / s_l)``, again without BoTorch's clamp (``|logit| <= 8`` in
+its ``p`` and ``log_p``). Which to pick: the probit is the paper's, and the link of
+the virtual decision maker's own noise model (Gaussian utility noise); the logit has
+heavier tails, so a comparison that contradicts the model costs less, which is kinder
+to a passenger who sometimes answers against their own preference. Both are
+subclasses of BoTorch's likelihood of their link, and
+:class:`SplitPairwiseLikelihood` holds what they share (``beta``, the mask, the
+prior-mean offset).
+
 .. [Theiner2025prior]
     L. Theiner, S. Hirt, A. Steinke and R. Findeisen. Exploiting Prior Knowledge in
     Preferential Learning of Individualized Autonomous Vehicle Driving Styles. 2025.
@@ -27,9 +38,10 @@ hyperparameters.
 from __future__ import annotations
 
 import math
+from abc import abstractmethod
 
 import torch
-from botorch.models.likelihoods.pairwise import PairwiseLikelihood
+from botorch.models.likelihoods.pairwise import PairwiseLikelihood, PairwiseLogitLikelihood, PairwiseProbitLikelihood
 from botorch.utils.probability.utils import standard_normal_log_hazard
 from gpytorch.constraints import GreaterThan, Interval, Positive
 from gpytorch.priors import LogNormalPrior, Prior
@@ -73,16 +85,19 @@ def probit_curvature(z: Tensor) -> Tensor:
     return lam * lam_plus_z
 
 
-class SplitProbitLikelihood(PairwiseLikelihood):
-    r"""Probit likelihood with noise scale ``1`` for primary and ``beta`` for simulated
-    comparisons [Theiner2025prior]_.
+class SplitPairwiseLikelihood(PairwiseLikelihood):
+    r"""A pairwise likelihood with noise scale ``1`` for primary and ``beta`` for
+    simulated comparisons [Theiner2025prior]_, for any link ``F``:
+    ``P(i > j) = F((g_i - g_j) / (c s_l))``. Subclasses give the link (``c``,
+    ``log F``, its slope and curvature); use :class:`SplitProbitLikelihood` or
+    :class:`SplitLogitLikelihood`.
 
     The mask of simulated comparisons is held by the likelihood (the model sets it
     whenever its training data change) and lines up with the rows of the comparison
     matrix ``D`` passed to every method.
 
     Example:
-        >>> lik = SplitProbitLikelihood(beta=10.0)
+        >>> lik = SplitProbitLikelihood(beta=10.0)  # or SplitLogitLikelihood
         >>> lik.simulated = torch.tensor([False, True])
         >>> D = torch.tensor([[1.0, -1.0, 0.0], [0.0, 1.0, -1.0]], dtype=torch.float64)
         >>> lik.log_p(torch.zeros(3, dtype=torch.float64), D).shape
@@ -98,7 +113,7 @@ class SplitProbitLikelihood(PairwiseLikelihood):
     ) -> None:
         r"""
         Args:
-            beta: Ratio ``sigma_sim / sigma`` of the simulated comparisons' probit noise
+            beta: Ratio ``sigma_sim / sigma`` of the simulated comparisons' noise
                 to the primary one's; must be positive.
             learn_beta: If True, ``beta`` is a hyperparameter fitted together with the
                 kernel's by evidence maximization. If False it stays fixed.
@@ -154,7 +169,7 @@ class SplitProbitLikelihood(PairwiseLikelihood):
             self.raw_beta.copy_(self.raw_beta_constraint.inverse_transform(value))
 
     def noise_scale(self, m: int, reference: Tensor) -> Tensor:
-        r"""Per-comparison probit noise scale ``s_l``.
+        r"""Per-comparison noise scale ``s_l``.
 
         Args:
             m: Number of comparisons (rows of ``D``).
@@ -182,7 +197,7 @@ class SplitProbitLikelihood(PairwiseLikelihood):
                                  f"but there are {utility.shape[-1]} utilities.")
             utility = utility + self.utility_offset.to(utility)
         diff = (D.to(utility) @ utility.unsqueeze(-1)).squeeze(-1)
-        return diff / (math.sqrt(2.0) * scale), scale
+        return diff / (self.link_scale * scale), scale
 
     def p(self, utility: Tensor, D: Tensor) -> Tensor:
         r"""Probability of each comparison.
@@ -196,10 +211,10 @@ class SplitProbitLikelihood(PairwiseLikelihood):
             A ``(batch_shape x) m`` tensor of probabilities.
         """
         z, _ = self._z_and_scale(utility, D)
-        return torch.special.ndtr(z)
+        return self.link_cdf(z)
 
     def log_p(self, utility: Tensor, D: Tensor) -> Tensor:
-        r"""Log probability of each comparison, ``log Phi(z_l)``, without saturation.
+        r"""Log probability of each comparison, ``log F(z_l)``, without saturation.
 
         Args:
             utility: A ``(batch_shape x) n`` tensor of latent utilities.
@@ -209,10 +224,10 @@ class SplitProbitLikelihood(PairwiseLikelihood):
             A ``(batch_shape x) m`` tensor.
         """
         z, _ = self._z_and_scale(utility, D)
-        return torch.special.log_ndtr(z)
+        return self.link_log_cdf(z)
 
     def negative_log_gradient_sum(self, utility: Tensor, D: Tensor) -> Tensor:
-        r"""Gradient of ``-sum_l log Phi(z_l)`` with respect to the utilities.
+        r"""Gradient of ``-sum_l log F(z_l)`` with respect to the utilities.
 
         Args:
             utility: A ``(batch_shape x) n`` tensor of latent utilities.
@@ -222,12 +237,12 @@ class SplitProbitLikelihood(PairwiseLikelihood):
             A ``(batch_shape x) n`` tensor.
         """
         z, scale = self._z_and_scale(utility, D)
-        dz_du = 1.0 / (math.sqrt(2.0) * scale)
-        weight = -inverse_mills_ratio(z) * dz_du
+        dz_du = 1.0 / (self.link_scale * scale)
+        weight = -self.link_hazard(z) * dz_du
         return (weight.unsqueeze(-2) @ D.to(utility)).squeeze(-2)
 
     def negative_log_hessian_sum(self, utility: Tensor, D: Tensor) -> Tensor:
-        r"""Hessian of ``-sum_l log Phi(z_l)`` with respect to the utilities.
+        r"""Hessian of ``-sum_l log F(z_l)`` with respect to the utilities.
 
         Args:
             utility: A ``(batch_shape x) n`` tensor of latent utilities.
@@ -239,7 +254,7 @@ class SplitProbitLikelihood(PairwiseLikelihood):
         return pairwise_outer_sum(self.comparison_curvature(utility, D), D)
 
     def comparison_curvature(self, utility: Tensor, D: Tensor) -> Tensor:
-        r"""Curvature ``c_l`` of ``-log Phi(z_l)`` along ``f_winner - f_loser``.
+        r"""Curvature ``c_l`` of ``-log F(z_l)`` along ``f_winner - f_loser``.
 
         The Hessian is ``D^T diag(c) D``; the MAP search uses ``c`` directly to
         build ``L^T D^T diag(c) D L`` without the dense ``n x n`` products.
@@ -252,7 +267,75 @@ class SplitProbitLikelihood(PairwiseLikelihood):
             A ``(batch_shape x) m`` nonnegative tensor.
         """
         z, scale = self._z_and_scale(utility, D)
-        return probit_curvature(z) / (2.0 * scale.square())
+        return self.link_curvature(z) / (self.link_scale * scale).square()
+
+    # ---------------------------------------------------------------- the link
+    #: ``c`` in ``z = (g_i - g_j) / (c s_l)``.
+    link_scale: float = 1.0
+
+    @abstractmethod
+    def link_cdf(self, z: Tensor) -> Tensor:
+        r"""``F(z)``."""
+
+    @abstractmethod
+    def link_log_cdf(self, z: Tensor) -> Tensor:
+        r"""``log F(z)``, stable for any ``z``."""
+
+    @abstractmethod
+    def link_hazard(self, z: Tensor) -> Tensor:
+        r"""``F'(z) / F(z)``, the slope of ``-log F`` (with a minus sign)."""
+
+    @abstractmethod
+    def link_curvature(self, z: Tensor) -> Tensor:
+        r"""``d^2/dz^2 -log F(z)``, nonnegative."""
+
+
+class SplitProbitLikelihood(SplitPairwiseLikelihood, PairwiseProbitLikelihood):
+    r"""Probit likelihood with noise scale ``1`` for primary and ``beta`` for simulated
+    comparisons [Theiner2025prior]_: ``P = Phi((g_i - g_j) / (sqrt(2) s_l))``, the
+    paper's eq. 9 and, with no simulated comparisons, BoTorch's
+    :class:`~botorch.models.likelihoods.pairwise.PairwiseProbitLikelihood` without its
+    clamp of ``|z| <= 3``. Arguments as :class:`SplitPairwiseLikelihood`.
+    """
+
+    link_scale = math.sqrt(2.0)
+
+    def link_cdf(self, z: Tensor) -> Tensor:
+        return torch.special.ndtr(z)
+
+    def link_log_cdf(self, z: Tensor) -> Tensor:
+        return torch.special.log_ndtr(z)
+
+    def link_hazard(self, z: Tensor) -> Tensor:
+        return inverse_mills_ratio(z)
+
+    def link_curvature(self, z: Tensor) -> Tensor:
+        return probit_curvature(z)
+
+
+class SplitLogitLikelihood(SplitPairwiseLikelihood, PairwiseLogitLikelihood):
+    r"""Logistic (Bradley-Terry) likelihood with noise scale ``1`` for primary and
+    ``beta`` for simulated comparisons: ``P = sigmoid((g_i - g_j) / s_l)``. With no
+    simulated comparisons it is BoTorch's
+    :class:`~botorch.models.likelihoods.pairwise.PairwiseLogitLikelihood` without its
+    clamp of ``|logit| <= 8`` in ``p`` and ``log_p``. Arguments as
+    :class:`SplitPairwiseLikelihood`.
+    """
+
+    link_scale = 1.0
+
+    def link_cdf(self, z: Tensor) -> Tensor:
+        return torch.sigmoid(z)
+
+    def link_log_cdf(self, z: Tensor) -> Tensor:
+        return torch.nn.functional.logsigmoid(z)
+
+    def link_hazard(self, z: Tensor) -> Tensor:
+        return torch.sigmoid(-z)
+
+    def link_curvature(self, z: Tensor) -> Tensor:
+        return torch.sigmoid(z) * torch.sigmoid(-z)
+
 
 
 def pairwise_outer_sum(weight: Tensor, D: Tensor) -> Tensor:
@@ -294,11 +377,11 @@ def comparison_indices(D: Tensor) -> tuple[Tensor, Tensor]:
     return D.argmax(dim=-1), D.argmin(dim=-1)
 
 
-def _beta_param(module: SplitProbitLikelihood) -> Tensor:
+def _beta_param(module: SplitPairwiseLikelihood) -> Tensor:
     return module.beta
 
 
-def _beta_closure(module: SplitProbitLikelihood, value: Tensor) -> None:
+def _beta_closure(module: SplitPairwiseLikelihood, value: Tensor) -> None:
     # BoTorch's fit retries set parameters to prior samples; keep them admissible
     lower = module.raw_beta_constraint.lower_bound.item()
     module.beta = value.clamp_min(lower + 1e-6)

@@ -27,6 +27,7 @@ from typing import Any
 import torch
 from botorch.exceptions.errors import UnsupportedError
 from botorch.exceptions.warnings import InputDataWarning
+from botorch.models.likelihoods.pairwise import PairwiseLikelihood, PairwiseLogitLikelihood, PairwiseProbitLikelihood
 from botorch.models.pairwise_gp import PairwiseGP, _check_strict_input, _scaled_psd_safe_cholesky
 from botorch.models.transforms.input import InputTransform
 from botorch.utils.datasets import RankingDataset
@@ -39,7 +40,7 @@ from linear_operator.operators import RootLinearOperator
 from torch import Tensor
 
 from botorch_pkpbo.laplace import LaplaceCovarianceLinearOperator, attach_implicit_gradient, find_map_utility
-from botorch_pkpbo.likelihoods import SplitProbitLikelihood
+from botorch_pkpbo.likelihoods import SplitLogitLikelihood, SplitPairwiseLikelihood, SplitProbitLikelihood
 from botorch_pkpbo.utility_prior import UtilityPrior
 from botorch_pkpbo.validation import (
     check_comparisons,
@@ -47,6 +48,41 @@ from botorch_pkpbo.validation import (
     check_datapoints,
     check_simulated_mask,
 )
+
+
+def split_likelihood(
+    likelihood: PairwiseLikelihood | None, beta: float = 10.0, learn_beta: bool = False,
+    beta_prior: Prior | None = None,
+) -> SplitPairwiseLikelihood:
+    r"""The split likelihood a model uses for the ``likelihood`` a user gave.
+
+    BoTorch's probit and logit likelihoods name a link; the model uses that link for
+    the passenger and the same link scaled by ``beta`` for the simulation.
+
+    Args:
+        likelihood: ``None`` (probit), BoTorch's ``PairwiseProbitLikelihood`` or
+            ``PairwiseLogitLikelihood``, or a :class:`SplitPairwiseLikelihood`.
+        beta: Ratio ``sigma_sim / sigma`` for a likelihood built here.
+        learn_beta: Fit ``beta`` with the kernel, for a likelihood built here.
+        beta_prior: Prior on a learned ``beta``, for a likelihood built here.
+
+    Returns:
+        ``likelihood`` itself if it is split already, else a new split likelihood.
+    """
+    if isinstance(likelihood, SplitPairwiseLikelihood):
+        if beta != 10.0 or learn_beta or beta_prior is not None:
+            raise ValueError("give beta, learn_beta and beta_prior to the likelihood, not to the model, "
+                             "when passing a split likelihood.")
+        return likelihood
+    options = {"beta": beta, "learn_beta": learn_beta, "beta_prior": beta_prior}
+    if likelihood is None or type(likelihood) is PairwiseProbitLikelihood:
+        return SplitProbitLikelihood(**options)
+    if type(likelihood) is PairwiseLogitLikelihood:
+        return SplitLogitLikelihood(**options)
+    raise TypeError(
+        f"likelihood must be BoTorch's PairwiseProbitLikelihood or PairwiseLogitLikelihood, a "
+        f"SplitProbitLikelihood or SplitLogitLikelihood, or None; got {type(likelihood).__name__}."
+    )
 
 
 class PriorInformedPairwiseGP(PairwiseGP):
@@ -67,7 +103,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
         self,
         datapoints: Tensor | None,
         comparisons: Tensor | None,
-        likelihood: SplitProbitLikelihood | None = None,
+        likelihood: PairwiseLikelihood | None = None,
         covar_module: ScaleKernel | None = None,
         input_transform: InputTransform | None = None,
         *,
@@ -88,9 +124,13 @@ class PriorInformedPairwiseGP(PairwiseGP):
                 ``None`` for a prior-only model.
             comparisons: A ``batch_shape x m x 2`` long tensor, winner first, or
                 ``None``.
-            likelihood: A :class:`~botorch_pkpbo.likelihoods.SplitProbitLikelihood`
-                (then ``beta``, ``learn_beta`` and ``beta_prior`` must be left at their
-                defaults), or ``None`` to build one from them.
+            likelihood: The link, with the split of :func:`split_likelihood`:
+                ``None`` or BoTorch's ``PairwiseProbitLikelihood()`` for a
+                :class:`~botorch_pkpbo.likelihoods.SplitProbitLikelihood`, BoTorch's
+                ``PairwiseLogitLikelihood()`` for a
+                :class:`~botorch_pkpbo.likelihoods.SplitLogitLikelihood` (both built
+                from ``beta``, ``learn_beta`` and ``beta_prior``), or one of our split
+                likelihoods (then those three must be left at their defaults).
             simulated: A bool tensor with ``m`` entries (or ``batch_shape x m``),
                 True where a comparison comes from the virtual decision maker.
                 ``None`` means every comparison is primary.
@@ -119,16 +159,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
         # Held outside the module tree until Module.__init__ has run; installed before
         # the first MAP search (PairwiseGP's __init__ ends with one).
         object.__setattr__(self, "_pending_utility_prior", (utility_prior,))
-        if likelihood is None:
-            likelihood = SplitProbitLikelihood(beta=beta, learn_beta=learn_beta, beta_prior=beta_prior)
-        elif not isinstance(likelihood, SplitProbitLikelihood):
-            raise TypeError(
-                f"likelihood must be a SplitProbitLikelihood (or None), got {type(likelihood).__name__}; "
-                "with no simulated comparisons it is BoTorch's probit without the clamp."
-            )
-        elif beta != 10.0 or learn_beta or beta_prior is not None:
-            raise ValueError("give beta, learn_beta and beta_prior to the likelihood, not to the model, "
-                             "when passing a likelihood.")
+        likelihood = split_likelihood(likelihood, beta=beta, learn_beta=learn_beta, beta_prior=beta_prior)
         if comparisons is not None and torch.is_tensor(comparisons) and comparisons.ndim >= 2:
             likelihood.simulated = check_simulated_mask(simulated, comparisons.shape[-2])
         elif simulated is not None:

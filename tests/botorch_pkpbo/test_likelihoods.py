@@ -3,9 +3,17 @@ import math
 import mpmath
 import pytest
 import torch
-from botorch.models.likelihoods.pairwise import PairwiseProbitLikelihood
+from botorch.models.likelihoods.pairwise import PairwiseLogitLikelihood, PairwiseProbitLikelihood
 
-from botorch_pkpbo.likelihoods import SplitProbitLikelihood, inverse_mills_ratio, probit_curvature
+from botorch_pkpbo.likelihoods import (
+    SplitLogitLikelihood,
+    SplitPairwiseLikelihood,
+    SplitProbitLikelihood,
+    inverse_mills_ratio,
+    probit_curvature,
+)
+
+SPLIT_LINKS = (SplitProbitLikelihood, SplitLogitLikelihood)
 
 
 def comparison_matrix(comparisons, n):
@@ -24,14 +32,15 @@ def problem():
 
 
 @pytest.mark.parametrize("spread", [0.5, 4.0, 30.0])
-def test_gradient_and_hessian_match_autograd(problem, spread):
+@pytest.mark.parametrize("link", SPLIT_LINKS)
+def test_gradient_and_hessian_match_autograd(problem, spread, link):
     D, simulated = problem
-    lik = SplitProbitLikelihood(beta=3.0)
+    lik = link(beta=3.0)
     lik.simulated = simulated
     utility = spread * torch.tensor([1.0, -2.0, 0.5, 3.0, -1.0, 2.0], dtype=torch.float64)
-    z = (D @ utility) / (math.sqrt(2) * lik.noise_scale(len(D), utility))
+    z = (D @ utility) / (lik.link_scale * lik.noise_scale(len(D), utility))
     if spread >= 30:
-        assert z.abs().max() > 5  # the regime BoTorch clamps
+        assert z.abs().max() > 8  # the regime BoTorch clamps (probit at 3, logit at 8)
 
     def nll(u):
         return -lik.log_p(u, D).sum()
@@ -61,9 +70,10 @@ def test_hessian_far_in_the_tail_matches_mpmath(problem):
     torch.testing.assert_close(lik.negative_log_gradient_sum(utility, D), grad)
 
 
-def test_batched_gradient_matches_autograd(problem):
+@pytest.mark.parametrize("link", SPLIT_LINKS)
+def test_batched_gradient_matches_autograd(problem, link):
     D, simulated = problem
-    lik = SplitProbitLikelihood(beta=2.0)
+    lik = link(beta=2.0)
     lik.simulated = simulated
     utility = 5 * torch.randn(3, 6, dtype=torch.float64)
     grads = lik.negative_log_gradient_sum(utility, D.expand(3, -1, -1))
@@ -102,6 +112,40 @@ def test_matches_botorch_probit_inside_clamp(problem):
     torch.testing.assert_close(
         ours.negative_log_hessian_sum(utility, D), theirs.negative_log_hessian_sum(utility, D)
     )
+
+
+def test_split_logit_matches_botorch_logit_inside_clamp(problem):
+    D, _ = problem
+    utility = torch.tensor([0.3, -0.8, 0.5, 1.1, -0.4, 0.9], dtype=torch.float64)
+    ours, theirs = SplitLogitLikelihood(), PairwiseLogitLikelihood()
+    assert isinstance(ours, PairwiseLogitLikelihood)
+    torch.testing.assert_close(ours.p(utility, D), theirs.p(utility, D))
+    torch.testing.assert_close(ours.log_p(utility, D), theirs.log_p(utility, D))
+    torch.testing.assert_close(
+        ours.negative_log_gradient_sum(utility, D), theirs.negative_log_gradient_sum(utility, D)
+    )
+    torch.testing.assert_close(
+        ours.negative_log_hessian_sum(utility, D), theirs.negative_log_hessian_sum(utility, D)
+    )
+
+
+def test_split_logit_is_the_logistic_closed_form_and_does_not_saturate():
+    D = comparison_matrix(torch.tensor([[0, 1], [1, 0]]), 2)
+    lik = SplitLogitLikelihood(beta=4.0)
+    lik.simulated = torch.tensor([False, True])
+    utility = torch.tensor([20.0, 0.0], dtype=torch.float64)  # BoTorch clamps the logit at 8
+    expected = torch.tensor([-math.log1p(math.exp(-20.0)), -math.log1p(math.exp(20.0 / 4.0))], dtype=torch.float64)
+    torch.testing.assert_close(lik.log_p(utility, D), expected, rtol=1e-12, atol=0)
+    far = [lik.log_p(torch.tensor([d, 0.0], dtype=torch.float64), D)[1].item() for d in (10.0, 40.0, 80.0)]
+    assert far[0] > far[1] > far[2]  # a contradicted comparison keeps costing
+
+
+@pytest.mark.parametrize("link", SPLIT_LINKS)
+def test_both_links_are_split_likelihoods_of_botorch_kind(link):
+    botorch_kind = PairwiseProbitLikelihood if link is SplitProbitLikelihood else PairwiseLogitLikelihood
+    lik = link(beta=2.0, learn_beta=True)
+    assert isinstance(lik, SplitPairwiseLikelihood) and isinstance(lik, botorch_kind)
+    assert lik.beta.item() == pytest.approx(2.0) and lik.raw_beta.requires_grad
 
 
 def test_simulated_comparisons_use_beta(problem):

@@ -17,7 +17,13 @@ from botorch.optim import optimize_acqf
 from botorch.utils.containers import DenseContainer, SliceContainer
 from botorch.utils.datasets import RankingDataset
 
-from botorch_pkpbo import OUTPUTSCALE_PRIORS, PriorInformedPairwiseGP, SplitProbitLikelihood, default_covar_module
+from botorch_pkpbo import (
+    OUTPUTSCALE_PRIORS,
+    PriorInformedPairwiseGP,
+    SplitLogitLikelihood,
+    SplitProbitLikelihood,
+    default_covar_module,
+)
 
 from .helpers import random_problem
 
@@ -258,17 +264,60 @@ def test_prior_only_model_predicts():
 
 
 def test_pairwise_gp_signature_likelihood_by_position_and_keyword():
-    from botorch.models.likelihoods.pairwise import PairwiseProbitLikelihood
+    from botorch.models.likelihoods.pairwise import PairwiseLogitLikelihood, PairwiseProbitLikelihood
+    from gpytorch.likelihoods import GaussianLikelihood
 
     X, C = random_problem(seed=3)[:2]
     for model in (PriorInformedPairwiseGP(X, C, likelihood=None), PriorInformedPairwiseGP(X, C, None, None, None)):
         assert isinstance(model.likelihood, SplitProbitLikelihood)
     given = SplitProbitLikelihood(beta=3.0)
     assert PriorInformedPairwiseGP(X, C, given).likelihood is given
-    with pytest.raises(TypeError, match="SplitProbitLikelihood"):
-        PriorInformedPairwiseGP(X, C, PairwiseProbitLikelihood())
+    built = PriorInformedPairwiseGP(X, C, PairwiseProbitLikelihood(), beta=4.0)
+    assert isinstance(built.likelihood, SplitProbitLikelihood) and built.likelihood.beta.item() == 4.0
+    assert isinstance(PriorInformedPairwiseGP(X, C, PairwiseLogitLikelihood()).likelihood, SplitLogitLikelihood)
+    with pytest.raises(TypeError, match="PairwiseLogitLikelihood"):
+        PriorInformedPairwiseGP(X, C, GaussianLikelihood())
     with pytest.raises(ValueError, match="to the likelihood"):
         PriorInformedPairwiseGP(X, C, given, beta=4.0)
+
+
+def max_abs_logit(model):
+    return (model.D @ model.utility.unsqueeze(-1)).abs().max().item()
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("with_beta_one", [False, True])
+def test_logit_equals_pairwise_gp_with_logit_where_clamp_inactive(seed, with_beta_one):
+    from botorch.models.likelihoods.pairwise import PairwiseLogitLikelihood
+
+    X, C, _ = random_problem(n=15, d=3, m=25, seed=seed)
+    g = torch.Generator().manual_seed(seed)
+    lengthscale = 0.3 + torch.rand(3, generator=g, dtype=torch.float64)
+    outputscale = 0.2 + 0.8 * torch.rand((), generator=g, dtype=torch.float64)
+    theirs = PairwiseGP(X, C, likelihood=PairwiseLogitLikelihood())
+    kwargs = {"simulated": torch.rand(len(C), generator=g) < 0.5, "beta": 1.0} if with_beta_one else {}
+    ours = PriorInformedPairwiseGP(X, C, PairwiseLogitLikelihood(), covar_module=copy.deepcopy(theirs.covar_module),
+                                   **kwargs)
+    set_hypers(theirs, lengthscale, outputscale)
+    set_hypers(ours, lengthscale, outputscale)
+    assert max_abs_logit(ours) < 8
+    assert_same_posterior(theirs, ours, torch.rand(7, 3, dtype=torch.float64))
+    for model in (theirs, ours):
+        model.train()
+    evidence = [PairwiseLaplaceMarginalLogLikelihood(m.likelihood, m)(m(X), C).item() for m in (theirs, ours)]
+    assert evidence[0] == pytest.approx(evidence[1], rel=1e-7)
+
+
+def test_logit_simulated_comparisons_count_less_with_larger_beta():
+    X, C, _ = random_problem(n=12, d=2, m=20, seed=5)
+    from botorch.models.likelihoods.pairwise import PairwiseLogitLikelihood
+
+    sim = torch.arange(len(C)) % 2 == 0
+    spans = []
+    for beta in (1.0, 10.0, 1000.0):
+        model = PriorInformedPairwiseGP(X, C, PairwiseLogitLikelihood(), simulated=sim, beta=beta)
+        spans.append((model.utility.max() - model.utility.min()).item())
+    assert spans[0] > spans[1] > spans[2]
 
 
 def test_float32_data_fit():

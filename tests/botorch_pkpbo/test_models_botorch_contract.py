@@ -4,8 +4,8 @@ r"""The behaviour BoTorch's own ``PairwiseGP`` tests ask of a preference model, 
 Each test runs on both classes: BoTorch's model is the reference, so a check that
 fails for ours while it passes for BoTorch's is a drop-in gap. The intended
 differences are tested as differences (``INTENDED`` below, also listed in
-``docs/methods.rst``): our likelihood is the split probit without BoTorch's z-clamp
-(a logit likelihood is refused), the outputscale prior is log-normal, and
+``docs/methods.rst``): BoTorch's probit and logit likelihoods are taken as
+the split likelihood of their link, without BoTorch's clamps, the outputscale prior is log-normal, and
 comparisons that consolidation would turn into ``(i, i)`` raise instead of being
 merged silently.
 """
@@ -41,7 +41,7 @@ from gpytorch.means import ConstantMean
 from gpytorch.priors import GammaPrior, LogNormalPrior, SmoothedBoxPrior
 from torch.distributions import Bernoulli
 
-from botorch_pkpbo import PriorInformedPairwiseGP, SplitProbitLikelihood
+from botorch_pkpbo import PriorInformedPairwiseGP, SplitLogitLikelihood, SplitProbitLikelihood
 
 CLASSES = (PairwiseGP, PriorInformedPairwiseGP)
 BATCH_SHAPES = (torch.Size(), torch.Size([2]))
@@ -49,7 +49,8 @@ DTYPES = (torch.float32, torch.float64)
 
 #: What ours does on purpose where BoTorch's tests expect BoTorch's behaviour.
 INTENDED = {
-    "likelihood": "SplitProbitLikelihood only (probit without the |z| <= 3 clamp); a logit likelihood is refused",
+    "likelihood": "BoTorch's probit or logit likelihood is used as our split likelihood of that link, "
+                  "without BoTorch's clamps (|z| <= 3, |logit| <= 8)",
     "outputscale_prior": "LogNormalPrior(log 4, 0.5) on [0.005, 50] instead of SmoothedBoxPrior(0.01, 100)",
     "consolidation": "comparisons that merging would turn into (i, i) raise ValueError",
 }
@@ -98,16 +99,19 @@ def test_likelihood_by_keyword_position_and_none(cls):
         assert model.posterior(torch.rand(3, 2, dtype=X.dtype)).mean.shape == (3, 1)
 
 
-def test_logit_likelihood_is_an_intended_difference():
+@pytest.mark.parametrize("botorch_likelihood", [PairwiseProbitLikelihood, PairwiseLogitLikelihood])
+def test_botorch_likelihoods_are_taken_as_their_split(botorch_likelihood):
     X, C = mini_data(torch.Size())
-    PairwiseGP(X, C, likelihood=PairwiseLogitLikelihood())
-    with pytest.raises(TypeError, match="SplitProbitLikelihood"):
-        PriorInformedPairwiseGP(X, C, likelihood=PairwiseLogitLikelihood())
+    theirs = PairwiseGP(X, C, likelihood=botorch_likelihood())
+    ours = PriorInformedPairwiseGP(X, C, likelihood=botorch_likelihood())
+    assert isinstance(ours.likelihood, botorch_likelihood) and isinstance(theirs.likelihood, botorch_likelihood)
+    assert isinstance(ours.likelihood, (SplitProbitLikelihood, SplitLogitLikelihood))
 
 
-def test_fit_and_posterior_shapes(case):
+@pytest.mark.parametrize("botorch_likelihood", [PairwiseProbitLikelihood, PairwiseLogitLikelihood])
+def test_fit_and_posterior_shapes(case, botorch_likelihood):
     cls, batch_shape, dtype, X, C = case
-    model = cls(X, C, likelihood=probit(cls))
+    model = cls(X, C, likelihood=botorch_likelihood())
     mll = PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model).to(dtype=dtype)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", category=OptimizationWarning)
