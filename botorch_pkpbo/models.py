@@ -437,20 +437,44 @@ class PriorInformedPairwiseGP(PairwiseGP):
 
     @classmethod
     def construct_inputs(
-        cls, training_data: RankingDataset, simulated: Tensor | None = None
-    ) -> dict[str, Tensor]:
+        cls,
+        training_data: RankingDataset,
+        simulated: Tensor | None = None,
+        simulated_datapoints: Tensor | None = None,
+        simulated_comparisons: Tensor | None = None,
+        **model_options: Any,
+    ) -> dict[str, Any]:
         r"""Model keyword arguments from a BoTorch ``RankingDataset``.
+
+        This is how Ax's ``Surrogate`` builds the model: its ``ModelConfig``'s
+        ``model_options`` arrive here. A dataset from Ax holds the passenger's
+        comparisons only, so the virtual decision maker's are given as
+        ``simulated_datapoints`` / ``simulated_comparisons`` and merged in (see
+        :meth:`from_comparison_sets`); the mask is then built here.
 
         Args:
             training_data: A ``RankingDataset`` of datapoints and rankings.
-            simulated: Optional bool mask over the dataset's comparisons.
+            simulated: Optional bool mask over the dataset's comparisons (when the
+                dataset holds both kinds already).
+            simulated_datapoints: ``n_sim x d`` datapoints of the virtual DM, in the
+                space the dataset's datapoints are in.
+            simulated_comparisons: ``m_sim x 2`` comparisons into those, winner first.
+            **model_options: Other constructor arguments (``beta``, ``learn_beta``,
+                ``utility_prior``, ...), passed through.
 
         Returns:
-            A dict with ``datapoints``, ``comparisons`` and ``simulated``.
+            A dict with ``datapoints``, ``comparisons``, ``simulated`` and the options.
         """
         inputs = super().construct_inputs(training_data)
-        inputs["simulated"] = simulated
-        return inputs
+        if (simulated_datapoints is None) != (simulated_comparisons is None):
+            raise ValueError("give simulated_datapoints and simulated_comparisons together.")
+        if simulated_datapoints is not None:
+            if simulated is not None:
+                raise ValueError("give either a mask over the dataset or simulated comparisons to merge, not both.")
+            datapoints, comparisons, simulated = merge_comparison_sets(
+                inputs["datapoints"], inputs["comparisons"], simulated_datapoints, simulated_comparisons)
+            inputs.update(datapoints=datapoints, comparisons=comparisons)
+        return {**inputs, "simulated": simulated, **model_options}
 
     @classmethod
     def from_comparison_sets(
@@ -476,27 +500,40 @@ class PriorInformedPairwiseGP(PairwiseGP):
         Returns:
             A ``PriorInformedPairwiseGP`` with the primary comparisons first.
         """
-        for X, C in ((datapoints, comparisons), (simulated_datapoints, simulated_comparisons)):
-            check_datapoints(X)
-            check_comparisons(C, X.shape[-2], torch.Size())
-        if datapoints.shape[-1] != simulated_datapoints.shape[-1]:
-            raise ValueError(
-                f"primary datapoints have d={datapoints.shape[-1]} but simulated ones "
-                f"have d={simulated_datapoints.shape[-1]}."
-            )
-        stacked = torch.cat([datapoints, simulated_datapoints.to(datapoints)], dim=-2)
-        unique, inverse = torch.unique(stacked, dim=0, return_inverse=True)
-        n = datapoints.shape[-2]
-        all_comparisons = torch.cat(
-            [inverse[comparisons.long()], inverse[simulated_comparisons.long() + n]], dim=0
+        X, C, mask = merge_comparison_sets(datapoints, comparisons, simulated_datapoints, simulated_comparisons)
+        return cls(X, C, simulated=mask, **kwargs)
+
+
+def merge_comparison_sets(
+    datapoints: Tensor, comparisons: Tensor, simulated_datapoints: Tensor, simulated_comparisons: Tensor,
+) -> tuple[Tensor, Tensor, Tensor]:
+    r"""One data set from a primary and a simulated one, identical points merged.
+
+    Args:
+        datapoints: ``n x d`` primary datapoints (may have ``n = 0``).
+        comparisons: ``m x 2`` primary comparisons into ``datapoints``.
+        simulated_datapoints: ``n_sim x d`` datapoints of the virtual DM.
+        simulated_comparisons: ``m_sim x 2`` comparisons into those.
+
+    Returns:
+        ``(datapoints, comparisons, simulated)``: the unique points, the primary
+        comparisons first and then the simulated ones, and the ``m + m_sim`` mask.
+    """
+    for X, C in ((datapoints, comparisons), (simulated_datapoints, simulated_comparisons)):
+        check_datapoints(X)
+        check_comparisons(C, X.shape[-2], torch.Size())
+    if datapoints.shape[-1] != simulated_datapoints.shape[-1]:
+        raise ValueError(
+            f"primary datapoints have d={datapoints.shape[-1]} but simulated ones "
+            f"have d={simulated_datapoints.shape[-1]}."
         )
-        mask = torch.cat(
-            [
-                torch.zeros(len(comparisons), dtype=torch.bool),
-                torch.ones(len(simulated_comparisons), dtype=torch.bool),
-            ]
-        )
-        return cls(unique, all_comparisons, simulated=mask, **kwargs)
+    stacked = torch.cat([datapoints, simulated_datapoints.to(datapoints)], dim=-2)
+    unique, inverse = torch.unique(stacked, dim=0, return_inverse=True)
+    n = datapoints.shape[-2]
+    all_comparisons = torch.cat([inverse[comparisons.long()], inverse[simulated_comparisons.long() + n]], dim=0)
+    mask = torch.cat([torch.zeros(len(comparisons), dtype=torch.bool),
+                      torch.ones(len(simulated_comparisons), dtype=torch.bool)])
+    return unique, all_comparisons, mask
 
 
 def _default_xtol(dtype: torch.dtype) -> float:

@@ -220,6 +220,19 @@ def test_construct_inputs_from_ranking_dataset():
     model = PriorInformedPairwiseGP(**inputs)
     assert torch.equal(model.simulated, mask)
     assert model.comparisons.tolist() == PairwiseGP.construct_inputs(dataset)["comparisons"].tolist()
+    sim_X, sim_C = torch.rand(4, 2, dtype=torch.float64), torch.tensor([[0, 1], [2, 3]])
+    merged = PriorInformedPairwiseGP.construct_inputs(
+        dataset, simulated_datapoints=sim_X, simulated_comparisons=sim_C, beta=3.0)  # as Ax's model_options
+    built = PriorInformedPairwiseGP(**merged)
+    expected = PriorInformedPairwiseGP.from_comparison_sets(
+        values, PairwiseGP.construct_inputs(dataset)["comparisons"], sim_X, sim_C, beta=3.0)
+    assert built.simulated.tolist() == [False] * 3 + [True] * 2 and built.likelihood.beta.item() == 3.0
+    assert torch.equal(built.datapoints, expected.datapoints) and torch.equal(built.comparisons, expected.comparisons)
+    with pytest.raises(ValueError, match="together"):
+        PriorInformedPairwiseGP.construct_inputs(dataset, simulated_datapoints=sim_X)
+    with pytest.raises(ValueError, match="not both"):
+        PriorInformedPairwiseGP.construct_inputs(dataset, simulated=mask, simulated_datapoints=sim_X,
+                                                 simulated_comparisons=sim_C)
 
 
 def test_state_dict_round_trip():

@@ -36,3 +36,42 @@ def test_full_pipeline_fast():
 def test_passenger_session_fast():
     out = run_example("passenger_session.py", "--fast")
     assert "reopened with 2 answers; the pending pair is unchanged" in out
+
+
+def load_example(name):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_ax_builds_our_model_with_the_simulated_comparisons_and_generates_a_pair():
+    import numpy as np
+
+    ex = load_example("ax_preference")
+    prior = ex.virtual_dm_prior(points_per_dim=3)
+    experiment = ex.preference_experiment()
+    thetas = np.array([[0.5, 0.5, -2.5], [-2.0, -1.0, 0.0]])
+    ex.ask_passenger(experiment, thetas)
+    model_adapter = ex.adapter(experiment, prior)
+    (model,) = model_adapter.generator.surrogate.model.models
+    assert isinstance(model, ex.PriorInformedPairwiseGP)
+    assert int(model.simulated.sum()) == len(prior.comparisons) and int((~model.simulated).sum()) == 1
+    winner, loser = model.comparisons[~model.simulated][0]
+    preferred = thetas[int(ex.utility(thetas[1]) > ex.utility(thetas[0]))]
+    np.testing.assert_allclose(model.datapoints[winner].numpy(), preferred)
+    assert not np.allclose(model.datapoints[loser].numpy(), preferred)
+    pair = ex.next_thetas(model_adapter)
+    assert pair.shape == (2, 3) and ((pair >= ex.LOWER) & (pair <= ex.UPPER)).all()
+
+
+def test_ax_example_runs_and_the_prior_helps(tmp_path):
+    output = tmp_path / "ax.csv"
+    out = run_example("ax_preference.py", "--answers", "4", "--output", str(output))
+    assert "simple regret per answer (Ax + qEUBO)" in out
+    rows = pd.read_csv(output)
+    assert set(rows.method) == {"pk_pbo", "standard_pbo"} and len(rows) == 8
+    at_last = rows[rows.answer == 4].set_index("method").simple_regret
+    assert at_last["pk_pbo"] < at_last["standard_pbo"]  # the virtual DM's optimum lies near the passenger's
