@@ -26,9 +26,18 @@ from pathlib import Path
 from botorch_pkpbo.session import PreferenceSession
 
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_cli.json"
-HELPS = (["--help"], ["bank", "build", "--help"], ["prior", "build", "--help"], ["session", "new", "--help"],
-         ["session", "ask", "--help"], ["session", "answer", "--help"], ["serve", "--help"],
-         ["experiment", "--help"], ["scorecard", "--help"], ["demo", "--help"])
+HELPS = (
+    ["--help"],
+    ["bank", "build", "--help"],
+    ["prior", "build", "--help"],
+    ["session", "new", "--help"],
+    ["session", "ask", "--help"],
+    ["session", "answer", "--help"],
+    ["serve", "--help"],
+    ["experiment", "--help"],
+    ["scorecard", "--help"],
+    ["demo", "--help"],
+)
 
 
 def seconds(args: list[str]) -> float:
@@ -70,13 +79,19 @@ def main() -> None:
         answer = answer_seconds(pending, Path(tmp), args.repeats)
         status = median_seconds([*pkpbo, "session", "status", str(pending)], args.repeats)
     result = {
-        "load_average_1min_at_start": load, "cpu_count": os.cpu_count(), "repeats": args.repeats,
+        "load_average_1min_at_start": load,
+        "cpu_count": os.cpu_count(),
+        "repeats": args.repeats,
         "python_startup_median_s": baseline,
-        "help_median_s": helps, "help_max_median_s": max(helps.values()),
+        "help_median_s": helps,
+        "help_max_median_s": max(helps.values()),
         "session_answer_median_s": answer,
         "session_status_median_s": status,  # reference: a command that opens the model (torch)
-        "ratio_to_python_startup": {**{k: v / baseline for k, v in helps.items()}, "session answer": answer / baseline,
-                                    "session status": status / baseline},
+        "ratio_to_python_startup": {
+            **{k: v / baseline for k, v in helps.items()},
+            "session answer": answer / baseline,
+            "session status": status / baseline,
+        },
     }
     args.output.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result, indent=2))

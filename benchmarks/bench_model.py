@@ -14,9 +14,11 @@ iteration adds one comparison:
 * ``ours_from_scratch``: a new ``PriorInformedPairwiseGP`` on all data.
 
 Scale cases (``--scale``, default 600 points / 300 comparisons and 2000 / 3000): random
-pairs, half of them simulated for ours, each model built and fitted from scratch with
-``fit_gpytorch_mll``; construction and fit timed apart, with the fit's L-BFGS-B
-iteration count. ``torch.set_num_threads(1)``: on a
+pairs, half of them simulated for ours (``ours_from_scratch``) and, like for like, none
+(``ours_all_primary``), each model built and fitted from scratch with
+``fit_gpytorch_mll``; construction and fit timed apart, with the fit's evaluation
+count, and the posterior's quality: the Laplace evidence per comparison and the
+Kendall tau of the MAP utilities against the true utility and against PairwiseGP's. ``torch.set_num_threads(1)``: on a
 2-core machine the default thread count made PairwiseGP fits about 50x slower.
 Medians over repeats; ratios are against PairwiseGP measured in the same run.
 
@@ -30,14 +32,15 @@ import json
 import statistics
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import torch
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import PairwiseGP
 from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
 from botorch.models.transforms.input import Normalize
+from scipy.stats import kendalltau
 from tqdm import tqdm
 
 from botorch_pkpbo import PriorInformedPairwiseGP
@@ -47,6 +50,16 @@ from botorch_pkpbo.prior_data import PriorData, grid, select_pairs
 D = 5
 BOUNDS = torch.tensor([[0.0] * D, [1.0] * D], dtype=torch.float64)
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_model.json"
+
+
+def counting_calls(function: Callable, calls: list[int]) -> Callable:
+    r"""``function``, appending to ``calls`` at every call (the fit's evaluations)."""
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return function(*args, **kwargs)
+
+    return counted
 
 
 def utility(X: torch.Tensor) -> torch.Tensor:
@@ -127,26 +140,53 @@ def scale_case(n_points: int, n_comparisons: int, seed: int) -> dict[str, dict[s
     builders = {
         "pairwisegp": lambda: PairwiseGP(X, C, input_transform=Normalize(D, bounds=BOUNDS)),
         "ours_from_scratch": lambda: PriorInformedPairwiseGP(
-            X, C, simulated=simulated, input_transform=Normalize(D, bounds=BOUNDS)),
+            X, C, simulated=simulated, input_transform=Normalize(D, bounds=BOUNDS)
+        ),
+        # the same data and likelihood as PairwiseGP's: the like-for-like quality check
+        "ours_all_primary": lambda: PriorInformedPairwiseGP(X, C, input_transform=Normalize(D, bounds=BOUNDS)),
     }
-    out = {}
+    out: dict = {}
+    utilities = {}
     for name, build in builders.items():
         start = time.perf_counter()
         model = build()
         built = time.perf_counter()
         mll = PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model)
-        evaluations = []
-        forward = mll.forward
-        mll.forward = lambda *args, **kwargs: (evaluations.append(1), forward(*args, **kwargs))[1]
+        evaluations: list[int] = []
+        mll.forward = counting_calls(mll.forward, evaluations)
         fit_gpytorch_mll(mll)
-        out[name] = {"construct_s": built - start, "fit_s": time.perf_counter() - built,
-                     "fit_evaluations": len(evaluations),
-                     "outputscale": float(model.covar_module.outputscale)}
+        fitted = time.perf_counter()
+        out[name] = {
+            "construct_s": built - start,
+            "fit_s": fitted - built,
+            "fit_evaluations": len(evaluations),
+            "outputscale": float(model.covar_module.outputscale),
+            **posterior_quality(model, mll, X, C),
+        }
+        utilities[name] = model.utility.detach().numpy()
+    for name in ("ours_from_scratch", "ours_all_primary"):
+        out[name]["kendall_tau_vs_pairwisegp"] = float(kendalltau(utilities[name], utilities["pairwisegp"]).statistic)
     out["ratio_construct"] = out["ours_from_scratch"]["construct_s"] / out["pairwisegp"]["construct_s"]
-    out["ratio_construct_plus_fit"] = (
-        (out["ours_from_scratch"]["construct_s"] + out["ours_from_scratch"]["fit_s"])
-        / (out["pairwisegp"]["construct_s"] + out["pairwisegp"]["fit_s"]))
+    total = {name: out[name]["construct_s"] + out[name]["fit_s"] for name in builders}
+    out["ratio_construct_plus_fit"] = total["ours_from_scratch"] / total["pairwisegp"]
+    out["ratio_construct_plus_fit_all_primary"] = total["ours_all_primary"] / total["pairwisegp"]
     return out
+
+
+def posterior_quality(
+    model: PairwiseGP, mll: PairwiseLaplaceMarginalLogLikelihood, X: torch.Tensor, C: torch.Tensor
+) -> dict[str, float]:
+    r"""The fitted model's Laplace evidence per comparison, and the Kendall tau of its MAP
+    utilities against the true utility of the (consolidated) datapoints."""
+    model.train()
+    with torch.no_grad():
+        evidence = float(mll(model(model.datapoints), model.comparisons)) / C.shape[-2]
+    truth = utility(model.datapoints).numpy()
+    model.eval()
+    return {
+        "evidence_per_comparison": evidence,
+        "kendall_tau_vs_truth": float(kendalltau(model.utility.detach().numpy(), truth).statistic),
+    }
 
 
 def main() -> None:
@@ -154,8 +194,9 @@ def main() -> None:
     parser.add_argument("--primary", type=int, nargs="+", default=[2, 50, 100])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="2 repeats, no scale cases")
-    parser.add_argument("--scale", default="600x300,2000x3000",
-                        help="scale cases POINTSxCOMPARISONS, comma-separated ('' for none)")
+    parser.add_argument(
+        "--scale", default="600x300,2000x3000", help="scale cases POINTSxCOMPARISONS, comma-separated ('' for none)"
+    )
     parser.add_argument("--output", type=Path, default=RESULTS)
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -176,18 +217,20 @@ def main() -> None:
         "ours_from_scratch_median_s": medians["ours_from_scratch"],
         "ratio": medians["ours"] / medians["pairwisegp"],
         "from_scratch_ratio": medians["ours_from_scratch"] / medians["pairwisegp"],
-        "per_primary_count_median_s": {
-            p: {k: statistics.median(v) for k, v in d.items()} for p, d in per_case.items()
-        },
+        "per_primary_count_median_s": {p: {k: statistics.median(v) for k, v in d.items()} for p, d in per_case.items()},
         "settings": {
-            "dim": D, "simulated_comparisons": 3**D, "primary_comparisons": args.primary,
-            "repeats": repeats, "num_restarts": 8, "raw_samples": 256, "torch_threads": 1,
+            "dim": D,
+            "simulated_comparisons": 3**D,
+            "primary_comparisons": args.primary,
+            "repeats": repeats,
+            "num_restarts": 8,
+            "raw_samples": 256,
+            "torch_threads": 1,
             "torch": torch.__version__,
         },
     }
     scale = [] if args.quick or not args.scale else [tuple(map(int, c.split("x"))) for c in args.scale.split(",")]
-    result["scale_cases"] = {f"{n}x{m}": scale_case(n, m, seed=0)
-                             for n, m in tqdm(scale, desc="scale cases")}
+    result["scale_cases"] = {f"{n}x{m}": scale_case(n, m, seed=0) for n, m in tqdm(scale, desc="scale cases")}
     print(json.dumps(result, indent=2))
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(result, indent=2) + "\n")

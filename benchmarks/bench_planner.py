@@ -68,16 +68,23 @@ def full_laps(planner: LapPlanner, thetas: np.ndarray) -> dict:
         else:
             deviation.append(abs(lap.lap_time_s / lap.trapezoidal_lap_time() - 1))
     return {
-        "n_thetas": len(thetas), "median_solve_s": statistics.median(times),
-        "p90_solve_s": float(np.percentile(times, 90)), "median_iterations": statistics.median(iterations),
-        "failures": len(failures), "failed": failures,
+        "n_thetas": len(thetas),
+        "median_solve_s": statistics.median(times),
+        "p90_solve_s": float(np.percentile(times, 90)),
+        "median_iterations": statistics.median(iterations),
+        "failures": len(failures),
+        "failed": failures,
         "max_euler_vs_trapezoid_deviation": max(deviation) if deviation else None,
     }
 
 
 #: The lap solvers compared: ``name -> (derivatives, linear_solver)``; the first is the
 #: previous releases', the last the default.
-LAP_SOLVERS = {"symbolic": ("symbolic", "mumps"), "compiled": ("compiled", "mumps"), "compiled_ldl": ("compiled", "ldl")}
+LAP_SOLVERS = {
+    "symbolic": ("symbolic", "mumps"),
+    "compiled": ("compiled", "mumps"),
+    "compiled_ldl": ("compiled", "ldl"),
+}
 
 
 def _lap_solvers(track: Track, step_m: float) -> dict[str, tuple[LapOCP, NLPSolver, float]]:
@@ -110,12 +117,20 @@ def cold_against_previous(track: Track, step_m: float, thetas: np.ndarray) -> di
             iterations[name].append(stats["iter_count"])
             failures[name] += not stats["success"]
             objectives[name].append(float(result["f"][0]))
-    out = {name: {"median_solve_s": statistics.median(times[name]), "median_iterations": statistics.median(iterations[name]),
-                  "failures": failures[name], "nlp_build_s": solvers[name][2]} for name in solvers}
+    out = {
+        name: {
+            "median_solve_s": statistics.median(times[name]),
+            "median_iterations": statistics.median(iterations[name]),
+            "failures": failures[name],
+            "nlp_build_s": solvers[name][2],
+        }
+        for name in solvers
+    }
     for name in list(solvers)[1:]:
         out[name]["over_symbolic"] = out[name]["median_solve_s"] / out["symbolic"]["median_solve_s"]
-        out[name]["max_objective_difference"] = float(np.max(np.abs(
-            np.array(objectives[name]) / np.array(objectives["symbolic"]) - 1)))
+        out[name]["max_objective_difference"] = float(
+            np.max(np.abs(np.array(objectives[name]) / np.array(objectives["symbolic"]) - 1))
+        )
     out["compiled_ldl"]["over_compiled"] = out["compiled_ldl"]["median_solve_s"] / out["compiled"]["median_solve_s"]
     out["compiled_ldl"]["iterations_equal_to_compiled"] = iterations["compiled_ldl"] == iterations["compiled"]
     return out
@@ -147,28 +162,37 @@ def warm_starts(planner: LapPlanner, pairs: int, fraction: float = 1.0, seed: in
         cold = planner.solve(neighbour, allow_failure=True)
         warm = planner.solve(neighbour, allow_failure=True, warm_start=start)
         began = time.perf_counter()
-        _, stats = previous_solver.solve(start.solution.x, neighbour, ocp.lbx, ocp.ubx, ocp.lbg, ocp.ubg,
-                                         start.solution.lam_x, start.solution.lam_g)
+        _, stats = previous_solver.solve(
+            start.solution.x, neighbour, ocp.lbx, ocp.ubx, ocp.lbg, ocp.ubg, start.solution.lam_x, start.solution.lam_g
+        )
         previous_s = time.perf_counter() - began
         if not (start.success and cold.success and warm.success and stats["success"]):
             failures += 1
             continue
         not_warm += int(not warm.warm_started)
-        for name, seconds, count in (("cold", cold.solve_time_s, cold.iterations),
-                                     ("warm", warm.solve_time_s, warm.iterations),
-                                     ("previous", previous_s, stats["iter_count"])):
+        for name, seconds, count in (
+            ("cold", cold.solve_time_s, cold.iterations),
+            ("warm", warm.solve_time_s, warm.iterations),
+            ("previous", previous_s, stats["iter_count"]),
+        ):
             times[name].append(seconds)
             iterations[name].append(count)
         differences.append(abs(warm.lap_time_s - cold.lap_time_s) / cold.lap_time_s)
     medians = {name: statistics.median(values) for name, values in times.items()}
-    return {"pairs": pairs, "grid_steps": fraction, "failures": failures, "warm_solves_redone_cold": not_warm,
-            "cold_median_s": medians["cold"], "warm_median_s": medians["warm"],
-            "warm_over_cold": medians["warm"] / medians["cold"],
-            "previous_warm_over_cold": medians["previous"] / medians["cold"],
-            "cold_iterations_median": statistics.median(iterations["cold"]),
-            "warm_iterations_median": statistics.median(iterations["warm"]),
-            "previous_warm_iterations_median": statistics.median(iterations["previous"]),
-            "max_lap_time_difference": max(differences)}
+    return {
+        "pairs": pairs,
+        "grid_steps": fraction,
+        "failures": failures,
+        "warm_solves_redone_cold": not_warm,
+        "cold_median_s": medians["cold"],
+        "warm_median_s": medians["warm"],
+        "warm_over_cold": medians["warm"] / medians["cold"],
+        "previous_warm_over_cold": medians["previous"] / medians["cold"],
+        "cold_iterations_median": statistics.median(iterations["cold"]),
+        "warm_iterations_median": statistics.median(iterations["warm"]),
+        "previous_warm_iterations_median": statistics.median(iterations["previous"]),
+        "max_lap_time_difference": max(differences),
+    }
 
 
 #: Closed-loop configurations: ``name -> (window solver, derivatives)``. ``fatrop_symbolic``
@@ -189,10 +213,16 @@ def closed_loops(track: Track, step_m: float, thetas: np.ndarray) -> dict:
             times.append(time.perf_counter() - start)
             failures += not lap.success
             fallbacks += lap.fallback_windows
-        out[name] = {"median_lap_wall_s": statistics.median(times), "failures": failures,
-                     "fallback_windows": fallbacks, "thetas": len(thetas)}
+        out[name] = {
+            "median_lap_wall_s": statistics.median(times),
+            "failures": failures,
+            "fallback_windows": fallbacks,
+            "thetas": len(thetas),
+        }
     out["fatrop_over_ipopt_ratio"] = out["fatrop"]["median_lap_wall_s"] / out["ipopt"]["median_lap_wall_s"]
-    out["fatrop_over_fatrop_symbolic"] = out["fatrop"]["median_lap_wall_s"] / out["fatrop_symbolic"]["median_lap_wall_s"]
+    out["fatrop_over_fatrop_symbolic"] = (
+        out["fatrop"]["median_lap_wall_s"] / out["fatrop_symbolic"]["median_lap_wall_s"]
+    )
     return out
 
 
@@ -202,8 +232,13 @@ def bank_throughput(track: Track, step_m: float, thetas: np.ndarray, workers: in
         start = time.perf_counter()
         summary = bank.build(thetas, workers=workers)
         elapsed = time.perf_counter() - start
-    return {"workers": workers, "thetas": len(thetas), "wall_s": elapsed,
-            "thetas_per_s": len(thetas) / elapsed, "failures": int((~summary.success).sum())}
+    return {
+        "workers": workers,
+        "thetas": len(thetas),
+        "wall_s": elapsed,
+        "thetas_per_s": len(thetas) / elapsed,
+        "failures": int((~summary.success).sum()),
+    }
 
 
 def bank_warm_chains(track: Track, step_m: float, lines: int, repeats: int = 2, seed: int = 4) -> dict:
@@ -224,11 +259,17 @@ def bank_warm_chains(track: Track, step_m: float, lines: int, repeats: int = 2, 
                 walls[warm].append(time.perf_counter() - start)
                 lap_times[warm] = summary.lap_time_s.to_numpy()
     cold_s, warm_s = statistics.median(walls[False]), statistics.median(walls[True])
-    return {"thetas": len(thetas), "lines": lines, "workers": 2, "repeats": repeats,
-            "cold_thetas_per_s": len(thetas) / cold_s, "warm_thetas_per_s": len(thetas) / warm_s,
-            "warm_over_cold_wall": warm_s / cold_s,
-            "max_lap_time_difference": float(np.nanmax(np.abs(lap_times[True] / lap_times[False] - 1))),
-            "failures": {"cold": int(np.isnan(lap_times[False]).sum()), "warm": int(np.isnan(lap_times[True]).sum())}}
+    return {
+        "thetas": len(thetas),
+        "lines": lines,
+        "workers": 2,
+        "repeats": repeats,
+        "cold_thetas_per_s": len(thetas) / cold_s,
+        "warm_thetas_per_s": len(thetas) / warm_s,
+        "warm_over_cold_wall": warm_s / cold_s,
+        "max_lap_time_difference": float(np.nanmax(np.abs(lap_times[True] / lap_times[False] - 1))),
+        "failures": {"cold": int(np.isnan(lap_times[False]).sum()), "warm": int(np.isnan(lap_times[True]).sum())},
+    }
 
 
 def main() -> None:
@@ -236,8 +277,7 @@ def main() -> None:
     parser.add_argument("--step", type=float, default=5.0)
     parser.add_argument("--random", type=int, default=100)
     parser.add_argument("--warm-pairs", type=int, default=100)
-    parser.add_argument("--warm-distance-pairs", type=int, default=20,
-                        help="pairs per distance of warm_by_distance")
+    parser.add_argument("--warm-distance-pairs", type=int, default=20, help="pairs per distance of warm_by_distance")
     parser.add_argument("--closed-loop-thetas", type=int, default=3)
     parser.add_argument("--bank-thetas", type=int, default=48)
     parser.add_argument("--bank-lines", type=int, default=16, help="grid lines of the warm-chain bank comparison")
@@ -247,14 +287,22 @@ def main() -> None:
     track = Track.handling_course()
     planner = LapPlanner(track, args.step)
     thetas = box_thetas(args.random)
-    result = {"settings": {"step_m": args.step, "track": track.name, "length_m": track.length_m,
-                           "random_thetas": args.random, "horizon_m": 200.0}}
+    result = {
+        "settings": {
+            "step_m": args.step,
+            "track": track.name,
+            "length_m": track.length_m,
+            "random_thetas": args.random,
+            "horizon_m": 200.0,
+        }
+    }
     result["full_lap"] = full_laps(planner, thetas)
     result["cold_vs_previous"] = cold_against_previous(track, args.step, thetas)
     result["warm_start"] = warm_starts(planner, args.warm_pairs)
-    result["warm_by_distance"] = [warm_starts(planner, args.warm_distance_pairs, fraction, seed=3)
-                                  for fraction in WARM_FRACTIONS]
-    result["closed_loop"] = closed_loops(track, args.step, thetas[32:32 + args.closed_loop_thetas])
+    result["warm_by_distance"] = [
+        warm_starts(planner, args.warm_distance_pairs, fraction, seed=3) for fraction in WARM_FRACTIONS
+    ]
+    result["closed_loop"] = closed_loops(track, args.step, thetas[32 : 32 + args.closed_loop_thetas])
     full_grid = grid(DEFAULT_THETA_BOUNDS, 5)
     # a random subset of the 5^5 grid itself: its extremes solve slower than random thetas
     bank_thetas = full_grid[np.random.default_rng(1).choice(len(full_grid), args.bank_thetas, replace=False)]
@@ -265,9 +313,19 @@ def main() -> None:
     if args.full_bank:
         result["bank_3125"] = bank_throughput(track, args.step, full_grid, 2)
     # the flat keys of the planner-speed issue, beside the detailed ones above
-    result.update({key: result["warm_start"][key] for key in (
-        "cold_median_s", "warm_median_s", "warm_over_cold", "cold_iterations_median", "warm_iterations_median",
-        "max_lap_time_difference")})
+    result.update(
+        {
+            key: result["warm_start"][key]
+            for key in (
+                "cold_median_s",
+                "warm_median_s",
+                "warm_over_cold",
+                "cold_iterations_median",
+                "warm_iterations_median",
+                "max_lap_time_difference",
+            )
+        }
+    )
     # the default window solver (FATROP, Ipopt fallback), and Ipopt's, the default until round 2
     result["closed_loop_s_per_lap"] = result["closed_loop"]["fatrop"]["median_lap_wall_s"]
     result["closed_loop_ipopt_s_per_lap"] = result["closed_loop"]["ipopt"]["median_lap_wall_s"]

@@ -26,12 +26,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from planner.decision_makers import VirtualDecisionMaker
-from planner.driver_model import DriverModel
 from botorch_pkpbo.prior_data import build_prior, grid
 from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Track
 from planner.bank import PlannerConfig, TrajectoryBank
+from planner.decision_makers import VirtualDecisionMaker
 from planner.demonstrations import synthetic_laps
+from planner.driver_model import DriverModel
 
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_prior.json"
 
@@ -53,8 +53,14 @@ def full_prior(track: Track, model: DriverModel, points_per_dim: int, workers: i
         bank_s = time.perf_counter() - start
         prior = build_prior(VirtualDecisionMaker(model, bank.trajectory), DEFAULT_THETA_BOUNDS, points_per_dim)
         total = time.perf_counter() - start
-    return {"workers": workers, "grid_points": points_per_dim**5, "bank_s": bank_s,
-            "utilities_and_selection_s": total - bank_s, "total_s": total, "pairs": len(prior.pairs)}
+    return {
+        "workers": workers,
+        "grid_points": points_per_dim**5,
+        "bank_s": bank_s,
+        "utilities_and_selection_s": total - bank_s,
+        "total_s": total,
+        "pairs": len(prior.pairs),
+    }
 
 
 def main() -> None:
@@ -72,8 +78,11 @@ def main() -> None:
     s, v = lap.df.s.to_numpy(), lap.df.v.to_numpy()
     ll_s, _ = timed(lambda: model.log_likelihood(s, v), 50)
     result = {
-        "driver_model_fit_s": fit_s, "laps": int(laps.lap.nunique()), "points_per_lap": int(len(s)),
-        "log_likelihood_s": ll_s, "correlation_length_m": model.correlation_length_m,
+        "driver_model_fit_s": fit_s,
+        "laps": int(laps.lap.nunique()),
+        "points_per_lap": int(len(s)),
+        "log_likelihood_s": ll_s,
+        "correlation_length_m": model.correlation_length_m,
         "full_prior": [full_prior(track, model, args.points_per_dim, w) for w in (1, 2)],
     }
     result["full_prior_speedup_2_over_1"] = result["full_prior"][0]["total_s"] / result["full_prior"][1]["total_s"]

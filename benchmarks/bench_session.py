@@ -55,8 +55,14 @@ def timed_ask(path: Path) -> dict[str, float]:
     planner.solve(theta_b)
     done = time.perf_counter()
     session.close()
-    return {"open_s": opened - start, "fit_s": fitted - opened, "acquisition_s": asked - fitted,
-            "planner_build_s": planner_built - asked, "two_rides_s": done - planner_built, "total_s": done - start}
+    return {
+        "open_s": opened - start,
+        "fit_s": fitted - opened,
+        "acquisition_s": asked - fitted,
+        "planner_build_s": planner_built - asked,
+        "two_rides_s": done - planner_built,
+        "total_s": done - start,
+    }
 
 
 def timed_precomputed_answer(path: Path) -> float:
@@ -101,8 +107,9 @@ def main() -> None:
     work = Path(tempfile.mkdtemp())
     path = work / "bench.pkpbo"
     settings = PBOSettings.for_method("pk_pbo", DEFAULT_THETA_BOUNDS, seed=0)
-    PreferenceSession.create(path, prior=args.prior, settings=settings,
-                             metadata={"planner": PlannerSpec(None, args.step).asdict()}).close()
+    PreferenceSession.create(
+        path, prior=args.prior, settings=settings, metadata={"planner": PlannerSpec(None, args.step).asdict()}
+    ).close()
     results = {}
     try:
         for n in sorted(args.at):
@@ -120,14 +127,23 @@ def main() -> None:
                 precomputed.append(timed_precomputed_answer(copy))
             results[str(n)]["precomputed_answer_to_next_pair_s"] = statistics.median(precomputed)
         pkpbo = [sys.executable, "-m", "pkpbo.cli"]
-        startup = {"pkpbo_help_s": command_seconds([*pkpbo, "--help"], 5),
-                   "pkpbo_session_status_s": command_seconds([*pkpbo, "session", "status", str(path)], 5)}
+        startup = {
+            "pkpbo_help_s": command_seconds([*pkpbo, "--help"], 5),
+            "pkpbo_session_status_s": command_seconds([*pkpbo, "session", "status", str(path)], 5),
+        }
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    out = {"prior": None if args.prior is None else args.prior.name, "step_m": args.step,
-           "method": "pk_pbo" if args.prior else "standard PBO", "ask_median_by_answers": results,
-           "cli": startup, "repeats": args.repeats, "torch_threads": 1,
-           "load_average_1min_at_end": os.getloadavg()[0], "cpus": os.cpu_count()}
+    out = {
+        "prior": None if args.prior is None else args.prior.name,
+        "step_m": args.step,
+        "method": "pk_pbo" if args.prior else "standard PBO",
+        "ask_median_by_answers": results,
+        "cli": startup,
+        "repeats": args.repeats,
+        "torch_threads": 1,
+        "load_average_1min_at_end": os.getloadavg()[0],
+        "cpus": os.cpu_count(),
+    }
     print(json.dumps(out, indent=2))
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(out, indent=2) + "\n")

@@ -46,8 +46,15 @@ def nothing() -> None:
 
 
 def small_scorecard(trials: int, iterations: int) -> StudyConfig:
-    return StudyConfig(free_dims=[2, 3], points_per_dim=3, iterations=iterations, trials=trials, step_m=10.0,
-                       refine_starts=3, refine_evaluations=40)
+    return StudyConfig(
+        free_dims=[2, 3],
+        points_per_dim=3,
+        iterations=iterations,
+        trials=trials,
+        step_m=10.0,
+        refine_starts=3,
+        refine_evaluations=40,
+    )
 
 
 def timed_study(base: StudyConfig, cache: Path, make: Callable[[], StudyExecutor]) -> tuple[float, list[float]]:
@@ -85,8 +92,10 @@ def main(argv: list[str] | None = None) -> dict:
 
     base = small_scorecard(args.trials, args.iterations)
     load_before = os.getloadavg()[0]
-    with tempfile.TemporaryDirectory() as cache_dir, \
-            LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+    with (
+        tempfile.TemporaryDirectory() as cache_dir,
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+    ):
         cache = Path(cache_dir)
         configurations: dict[str, Callable[[], StudyExecutor]] = {
             "local_1": lambda: StudyExecutor(workers=1),
@@ -107,9 +116,14 @@ def main(argv: list[str] | None = None) -> dict:
     run_s = statistics.median(run_times)
     result = {
         "command": "python benchmarks/bench_study.py " + " ".join(argv or []),
-        "config": asdict(base), "methods": METHODS, "runs_per_study": n_runs, "repeats": args.repeats,
-        "torch_threads": 1, "load_average_1min": {"before": load_before, "after": os.getloadavg()[0]},
-        "seconds": seconds, "median_seconds": median,
+        "config": asdict(base),
+        "methods": METHODS,
+        "runs_per_study": n_runs,
+        "repeats": args.repeats,
+        "torch_threads": 1,
+        "load_average_1min": {"before": load_before, "after": os.getloadavg()[0]},
+        "seconds": seconds,
+        "median_seconds": median,
         "runs_per_minute": {name: 60.0 * n_runs / value for name, value in median.items()},
         "throughput_ratio_vs_local_2": {name: median["local_2"] / value for name, value in median.items()},
         "median_run_s": run_s,
@@ -119,9 +133,21 @@ def main(argv: list[str] | None = None) -> dict:
     }
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({k: result[k] for k in ("runs_per_minute", "throughput_ratio_vs_local_2",
-                                             "round_trip_per_job_s", "scheduler_overhead_share_of_a_run",
-                                             "load_average_1min")}, indent=2))
+    print(
+        json.dumps(
+            {
+                k: result[k]
+                for k in (
+                    "runs_per_minute",
+                    "throughput_ratio_vs_local_2",
+                    "round_trip_per_job_s",
+                    "scheduler_overhead_share_of_a_run",
+                    "load_average_1min",
+                )
+            },
+            indent=2,
+        )
+    )
     return result
 
 

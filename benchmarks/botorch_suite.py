@@ -28,8 +28,12 @@ from pathlib import Path
 import botorch
 
 RESULTS = Path(__file__).resolve().parent / "results" / "botorch_suite.json"
-TEST_FILES = ("test/models/test_pairwise_gp.py", "test/models/likelihoods/test_pairwise_likelihood.py",
-              "test/acquisition/test_preference.py", "test/sampling/test_pairwise_sampler.py")
+TEST_FILES = (
+    "test/models/test_pairwise_gp.py",
+    "test/models/likelihoods/test_pairwise_likelihood.py",
+    "test/acquisition/test_preference.py",
+    "test/sampling/test_pairwise_sampler.py",
+)
 SWAP = """import botorch.models as models
 import botorch.models.pairwise_gp as pairwise_gp
 from botorch_pkpbo.models import PriorInformedPairwiseGP
@@ -41,9 +45,14 @@ OUTCOME = re.compile(r"^(PASSED|FAILED|ERROR|SUBPASSED|SUBFAILED)(?:\[([^\]]*)\]
 
 def outcomes(folder: Path) -> list[dict[str, str]]:
     r"""Every test's and subtest's outcome from ``pytest -rA`` in ``folder``."""
-    run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rA", "-p", "no:cacheprovider", "."],
-                         cwd=folder, capture_output=True, text=True, timeout=1800,
-                         env={**os.environ, "COLUMNS": "400"})  # the summary's reasons untruncated
+    run = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-rA", "-p", "no:cacheprovider", "."],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        timeout=1800,
+        env={**os.environ, "COLUMNS": "400"},
+    )  # the summary's reasons untruncated
     found = []
     for line in run.stdout.splitlines():
         match = OUTCOME.match(line)
@@ -60,8 +69,11 @@ def counts(found: list[dict[str, str]]) -> dict[str, int]:
     subtests failed as PASSED too)."""
     tests = {f["test"] for f in found if not f["outcome"].startswith("SUB")}
     failing = {f["test"] for f in found if "FAILED" in f["outcome"] or f["outcome"] == "ERROR"}
-    return {"tests": len(tests), "tests_passed_in_full": len(tests - failing),
-            "subtests_failed": sum(f["outcome"] == "SUBFAILED" for f in found)}
+    return {
+        "tests": len(tests),
+        "tests_passed_in_full": len(tests - failing),
+        "subtests_failed": sum(f["outcome"] == "SUBFAILED" for f in found),
+    }
 
 
 def main() -> None:
@@ -70,24 +82,32 @@ def main() -> None:
     parser.add_argument("--rev", default="HEAD", help="the revision whose test files are run (default HEAD)")
     parser.add_argument("--output", type=Path, default=RESULTS)
     args = parser.parse_args()
-    commit = subprocess.run(["git", "-C", str(args.botorch_repo), "rev-parse", args.rev], check=True,
-                            capture_output=True, text=True).stdout.strip()
+    commit = subprocess.run(
+        ["git", "-C", str(args.botorch_repo), "rev-parse", args.rev], check=True, capture_output=True, text=True
+    ).stdout.strip()
     result = {"installed_botorch": botorch.__version__, "test_files_commit": commit, "test_files": list(TEST_FILES)}
     with tempfile.TemporaryDirectory() as tmp:
         for name, conftest in (("botorch_pairwise_gp", ""), ("prior_informed_pairwise_gp", SWAP)):
             folder = Path(tmp) / name
             folder.mkdir()
             for path in TEST_FILES:
-                text = subprocess.run(["git", "-C", str(args.botorch_repo), "show", f"{commit}:{path}"], check=True,
-                                      capture_output=True, text=True).stdout
+                text = subprocess.run(
+                    ["git", "-C", str(args.botorch_repo), "show", f"{commit}:{path}"],
+                    check=True,
+                    capture_output=True,
+                    text=True,
+                ).stdout
                 (folder / Path(path).name).write_text(text)
             (folder / "conftest.py").write_text(conftest)
             found = outcomes(folder)
-            result[name] = {**counts(found), "failed": [f for f in found if "FAILED" in f["outcome"]
-                                                       or f["outcome"] == "ERROR"]}
+            result[name] = {
+                **counts(found),
+                "failed": [f for f in found if "FAILED" in f["outcome"] or f["outcome"] == "ERROR"],
+            }
     failed_for_botorch = {(f["test"], f["subtest"]) for f in result["botorch_pairwise_gp"]["failed"]}
-    result["failed_for_ours_only"] = [f for f in result["prior_informed_pairwise_gp"]["failed"]
-                                      if (f["test"], f["subtest"]) not in failed_for_botorch]
+    result["failed_for_ours_only"] = [
+        f for f in result["prior_informed_pairwise_gp"]["failed"] if (f["test"], f["subtest"]) not in failed_for_botorch
+    ]
     args.output.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps({k: v for k, v in result.items() if k != "test_files"}, indent=2))
 

@@ -20,9 +20,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from planner.driver_model import DriverModel  # noqa: E402
 from planner import Track  # noqa: E402
 from planner.demonstrations import STYLES, synthetic_laps  # noqa: E402
+from planner.driver_model import DriverModel  # noqa: E402
 from planner.plotting import track_map  # noqa: E402
 
 OUTPUT = Path(__file__).resolve().parents[1] / "docs" / "figures"
@@ -43,8 +43,13 @@ def plot(bands: pd.DataFrame, track: Track) -> plt.Figure:
     for i, (style, band) in enumerate(bands.groupby("style", sort=False)):
         color = f"C{i}"
         left.plot(band.s, band["mean"] * 3.6, color=color, label=f"{style} ({STYLES[style].kind})")
-        left.fill_between(band.s, (band["mean"] - 2 * band["std"]) * 3.6,
-                          (band["mean"] + 2 * band["std"]) * 3.6, color=color, alpha=0.25)
+        left.fill_between(
+            band.s,
+            (band["mean"] - 2 * band["std"]) * 3.6,
+            (band["mean"] + 2 * band["std"]) * 3.6,
+            color=color,
+            alpha=0.25,
+        )
     left.set_xlabel("path position s [m]")
     left.set_ylabel("speed [km/h]")
     left.set_title("Driver models (mean, 2-sigma) of SYNTHETIC demonstration laps")

@@ -30,8 +30,14 @@ def main() -> None:
     study, passenger, noise = args.case.split("-")
     entry = next(c for c in card["cases"] if (c["study"], c["passenger"], c["noise"]) == (study, passenger, noise))
     methods = [m for m in args.methods.split(",") if m]
-    runs = pd.concat([pd.read_csv(p) for m in methods for p in sorted((args.scorecard / "runs" / args.case).glob(f"{m}-trial*.csv"))],
-                     ignore_index=True)
+    runs = pd.concat(
+        [
+            pd.read_csv(p)
+            for m in methods
+            for p in sorted((args.scorecard / "runs" / args.case).glob(f"{m}-trial*.csv"))
+        ],
+        ignore_index=True,
+    )
     runs, _ = report.add_regret(runs, entry["best_utility"])
     queries = runs[runs.kind == "query"]
     columns = [c for c, _, _ in report.DIAGNOSTICS_PANELS if c in queries and c != "simple_regret"]

@@ -17,8 +17,13 @@ OUT = Path(__file__).resolve().parent / "tracks" / "polar_course.csv"
 
 def centreline(points: int = 20_000) -> tuple[np.ndarray, np.ndarray]:
     phi = np.linspace(0.0, 2 * np.pi, points, endpoint=False)
-    r = 260.0 * (1 + 0.22 * np.cos(2 * phi) + 0.14 * np.sin(3 * phi + 0.4) + 0.07 * np.cos(5 * phi + 1.0)
-                 + 0.04 * np.sin(7 * phi))
+    r = 260.0 * (
+        1
+        + 0.22 * np.cos(2 * phi)
+        + 0.14 * np.sin(3 * phi + 0.4)
+        + 0.07 * np.cos(5 * phi + 1.0)
+        + 0.04 * np.sin(7 * phi)
+    )
     return r * np.cos(phi), r * np.sin(phi)
 
 

@@ -44,8 +44,10 @@ def main() -> None:
     config = StudyConfig(passenger_style=passenger, dm_styles=dm, iterations=args.iterations, noise=args.noise)
     setup = build_setup(config, workers=2, cache=args.cache)
     dm_best = setup.prior.grid[int(np.argmax(setup.prior.utilities))]
-    print(f"noise std {setup.passenger.noise_std:.4g}; the DM's best grid theta has regret "
-          f"{setup.best_utility - setup.passenger.utility(dm_best):.1f}")
+    print(
+        f"noise std {setup.passenger.noise_std:.4g}; the DM's best grid theta has regret "
+        f"{setup.best_utility - setup.passenger.utility(dm_best):.1f}"
+    )
     for method in args.methods.split(";"):
         start = time.perf_counter()
         name, _, extra = method.partition(":")
@@ -56,10 +58,15 @@ def main() -> None:
             rows = run_pbo(setup, method, args.trial, preset, progress=False, **(json.loads(extra) if extra else {}))
         regret = setup.best_utility - rows.utility
         queries = rows.kind == "query"
-        simple = [regret[queries & (rows.evaluation <= 2 * i)].min() for i in (1, 2, 5, 10, 20, 50) if i <= args.iterations]
+        simple = [
+            regret[queries & (rows.evaluation <= 2 * i)].min() for i in (1, 2, 5, 10, 20, 50) if i <= args.iterations
+        ]
         recs = regret[rows.kind == "recommendation"].groupby(rows.iteration).first().reindex([0, 1, 5, 10, 20, 50])
-        print(f"{method}: {time.perf_counter() - start:.0f} s; simple regret {np.round(simple, 1).tolist()}; "
-              f"recommendation regret {np.round(recs.to_numpy(), 1).tolist()}", flush=True)
+        print(
+            f"{method}: {time.perf_counter() - start:.0f} s; simple regret {np.round(simple, 1).tolist()}; "
+            f"recommendation regret {np.round(recs.to_numpy(), 1).tolist()}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -64,9 +64,7 @@ def next_pair(
         A ``2 x d`` tensor ``[theta_a, theta_b]``.
     """
     acqf = AnalyticExpectedUtilityOfBestOption(pref_model=model)
-    pair, _ = optimize_acqf(
-        acqf, bounds=bounds, q=2, num_restarts=num_restarts, raw_samples=raw_samples
-    )
+    pair, _ = optimize_acqf(acqf, bounds=bounds, q=2, num_restarts=num_restarts, raw_samples=raw_samples)
     return _distinct(pair[0], pair[1], bounds, generator)
 
 
@@ -83,6 +81,8 @@ class ThetaPrior(Module):
         bounds: ``2 x d`` box that maps raw ``theta`` to the unit cube.
         temperature: Divides ``g``; larger flattens the belief.
     """
+
+    bounds: Tensor
 
     def __init__(self, utility_prior: UtilityPrior, bounds: Tensor, temperature: float = 1.0) -> None:
         super().__init__()
@@ -164,7 +164,8 @@ def next_pair_against_incumbent(
         A ``2 x d`` tensor ``[incumbent, challenger]``.
     """
     acqf: AcquisitionFunction = AnalyticExpectedUtilityOfBestOption(
-        pref_model=model, previous_winner=incumbent.reshape(1, -1))
+        pref_model=model, previous_winner=incumbent.reshape(1, -1)
+    )
     if prior is not None:
         acqf = PriorGuidedAcquisitionFunction(acqf, prior, prior_exponent=prior_exponent)
     challenger, _ = optimize_acqf(

@@ -12,8 +12,9 @@ that both sides raise the same ones.
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 from botorch_pkpbo.session_store import SessionStore, StoreBusyError, StoreError
 from botorch_pkpbo.version import __version__
@@ -146,8 +147,9 @@ class AnswerRecorder:
             raise AnswerError(f"no pending pair in {self._store.path}; ask for one first.")
         recorded, answers, _ = self.answer(pair_id, winner)
         if not recorded:
-            raise ConcurrentAnswerError("this pair was already answered (or undone) by another process; "
-                                        "nothing was recorded. Ask again.")
+            raise ConcurrentAnswerError(
+                "this pair was already answered (or undone) by another process; nothing was recorded. Ask again."
+            )
         return answers
 
     def undo(self, pair_id: int) -> tuple[bool, int, int | None]:

@@ -35,7 +35,10 @@ _MAX_HALVINGS = 40
 
 
 def negative_log_posterior(
-    utility: Tensor, prior_mean: Tensor, covar_chol: Tensor, D: Tensor,
+    utility: Tensor,
+    prior_mean: Tensor,
+    covar_chol: Tensor,
+    D: Tensor,
     likelihood: PairwiseLikelihood,
 ) -> Tensor:
     r"""``S(f)`` up to a constant.
@@ -100,9 +103,7 @@ def find_map_utility(
             B = eye + whitened_likelihood_hessian(likelihood, f, D, covar_chol)
             B_chol = torch.linalg.cholesky(0.5 * (B + B.transpose(-1, -2)))
             delta = newton_direction(grad, covar_chol, B_chol)
-            step, objective = _armijo_step(
-                f, delta, grad, objective, prior_mean, covar_chol, D, likelihood
-            )
+            step, objective = _armijo_step(f, delta, grad, objective, prior_mean, covar_chol, D, likelihood)
             f = f - step.unsqueeze(-1) * delta
             size = (step.unsqueeze(-1) * delta).abs().amax(-1)
             if (size <= xtol * (1.0 + f.abs().amax(-1))).all():
@@ -117,8 +118,12 @@ def find_map_utility(
 
 
 def attach_implicit_gradient(
-    utility: Tensor, prior_mean: Tensor, covar_chol: Tensor, D: Tensor,
-    likelihood: PairwiseLikelihood, factor: Tensor,
+    utility: Tensor,
+    prior_mean: Tensor,
+    covar_chol: Tensor,
+    D: Tensor,
+    likelihood: PairwiseLikelihood,
+    factor: Tensor,
 ) -> Tensor:
     r"""The MAP utilities with their gradient with respect to the hyperparameters.
 
@@ -147,7 +152,10 @@ def attach_implicit_gradient(
 
 
 def negative_log_posterior_gradient(
-    utility: Tensor, prior_mean: Tensor, covar_chol: Tensor, D: Tensor,
+    utility: Tensor,
+    prior_mean: Tensor,
+    covar_chol: Tensor,
+    D: Tensor,
     likelihood: PairwiseLikelihood,
 ) -> Tensor:
     r"""``grad S(f) = -grad sum_l log Phi(z_l) + K^{-1} (f - mu)``, ``batch_shape x n``."""
@@ -221,8 +229,14 @@ def whitened_likelihood_hessian(
 
 
 def _armijo_step(
-    f: Tensor, delta: Tensor, grad: Tensor, objective: Tensor, prior_mean: Tensor,
-    covar_chol: Tensor, D: Tensor, likelihood: PairwiseLikelihood,
+    f: Tensor,
+    delta: Tensor,
+    grad: Tensor,
+    objective: Tensor,
+    prior_mean: Tensor,
+    covar_chol: Tensor,
+    D: Tensor,
+    likelihood: PairwiseLikelihood,
 ) -> tuple[Tensor, Tensor]:
     r"""Per-batch step length in ``{1, 1/2, 1/4, ...}`` satisfying Armijo's rule."""
     step = torch.ones_like(objective)
@@ -230,9 +244,7 @@ def _armijo_step(
     new_obj = objective
     pending = torch.ones_like(objective, dtype=torch.bool)
     for _ in range(_MAX_HALVINGS):
-        trial = negative_log_posterior(
-            f - step.unsqueeze(-1) * delta, prior_mean, covar_chol, D, likelihood
-        )
+        trial = negative_log_posterior(f - step.unsqueeze(-1) * delta, prior_mean, covar_chol, D, likelihood)
         accepted = trial <= objective - _ARMIJO * step * slope
         new_obj = torch.where(pending & accepted, trial, new_obj)
         pending = pending & ~accepted
@@ -258,6 +270,8 @@ def laplace_log_evidence(model: PairwiseGP) -> Tensor:
     Returns:
         A ``batch_shape`` tensor (detached).
     """
+    if model.utility is None:
+        raise ValueError("the model has no MAP utilities: give it data first.")
     with torch.no_grad():
         f = model.utility.detach()
         transformed = model.transform_inputs(model.datapoints)

@@ -122,7 +122,8 @@ class SplitPairwiseLikelihood(PairwiseLikelihood):
                 with ``beta = 10`` as its median and a factor ``e`` as one standard
                 deviation in log space.
             beta_constraint: Constraint on ``beta``; ``Positive()`` for a fixed beta and
-                ``GreaterThan(1.0)`` for a learned one by default: a learned ``beta`` never trusts the simulation more than the
+                ``GreaterThan(1.0)`` for a learned one by default: a learned ``beta``
+                never trusts the simulation more than the
                 passenger (the paper's ``sigma_sim >= sigma``). Measured with a
                 misleading prior and a positive-only constraint, the evidence drove
                 ``beta`` below 1 after a few answers, with the outputscale at its
@@ -183,8 +184,7 @@ class SplitPairwiseLikelihood(PairwiseLikelihood):
             return one.expand(m)
         if self.simulated.shape[-1] != m:
             raise ValueError(
-                f"The likelihood's simulated mask covers {self.simulated.shape[-1]} "
-                f"comparisons but D has {m} rows."
+                f"The likelihood's simulated mask covers {self.simulated.shape[-1]} comparisons but D has {m} rows."
             )
         beta = self.beta.to(reference)
         return torch.where(self.simulated.to(reference.device), beta, one)
@@ -193,23 +193,29 @@ class SplitPairwiseLikelihood(PairwiseLikelihood):
         scale = self.noise_scale(D.shape[-2], utility)
         if self.utility_offset is not None:
             if self.utility_offset.shape[-1] != utility.shape[-1]:
-                raise ValueError(f"The likelihood's utility offset has {self.utility_offset.shape[-1]} entries "
-                                 f"but there are {utility.shape[-1]} utilities.")
+                raise ValueError(
+                    f"The likelihood's utility offset has {self.utility_offset.shape[-1]} entries "
+                    f"but there are {utility.shape[-1]} utilities."
+                )
             utility = utility + self.utility_offset.to(utility)
         diff = (D.to(utility) @ utility.unsqueeze(-1)).squeeze(-1)
         return diff / (self.link_scale * scale), scale
 
-    def p(self, utility: Tensor, D: Tensor) -> Tensor:
+    def p(self, utility: Tensor, D: Tensor, log: bool = False) -> Tensor:
         r"""Probability of each comparison.
 
         Args:
             utility: A ``(batch_shape x) n`` tensor of latent utilities.
             D: A ``(batch_shape x) m x n`` comparison matrix, ``+1`` at the winner and
                 ``-1`` at the loser of each row.
+            log: Return :meth:`log_p` instead (the argument of BoTorch's probit ``p``,
+                which ignores it).
 
         Returns:
             A ``(batch_shape x) m`` tensor of probabilities.
         """
+        if log:
+            return self.log_p(utility, D)
         z, _ = self._z_and_scale(utility, D)
         return self.link_cdf(z)
 
@@ -337,7 +343,6 @@ class SplitLogitLikelihood(SplitPairwiseLikelihood, PairwiseLogitLikelihood):
         return torch.sigmoid(z) * torch.sigmoid(-z)
 
 
-
 def pairwise_outer_sum(weight: Tensor, D: Tensor) -> Tensor:
     r"""``D^T diag(weight) D`` for a comparison matrix, in ``O(m + n^2)``.
 
@@ -357,9 +362,7 @@ def pairwise_outer_sum(weight: Tensor, D: Tensor) -> Tensor:
     weight = weight.expand(*batch_shape, weight.shape[-1])
     winners = winners.expand(*batch_shape, winners.shape[-1])
     losers = losers.expand(*batch_shape, losers.shape[-1])
-    index = torch.cat(
-        [winners * (n + 1), losers * (n + 1), winners * n + losers, losers * n + winners], dim=-1
-    )
+    index = torch.cat([winners * (n + 1), losers * (n + 1), winners * n + losers, losers * n + winners], dim=-1)
     values = torch.cat([weight, weight, -weight, -weight], dim=-1)
     flat = torch.zeros(*batch_shape, n * n, dtype=weight.dtype, device=weight.device)
     return flat.scatter_add(-1, index, values).view(*batch_shape, n, n)

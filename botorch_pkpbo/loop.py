@@ -27,6 +27,7 @@ import logging
 import math
 import warnings
 from collections.abc import Iterator, Sequence
+from typing import cast
 
 import numpy as np
 import numpy.typing as npt
@@ -39,6 +40,7 @@ from botorch.models import PairwiseGP
 from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
 from botorch.models.transforms.input import Normalize
 from botorch.optim import optimize_acqf
+from botorch.posteriors import GPyTorchPosterior
 from gpytorch.kernels import ScaleKernel
 from gpytorch.priors import LogNormalPrior
 
@@ -51,8 +53,8 @@ from botorch_pkpbo.acquisition import (
     refine_half_width,
     trust_region,
 )
-from botorch_pkpbo.laplace import laplace_log_evidence
 from botorch_pkpbo.answers import WINNERS
+from botorch_pkpbo.laplace import laplace_log_evidence
 from botorch_pkpbo.models import PriorInformedPairwiseGP, default_covar_module
 from botorch_pkpbo.prior_data import PriorData
 from botorch_pkpbo.settings import PBOSettings
@@ -112,8 +114,10 @@ class PBOLoop:
         if prior is not None and prior.datapoints.shape[-1] != self.d:
             raise LoopError(f"prior has d={prior.datapoints.shape[-1]} but bounds have d={self.d}.")
         if prior is not None and not settings.uses_prior():
-            raise LoopError("the settings use neither the prior mean nor the simulated comparisons; "
-                            "pass prior=None for standard PBO.")
+            raise LoopError(
+                "the settings use neither the prior mean nor the simulated comparisons; "
+                "pass prior=None for standard PBO."
+            )
         self.prior = prior
         self._utility_prior_template: UtilityPrior | None = None
         self.X = torch.empty(0, self.d, dtype=torch.float64)
@@ -135,11 +139,12 @@ class PBOLoop:
     def ask(self) -> tuple[Array, Array]:
         r"""The pending pair, or the next one (EUBO, or random for a first standard pair)."""
         if self.pending is None and (speculated := self._speculated.get(self.state_key())) is not None:
-            self.pending = tuple(t.copy() for t in speculated)
+            self.pending = (speculated[0].copy(), speculated[1].copy())
         if self.pending is None:
             if self.prior is None and len(self.C) == 0:
-                u = torch.rand(2, self.d, generator=torch.Generator().manual_seed(self.settings.seed),
-                               dtype=torch.float64)
+                u = torch.rand(
+                    2, self.d, generator=torch.Generator().manual_seed(self.settings.seed), dtype=torch.float64
+                )
                 pair = self.bounds[0] + u * (self.bounds[1] - self.bounds[0])
             elif not self.settings.model_uses_prior() and len(self.C) == 0:
                 pair = self._first_pair_from_belief()
@@ -176,8 +181,10 @@ class PBOLoop:
         if key not in self._speculated:  # asked again (e.g. after an interruption): the memo answers
             if len(self._speculated) >= _SPECULATED_KEPT:
                 self._speculated.pop(next(iter(self._speculated)))
-            self._speculated[key] = tuple(t.copy() for t in clone.ask())
-        return tuple(t.copy() for t in self._speculated[key])
+            theta_a, theta_b = clone.ask()
+            self._speculated[key] = (theta_a.copy(), theta_b.copy())
+        theta_a, theta_b = self._speculated[key]
+        return theta_a.copy(), theta_b.copy()
 
     def state_key(self) -> bytes:
         r"""A fingerprint of everything the next pair depends on besides the settings:
@@ -199,11 +206,18 @@ class PBOLoop:
             pair = torch.stack([pair[0], self.bounds[0] + u * (self.bounds[1] - self.bounds[0])])
         return pair
 
+    def _known_prior(self) -> PriorData:
+        r"""The prior data, for the steps that only run with one."""
+        if self.prior is None:
+            raise LoopError("this step needs prior data; the loop has none.")
+        return self.prior
+
     def _first_pair_from_belief(self) -> torch.Tensor:
         r"""piBO's first design from the belief alone (no model yet): the virtual DM's best
         grid point and a grid point drawn with probability ``pi(x)``."""
-        grid = torch.as_tensor(self.prior.grid)
-        best = int(np.argmax(self.prior.utilities))
+        prior = self._known_prior()
+        grid = torch.as_tensor(prior.grid)
+        best = int(np.argmax(prior.utilities))
         weights = self.theta_prior().log_prob(grid.unsqueeze(-2)).squeeze(-1).softmax(-1)
         weights[best] = 0.0
         generator = torch.Generator().manual_seed(self.settings.seed * 100_003)
@@ -216,17 +230,22 @@ class PBOLoop:
             raise LoopError("a prior-guided acquisition needs prior data.")
         if self._utility_prior_template is None:  # the interpolation is solved once per loop
             self._utility_prior_template = UtilityPrior.from_grid(
-                self.prior.grid, self.prior.utilities, self.settings.bounds_array)
+                self.prior.grid, self.prior.utilities, self.settings.bounds_array
+            )
         return ThetaPrior(self._utility_prior_template, self.bounds)
 
     def _acquire(self) -> torch.Tensor:
         s = self.settings
         generator = torch.Generator().manual_seed(s.seed * 100_003 + self.n_answers)
         first = len(self.C) == 0
-        refine = (s.acquisition == "eubo_refine" and not first and self.n_answers >= s.refine_from
-                  and self.n_answers % 2 == 0)
-        against_incumbent = s.acquisition == "eubo_incumbent" or refine or (
-            s.acquisition in ("incumbent_first", "eubo_refine") and first)
+        refine = (
+            s.acquisition == "eubo_refine" and not first and self.n_answers >= s.refine_from and self.n_answers % 2 == 0
+        )
+        against_incumbent = (
+            s.acquisition == "eubo_incumbent"
+            or refine
+            or (s.acquisition in ("incumbent_first", "eubo_refine") and first)
+        )
         if against_incumbent:
             incumbent = torch.as_tensor(self.best()[0])  # the DM's best grid point before any answer
             model = self.model()
@@ -234,8 +253,17 @@ class PBOLoop:
             exponent = prior_guided_exponent(s.prior_exponent, len(self.C))
             region = trust_region(incumbent, self.bounds, refine_half_width(len(self.C))) if refine else None
             with isolated_rng(self._step_seed(_ASK)):
-                return next_pair_against_incumbent(model, self.bounds, incumbent, s.num_restarts, s.raw_samples,
-                                                   generator, prior=prior, prior_exponent=exponent, region=region)
+                return next_pair_against_incumbent(
+                    model,
+                    self.bounds,
+                    incumbent,
+                    s.num_restarts,
+                    s.raw_samples,
+                    generator,
+                    prior=prior,
+                    prior_exponent=exponent,
+                    region=region,
+                )
         model = self.model()
         with isolated_rng(self._step_seed(_ASK)):
             return next_pair(model, self.bounds, s.num_restarts, s.raw_samples, generator)
@@ -288,7 +316,9 @@ class PBOLoop:
             else:
                 self.add_comparison(theta_a, theta_b, winner)
         self.n_answers = len(answers)
-        self.pending = None if pending is None else tuple(np.asarray(t, dtype=np.float64) for t in pending)
+        self.pending = None
+        if pending is not None:
+            self.pending = (np.asarray(pending[0], dtype=np.float64), np.asarray(pending[1], dtype=np.float64))
 
     # ------------------------------------------------------------------ model
     def model(self) -> PairwiseGP:
@@ -348,8 +378,11 @@ class PBOLoop:
         return self._answers_model
 
     def _fit_answers_model(self) -> PriorInformedPairwiseGP:
-        return _fit(PriorInformedPairwiseGP(self.X, self.C, covar_module=self._covar_module(),
-                                            input_transform=self._transform()))
+        return _fit(
+            PriorInformedPairwiseGP(
+                self.X, self.C, covar_module=self._covar_module(), input_transform=self._transform()
+            )
+        )
 
     def _transform(self) -> Normalize:
         return Normalize(self.d, bounds=self.bounds)
@@ -358,14 +391,24 @@ class PBOLoop:
         return default_covar_module(self.d, outputscale_prior=self.settings.outputscale_prior)
 
     def _prior_model(self) -> PriorInformedPairwiseGP:
-        s, prior = self.settings, self.prior
-        kwargs = {"input_transform": self._transform(), "utility_prior": self._utility_prior(),
-                  "covar_module": self._covar_module()}
+        s, prior = self.settings, self._known_prior()
+        kwargs = {
+            "input_transform": self._transform(),
+            "utility_prior": self._utility_prior(),
+            "covar_module": self._covar_module(),
+        }
         if s.simulated_comparisons:
             beta_prior = LogNormalPrior(math.log(self.beta), s.beta_prior_scale) if s.learn_beta else None
             model = PriorInformedPairwiseGP.from_comparison_sets(
-                self.X, self.C, prior.datapoints, prior.comparisons, beta=self.beta,
-                learn_beta=s.learn_beta, beta_prior=beta_prior, **kwargs)
+                self.X,
+                self.C,
+                prior.datapoints,
+                prior.comparisons,
+                beta=self.beta,
+                learn_beta=s.learn_beta,
+                beta_prior=beta_prior,
+                **kwargs,
+            )
         elif len(self.C) > 0:
             model = PriorInformedPairwiseGP(self.X, self.C, **kwargs)
         else:  # the prior mean alone, before the first answer: nothing to fit
@@ -378,10 +421,16 @@ class PBOLoop:
         evidence = float(laplace_log_evidence(model))
         if not self.settings.simulated_comparisons:
             return evidence
+        prior = self._known_prior()
         simulation_only = PriorInformedPairwiseGP(
-            self.prior.datapoints, self.prior.comparisons, simulated=self.prior.simulated,
-            beta=float(model.likelihood.beta), covar_module=copy.deepcopy(model.covar_module),
-            input_transform=self._transform(), utility_prior=copy.deepcopy(model.utility_prior))
+            prior.datapoints,
+            prior.comparisons,
+            simulated=prior.simulated,
+            beta=float(model.likelihood.beta),
+            covar_module=copy.deepcopy(model.covar_module),
+            input_transform=self._transform(),
+            utility_prior=copy.deepcopy(model.utility_prior),
+        )
         return evidence - float(laplace_log_evidence(simulation_only))
 
     def best(self) -> tuple[Array, float]:
@@ -403,16 +452,20 @@ class PBOLoop:
                         value = float(PosteriorMean(model)(theta.unsqueeze(0)))
                 self._best = (theta[0].numpy().copy(), value)
             elif self.settings.recommendation in ("asked", "answers"):
-                self._best = self._best_asked(self.model() if self.settings.recommendation == "asked"
-                                              else self.answers_model())
+                self._best = self._best_asked(
+                    self.model() if self.settings.recommendation == "asked" else self.answers_model()
+                )
             else:
                 model = self.model()
                 with isolated_rng(self._step_seed(_BEST)):
-                    candidate, value = optimize_acqf(
-                        PosteriorMean(model), bounds=self.bounds, q=1,
-                        num_restarts=self.settings.num_restarts, raw_samples=self.settings.raw_samples,
+                    candidate, acq_value = optimize_acqf(
+                        PosteriorMean(model),
+                        bounds=self.bounds,
+                        q=1,
+                        num_restarts=self.settings.num_restarts,
+                        raw_samples=self.settings.raw_samples,
                     )
-                self._best = (candidate[0].detach().numpy().copy(), float(value))
+                self._best = (candidate[0].detach().numpy().copy(), float(cast(torch.Tensor, acq_value)))
         best, value = self._best
         return best.copy(), value
 
@@ -420,7 +473,7 @@ class PBOLoop:
         r"""The judged ride of largest posterior mean under ``model`` (the first of equals: stable order)."""
         rides = torch.unique(self.X, dim=0)
         with torch.no_grad():
-            mean = model.posterior(rides).mean.reshape(-1)
+            mean = cast(GPyTorchPosterior, model.posterior(rides)).mean.reshape(-1)
         index = int(torch.argmax(mean))
         return rides[index].numpy().copy(), float(mean[index])
 
@@ -433,8 +486,12 @@ class PBOLoop:
             of the pending pair); NaN / ``None`` where no model chose the pair (the
             random or belief-drawn first pair).
         """
-        out: dict[str, float | str | None] = {"outputscale": math.nan, "beta": math.nan, "selected_model": None,
-                                              "acquisition_value": math.nan}
+        out: dict[str, float | str | None] = {
+            "outputscale": math.nan,
+            "beta": math.nan,
+            "selected_model": None,
+            "acquisition_value": math.nan,
+        }
         out.update({f"lengthscale_{i}": math.nan for i in range(self.d)})
         model = self._model
         if model is None or self.pending is None:
@@ -444,7 +501,9 @@ class PBOLoop:
         base = covar.base_kernel if hasattr(covar, "base_kernel") else covar
         out.update({f"lengthscale_{i}": float(v) for i, v in enumerate(base.lengthscale.detach().reshape(-1))})
         beta = getattr(model.likelihood, "beta", None)
-        out["beta"] = math.nan if beta is None or self.selected_model == "plain" else float(torch.as_tensor(beta).detach())
+        out["beta"] = (
+            math.nan if beta is None or self.selected_model == "plain" else float(torch.as_tensor(beta).detach())
+        )
         out["selected_model"] = self.selected_model
         out["acquisition_value"] = pair_eubo(model, torch.as_tensor(np.stack(self.pending)))
         return out
@@ -464,6 +523,9 @@ def _fit(model: PairwiseGP) -> PairwiseGP:
         # A passenger session must go on: keep the hyperparameters the fit restored
         # and say so, rather than stop the loop.
         logger.warning("hyperparameter fit failed (%s); using the model's current hyperparameters.", exc)
-        warnings.warn(f"hyperparameter fit failed ({exc}); using the model's current "
-                      "hyperparameters for this iteration.", OptimizationWarning, stacklevel=3)
+        warnings.warn(
+            f"hyperparameter fit failed ({exc}); using the model's current hyperparameters for this iteration.",
+            OptimizationWarning,
+            stacklevel=3,
+        )
     return model

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Any
+from typing import Any, cast
 
 import torch
 from botorch.exceptions.errors import UnsupportedError
@@ -30,7 +30,7 @@ from botorch.exceptions.warnings import InputDataWarning
 from botorch.models.likelihoods.pairwise import PairwiseLikelihood, PairwiseLogitLikelihood, PairwiseProbitLikelihood
 from botorch.models.pairwise_gp import PairwiseGP, _check_strict_input, _scaled_psd_safe_cholesky
 from botorch.models.transforms.input import InputTransform
-from botorch.utils.datasets import RankingDataset
+from botorch.utils.datasets import SupervisedDataset
 from gpytorch import settings
 from gpytorch.constraints import GreaterThan, Interval
 from gpytorch.distributions import MultivariateNormal
@@ -51,7 +51,9 @@ from botorch_pkpbo.validation import (
 
 
 def split_likelihood(
-    likelihood: PairwiseLikelihood | None, beta: float = 10.0, learn_beta: bool = False,
+    likelihood: PairwiseLikelihood | None,
+    beta: float = 10.0,
+    learn_beta: bool = False,
     beta_prior: Prior | None = None,
 ) -> SplitPairwiseLikelihood:
     r"""The split likelihood a model uses for the ``likelihood`` a user gave.
@@ -71,14 +73,15 @@ def split_likelihood(
     """
     if isinstance(likelihood, SplitPairwiseLikelihood):
         if beta != 10.0 or learn_beta or beta_prior is not None:
-            raise ValueError("give beta, learn_beta and beta_prior to the likelihood, not to the model, "
-                             "when passing a split likelihood.")
+            raise ValueError(
+                "give beta, learn_beta and beta_prior to the likelihood, not to the model, "
+                "when passing a split likelihood."
+            )
         return likelihood
-    options = {"beta": beta, "learn_beta": learn_beta, "beta_prior": beta_prior}
     if likelihood is None or type(likelihood) is PairwiseProbitLikelihood:
-        return SplitProbitLikelihood(**options)
+        return SplitProbitLikelihood(beta=beta, learn_beta=learn_beta, beta_prior=beta_prior)
     if type(likelihood) is PairwiseLogitLikelihood:
-        return SplitLogitLikelihood(**options)
+        return SplitLogitLikelihood(beta=beta, learn_beta=learn_beta, beta_prior=beta_prior)
     raise TypeError(
         f"likelihood must be BoTorch's PairwiseProbitLikelihood or PairwiseLogitLikelihood, a "
         f"SplitProbitLikelihood or SplitLogitLikelihood, or None; got {type(likelihood).__name__}."
@@ -98,6 +101,15 @@ class PriorInformedPairwiseGP(PairwiseGP):
         >>> sim = torch.tensor([False, True, True])
         >>> model = PriorInformedPairwiseGP(X, C, simulated=sim, beta=10.0)
     """
+
+    # PairwiseGP assigns these None in its __init__, so a type checker infers "None";
+    # declared here with the types they take once the model has data.
+    utility: Tensor  # type: ignore[assignment]
+    consolidated_datapoints: Tensor  # type: ignore[assignment]
+    consolidated_indices: Tensor  # type: ignore[assignment]
+    train_targets: Tensor  # type: ignore[assignment]
+    likelihood: SplitPairwiseLikelihood
+    _x0: Tensor  # type: ignore[assignment]
 
     def __init__(
         self,
@@ -190,9 +202,10 @@ class PriorInformedPairwiseGP(PairwiseGP):
         self,
         datapoints: Tensor | None = None,
         comparisons: Tensor | None = None,
-        simulated: Tensor | None = None,
         strict: bool = False,
         update_model: bool = True,
+        *,
+        simulated: Tensor | None = None,
     ) -> None:
         r"""Set and validate datapoints, comparisons and the simulated mask.
 
@@ -217,26 +230,21 @@ class PriorInformedPairwiseGP(PairwiseGP):
             # a prior-only model takes the dtype and device of its first data
             self.to(dtype=datapoints.dtype, device=datapoints.device)
         is_new_data = (
-            datapoints is not self.unconsolidated_datapoints
-            or comparisons is not self.unconsolidated_comparisons
+            datapoints is not self.unconsolidated_datapoints or comparisons is not self.unconsolidated_comparisons
         )
         if is_new_data:
             check_datapoints(datapoints)
-            comparisons = check_comparisons(
-                comparisons, datapoints.shape[-2], datapoints.shape[:-2]
-            )
+            comparisons = check_comparisons(comparisons, datapoints.shape[-2], datapoints.shape[:-2])
             self.likelihood.simulated = self._resolve_mask(simulated, comparisons)
             self._check_consolidation(datapoints, comparisons)
         elif simulated is not None:
             self.likelihood.simulated = check_simulated_mask(simulated, comparisons.shape[-2])
-        super().set_train_data(
-            datapoints, comparisons, strict=strict, update_model=update_model
-        )
+        super().set_train_data(datapoints, comparisons, strict=strict, update_model=update_model)
 
     def _resolve_mask(self, simulated: Tensor | None, comparisons: Tensor) -> Tensor:
         m = comparisons.shape[-2]
         if simulated is not None:
-            return check_simulated_mask(simulated, m).to(comparisons.device)
+            return torch.as_tensor(check_simulated_mask(simulated, m)).to(comparisons.device)
         current = self.likelihood.simulated
         if current is None:
             return torch.zeros(m, dtype=torch.bool, device=comparisons.device)
@@ -245,9 +253,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
                 f"{m} comparisons given but the model's simulated mask has "
                 f"{current.shape[-1]} entries; pass `simulated` explicitly."
             )
-        pad = torch.zeros(
-            *current.shape[:-1], m - current.shape[-1], dtype=torch.bool, device=current.device
-        )
+        pad = torch.zeros(*current.shape[:-1], m - current.shape[-1], dtype=torch.bool, device=current.device)
         return torch.cat([current, pad], dim=-1)
 
     def _check_consolidation(self, datapoints: Tensor, comparisons: Tensor) -> None:
@@ -322,9 +328,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
         transformed = self.transform_inputs(self.datapoints)
         centred = (self.utility.detach() - self._prior_mean(transformed)).unsqueeze(-1)
         self._posterior_weights = torch.cholesky_solve(centred, self.covar_chol.detach())
-        self._posterior_precision = torch.linalg.solve(
-            self.hlcov_eye.detach(), self.likelihood_hess.detach()
-        )
+        self._posterior_precision = torch.linalg.solve(self.hlcov_eye.detach(), self.likelihood_hess.detach())
 
     def forward(self, datapoints: Tensor) -> MultivariateNormal:
         r"""Prior, training or posterior distribution at ``datapoints``.
@@ -390,7 +394,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
         pending = self.__dict__.pop("_pending_utility_prior", None)
         if pending is not None and pending[0] is not None:
             self.utility_prior_module = pending[0]
-        return self._modules.get("utility_prior_module")
+        return cast(UtilityPrior | None, self._modules.get("utility_prior_module"))
 
     def _utility_offset(self, datapoints: Tensor) -> Tensor | None:
         prior = self.utility_prior
@@ -425,7 +429,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
             A new model conditioned on the old and the new comparisons, its MAP
             search warm-started from this model's.
         """
-        new_model = super().condition_on_observations(X, Y)
+        new_model = cast(PriorInformedPairwiseGP, super().condition_on_observations(X, Y))
         if simulated is not None:
             old = self.simulated if self.simulated is not None else torch.zeros(0, dtype=torch.bool)
             new_model.set_train_data(
@@ -438,7 +442,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
     @classmethod
     def construct_inputs(
         cls,
-        training_data: RankingDataset,
+        training_data: SupervisedDataset,
         simulated: Tensor | None = None,
         simulated_datapoints: Tensor | None = None,
         simulated_comparisons: Tensor | None = None,
@@ -468,11 +472,12 @@ class PriorInformedPairwiseGP(PairwiseGP):
         inputs = super().construct_inputs(training_data)
         if (simulated_datapoints is None) != (simulated_comparisons is None):
             raise ValueError("give simulated_datapoints and simulated_comparisons together.")
-        if simulated_datapoints is not None:
+        if simulated_datapoints is not None and simulated_comparisons is not None:
             if simulated is not None:
                 raise ValueError("give either a mask over the dataset or simulated comparisons to merge, not both.")
             datapoints, comparisons, simulated = merge_comparison_sets(
-                inputs["datapoints"], inputs["comparisons"], simulated_datapoints, simulated_comparisons)
+                inputs["datapoints"], inputs["comparisons"], simulated_datapoints, simulated_comparisons
+            )
             inputs.update(datapoints=datapoints, comparisons=comparisons)
         return {**inputs, "simulated": simulated, **model_options}
 
@@ -505,7 +510,10 @@ class PriorInformedPairwiseGP(PairwiseGP):
 
 
 def merge_comparison_sets(
-    datapoints: Tensor, comparisons: Tensor, simulated_datapoints: Tensor, simulated_comparisons: Tensor,
+    datapoints: Tensor,
+    comparisons: Tensor,
+    simulated_datapoints: Tensor,
+    simulated_comparisons: Tensor,
 ) -> tuple[Tensor, Tensor, Tensor]:
     r"""One data set from a primary and a simulated one, identical points merged.
 
@@ -531,8 +539,9 @@ def merge_comparison_sets(
     unique, inverse = torch.unique(stacked, dim=0, return_inverse=True)
     n = datapoints.shape[-2]
     all_comparisons = torch.cat([inverse[comparisons.long()], inverse[simulated_comparisons.long() + n]], dim=0)
-    mask = torch.cat([torch.zeros(len(comparisons), dtype=torch.bool),
-                      torch.ones(len(simulated_comparisons), dtype=torch.bool)])
+    mask = torch.cat(
+        [torch.zeros(len(comparisons), dtype=torch.bool), torch.ones(len(simulated_comparisons), dtype=torch.bool)]
+    )
     return unique, all_comparisons, mask
 
 
@@ -596,9 +605,7 @@ def default_covar_module(
             batch_shape=batch_shape,
             ard_num_dims=dim,
             lengthscale_prior=lengthscale_prior,
-            lengthscale_constraint=GreaterThan(
-                lower_bound=1e-4, transform=None, initial_value=lengthscale_mode
-            ),
+            lengthscale_constraint=GreaterThan(lower_bound=1e-4, transform=None, initial_value=lengthscale_mode),
             dtype=torch.float64,
         ),
         outputscale_prior=LogNormalPrior(loc=math.log(median), scale=log_sd),
@@ -621,6 +628,9 @@ def _bounded_log_constraint(lower: float, upper: float, initial_value: float) ->
     46 evidence evaluations behind the sigmoid, 22 on this scale, same optimum).
     """
     return Interval(
-        lower_bound=lower, upper_bound=upper, transform=torch.exp, inv_transform=torch.log,
+        lower_bound=lower,
+        upper_bound=upper,
+        transform=torch.exp,
+        inv_transform=torch.log,
         initial_value=initial_value,
     )

@@ -52,9 +52,7 @@ def grid(bounds: npt.ArrayLike, points_per_dim: int = 5) -> npt.NDArray[np.float
     return np.array(list(itertools.product(*axes)), dtype=np.float64)
 
 
-def select_pairs(
-    utilities: npt.ArrayLike, n_pairs: int, strategy: str = "largest_difference"
-) -> npt.NDArray[np.int64]:
+def select_pairs(utilities: npt.ArrayLike, n_pairs: int, strategy: str = "largest_difference") -> npt.NDArray[np.int64]:
     r"""Choose comparisons among grid points from their utilities.
 
     Strategies:
@@ -95,8 +93,8 @@ def _largest_difference_pairs(u: npt.NDArray[np.float64], n_pairs: int) -> npt.N
     order = np.argsort(-u, kind="stable")
     k = min(n_pairs, u.size)
     winners, losers = order[:k], order[::-1][:k]
-    w, lo = np.meshgrid(winners, losers, indexing="ij")
-    w, lo = w.ravel(), lo.ravel()
+    w_grid, lo_grid = np.meshgrid(winners, losers, indexing="ij")
+    w, lo = w_grid.ravel(), lo_grid.ravel()
     keep = u[w] > u[lo]
     if keep.sum() < n_pairs:
         # Not enough strict differences in the block (many ties): fall back to all pairs.
@@ -114,9 +112,7 @@ def _spread_pairs(u: npt.NDArray[np.float64], n_pairs: int) -> npt.NDArray[np.in
     ranks = np.argsort(u, kind="stable")  # ascending
     gap = max(1, u.size // 4)
     if n_pairs > u.size - gap:
-        raise ValueError(
-            f"the spread strategy yields at most {u.size - gap} pairs for {u.size} points."
-        )
+        raise ValueError(f"the spread strategy yields at most {u.size - gap} pairs for {u.size} points.")
     winner_ranks = np.unique(np.linspace(gap, u.size - 1, n_pairs).round().astype(int))
     pairs = np.stack([ranks[winner_ranks], ranks[winner_ranks - gap]], axis=1)
     return pairs.astype(np.int64)
@@ -169,7 +165,9 @@ class PriorData:
         return cls(
             datapoints=torch.as_tensor(grid_points[used], dtype=torch.float64),
             comparisons=torch.as_tensor(inverse.reshape(pairs.shape), dtype=torch.long),
-            grid=np.asarray(grid_points), utilities=np.asarray(utilities), pairs=np.asarray(pairs),
+            grid=np.asarray(grid_points),
+            utilities=np.asarray(utilities),
+            pairs=np.asarray(pairs),
         )
 
     @classmethod
@@ -196,7 +194,9 @@ def _check_prior_arrays(grid_points: np.ndarray, utilities: np.ndarray, pairs: n
     if not np.issubdtype(grid_points.dtype, np.number) or not np.all(np.isfinite(grid_points)):
         raise ValueError("prior grid has NaN, inf or non-numeric points.")
     if utilities.shape != (grid_points.shape[0],) or np.isnan(utilities.astype(float)).any():
-        raise ValueError(f"prior utilities must be {grid_points.shape[0]} numbers without NaN, got shape {utilities.shape}.")
+        raise ValueError(
+            f"prior utilities must be {grid_points.shape[0]} numbers without NaN, got shape {utilities.shape}."
+        )
     if pairs.ndim != 2 or pairs.shape[1] != 2 or pairs.shape[0] == 0:
         raise ValueError(f"prior pairs must be a non-empty m x 2 array, got shape {pairs.shape}.")
     if not np.issubdtype(pairs.dtype, np.integer):
@@ -204,7 +204,9 @@ def _check_prior_arrays(grid_points: np.ndarray, utilities: np.ndarray, pairs: n
     bad = (pairs < 0) | (pairs >= grid_points.shape[0])
     if bad.any():
         row = int(np.argwhere(bad)[0][0])
-        raise ValueError(f"prior pair {row} = {pairs[row].tolist()} indexes outside the {grid_points.shape[0]} grid points.")
+        raise ValueError(
+            f"prior pair {row} = {pairs[row].tolist()} indexes outside the {grid_points.shape[0]} grid points."
+        )
     same = pairs[:, 0] == pairs[:, 1]
     if same.any():
         row = int(np.flatnonzero(same)[0])
@@ -212,9 +214,13 @@ def _check_prior_arrays(grid_points: np.ndarray, utilities: np.ndarray, pairs: n
 
 
 def build_prior(
-    decision_maker: UtilityModel, bounds: npt.ArrayLike, points_per_dim: int = 5,
-    n_pairs: int | None = None, strategy: str = "largest_difference",
-    cache_dir: str | Path | None = None, cache_key: str | None = None,
+    decision_maker: UtilityModel,
+    bounds: npt.ArrayLike,
+    points_per_dim: int = 5,
+    n_pairs: int | None = None,
+    strategy: str = "largest_difference",
+    cache_dir: str | Path | None = None,
+    cache_key: str | None = None,
 ) -> PriorData:
     r"""Grid, utilities and selected comparisons of a virtual decision maker.
 

@@ -23,8 +23,17 @@ import numpy.typing as npt
 import pandas as pd
 
 from botorch_pkpbo.answers import (  # noqa: F401 (the errors are part of this module's API)
-    WINNERS, AnswerError, AnswerRecorder, ConcurrentAnswerError, PriorMismatchError, SessionError,
-    SessionFileError, check_winner, file_errors, open_session_store)
+    WINNERS,
+    AnswerError,
+    AnswerRecorder,
+    ConcurrentAnswerError,
+    PriorMismatchError,
+    SessionError,
+    SessionFileError,
+    check_winner,
+    file_errors,
+    open_session_store,
+)
 from botorch_pkpbo.loop import LoopError, PBOLoop
 from botorch_pkpbo.prior_data import PriorData
 from botorch_pkpbo.session_store import SessionStore, StoreError, now
@@ -60,8 +69,13 @@ class PreferenceSession:
     # ------------------------------------------------------------ lifecycle
     @classmethod
     def create(
-        cls, path: str | Path, bounds: npt.ArrayLike | None = None, prior: str | Path | None = None,
-        settings: PBOSettings | None = None, metadata: dict[str, Any] | None = None, **options: Any,
+        cls,
+        path: str | Path,
+        bounds: npt.ArrayLike | None = None,
+        prior: str | Path | None = None,
+        settings: PBOSettings | None = None,
+        metadata: dict[str, Any] | None = None,
+        **options: Any,
     ) -> PreferenceSession:
         r"""Create a new session file.
 
@@ -81,7 +95,9 @@ class PreferenceSession:
         """
         path = Path(path)
         if path.exists():
-            raise SessionFileError(f"{path} already exists; open it with PreferenceSession.open (or `pkpbo session status`).")
+            raise SessionFileError(
+                f"{path} already exists; open it with PreferenceSession.open (or `pkpbo session status`)."
+            )
         try:
             if settings is None:
                 if bounds is None:
@@ -98,8 +114,12 @@ class PreferenceSession:
             prior_hash = file_sha256(prior_ref)
             _check_inside(prior_data.grid, settings.bounds_array, "prior grid point")
         config = {
-            "settings": settings.asdict(), "prior_ref": prior_ref, "prior_sha256": prior_hash,
-            "library_version": __version__, "created_at": now(), "metadata": metadata or {},
+            "settings": settings.asdict(),
+            "prior_ref": prior_ref,
+            "prior_sha256": prior_hash,
+            "library_version": __version__,
+            "created_at": now(),
+            "metadata": metadata or {},
         }
         try:
             PBOLoop(settings, prior=prior_data)  # validates before anything is written
@@ -146,7 +166,9 @@ class PreferenceSession:
 
     # --------------------------------------------------------------- replay
     def _replay(self) -> None:
-        answered = [(np.array(a), np.array(b), answer) for _, a, b, answer in self._store.active_rows(answered=True)]
+        answered = [
+            (np.array(a), np.array(b), str(answer)) for _, a, b, answer in self._store.active_rows(answered=True)
+        ]
         pending = self._store.active_rows(answered=False)
         self._pending_id = pending[-1][0] if pending else None
         self._loop.restore(answered, None if not pending else (pending[-1][1], pending[-1][2]))
@@ -201,8 +223,9 @@ class PreferenceSession:
             updated = self._store.answer(self._pending_id, winner)
         if not updated:
             self._replay()
-            raise ConcurrentAnswerError("this pair was already answered (or undone) by another process; "
-                                        "nothing was recorded. Ask again.")
+            raise ConcurrentAnswerError(
+                "this pair was already answered (or undone) by another process; nothing was recorded. Ask again."
+            )
         self._loop.tell(winner)
         self._pending_id = None
 
@@ -265,8 +288,15 @@ class PreferenceSession:
             record.update({f"theta_b_{i}": v for i, v in enumerate(b)})
             record.update(answer=answer, answered_at=answered, undone=undone)
             records.append(record)
-        columns = ["id", "asked_at", *[f"theta_a_{i}" for i in range(d)], *[f"theta_b_{i}" for i in range(d)],
-                   "answer", "answered_at", "undone"]
+        columns = [
+            "id",
+            "asked_at",
+            *[f"theta_a_{i}" for i in range(d)],
+            *[f"theta_b_{i}" for i in range(d)],
+            "answer",
+            "answered_at",
+            "undone",
+        ]
         return pd.DataFrame(records, columns=columns)
 
     @property

@@ -55,8 +55,15 @@ _SQLITE_CAUSES = {
 
 
 #: Errors of access to a sound file, not of its content.
-_ACCESS_ERRORS = ("SQLITE_BUSY", "SQLITE_LOCKED", "SQLITE_READONLY", "SQLITE_PERM", "SQLITE_CANTOPEN",
-                  "SQLITE_FULL", "SQLITE_IOERR")
+_ACCESS_ERRORS = (
+    "SQLITE_BUSY",
+    "SQLITE_LOCKED",
+    "SQLITE_READONLY",
+    "SQLITE_PERM",
+    "SQLITE_CANTOPEN",
+    "SQLITE_FULL",
+    "SQLITE_IOERR",
+)
 
 
 def store_error(path: Path, exc: sqlite3.Error, doing: str) -> StoreError:
@@ -72,8 +79,9 @@ def store_error(path: Path, exc: sqlite3.Error, doing: str) -> StoreError:
     """
     name = getattr(exc, "sqlite_errorname", "") or ""
     if name.startswith(("SQLITE_BUSY", "SQLITE_LOCKED")):
-        return StoreBusyError(f"cannot {doing}: {path} is busy (another process is writing to it); "
-                              "nothing was recorded.")
+        return StoreBusyError(
+            f"cannot {doing}: {path} is busy (another process is writing to it); nothing was recorded."
+        )
     base = next((key for key in _SQLITE_CAUSES if name == key or name.startswith(key + "_")), None)
     cause = _SQLITE_CAUSES[base] if base else f"SQLite error: {exc}"
     return StoreError(f"cannot {doing} in {path}: {cause} ({exc}); nothing was recorded.")
@@ -143,8 +151,10 @@ class SessionStore:
                 for statement in _TABLES.strip().split(";"):
                     if statement.strip():
                         db.execute(statement)
-                db.executemany("INSERT INTO meta VALUES (?, ?)",
-                               [("schema_version", str(SCHEMA_VERSION)), ("config", json.dumps(config))])
+                db.executemany(
+                    "INSERT INTO meta VALUES (?, ?)",
+                    [("schema_version", str(SCHEMA_VERSION)), ("config", json.dumps(config))],
+                )
                 db.execute("COMMIT")
             finally:
                 db.close()
@@ -251,7 +261,8 @@ class SessionStore:
     def answer_counts(self) -> tuple[int, int | None]:
         r"""``(answers, id of the last answer)`` among the rows not undone (``None``: none)."""
         count, last = self.db.execute(
-            "SELECT COUNT(*), MAX(id) FROM queries WHERE undone = 0 AND answer IS NOT NULL").fetchone()
+            "SELECT COUNT(*), MAX(id) FROM queries WHERE undone = 0 AND answer IS NOT NULL"
+        ).fetchone()
         return count, last
 
     def all_rows(self) -> list[tuple]:
@@ -279,17 +290,22 @@ class SessionStore:
                 return None
             if self.answer_basis() != tuple(basis):
                 return None
-            cursor = db.execute("INSERT INTO queries (asked_at, theta_a, theta_b) VALUES (?, ?, ?)",
-                                (now(), json.dumps(theta_a), json.dumps(theta_b)))
+            cursor = db.execute(
+                "INSERT INTO queries (asked_at, theta_a, theta_b) VALUES (?, ?, ?)",
+                (now(), json.dumps(theta_a), json.dumps(theta_b)),
+            )
             return cursor.lastrowid
 
     def answer(self, query_id: int, winner: str) -> bool:
         r"""Answer a pending row; False if it was answered or undone meanwhile."""
         with self.transaction() as db:
-            updated = db.execute(
-                "UPDATE queries SET answer = ?, answered_at = ? WHERE id = ? AND answer IS NULL AND undone = 0",
-                (winner, now(), query_id),
-            ).rowcount == 1
+            updated = (
+                db.execute(
+                    "UPDATE queries SET answer = ?, answered_at = ? WHERE id = ? AND answer IS NULL AND undone = 0",
+                    (winner, now(), query_id),
+                ).rowcount
+                == 1
+            )
         self.checkpoint()
         return updated
 
@@ -297,8 +313,10 @@ class SessionStore:
         r"""Insert a comparison chosen by hand, already answered."""
         with self.transaction() as db:
             stamp = now()
-            db.execute("INSERT INTO queries (asked_at, theta_a, theta_b, answer, answered_at) VALUES (?, ?, ?, ?, ?)",
-                       (stamp, json.dumps(theta_a), json.dumps(theta_b), winner, stamp))
+            db.execute(
+                "INSERT INTO queries (asked_at, theta_a, theta_b, answer, answered_at) VALUES (?, ?, ?, ?, ?)",
+                (stamp, json.dumps(theta_a), json.dumps(theta_b), winner, stamp),
+            )
         self.checkpoint()
 
     def undo_last(self, query_id: int | None = None) -> bool:

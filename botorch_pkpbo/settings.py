@@ -14,8 +14,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-
-
 ACQUISITIONS = ("eubo", "eubo_incumbent", "incumbent_first", "eubo_refine")
 MODEL_SELECTIONS = ("none", "evidence")
 RECOMMENDATIONS = ("box", "asked", "answers")
@@ -126,13 +124,16 @@ class PBOSettings:
         from botorch_pkpbo.models import OUTPUTSCALE_PRIORS  # torch: only when settings are checked
 
         if self.outputscale_prior not in OUTPUTSCALE_PRIORS:
-            raise SettingsError(f"outputscale_prior must be one of {sorted(OUTPUTSCALE_PRIORS)}, "
-                                f"got {self.outputscale_prior!r}.")
+            raise SettingsError(
+                f"outputscale_prior must be one of {sorted(OUTPUTSCALE_PRIORS)}, got {self.outputscale_prior!r}."
+            )
         if self.recommendation not in RECOMMENDATIONS:
             raise SettingsError(f"recommendation must be one of {RECOMMENDATIONS}, got {self.recommendation!r}.")
         if self.prior_exponent and self.acquisition != "eubo_incumbent":
-            raise SettingsError("prior_exponent (piBO) weights a single challenger: it needs "
-                                f"acquisition='eubo_incumbent', got {self.acquisition!r}.")
+            raise SettingsError(
+                "prior_exponent (piBO) weights a single challenger: it needs "
+                f"acquisition='eubo_incumbent', got {self.acquisition!r}."
+            )
         for name in ("beta_doubling_answers", "beta_prior_scale", "prior_exponent"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
@@ -198,8 +199,12 @@ class PBOSettings:
 #: The round-2 default, the default still (and kept by name as ``pk_pbo_r2``): the DM's
 #: best grid point against EUBO's challenger in the first pair, then both rides by EUBO;
 #: evidence-based model selection.
-_PK_PBO_R2: dict[str, Any] = {"acquisition": "incumbent_first", "model_selection": "evidence",
-                              "prior_exponent": 0.0, "recommendation": "box"}
+_PK_PBO_R2: dict[str, Any] = {
+    "acquisition": "incumbent_first",
+    "model_selection": "evidence",
+    "prior_exponent": 0.0,
+    "recommendation": "box",
+}
 
 #: Named methods: field values over the defaults. ``pk_pbo`` is the library's default
 #: (see ``docs/methods.rst`` for how it was measured); ``pk_pbo_r2`` the previous
@@ -213,9 +218,22 @@ METHODS: dict[str, dict[str, Any]] = {
     "pk_pbo_r2": dict(_PK_PBO_R2),
     "pk_pbo_refine": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked"},
     "pk_pbo_refine10": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked", "refine_from": 10},
-    "pk_pbo_paper": {"beta": 10.0, "learn_beta": False, "acquisition": "eubo", "prior_mean": False,
-                     "simulated_comparisons": True, "beta_doubling_answers": 0.0, "model_selection": "none",
-                     "outputscale_prior": "wide"},
-    "pibo_pbo": {"acquisition": "eubo_incumbent", "prior_mean": False, "simulated_comparisons": False,
-                 "model_selection": "none", "prior_exponent": 3.0, "recommendation": "box"},
+    "pk_pbo_paper": {
+        "beta": 10.0,
+        "learn_beta": False,
+        "acquisition": "eubo",
+        "prior_mean": False,
+        "simulated_comparisons": True,
+        "beta_doubling_answers": 0.0,
+        "model_selection": "none",
+        "outputscale_prior": "wide",
+    },
+    "pibo_pbo": {
+        "acquisition": "eubo_incumbent",
+        "prior_mean": False,
+        "simulated_comparisons": False,
+        "model_selection": "none",
+        "prior_exponent": 3.0,
+        "recommendation": "box",
+    },
 }

@@ -26,6 +26,7 @@ zero-mean Laplace evidence (``PairwiseLaplaceMarginalLogLikelihood``) stays exac
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -97,7 +98,11 @@ class UtilityPrior(Module):
     """
 
     def __init__(
-        self, points: Tensor, scores: Tensor, scale: float = 2.0, scale_prior: Prior | None = None,
+        self,
+        points: Tensor,
+        scores: Tensor,
+        scale: float = 2.0,
+        scale_prior: Prior | None = None,
         lengthscale: float | None = None,
     ) -> None:
         super().__init__()
@@ -110,7 +115,7 @@ class UtilityPrior(Module):
         eye = torch.eye(len(points), dtype=torch.float64)
         if lengthscale is None:
             errors = {ls: _loo_error(_rbf(points, points, ls) + _NUGGET * eye, scores) for ls in LENGTHSCALE_CANDIDATES}
-            lengthscale = min(errors, key=errors.get)
+            lengthscale = min(errors, key=lambda ls: errors[ls])
         self.lengthscale = float(lengthscale)
         K = _rbf(points, points, self.lengthscale) + _NUGGET * eye
         weights = torch.cholesky_solve(scores.unsqueeze(-1), torch.linalg.cholesky(K)).squeeze(-1)
@@ -124,7 +129,11 @@ class UtilityPrior(Module):
 
     @classmethod
     def from_grid(
-        cls, grid: npt.ArrayLike, utilities: npt.ArrayLike, bounds: npt.ArrayLike, **kwargs: object,
+        cls,
+        grid: npt.ArrayLike,
+        utilities: npt.ArrayLike,
+        bounds: npt.ArrayLike,
+        **kwargs: Any,
     ) -> UtilityPrior:
         r"""From raw grid points, their utilities and the box that normalizes inputs.
 

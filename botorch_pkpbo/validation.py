@@ -18,12 +18,12 @@ def check_datapoints(datapoints: Tensor) -> None:
         datapoints: The candidate tensor of training inputs.
     """
     if not torch.is_tensor(datapoints):
-        raise TypeError(f"datapoints must be a torch.Tensor, got {type(datapoints).__name__}; "
-                        "convert with torch.as_tensor(x, dtype=torch.float64).")
-    if datapoints.ndim < 2:
-        raise ValueError(
-            f"datapoints must be `batch_shape x n x d`, got shape {tuple(datapoints.shape)}."
+        raise TypeError(
+            f"datapoints must be a torch.Tensor, got {type(datapoints).__name__}; "
+            "convert with torch.as_tensor(x, dtype=torch.float64)."
         )
+    if datapoints.ndim < 2:
+        raise ValueError(f"datapoints must be `batch_shape x n x d`, got shape {tuple(datapoints.shape)}.")
     if not datapoints.is_floating_point():
         raise TypeError(f"datapoints must be a floating tensor, got {datapoints.dtype}.")
     bad = ~torch.isfinite(datapoints).all(dim=-1)
@@ -49,9 +49,7 @@ def check_comparisons(comparisons: Tensor, n: int, batch_shape: torch.Size) -> T
             "convert with torch.as_tensor(c, dtype=torch.long)."
         )
     if comparisons.ndim < 2 or comparisons.shape[-1] != 2:
-        raise ValueError(
-            f"comparisons must be `batch_shape x m x 2`, got shape {tuple(comparisons.shape)}."
-        )
+        raise ValueError(f"comparisons must be `batch_shape x m x 2`, got shape {tuple(comparisons.shape)}.")
     if comparisons.shape[:-2] != batch_shape:
         raise ValueError(
             f"comparisons have batch shape {tuple(comparisons.shape[:-2])} but datapoints "
@@ -68,7 +66,7 @@ def check_comparisons(comparisons: Tensor, n: int, batch_shape: torch.Size) -> T
         )
     self_rows = (long[..., 0] == long[..., 1]).nonzero()
     if len(self_rows):
-        row = self_rows[0, -1].item()
+        row = int(self_rows[0, -1])
         raise ValueError(
             f"comparison {row} compares datapoint {long[..., row, 0].flatten()[0].item()} "
             f"with itself ({len(self_rows)} self-comparison(s) in total); a point cannot be "
@@ -100,9 +98,7 @@ def check_simulated_mask(simulated: Tensor | None, m: int) -> Tensor | None:
     return simulated
 
 
-def check_consolidated_comparisons(
-    datapoints: Tensor, comparisons: Tensor, consolidated_indices: Tensor
-) -> None:
+def check_consolidated_comparisons(datapoints: Tensor, comparisons: Tensor, consolidated_indices: Tensor) -> None:
     r"""Raise if merging near-duplicate datapoints turned a comparison into ``(i, i)``.
 
     Args:
@@ -114,7 +110,7 @@ def check_consolidated_comparisons(
     collapsed = (merged[:, 0] == merged[:, 1]).nonzero().flatten()
     if len(collapsed) == 0:
         return
-    row = collapsed[0].item()
+    row = int(collapsed[0])
     i, j = comparisons[row].tolist()
     distance = (datapoints[i] - datapoints[j]).abs().max().item()
     raise ValueError(

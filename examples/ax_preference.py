@@ -74,8 +74,9 @@ def preference_experiment() -> Experiment:
     r"""An Ax experiment over theta whose only metric is the pairwise preference."""
     space = SearchSpace([RangeParameter(n, ParameterType.FLOAT, LOWER, UPPER) for n in NAMES])
     objective = Objective(metric=Metric(name=PREFERENCE), minimize=False)
-    return Experiment(search_space=space, optimization_config=OptimizationConfig(objective=objective),
-                      name="passenger", is_test=True)
+    return Experiment(
+        search_space=space, optimization_config=OptimizationConfig(objective=objective), name="passenger", is_test=True
+    )
 
 
 def ask_passenger(experiment: Experiment, thetas: np.ndarray) -> None:
@@ -83,28 +84,39 @@ def ask_passenger(experiment: Experiment, thetas: np.ndarray) -> None:
     arms = [Arm(parameters=dict(zip(NAMES, map(float, t)))) for t in thetas]
     trial = experiment.new_batch_trial(generator_run=GeneratorRun(arms))
     first_wins = int(utility(thetas[0]) > utility(thetas[1]))
-    trial.attach_batch_trial_data(raw_data={trial.arms[0].name: {PREFERENCE: first_wins},
-                                            trial.arms[1].name: {PREFERENCE: 1 - first_wins}})
+    trial.attach_batch_trial_data(
+        raw_data={trial.arms[0].name: {PREFERENCE: first_wins}, trial.arms[1].name: {PREFERENCE: 1 - first_wins}}
+    )
     trial.mark_running(no_runner_required=True)
     trial.mark_completed()
 
 
 def adapter(experiment: Experiment, prior: PriorData | None) -> TorchAdapter:
     r"""Ax's adapter with ``PriorInformedPairwiseGP`` (``prior`` given) or ``PairwiseGP``."""
-    options = {} if prior is None else {
-        "simulated_datapoints": prior.datapoints, "simulated_comparisons": prior.comparisons, "beta": 10.0}
+    options = (
+        {}
+        if prior is None
+        else {"simulated_datapoints": prior.datapoints, "simulated_comparisons": prior.comparisons, "beta": 10.0}
+    )
     config = ModelConfig(
         botorch_model_class=PairwiseGP if prior is None else PriorInformedPairwiseGP,
-        mll_class=PairwiseLaplaceMarginalLogLikelihood, model_options=options,
+        mll_class=PairwiseLaplaceMarginalLogLikelihood,
+        model_options=options,
         input_transform_classes=[Normalize],
         input_transform_options={"Normalize": {"d": len(NAMES), "bounds": None, "indices": None}},
     )
-    return TorchAdapter(experiment=experiment, search_space=experiment.search_space, data=experiment.lookup_data(),
-                        optimization_config=experiment.optimization_config, fit_tracking_metrics=False,
-                        # per metric: Ax falls back to PairwiseGP for a preference metric without one
-                        generator=BoTorchGenerator(surrogate_spec=SurrogateSpec(
-                            model_configs=[config], metric_to_model_configs={PREFERENCE: [config]})),
-                        transforms=[])
+    return TorchAdapter(
+        experiment=experiment,
+        search_space=experiment.search_space,
+        data=experiment.lookup_data(),
+        optimization_config=experiment.optimization_config,
+        fit_tracking_metrics=False,
+        # per metric: Ax falls back to PairwiseGP for a preference metric without one
+        generator=BoTorchGenerator(
+            surrogate_spec=SurrogateSpec(model_configs=[config], metric_to_model_configs={PREFERENCE: [config]})
+        ),
+        transforms=[],
+    )
 
 
 def next_thetas(model_adapter: TorchAdapter) -> np.ndarray:
@@ -125,8 +137,13 @@ def run(prior: PriorData | None, answers: int, seed: int) -> list[dict]:
             model_adapter = adapter(experiment, prior)
             ask_passenger(experiment, next_thetas(model_adapter))
         asked = np.array([[arm.parameters[n] for n in NAMES] for arm in experiment.arms_by_name.values()])
-        rows.append({"method": "pk_pbo" if prior is not None else "standard_pbo", "answer": answer,
-                     "simple_regret": float(-utility(asked).max())})
+        rows.append(
+            {
+                "method": "pk_pbo" if prior is not None else "standard_pbo",
+                "answer": answer,
+                "simple_regret": float(-utility(asked).max()),
+            }
+        )
     return rows
 
 

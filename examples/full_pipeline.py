@@ -17,10 +17,9 @@ from __future__ import annotations
 import argparse
 import tempfile
 import warnings
+from pathlib import Path
 
 import numpy as np
-
-from pathlib import Path
 
 from botorch_pkpbo import PBOLoop, PBOSettings
 from pkpbo import PlannerSpec, ThetaSpace, demonstration_laps, grid_bank, prior_from_laps
@@ -38,19 +37,25 @@ def main() -> None:
 
     spec, space = PlannerSpec(track=None, step_m=step_m), ThetaSpace(range(5), fixed_value=0.0)
     track = spec.load_track()
-    laps = demonstration_laps(track, seed=0)                               # 1. laps (synthetic!)
+    laps = demonstration_laps(track, seed=0)  # 1. laps (synthetic!)
     passenger_model = DriverModel.fit(laps, styles=["brisk"])
 
     with tempfile.TemporaryDirectory() as cache:
         bank, _ = grid_bank(spec, space, points_per_dim, Path(cache), workers=2, track=track)  # 3. bank
-        prior, _ = prior_from_laps(laps, ["relaxed", "smooth", "sporty", "racing"], bank, space,  # 2. + 4.
-                                   points_per_dim, n_pairs=min(243, 3 * points_per_dim**5))
+        prior, _ = prior_from_laps(
+            laps,
+            ["relaxed", "smooth", "sporty", "racing"],
+            bank,
+            space,  # 2. + 4.
+            points_per_dim,
+            n_pairs=min(243, 3 * points_per_dim**5),
+        )
         print(f"prior: {len(prior.comparisons)} comparisons among {len(prior.datapoints)} grid points")
 
         passenger = SimulatedPassenger(passenger_model, bank.trajectory)
         settings = PBOSettings(bounds=DEFAULT_THETA_BOUNDS.tolist(), beta=10.0, seed=0, num_restarts=4, raw_samples=64)
         loop = PBOLoop(settings, prior=prior)
-        for iteration in range(1, iterations + 1):                         # 5. PK-PBO
+        for iteration in range(1, iterations + 1):  # 5. PK-PBO
             theta_a, theta_b = loop.ask()
             loop.tell("a" if passenger.prefer(theta_a, theta_b) else "b")
             best = max(passenger.utility(theta_a), passenger.utility(theta_b))

@@ -17,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.decision_makers import SimulatedPassenger
-from planner.driver_model import DriverModel
 from botorch_pkpbo.session import PreferenceSession
 from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Track
+from planner.decision_makers import SimulatedPassenger
 from planner.demonstrations import synthetic_laps
+from planner.driver_model import DriverModel
 
 
 def main() -> None:
@@ -38,14 +38,14 @@ def main() -> None:
     path = folder / "passenger.pkpbo"
     session = PreferenceSession.create(path, DEFAULT_THETA_BOUNDS, seed=0, num_restarts=4, raw_samples=64)
     for _ in range(answers):
-        theta_a, theta_b = session.ask()         # committed before it returns
+        theta_a, theta_b = session.ask()  # committed before it returns
         winner = "a" if passenger.prefer(theta_a, theta_b) else "b"
-        session.tell(winner)                     # committed before it returns
+        session.tell(winner)  # committed before it returns
         print(f"answer {session.n_answers}: ride {winner}")
     pending = session.ask()
-    session.close()                              # ... the laptop battery dies here ...
+    session.close()  # ... the laptop battery dies here ...
 
-    session = PreferenceSession.open(path)       # ... and the session goes on
+    session = PreferenceSession.open(path)  # ... and the session goes on
     assert np.allclose(session.ask()[0], pending[0])
     print(f"reopened with {session.n_answers} answers; the pending pair is unchanged")
     theta, value = session.best()

@@ -59,9 +59,7 @@ def build_model(method: str, X: torch.Tensor, C: torch.Tensor, prior) -> Pairwis
     if method == "standard":
         return PairwiseGP(X, C, input_transform=transform)
     X_sim, C_sim = prior
-    return PriorInformedPairwiseGP.from_comparison_sets(
-        X, C, X_sim, C_sim, beta=10.0, input_transform=transform
-    )
+    return PriorInformedPairwiseGP.from_comparison_sets(X, C, X_sim, C_sim, beta=10.0, input_transform=transform)
 
 
 def run(method: str, iterations: int, seed: int, prior) -> list[dict]:

@@ -10,8 +10,18 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-_PIPELINE = ("DEFAULT_CACHE", "MissingExtraError", "PlannerSpec", "ThetaSpace", "demonstration_laps", "grid_bank",
-             "load_track", "prior_from_laps", "require_extra", "virtual_decision_maker")
+_PIPELINE = (
+    "DEFAULT_CACHE",
+    "MissingExtraError",
+    "PlannerSpec",
+    "ThetaSpace",
+    "demonstration_laps",
+    "grid_bank",
+    "load_track",
+    "prior_from_laps",
+    "require_extra",
+    "virtual_decision_maker",
+)
 __all__ = list(_PIPELINE)
 
 

@@ -24,8 +24,16 @@ def user_errors() -> tuple[type[BaseException], ...]:
     from planner import PlannerError, TrackError
     from planner.laps import LapDataError
 
-    return (SessionError, SettingsError, TrackError, LapDataError, PlannerError, MissingExtraError,
-            ValueError, FileNotFoundError)
+    return (
+        SessionError,
+        SettingsError,
+        TrackError,
+        LapDataError,
+        PlannerError,
+        MissingExtraError,
+        ValueError,
+        FileNotFoundError,
+    )
 
 
 def all_dims():
@@ -44,8 +52,16 @@ def _grid_bank(args, spec, track):
     from pkpbo.pipeline import dask_executor, grid_bank
 
     with dask_executor(args.scheduler) as executor:
-        bank, points = grid_bank(spec, all_dims(), args.grid, args.cache, workers=args.workers,
-                                 executor=executor, track=track, warm_start=args.warm_start)
+        bank, points = grid_bank(
+            spec,
+            all_dims(),
+            args.grid,
+            args.cache,
+            workers=args.workers,
+            executor=executor,
+            track=track,
+            warm_start=args.warm_start,
+        )
     return bank, points
 
 
@@ -57,7 +73,10 @@ def cmd_bank_build(args) -> int:
     bank, points = _grid_bank(args, spec, spec.load_track())
     summary = bank.summary(points)
     failed = int((~summary.success).sum())
-    print(f"bank {bank.folder}: {len(points)} thetas, {failed} failed, median lap time {summary.lap_time_s.median():.1f} s")
+    print(
+        f"bank {bank.folder}: {len(points)} thetas, {failed} failed, "
+        f"median lap time {summary.lap_time_s.median():.1f} s"
+    )
     return 0
 
 
@@ -73,8 +92,10 @@ def cmd_prior_build(args) -> int:
     prior, model = prior_from_laps(laps, styles, bank, all_dims(), args.grid, args.pairs, args.strategy)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     prior.save(args.out)
-    print(f"prior {args.out}: {len(prior.comparisons)} comparisons among {len(prior.datapoints)} grid points "
-          f"({args.strategy}); driver model of {', '.join(model.styles)} from {source}")
+    print(
+        f"prior {args.out}: {len(prior.comparisons)} comparisons among {len(prior.datapoints)} grid points "
+        f"({args.strategy}); driver model of {', '.join(model.styles)} from {source}"
+    )
     return 0
 
 
@@ -87,10 +108,14 @@ def cmd_session_new(args) -> int:
     spec = PlannerSpec.from_user(args.track, args.step)  # fail now, not at the first ride
     overrides = {"seed": args.seed, **({} if args.beta is None else {"beta": args.beta})}
     settings = PBOSettings.for_method(args.method, DEFAULT_THETA_BOUNDS, **overrides)
-    session = PreferenceSession.create(args.file, prior=args.prior, settings=settings,
-                                       metadata={"planner": spec.asdict()})
+    session = PreferenceSession.create(
+        args.file, prior=args.prior, settings=settings, metadata={"planner": spec.asdict()}
+    )
     kind = f"prior-informed, {args.method}" if args.prior else "standard"
-    print(f"created {args.file} ({kind} PBO, beta {settings.beta}, seed {args.seed}); next: pkpbo session ask {args.file} (or pkpbo serve {args.file} for the browser pages)")
+    print(
+        f"created {args.file} ({kind} PBO, beta {settings.beta}, seed {args.seed}); "
+        f"next: pkpbo session ask {args.file} (or pkpbo serve {args.file} for the browser pages)"
+    )
     session.close()
     return 0
 
@@ -107,8 +132,9 @@ def cmd_session_ask(args) -> int:
         try:
             laps = {"a": planner.solve(theta_a), "b": planner.solve(theta_b)}
         except PlannerError as exc:
-            raise UserError(f"{exc}. The pair stays pending: skip it with "
-                            f"`pkpbo session answer {args.file} none`.") from exc
+            raise UserError(
+                f"{exc}. The pair stays pending: skip it with `pkpbo session answer {args.file} none`."
+            ) from exc
         folder = args.out or args.file.parent / f"{args.file.stem}-rides" / f"query{session.n_answers + 1:03d}"
         png = write_pair(folder, track, laps)
         print(ride_report("a", theta_a, laps["a"]))
@@ -176,8 +202,10 @@ def cmd_session_status(args) -> int:
 
     with PreferenceSession.open(args.file) as session:
         history, settings = session.history(), session.settings
-        print(f"{args.file}: {session.n_answers} answer(s), {int(history.undone.sum())} undone, "
-              f"prior {session.config['prior_ref'] or 'none'}, beta {settings.beta}, seed {settings.seed}")
+        print(
+            f"{args.file}: {session.n_answers} answer(s), {int(history.undone.sum())} undone, "
+            f"prior {session.config['prior_ref'] or 'none'}, beta {settings.beta}, seed {settings.seed}"
+        )
         if session.pending is not None:
             a, b = session.pending
             print(f"pending pair: a = {[round(float(v), 3) for v in a]}, b = {[round(float(v), 3) for v in b]}")
@@ -251,14 +279,20 @@ def _bank_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores)")
     p.add_argument("--scheduler", help="dask.distributed scheduler address, e.g. tcp://10.0.0.5:8786")
     p.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="cache folder (default ./pkpbo-cache)")
-    p.add_argument("--warm-start", action="store_true",
-                   help="solve the grid's lines as warm-start chains (faster; a bank of its own, "
-                        "whose laps differ slightly from cold ones)")
+    p.add_argument(
+        "--warm-start",
+        action="store_true",
+        help="solve the grid's lines as warm-start chains (faster; a bank of its own, "
+        "whose laps differ slightly from cold ones)",
+    )
 
 
 def parser() -> argparse.ArgumentParser:
-    top = argparse.ArgumentParser(prog="pkpbo", description=__doc__.split("\n\n")[0],
-                                  epilog="example: pkpbo session new alice.pkpbo --prior prior.npz")
+    top = argparse.ArgumentParser(
+        prog="pkpbo",
+        description=__doc__.split("\n\n")[0],
+        epilog="example: pkpbo session new alice.pkpbo --prior prior.npz",
+    )
     sub = top.add_subparsers(dest="command", required=True)
 
     def command(group, name, func, help_, example):
@@ -267,11 +301,23 @@ def parser() -> argparse.ArgumentParser:
         return p
 
     bank = sub.add_parser("bank", help="trajectory banks").add_subparsers(dest="bank_command", required=True)
-    _bank_options(command(bank, "build", cmd_bank_build, "solve the theta grid (resumable, cached)",
-                          "pkpbo bank build --grid 5 --workers 2"))
+    _bank_options(
+        command(
+            bank,
+            "build",
+            cmd_bank_build,
+            "solve the theta grid (resumable, cached)",
+            "pkpbo bank build --grid 5 --workers 2",
+        )
+    )
     prior = sub.add_parser("prior", help="prior comparisons").add_subparsers(dest="prior_command", required=True)
-    p = command(prior, "build", cmd_prior_build, "driver model + virtual DM + prior comparisons",
-                "pkpbo prior build --out prior.npz --styles relaxed,smooth,sporty,racing")
+    p = command(
+        prior,
+        "build",
+        cmd_prior_build,
+        "driver model + virtual DM + prior comparisons",
+        "pkpbo prior build --out prior.npz --styles relaxed,smooth,sporty,racing",
+    )
     _bank_options(p)
     p.add_argument("--out", type=Path, required=True, help="prior file to write (.npz)")
     p.add_argument("--laps", type=Path, help="laps file (CSV/Parquet: lap,style,s,v); default: synthetic laps")
@@ -281,48 +327,85 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic laps")
 
     session = sub.add_parser("session", help="passenger sessions").add_subparsers(dest="session_command", required=True)
-    p = command(session, "new", cmd_session_new, "create a session file", "pkpbo session new alice.pkpbo --prior prior.npz")
+    p = command(
+        session, "new", cmd_session_new, "create a session file", "pkpbo session new alice.pkpbo --prior prior.npz"
+    )
     p.add_argument("file", type=Path)
     p.add_argument("--prior", type=Path, help="prior file from `pkpbo prior build` (default: standard PBO)")
-    p.add_argument("--method", choices=sorted(METHODS), default="pk_pbo",
-                   help="prior-informed method (default pk_pbo; pk_pbo_paper is the paper's)")
+    p.add_argument(
+        "--method",
+        choices=sorted(METHODS),
+        default="pk_pbo",
+        help="prior-informed method (default pk_pbo; pk_pbo_paper is the paper's)",
+    )
     p.add_argument("--beta", type=float, default=None, help="sigma_sim / sigma (default: the method's, 10)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--track", help="centreline CSV of the rides (default: built-in course)")
     p.add_argument("--step", type=float, default=5.0)
-    p = command(session, "ask", cmd_session_ask, "next pair: numbers, PNG and trajectories", "pkpbo session ask alice.pkpbo")
+    p = command(
+        session, "ask", cmd_session_ask, "next pair: numbers, PNG and trajectories", "pkpbo session ask alice.pkpbo"
+    )
     p.add_argument("file", type=Path)
     p.add_argument("--out", type=Path, help="folder for pair.png and ride_a/b.csv")
-    p = command(session, "answer", cmd_session_answer, "record which ride the passenger preferred",
-                "pkpbo session answer alice.pkpbo b")
+    p = command(
+        session,
+        "answer",
+        cmd_session_answer,
+        "record which ride the passenger preferred",
+        "pkpbo session answer alice.pkpbo b",
+    )
     p.add_argument("file", type=Path)
     p.add_argument("winner", nargs="?", choices=["a", "b", "none"], default=None)
     p.add_argument("--simulate", metavar="STYLE", help="let a simulated passenger of a synthetic style answer")
-    for name, func, help_ in (("undo", cmd_session_undo, "withdraw the last answer"),
-                              ("status", cmd_session_status, "answers so far and the pending pair"),
-                              ("best", cmd_session_best, "theta maximizing the posterior mean")):
+    for name, func, help_ in (
+        ("undo", cmd_session_undo, "withdraw the last answer"),
+        ("status", cmd_session_status, "answers so far and the pending pair"),
+        ("best", cmd_session_best, "theta maximizing the posterior mean"),
+    ):
         command(session, name, func, help_, f"pkpbo session {name} alice.pkpbo").add_argument("file", type=Path)
-    p = command(session, "export", cmd_session_export, "write the learned theta and the history",
-                "pkpbo session export alice.pkpbo --out alice-result")
+    p = command(
+        session,
+        "export",
+        cmd_session_export,
+        "write the learned theta and the history",
+        "pkpbo session export alice.pkpbo --out alice-result",
+    )
     p.add_argument("file", type=Path)
     p.add_argument("--out", type=Path, required=True)
 
-    p = command(sub, "serve", cmd_serve, "serve a session to the passenger's and the engineer's browser",
-                "pkpbo serve alice.pkpbo --port 8000")
+    p = command(
+        sub,
+        "serve",
+        cmd_serve,
+        "serve a session to the passenger's and the engineer's browser",
+        "pkpbo serve alice.pkpbo --port 8000",
+    )
     p.add_argument("file", type=Path)
-    p.add_argument("--host", default="127.0.0.1",
-                   help="interface to listen on (default 127.0.0.1; any other needs a token, generated if not given)")
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="interface to listen on (default 127.0.0.1; any other needs a token, generated if not given)",
+    )
     p.add_argument("--port", type=int, default=8000)
     p.add_argument("--token", help="required as Authorization: Bearer TOKEN on every request")
-    p.add_argument("--no-precompute", action="store_true",
-                   help="plan the next pair only after the answer (default: precompute it for either answer "
-                        "while the passenger rides)")
+    p.add_argument(
+        "--no-precompute",
+        action="store_true",
+        help="plan the next pair only after the answer (default: precompute it for either answer "
+        "while the passenger rides)",
+    )
 
-    p = command(sub, "experiment", cmd_experiment, "the paper's simulation study (see its --help)",
-                "pkpbo experiment --quick")
+    p = command(
+        sub, "experiment", cmd_experiment, "the paper's simulation study (see its --help)", "pkpbo experiment --quick"
+    )
     p.add_argument("rest", nargs=argparse.REMAINDER)
-    p = command(sub, "scorecard", cmd_scorecard, "all leave-one-out passengers + misleading prior, noise-free "
-                "and noisy (see its --help)", "pkpbo scorecard --trials 5 --workers 2")
+    p = command(
+        sub,
+        "scorecard",
+        cmd_scorecard,
+        "all leave-one-out passengers + misleading prior, noise-free and noisy (see its --help)",
+        "pkpbo scorecard --trials 5 --workers 2",
+    )
     p.add_argument("rest", nargs=argparse.REMAINDER)
     p = command(sub, "demo", cmd_demo, "the end-to-end demo (quick experiment)", "pkpbo demo")
     p.add_argument("--output", type=Path)
@@ -338,7 +421,11 @@ def main(argv: list[str] | None = None) -> int:
         args.rest = argv[1:]
     else:
         args = top.parse_args(argv)
-    if args.command == "session" and args.session_command == "answer" and (args.winner is None) == (args.simulate is None):
+    if (
+        args.command == "session"
+        and args.session_command == "answer"
+        and (args.winner is None) == (args.simulate is None)
+    ):
         print("pkpbo: error: give the winner (a, b or none) or --simulate STYLE, not both or neither.", file=sys.stderr)
         return 2
     logging.basicConfig(level=logging.WARNING, format="pkpbo: %(message)s")

@@ -21,7 +21,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from botorch_pkpbo.prior_data import PriorData, build_prior, grid
-from pkpbo.defaults import DEFAULT_CACHE, MissingExtraError, require_extra
+from pkpbo.defaults import DEFAULT_CACHE, MissingExtraError, require_extra  # noqa: F401 (the first two re-exported)
 from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Track
 from planner.bank import PlannerConfig, TrajectoryBank
 from planner.decision_makers import VirtualDecisionMaker
@@ -31,6 +31,8 @@ from planner.laps import load_laps
 
 Array = npt.NDArray[np.float64]
 logger = logging.getLogger(__name__)
+
+
 def load_track(path: str | Path | None) -> Track:
     r"""The built-in handling course (``None``) or a TUMFTM-style centreline CSV."""
     return Track.handling_course() if path is None else Track.from_csv(path)
@@ -128,8 +130,14 @@ def check_styles(styles: Sequence[str], laps: pd.DataFrame | None = None) -> lis
 
 
 def grid_bank(
-    spec: PlannerSpec, space: ThetaSpace, points_per_dim: int, cache: Path, workers: int | None = None,
-    executor: Executor | None = None, track: Track | None = None, warm_start: bool = False,
+    spec: PlannerSpec,
+    space: ThetaSpace,
+    points_per_dim: int,
+    cache: Path,
+    workers: int | None = None,
+    executor: Executor | None = None,
+    track: Track | None = None,
+    warm_start: bool = False,
 ) -> tuple[TrajectoryBank, Array]:
     r"""Build (or resume) the trajectory bank over the grid of the free dimensions.
 
@@ -151,8 +159,13 @@ def virtual_decision_maker(model: DriverModel, bank: TrajectoryBank, space: Thet
 
 
 def prior_from_laps(
-    laps: pd.DataFrame, styles: Sequence[str] | None, bank: TrajectoryBank, space: ThetaSpace,
-    points_per_dim: int, n_pairs: int | None = None, strategy: str = "largest_difference",
+    laps: pd.DataFrame,
+    styles: Sequence[str] | None,
+    bank: TrajectoryBank,
+    space: ThetaSpace,
+    points_per_dim: int,
+    n_pairs: int | None = None,
+    strategy: str = "largest_difference",
 ) -> tuple[PriorData, DriverModel]:
     r"""Driver model of ``styles`` -> virtual DM over the bank -> prior comparisons.
 
@@ -162,6 +175,7 @@ def prior_from_laps(
     model = DriverModel.fit(laps, styles=None if styles is None else list(styles))
     dm = virtual_decision_maker(model, bank, space)
     prior = build_prior(dm, space.bounds, points_per_dim, n_pairs, strategy)
-    logger.info("prior: %d comparisons among %d grid points (%s)", len(prior.comparisons),
-                len(prior.datapoints), strategy)
+    logger.info(
+        "prior: %d comparisons among %d grid points (%s)", len(prior.comparisons), len(prior.datapoints), strategy
+    )
     return prior, model

@@ -50,17 +50,25 @@ def ride_summary(theta: np.ndarray, lap: Trajectory) -> dict[str, Any]:
     typical (RMS) total acceleration in g, and a comfort hint."""
     df, s = lap.df, lap.summary()
     typical = float(np.hypot(s["rms_a_x"], s["rms_a_y"]) / G)
-    return {"theta": [float(t) for t in theta], "lap_time_s": round(lap.lap_time_s, 2),
-            "peak_braking_g": round(float(max(0.0, -df.a_x.min()) / G), 3),
-            "peak_cornering_g": round(float(np.abs(df.a_y).max() / G), 3),
-            "typical_g": round(typical, 3), "comfort": comfort_hint(typical)}
+    return {
+        "theta": [float(t) for t in theta],
+        "lap_time_s": round(lap.lap_time_s, 2),
+        "peak_braking_g": round(float(max(0.0, -df.a_x.min()) / G), 3),
+        "peak_cornering_g": round(float(np.abs(df.a_y).max() / G), 3),
+        "typical_g": round(typical, 3),
+        "comfort": comfort_hint(typical),
+    }
 
 
 def ride_profile(lap: Trajectory, points: int = 400) -> dict[str, list[float]]:
     r"""Speed (km/h) over ``s`` and the accelerations in g, thinned to about ``points`` rows."""
     df = lap.df.iloc[:: max(1, len(lap.df) // points)]
-    return {"s_m": df.s.round(1).tolist(), "v_kmh": (df.v * 3.6).round(2).tolist(),
-            "a_x_g": (df.a_x / G).round(3).tolist(), "a_y_g": (df.a_y / G).round(3).tolist()}
+    return {
+        "s_m": df.s.round(1).tolist(),
+        "v_kmh": (df.v * 3.6).round(2).tolist(),
+        "a_x_g": (df.a_x / G).round(3).tolist(),
+        "a_y_g": (df.a_y / G).round(3).tolist(),
+    }
 
 
 def export_files(session: PreferenceSession) -> dict[str, bytes]:
@@ -71,8 +79,10 @@ def export_files(session: PreferenceSession) -> dict[str, bytes]:
         result.update(theta=theta.tolist(), posterior_mean=value)
     except SessionError as exc:
         result.update(theta=None, note=str(exc))
-    return {"learned_theta.json": json.dumps(result, indent=2).encode(),
-            "history.csv": session.history().to_csv(index=False).encode()}
+    return {
+        "learned_theta.json": json.dumps(result, indent=2).encode(),
+        "history.csv": session.history().to_csv(index=False).encode(),
+    }
 
 
 def zip_files(files: dict[str, bytes]) -> bytes:
@@ -91,7 +101,8 @@ def ride_report(name: str, theta: np.ndarray, lap: Trajectory) -> str:
         f"ride {name}: theta = [{', '.join(f'{t:+.3f}' for t in theta)}]\n"
         f"  lap time {s['lap_time_s']:.1f} s | a_x peak {s['peak_abs_a_x']:.2f} rms {s['rms_a_x']:.2f} m/s^2 | "
         f"a_y peak {s['peak_abs_a_y']:.2f} rms {s['rms_a_y']:.2f} m/s^2 | "
-        f"j_x peak {s['peak_abs_j_x']:.2f} rms {s['rms_j_x']:.2f} | j_y peak {s['peak_abs_j_y']:.2f} rms {s['rms_j_y']:.2f} m/s^3"
+        f"j_x peak {s['peak_abs_j_x']:.2f} rms {s['rms_j_x']:.2f} | "
+        f"j_y peak {s['peak_abs_j_y']:.2f} rms {s['rms_j_y']:.2f} m/s^3"
     )
 
 

@@ -6,6 +6,13 @@ from planner.track import Track, TrackError, VehicleFootprint
 from planner.trajectory import PlannerError, Trajectory
 
 __all__ = [
-    "DEFAULT_THETA_BOUNDS", "FEATURE_NAMES", "LapPlanner", "Limits", "PlannerError", "Track",
-    "TrackError", "Trajectory", "VehicleFootprint",
+    "DEFAULT_THETA_BOUNDS",
+    "FEATURE_NAMES",
+    "LapPlanner",
+    "Limits",
+    "PlannerError",
+    "Track",
+    "TrackError",
+    "Trajectory",
+    "VehicleFootprint",
 ]

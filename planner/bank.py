@@ -41,7 +41,14 @@ Array = npt.NDArray[np.float64]
 _PLANNERS: dict[str, LapPlanner] = {}
 #: Exceptions that say the worker or the pool failed, not the theta: never cached
 #: (with :func:`lost_worker_errors`).
-INFRASTRUCTURE_ERRORS = (BrokenExecutor, CancelledError, pickle.PicklingError, EOFError, MemoryError, OSError)
+INFRASTRUCTURE_ERRORS: tuple[type[BaseException], ...] = (
+    BrokenExecutor,
+    CancelledError,
+    pickle.PicklingError,
+    EOFError,
+    MemoryError,
+    OSError,
+)
 
 
 def lost_worker_errors() -> tuple[type[BaseException], ...]:
@@ -147,7 +154,8 @@ def solve_chain_in_worker(config: PlannerConfig, chain: Array) -> list[Trajector
     Returns:
         Per theta its lap (without its solver solution) or the exception its solve raised.
     """
-    planner, outcomes, previous = _worker_planner(config), [], None
+    planner, previous = _worker_planner(config), None
+    outcomes: list[Trajectory | Exception] = []
     for theta in chain:
         try:
             lap = planner.solve(theta, allow_failure=True, warm_start=previous)
@@ -187,7 +195,10 @@ class TrajectoryBank:
         return ok.exists() or failed.exists()
 
     def build(
-        self, thetas: npt.ArrayLike, executor: Executor | None = None, workers: int | None = None,
+        self,
+        thetas: npt.ArrayLike,
+        executor: Executor | None = None,
+        workers: int | None = None,
         progress: bool = True,
     ) -> pd.DataFrame:
         r"""Solve every ``theta`` not yet stored and return the summary of all.
@@ -211,18 +222,18 @@ class TrajectoryBank:
         tasks = self._tasks(unique, stored)
         if tasks:
             own = executor is None
-            if own:
-                executor = ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=worker_context())
+            pool = executor or ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=worker_context())
             try:
-                futures = {executor.submit(function, self.config, argument): argument for function, argument in tasks}
-                bar = tqdm(total=len(unique), initial=sum(stored), disable=not progress, desc="trajectory bank",
-                           unit="theta")
+                futures = {pool.submit(function, self.config, argument): argument for function, argument in tasks}
+                bar = tqdm(
+                    total=len(unique), initial=sum(stored), disable=not progress, desc="trajectory bank", unit="theta"
+                )
                 for future in as_completed(futures):
                     bar.update(self._store_task(futures[future], future))
                 bar.close()
             finally:
                 if own:
-                    executor.shutdown(cancel_futures=True)
+                    pool.shutdown(cancel_futures=True)
         return self.summary(thetas)
 
     def _tasks(self, thetas: list[Array], stored: list[bool]) -> list[tuple]:
@@ -233,8 +244,11 @@ class TrajectoryBank:
         if not self.config.warm_start:
             return [(solve_in_worker, theta) for theta, done in zip(thetas, stored) if not done]
         pending = {theta_key(theta) for theta, done in zip(thetas, stored) if not done}
-        return [(solve_chain_in_worker, chain) for chain in warm_chains(np.array(thetas))
-                if any(theta_key(theta) in pending for theta in chain)]
+        return [
+            (solve_chain_in_worker, chain)
+            for chain in warm_chains(np.array(thetas))
+            if any(theta_key(theta) in pending for theta in chain)
+        ]
 
     def _store_task(self, argument: Array, future: Future) -> int:
         r"""Store a finished task's results; returns how many thetas it newly stored."""

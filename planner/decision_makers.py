@@ -57,7 +57,9 @@ class VirtualDecisionMaker:
     """
 
     def __init__(
-        self, driver_model: DriverModel, trajectory_fn: Callable[[Array], Any],
+        self,
+        driver_model: DriverModel,
+        trajectory_fn: Callable[[Array], Any],
         failed_utility: float = -math.inf,
         failure_exceptions: tuple[type[BaseException], ...] = (RuntimeError,),
     ) -> None:
@@ -79,7 +81,8 @@ class VirtualDecisionMaker:
             if table is None:
                 warnings.warn(
                     f"theta {np.round(theta, 4).tolist()}: {reason}; utility set to {self.failed_utility}.",
-                    FailedTrajectoryWarning, stacklevel=3,
+                    FailedTrajectoryWarning,
+                    stacklevel=3,
                 )
                 self._cache[key] = self.failed_utility
             else:
@@ -121,8 +124,12 @@ class SimulatedPassenger(VirtualDecisionMaker):
     """
 
     def __init__(
-        self, driver_model: DriverModel, trajectory_fn: Callable[[Array], Any],
-        noise_std: float = 0.0, seed: int = 0, **kwargs: Any,
+        self,
+        driver_model: DriverModel,
+        trajectory_fn: Callable[[Array], Any],
+        noise_std: float = 0.0,
+        seed: int = 0,
+        **kwargs: Any,
     ) -> None:
         super().__init__(driver_model, trajectory_fn, **kwargs)
         if not (math.isfinite(noise_std) and noise_std >= 0):
@@ -146,7 +153,9 @@ class SimulatedPassenger(VirtualDecisionMaker):
 
 
 def calibrated_noise_std(
-    grid_utilities: npt.ArrayLike, points_per_dim: int, wrong_answer_rate: float = 0.2,
+    grid_utilities: npt.ArrayLike,
+    points_per_dim: int,
+    wrong_answer_rate: float = 0.2,
 ) -> float:
     r"""Probit noise of a passenger who gets a typical small difference wrong at a given rate.
 

@@ -158,8 +158,11 @@ def speed_profile(style: DrivingStyle, kappa: Array, ds: Array) -> Array:
 
 
 def synthetic_laps(
-    track: Track, styles: list[str] | None = None, laps_per_style: int | None = None,
-    seed: int = 0, step_m: float = 5.0,
+    track: Track,
+    styles: list[str] | None = None,
+    laps_per_style: int | None = None,
+    seed: int = 0,
+    step_m: float = 5.0,
 ) -> pd.DataFrame:
     r"""Generate synthetic demonstration laps (see the module docstring).
 
@@ -181,7 +184,7 @@ def synthetic_laps(
     rng = np.random.default_rng(seed)
     n = int(round(track.length_m / step_m))
     h = track.length_m / n
-    s = np.arange(n) * h
+    s = np.asarray(np.arange(n) * h, dtype=np.float64)
     frames, lap_id = [], 0
     for name in names:
         style = STYLES[name]
@@ -196,8 +199,15 @@ def synthetic_laps(
             field /= field.std()
             v = v_nominal * np.exp(sigma * field + 0.01 * rng.standard_normal())
             d_lap = d + 0.15 * periodic_gaussian_smooth(rng.standard_normal(n), 60.0 / h) * np.sqrt(60.0 / h)
-            columns = {"lap": lap_id, "style": name, "s": s, "v": v,
-                       "a_x": v * np.gradient(v, h, edge_order=2), "a_y": v**2 * kappa, "d": d_lap}
+            columns = {
+                "lap": lap_id,
+                "style": name,
+                "s": s,
+                "v": v,
+                "a_x": v * np.gradient(v, h, edge_order=2),
+                "a_y": v**2 * kappa,
+                "d": d_lap,
+            }
             frames.append(pd.DataFrame({c: columns[c] for c in (*REQUIRED, *OPTIONAL)}))  # the laps table
             lap_id += 1
     laps = validate_laps(pd.concat(frames, ignore_index=True))

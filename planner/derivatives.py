@@ -69,7 +69,11 @@ def _scatter(lap_row: IntArray, lap_col: IntArray, shape: tuple[int, int], upper
 
 
 def lap_derivatives(
-    node: ca.Function, n_nodes: int, node_data: Array, h: float, cache_dir: Path | None = None,
+    node: ca.Function,
+    n_nodes: int,
+    node_data: Array,
+    h: float,
+    cache_dir: Path | None = None,
 ) -> dict[str, ca.Function]:
     r"""``nlpsol`` options ``grad_f``, ``jac_g`` and ``hess_lag`` of the lap NLP, compiled.
 
@@ -112,19 +116,34 @@ def lap_derivatives(
     gradient = ca.vec(G[:n_vars, :] + ca.horzcat(G[n_vars:, -1:], G[n_vars:, :-1]))  # node k's and k-1's share
     jac_rows, jac_cols = (np.asarray(i, dtype=np.int64) for i in jacobian.sparsity().get_triplet())
     constraint_row = jac_rows[None, :] * n_nodes + np.arange(n_nodes)[:, None]  # g is ordered constraint by constraint
-    jac_sparsity, jac_scatter = _scatter(constraint_row, _lap_index(jac_cols, n_nodes, n_vars),
-                                         (n_g * n_nodes, x.numel()), upper=False)
+    jac_sparsity, jac_scatter = _scatter(
+        constraint_row, _lap_index(jac_cols, n_nodes, n_vars), (n_g * n_nodes, x.numel()), upper=False
+    )
     hess_rows, hess_cols = (np.asarray(i, dtype=np.int64) for i in hessian.sparsity().get_triplet())
-    hess_sparsity, hess_scatter = _scatter(_lap_index(hess_rows, n_nodes, n_vars),
-                                           _lap_index(hess_cols, n_nodes, n_vars), (x.numel(), x.numel()), upper=True)
+    hess_sparsity, hess_scatter = _scatter(
+        _lap_index(hess_rows, n_nodes, n_vars),
+        _lap_index(hess_cols, n_nodes, n_vars),
+        (x.numel(), x.numel()),
+        upper=True,
+    )
     constraints, J = jac_nodes(*data)
     H = hess_nodes(*data, lam_f, ca.reshape(lam_g, n_nodes, n_g).T)
     return {
         "grad_f": ca.Function("nlp_grad_f", [x, p], [ca.sum2(costs), gradient], ["x", "p"], ["f", "grad_f_x"]),
-        "jac_g": ca.Function("nlp_jac_g", [x, p], [ca.vec(constraints.T), ca.MX(jac_sparsity, ca.mtimes(jac_scatter, ca.vec(J)))],
-                             ["x", "p"], ["g", "jac_g_x"]),
-        "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.MX(hess_sparsity, ca.mtimes(hess_scatter, ca.vec(H)))],
-                                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+        "jac_g": ca.Function(
+            "nlp_jac_g",
+            [x, p],
+            [ca.vec(constraints.T), ca.MX(jac_sparsity, ca.mtimes(jac_scatter, ca.vec(J)))],
+            ["x", "p"],
+            ["g", "jac_g_x"],
+        ),
+        "hess_lag": ca.Function(
+            "nlp_hess_l",
+            [x, p, lam_f, lam_g],
+            [ca.MX(hess_sparsity, ca.mtimes(hess_scatter, ca.vec(H)))],
+            ["x", "p", "lam_f", "lam_g"],
+            ["triu_hess_gamma_x_x"],
+        ),
     }
 
 

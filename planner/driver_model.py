@@ -118,17 +118,28 @@ class DriverModel:
     >>> utility = model.log_likelihood(traj.s, traj.v)    # doctest: +SKIP
     """
 
-    def __init__(self, speed_gp: _GridGP, noise_gp: _GridGP, scaling: _Standardization,
-                 styles: list[str], n_laps: int, length_m: float | None,
-                 correlation_length_m: float | None) -> None:
+    def __init__(
+        self,
+        speed_gp: _GridGP,
+        noise_gp: _GridGP,
+        scaling: _Standardization,
+        styles: list[str],
+        n_laps: int,
+        length_m: float | None,
+        correlation_length_m: float | None,
+    ) -> None:
         self._speed_gp, self._noise_gp, self._scaling = speed_gp, noise_gp, scaling
         self.styles, self.n_laps, self.length_m = styles, n_laps, length_m
         self.correlation_length_m = correlation_length_m
         self._grid = speed_gp.train_inputs[0].squeeze(-1)
         with torch.no_grad():
-            self._noise_chol, self._noise_alpha = _conditioning(noise_gp, torch.diag_embed(noise_gp.likelihood.noise.expand(self._grid.shape)))
+            self._noise_chol, self._noise_alpha = _conditioning(
+                noise_gp, torch.diag_embed(noise_gp.likelihood.noise.expand(self._grid.shape))
+            )
             r = self._log_noise(self._grid).exp()
-            self._speed_chol, self._speed_alpha = _conditioning(speed_gp, self._noise_covariance(self._grid, r) / n_laps)
+            self._speed_chol, self._speed_alpha = _conditioning(
+                speed_gp, self._noise_covariance(self._grid, r) / n_laps
+            )
 
     @property
     def correlated(self) -> bool:
@@ -136,6 +147,8 @@ class DriverModel:
         return self.correlation_length_m is not None
 
     def _correlation(self, s1: Tensor, s2: Tensor) -> Tensor:
+        if self.correlation_length_m is None:
+            raise ValueError("this driver model's noise is uncorrelated; it has no correlation length.")
         return _correlation(s1, s2, self.correlation_length_m, self.length_m)
 
     def _noise_covariance(self, s: Tensor, r: Tensor) -> Tensor:
@@ -153,8 +166,12 @@ class DriverModel:
     # ------------------------------------------------------------------ fitting
     @classmethod
     def fit(
-        cls, laps: pd.DataFrame, styles: list[str] | None = None, length_m: float | None = None,
-        iterations: int = 3, correlated_noise: bool = True,
+        cls,
+        laps: pd.DataFrame,
+        styles: list[str] | None = None,
+        length_m: float | None = None,
+        iterations: int = 3,
+        correlated_noise: bool = True,
     ) -> DriverModel:
         r"""Fit the model to demonstration laps.
 
@@ -181,15 +198,20 @@ class DriverModel:
         Y, s_grid = _lap_matrix(laps, length_m)
         n_laps = Y.shape[0]
         if np.ptp(Y) <= 1e-9 * max(float(np.abs(Y).max()), 1.0):
-            raise LapDataError(f"the laps' speeds do not vary (every v = {Y.flat[0]:g} m/s): a driver model "
-                               "is fitted to recorded speed profiles.")
+            raise LapDataError(
+                f"the laps' speeds do not vary (every v = {Y.flat[0]:g} m/s): a driver model "
+                "is fitted to recorded speed profiles."
+            )
         scaling = _Standardization(float(Y.mean()), float(Y.std()))
         Yn = torch.as_tensor((Y - scaling.mean) / scaling.std)
         x = torch.tensor(s_grid, dtype=torch.float64).unsqueeze(-1)
         y_mean = Yn.mean(0)
         within = Yn.var(0, unbiased=True).mean() if n_laps > 1 else torch.tensor(0.05)
-        speed_gp = _fit(_GridGP(x, y_mean, FixedNoiseGaussianLikelihood(
-            noise=torch.full_like(y_mean, within / n_laps)), length_m))
+        speed_gp = _fit(
+            _GridGP(x, y_mean, FixedNoiseGaussianLikelihood(noise=torch.full_like(y_mean, within / n_laps)), length_m)
+        )
+        if iterations < 1:
+            raise ValueError(f"iterations must be at least 1 (the noise model is fitted in them), got {iterations}.")
         noise_gp = None
         for _ in range(iterations):
             with torch.no_grad(), gpytorch.settings.debug(False):  # predicting at the training grid on purpose
@@ -205,6 +227,7 @@ class DriverModel:
                 standardized = (Yn - speed_gp(x).mean) / noise.sqrt()
             correlation_length = _fit_correlation_length(standardized.numpy(), s_grid, length_m)
         styles_used = sorted(laps["style"].unique())
+        assert noise_gp is not None  # fitted in the first iteration
         return cls(speed_gp, noise_gp, scaling, styles_used, n_laps, length_m, correlation_length)
 
     # -------------------------------------------------------------- prediction
@@ -312,7 +335,9 @@ def _fit_correlation_length(standardized: Array, s_grid: Array, period: float | 
 
 def _refit_with_noise(previous: _GridGP, x: Tensor, y: Tensor, noise: Tensor, period: float | None) -> _GridGP:
     model = _GridGP(x, y, FixedNoiseGaussianLikelihood(noise=noise), period)
-    model.load_state_dict({k: v for k, v in previous.state_dict().items() if not k.startswith("likelihood")}, strict=False)
+    model.load_state_dict(
+        {k: v for k, v in previous.state_dict().items() if not k.startswith("likelihood")}, strict=False
+    )
     return _fit(model)
 
 

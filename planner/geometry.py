@@ -84,9 +84,7 @@ def first_self_crossing(x: Array, y: Array) -> tuple[int, int] | None:
 
 def _segments_cross(a: Array, b: Array, c: Array, d: Array) -> npt.NDArray[np.bool_]:
     def orient(p, q, r):
-        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (
-            r[..., 0] - p[..., 0]
-        )
+        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
 
     o1, o2 = orient(a, b, c), orient(a, b, d)
     o3, o4 = orient(c, d, a), orient(c, d, b)

@@ -51,7 +51,10 @@ class HorizonOCP:
     """
 
     def __init__(
-        self, horizon: int, h: float, limits: Limits = Limits(),
+        self,
+        horizon: int,
+        h: float,
+        limits: Limits = Limits(),
         model: SpatialKinematicModel = SpatialKinematicModel(),
     ) -> None:
         self.horizon, self.h, self.limits, self.model = horizon, h, limits, model
@@ -67,10 +70,10 @@ class HorizonOCP:
         w_all = ca.SX.sym("w", self.n_w)
         theta, kr = ca.SX.sym("theta", N_WEIGHTS), ca.SX.sym("kappa_ref", H)
         w = weights(theta)
-        cost, g, is_equality = 0, [], []
+        cost, g, is_equality = ca.SX(0), [], []
         for k in range(H):
             x, u = self.stage(w_all, k)
-            x_next = w_all[self._stage(k + 1):self._stage(k + 1) + N_X]
+            x_next = w_all[self._stage(k + 1) : self._stage(k + 1) + N_X]
             a_x, a_y = u["a_pos"] - u["a_neg"], m.lateral_acceleration(x["q"], u["kappa"])
             q_next, d_next, chi_next = m.step(x["q"], x["d"], x["chi"], a_x, u["kappa"], kr[k], self.h)
             a_y_step = m.step_lateral_acceleration(x["q"], q_next, u["kappa"])
@@ -106,7 +109,7 @@ class HorizonOCP:
 
     def state_vector(self, w: Array, k: int) -> Array:
         r"""The state of stage ``k`` as an array ordered as :data:`STATES`."""
-        return np.asarray(w[self._stage(k):self._stage(k) + N_X])
+        return np.asarray(w[self._stage(k) : self._stage(k) + N_X])
 
     def bounds(self, x0: Array, d_min: Array, d_max: Array, v_terminal_max: float) -> tuple[Array, Array]:
         r"""Variable bounds for one window.
@@ -144,7 +147,7 @@ class HorizonOCP:
 
     def shift(self, w: Array) -> Array:
         r"""Shift a window's primal solution one stage ahead (the last stage repeats)."""
-        return np.concatenate([w[N_X + N_U:], w[-N_U - N_X:]])
+        return np.concatenate([w[N_X + N_U :], w[-N_U - N_X :]])
 
     def shift_constraints(self, lam_g: Array) -> Array:
         r"""Shift constraint multipliers one stage ahead."""

@@ -55,8 +55,9 @@ def validate_laps(laps: pd.DataFrame) -> pd.DataFrame:
         raise LapDataError(f"speeds must be positive; row {row} has v = {values.v.iloc[row]}.")
     if (values.v > V_PLAUSIBLE_MAX).any():
         row = int(np.flatnonzero((values.v > V_PLAUSIBLE_MAX).to_numpy())[0])
-        raise LapDataError(f"row {row} has v = {values.v.iloc[row]:g} m/s (> {V_PLAUSIBLE_MAX:g} m/s); "
-                           "speeds must be in m/s.")
+        raise LapDataError(
+            f"row {row} has v = {values.v.iloc[row]:g} m/s (> {V_PLAUSIBLE_MAX:g} m/s); speeds must be in m/s."
+        )
     for lap, group in laps.assign(**values).groupby("lap", sort=False):
         if len(group) < 2 or not np.all(np.diff(group.s.to_numpy()) > 0):
             raise LapDataError(f"lap {lap}: s must increase strictly within a lap.")
@@ -67,9 +68,7 @@ def validate_laps(laps: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def load_laps(
-    path: str | Path, s_grid: npt.ArrayLike | None = None, length_m: float | None = None
-) -> pd.DataFrame:
+def load_laps(path: str | Path, s_grid: npt.ArrayLike | None = None, length_m: float | None = None) -> pd.DataFrame:
     r"""Read a CSV or Parquet laps file, validate it and optionally resample it.
 
     Args:
@@ -112,11 +111,15 @@ def check_laps_on_track(laps: pd.DataFrame, length_m: float) -> None:
         if len(s) < MIN_POINTS:
             raise LapDataError(f"lap {lap} has {len(s)} points; a lap needs at least {MIN_POINTS}.")
         if s.min() < 0 or s.max() > length_m * (1 + 1e-6):
-            raise LapDataError(f"lap {lap}: s runs from {s.min():g} to {s.max():g} m but the track is "
-                               f"{length_m:.1f} m long (s must be metres along the track, from 0).")
+            raise LapDataError(
+                f"lap {lap}: s runs from {s.min():g} to {s.max():g} m but the track is "
+                f"{length_m:.1f} m long (s must be metres along the track, from 0)."
+            )
         if s.max() - s.min() < MIN_COVERAGE * length_m:
-            raise LapDataError(f"lap {lap} covers {s.max() - s.min():.1f} m of the {length_m:.1f} m track "
-                               f"(< {MIN_COVERAGE:.0%}): not a whole lap, or s is not in metres.")
+            raise LapDataError(
+                f"lap {lap} covers {s.max() - s.min():.1f} m of the {length_m:.1f} m track "
+                f"(< {MIN_COVERAGE:.0%}): not a whole lap, or s is not in metres."
+            )
 
 
 def resample_laps(laps: pd.DataFrame, s_grid: npt.ArrayLike, length_m: float | None = None) -> pd.DataFrame:

@@ -6,6 +6,7 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 #: ``2 x 5`` box of ``theta`` (lower row, upper row); weights are ``w = 10**theta`` for
 #: ``[a_x,pos^2, a_x,neg^2, a_y^2, j_x^2, j_y^2]``. It spans near time-optimal
@@ -53,7 +54,7 @@ class Limits:
             raise ValueError("chi_max must be < pi/2 and singularity_margin < 1.")
 
 
-def check_theta(theta: np.ndarray, bounds: np.ndarray = DEFAULT_THETA_BOUNDS) -> np.ndarray:
+def check_theta(theta: npt.ArrayLike, bounds: np.ndarray = DEFAULT_THETA_BOUNDS) -> np.ndarray:
     r"""Return ``theta`` as a float array of shape ``(5,)`` or raise a clear error.
 
     Args:
@@ -72,7 +73,6 @@ def check_theta(theta: np.ndarray, bounds: np.ndarray = DEFAULT_THETA_BOUNDS) ->
     if outside.any():
         i = int(np.flatnonzero(outside)[0])
         raise ValueError(
-            f"theta[{i}] = {theta[i]:g} ({FEATURE_NAMES[i]}) lies outside the box "
-            f"[{bounds[0, i]:g}, {bounds[1, i]:g}]."
+            f"theta[{i}] = {theta[i]:g} ({FEATURE_NAMES[i]}) lies outside the box [{bounds[0, i]:g}, {bounds[1, i]:g}]."
         )
     return theta

@@ -55,5 +55,8 @@ def ldl_options(cache_dir: Path | None = None) -> dict[str, Any]:
     Raises:
         planner.compiling.CompileError: If the library cannot be compiled.
     """
-    return {"ipopt.linear_solver": "ma27", "ipopt.hsllib": str(ldl_library(cache_dir)),
-            "ipopt.linear_system_scaling": "none"}
+    return {
+        "ipopt.linear_solver": "ma27",
+        "ipopt.hsllib": str(ldl_library(cache_dir)),
+        "ipopt.linear_system_scaling": "none",
+    }

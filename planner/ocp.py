@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import math
 from dataclasses import dataclass
+from typing import TypeVar
 
 import casadi as ca
 import numpy as np
@@ -62,7 +63,7 @@ def make_grid(track: Track, step_m: float, limits: Limits, n_extra: int = 0) -> 
         raise ValueError(f"step_m must lie in (0, {track.length_m / 10:.1f}] m, got {step_m}.")
     n = int(round(track.length_m / step_m))
     h = track.length_m / n
-    s = np.arange(n + n_extra) * h
+    s = np.asarray(np.arange(n + n_extra) * h, dtype=np.float64)
     kappa_ref = track.kappa_ref(s)
     d_min, d_max = track.d_bounds(s)
     limit = (1 - limits.singularity_margin) / np.where(kappa_ref == 0, np.inf, kappa_ref)
@@ -120,8 +121,9 @@ def speed_profile_guess(grid: Grid, limits: Limits) -> Array:
         v[k % n] = min(v[k % n], math.sqrt(prev**2 + 2 * 0.5 * limits.a_x_max * grid.h))
     a_x = (np.roll(v, -1) ** 2 - v**2) / (2 * grid.h)
     guess = dict.fromkeys(NODE_VARIABLES, np.zeros(n))
-    guess.update(q=np.maximum(v, limits.v_min) ** 2, a_pos=np.maximum(a_x, 0), a_neg=np.maximum(-a_x, 0),
-                 kappa=grid.kappa_ref)
+    guess.update(
+        q=np.maximum(v, limits.v_min) ** 2, a_pos=np.maximum(a_x, 0), a_neg=np.maximum(-a_x, 0), kappa=grid.kappa_ref
+    )
     return np.stack([guess[name] for name in NODE_VARIABLES])
 
 
@@ -172,11 +174,19 @@ def lap_node_function(model: SpatialKinematicModel, limits: Limits) -> ca.Functi
     cost = stage_cost(w, dt, a_pos, a_neg, a_y_step) + jerk_cost(w, dt, a_x_next - a_x, a_y_step_next - a_y_step)
     dynamics = [after[i] - predicted[i] for i in range(3)]
     friction = friction_ellipse(a_x, model.lateral_acceleration(q, kappa), limits)
-    return ca.Function("lap_node", [z, kappa_ref, h, theta], [cost, ca.vertcat(*dynamics, friction)],
-                       ["z", "kappa_ref", "h", "theta"], ["cost", "g"])
+    return ca.Function(
+        "lap_node",
+        [z, kappa_ref, h, theta],
+        [cost, ca.vertcat(*dynamics, friction)],
+        ["z", "kappa_ref", "h", "theta"],
+        ["cost", "g"],
+    )
 
 
-def with_successor(X: ca.SX | ca.MX) -> ca.SX | ca.MX:
+Symbolic = TypeVar("Symbolic", ca.SX, ca.MX)
+
+
+def with_successor(X: Symbolic) -> Symbolic:
     r"""``2 * 6 x N``: each node's variables stacked on its successor's (node ``N`` is ``0``),
     the ``z`` of :func:`lap_node_function` for every node."""
     return ca.vertcat(X, ca.horzcat(X[:, 1:], X[:, :1]))
@@ -204,7 +214,10 @@ class LapOCP:
     """
 
     def __init__(
-        self, track: Track, step_m: float = 5.0, limits: Limits = Limits(),
+        self,
+        track: Track,
+        step_m: float = 5.0,
+        limits: Limits = Limits(),
         model: SpatialKinematicModel = SpatialKinematicModel(),
     ) -> None:
         self.track, self.limits, self.model = track, limits, model
@@ -228,7 +241,9 @@ class LapOCP:
         return {"x": ca.vec(X), "p": theta, "f": ca.sum2(cost), "g": ca.vec(constraints.T)}
 
     def _variable_bounds(self) -> tuple[Array, Array]:
-        bounds = {name: (np.full(self.n, lo), np.full(self.n, hi)) for name, (lo, hi) in node_bounds(self.limits).items()}
+        bounds = {
+            name: (np.full(self.n, lo), np.full(self.n, hi)) for name, (lo, hi) in node_bounds(self.limits).items()
+        }
         bounds["d"] = (self.grid.d_min, self.grid.d_max)
         lower = np.stack([bounds[name][0] for name in NODE_VARIABLES])
         upper = np.stack([bounds[name][1] for name in NODE_VARIABLES])

@@ -51,7 +51,7 @@ def track_map(ax: Axes, track: Track, lap: Trajectory | None = None) -> Axes:
         x, y = track.xy(lap.df.s.to_numpy(), lap.df.d.to_numpy())
         points = np.stack([x, y], axis=1)
         segments = np.stack([points, np.roll(points, -1, axis=0)], axis=1)
-        lines = LineCollection(segments, array=lap.df.v.to_numpy() * 3.6, cmap="viridis", linewidth=2)
+        lines = LineCollection(list(segments), array=lap.df.v.to_numpy() * 3.6, cmap="viridis", linewidth=2)
         ax.add_collection(lines)
         plt.colorbar(lines, ax=ax, label="speed [km/h]")
     else:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import numpy.typing as npt
@@ -93,8 +93,14 @@ class LapPlanner:
     """
 
     def __init__(
-        self, track: Track, step_m: float = 5.0, limits: Limits = Limits(), solver: str = "fatrop",
-        theta_bounds: Array = DEFAULT_THETA_BOUNDS, derivatives: str = "auto", linear_solver: str = "auto",
+        self,
+        track: Track,
+        step_m: float = 5.0,
+        limits: Limits = Limits(),
+        solver: str = "fatrop",
+        theta_bounds: Array = DEFAULT_THETA_BOUNDS,
+        derivatives: str = "auto",
+        linear_solver: str = "auto",
     ) -> None:
         if solver not in SOLVERS:
             raise ValueError(f"unknown solver {solver!r}; available: {', '.join(SOLVERS)}.")
@@ -118,8 +124,9 @@ class LapPlanner:
         self.grid = self.lap_ocp.grid
         self._horizons: dict[int, tuple[HorizonOCP, NLPSolver]] = {}
 
-    def solve(self, theta: npt.ArrayLike, allow_failure: bool = False,
-              warm_start: Trajectory | None = None) -> Trajectory:
+    def solve(
+        self, theta: npt.ArrayLike, allow_failure: bool = False, warm_start: Trajectory | None = None
+    ) -> Trajectory:
         r"""Plan a full lap as one periodic NLP.
 
         Args:
@@ -147,20 +154,32 @@ class LapPlanner:
         if warm_start is not None:
             previous = self._check_warm_start(warm_start)
             barrier = warm_barrier(float(np.linalg.norm(theta - warm_start.theta)))
-            result, stats = self._warm_solver(barrier).solve(previous.x, theta, ocp.lbx, ocp.ubx, ocp.lbg, ocp.ubg,
-                                                             previous.lam_x, previous.lam_g)
+            result, stats = self._warm_solver(barrier).solve(
+                previous.x, theta, ocp.lbx, ocp.ubx, ocp.lbg, ocp.ubg, previous.lam_x, previous.lam_g
+            )
         warm = stats is not None and bool(stats["success"])
         if not warm:
             # From the same guess every time, so that a cold lap depends on theta only.
             result, stats = self.lap_solver.solve(
-                ocp.initial_guess.ravel(order="F"), theta, ocp.lbx, ocp.ubx, ocp.lbg, ocp.ubg)
+                ocp.initial_guess.ravel(order="F"), theta, ocp.lbx, ocp.ubx, ocp.lbg, ocp.ubg
+            )
         elapsed = time.perf_counter() - start
+        assert result is not None and stats is not None  # set by the warm or the cold solve
         x = ocp.nodes(result["x"])
         trajectory = Trajectory.from_nodes(
-            self.grid.s, np.sqrt(x["q"]), x["d"], x["chi"], x["a_pos"] - x["a_neg"], x["kappa"],
-            self.grid.kappa_ref, self.grid.h,
-            theta=theta, status=stats["return_status"], success=bool(stats["success"]),
-            iterations=int(stats["iter_count"]), solve_time_s=elapsed,
+            self.grid.s,
+            np.sqrt(x["q"]),
+            x["d"],
+            x["chi"],
+            x["a_pos"] - x["a_neg"],
+            x["kappa"],
+            self.grid.kappa_ref,
+            self.grid.h,
+            theta=theta,
+            status=stats["return_status"],
+            success=bool(stats["success"]),
+            iterations=int(stats["iter_count"]),
+            solve_time_s=elapsed,
             solution=SolverSolution(result["x"], result["lam_x"], result["lam_g"], ocp.fingerprint),
             warm_started=warm,
         )
@@ -169,13 +188,16 @@ class LapPlanner:
     def _warm_solver(self, barrier: tuple[float, float]) -> NLPSolver:
         if barrier not in self._lap_warm_solvers:
             self._lap_warm_solvers[barrier] = self._ipopt(
-                f"lap_warm_{len(self._lap_warm_solvers)}", self.lap_ocp.nlp,
-                {**ipopt_warm_options(*barrier), **self._derivative_options})
+                f"lap_warm_{len(self._lap_warm_solvers)}",
+                self.lap_ocp.nlp,
+                {**ipopt_warm_options(*barrier), **self._derivative_options},
+            )
         return self._lap_warm_solvers[barrier]
 
     def _ipopt(self, name: str, nlp: dict, options: dict) -> NLPSolver:
         r"""Ipopt with this planner's factorization; with ``"ldl"``, MUMPS (built on the
         first need) re-solves what does not converge."""
+
         def mumps() -> NLPSolver:
             return NLPSolver(name, nlp, "ipopt", options)
 
@@ -186,33 +208,45 @@ class LapPlanner:
     def _ldl(self, linear_solver: str) -> dict:
         if linear_solver == "mumps":
             return {}
-        return _compiled_or_fallback(ldl_options, linear_solver == "ldl",
-                                     "Ipopt's KKT systems are factorized with MUMPS (slower)", stacklevel=4)
+        return _compiled_or_fallback(
+            ldl_options, linear_solver == "ldl", "Ipopt's KKT systems are factorized with MUMPS (slower)", stacklevel=4
+        )
 
     def _window_derivatives(self, solver: NLPSolver) -> dict:
         r"""A window solver's derivatives compiled (:func:`planner.derivatives.compiled_oracle`),
         if this planner compiles its derivatives; ``{}`` for CasADi's virtual machine."""
         if self.derivatives == "symbolic":
             return {}
-        return _compiled_or_fallback(lambda: compiled_oracle(solver.function), self._derivatives_asked == "compiled",
-                                     "receding-horizon windows are differentiated symbolically (slower)", stacklevel=5)
+        return _compiled_or_fallback(
+            lambda: compiled_oracle(solver.function),
+            self._derivatives_asked == "compiled",
+            "receding-horizon windows are differentiated symbolically (slower)",
+            stacklevel=5,
+        )
 
     def _lap_derivatives(self, derivatives: str) -> dict:
         if derivatives == "symbolic":
             return {}
         ocp = self.lap_ocp
-        return _compiled_or_fallback(lambda: lap_derivatives(ocp.node_function, ocp.n, ocp.node_kappa_ref, ocp.grid.h),
-                                     derivatives == "compiled", "lap derivatives are evaluated symbolically (slower)",
-                                     stacklevel=4)
+        return _compiled_or_fallback(
+            lambda: lap_derivatives(ocp.node_function, ocp.n, ocp.node_kappa_ref, ocp.grid.h),
+            derivatives == "compiled",
+            "lap derivatives are evaluated symbolically (slower)",
+            stacklevel=4,
+        )
 
     def _check_warm_start(self, warm_start: Trajectory) -> SolverSolution:
         solution = getattr(warm_start, "solution", None)
         if solution is None:
-            raise ValueError("the warm start carries no solver solution: pass a lap returned by "
-                             "LapPlanner.solve in this process (laps read from files or closed-loop laps have none).")
+            raise ValueError(
+                "the warm start carries no solver solution: pass a lap returned by "
+                "LapPlanner.solve in this process (laps read from files or closed-loop laps have none)."
+            )
         if solution.problem != self.lap_ocp.fingerprint:
-            raise ValueError("the warm start was planned on another problem (track, step or limits differ); "
-                             "warm-start only from laps of this planner's track and step.")
+            raise ValueError(
+                "the warm start was planned on another problem (track, step or limits differ); "
+                "warm-start only from laps of this planner's track and step."
+            )
         return solution
 
     def closed_loop(self, theta: npt.ArrayLike, horizon_m: float = 200.0, allow_failure: bool = False) -> Trajectory:
@@ -262,8 +296,19 @@ class LapPlanner:
             guess, lam_x, lam_g = ocp.shift(w), ocp.shift(lam_x), ocp.shift_constraints(lam_g)
         v, d, chi, a_x, kappa = np.array(rows).T
         trajectory = Trajectory.from_nodes(
-            grid.s, v, d, chi, a_x, kappa, grid.kappa_ref, grid.h, theta=theta, status=status,
-            success=success, iterations=iterations, solve_time_s=time.perf_counter() - start_time,
+            grid.s,
+            v,
+            d,
+            chi,
+            a_x,
+            kappa,
+            grid.kappa_ref,
+            grid.h,
+            theta=theta,
+            status=status,
+            success=success,
+            iterations=iterations,
+            solve_time_s=time.perf_counter() - start_time,
         )
         trajectory.fallback_windows = fallbacks
         return self._checked(trajectory, allow_failure)
@@ -274,14 +319,20 @@ class LapPlanner:
             ipopt = self._ipopt("window_ipopt", ocp.nlp, IPOPT_WINDOW_OPTIONS)
             if self.solver == "ipopt":
                 compiled = self._window_derivatives(ipopt)
-                solver = self._ipopt("window_ipopt", ocp.nlp, {**IPOPT_WINDOW_OPTIONS, "cache": compiled}) \
-                    if compiled else ipopt
+                solver = (
+                    self._ipopt("window_ipopt", ocp.nlp, {**IPOPT_WINDOW_OPTIONS, "cache": compiled})
+                    if compiled
+                    else ipopt
+                )
             else:
                 # FATROP stops (status 1) on some windows of the quickest thetas that
                 # Ipopt solves; such a window is re-solved by Ipopt from the same guess
                 # (in CasADi's virtual machine: it is rarely needed).
-                options = {**FATROP_OPTIONS, "structure_detection": "auto",
-                           "equality": [bool(e) for e in ocp.is_equality]}
+                options = {
+                    **FATROP_OPTIONS,
+                    "structure_detection": "auto",
+                    "equality": [bool(e) for e in ocp.is_equality],
+                }
                 solver = NLPSolver("window", ocp.nlp, "fatrop", options, fallback=ipopt)
                 compiled = self._window_derivatives(solver)
                 if compiled:
@@ -306,8 +357,9 @@ class LapPlanner:
     def _checked(trajectory: Trajectory, allow_failure: bool) -> Trajectory:
         if not trajectory.success and not allow_failure:
             raise PlannerError(
-                f"planner did not converge for theta = {np.round(trajectory.theta, 4).tolist()}: "
-                f"{trajectory.status}",
-                status=trajectory.status, theta=trajectory.theta, trajectory=trajectory,
+                f"planner did not converge for theta = {np.round(trajectory.theta, 4).tolist()}: {trajectory.status}",
+                status=trajectory.status,
+                theta=trajectory.theta,
+                trajectory=trajectory,
             )
         return trajectory

@@ -9,7 +9,8 @@ CasADi ``nlpsol`` built from a problem's NLP with one solver's options, as
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -44,12 +45,17 @@ IPOPT_OPTIONS = {
 #: previous one (FATROP takes no multipliers), and ``max_iter`` bounds what a failing
 #: window costs before Ipopt re-solves it.
 FATROP_OPTIONS = {
-    "print_time": False, "fatrop": {"print_level": 0, "tol": 1e-5, "mu_init": 1e-4, "max_iter": 100},
+    "print_time": False,
+    "fatrop": {"print_level": 0, "tol": 1e-5, "mu_init": 1e-4, "max_iter": 100},
 }
 #: Receding-horizon windows are warm-started from the shifted previous window, primal and dual.
 IPOPT_WINDOW_OPTIONS = {
-    **IPOPT_OPTIONS, "ipopt.tol": 1e-7, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
-    "ipopt.warm_start_bound_push": 1e-8, "ipopt.warm_start_mult_bound_push": 1e-8,
+    **IPOPT_OPTIONS,
+    "ipopt.tol": 1e-7,
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.mu_init": 1e-5,
+    "ipopt.warm_start_bound_push": 1e-8,
+    "ipopt.warm_start_mult_bound_push": 1e-8,
     "ipopt.warm_start_slack_bound_push": 1e-8,
 }
 #: A full lap warm-started from another theta's primal and dual solution: Ipopt's
@@ -63,7 +69,11 @@ IPOPT_WINDOW_OPTIONS = {
 #: steps away in one weight: each level had the fewest mean iterations over its
 #: distances. ``benchmarks/bench_planner.py`` measures the result (``warm_by_distance``).
 WARM_BARRIERS: tuple[tuple[float, float, float], ...] = (
-    (0.07, 1e-6, 1e-9), (0.14, 1e-5, 1e-6), (0.27, 1e-4, 1e-4), (0.7, 1e-3, 1e-3), (math.inf, 1e-2, 1e-2),
+    (0.07, 1e-6, 1e-9),
+    (0.14, 1e-5, 1e-6),
+    (0.27, 1e-4, 1e-4),
+    (0.7, 1e-3, 1e-3),
+    (math.inf, 1e-2, 1e-2),
 )
 
 
@@ -92,8 +102,10 @@ def ipopt_warm_options(mu_init: float, bound_push: float) -> dict[str, Any]:
     Returns:
         :data:`IPOPT_OPTIONS` with Ipopt's warm start on.
     """
-    push = {f"ipopt.warm_start_{name}": bound_push for name in (
-        "bound_push", "mult_bound_push", "slack_bound_push", "bound_frac", "slack_bound_frac")}
+    push = {
+        f"ipopt.warm_start_{name}": bound_push
+        for name in ("bound_push", "mult_bound_push", "slack_bound_push", "bound_frac", "slack_bound_frac")
+    }
     return {**IPOPT_OPTIONS, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": mu_init, **push}
 
 
@@ -115,7 +127,11 @@ class NLPSolver:
     """
 
     def __init__(
-        self, name: str, nlp: dict, solver: str, options: dict[str, Any],
+        self,
+        name: str,
+        nlp: dict,
+        solver: str,
+        options: dict[str, Any],
         fallback: NLPSolver | Callable[[], NLPSolver] | None = None,
     ) -> None:
         if solver not in SOLVERS:
@@ -124,8 +140,15 @@ class NLPSolver:
         self.function = ca.nlpsol(name, solver, nlp, options)
 
     def solve(
-        self, x0: Array, p: Array, lbx: Array, ubx: Array, lbg: Array, ubg: Array,
-        lam_x0: Array | None = None, lam_g0: Array | None = None,
+        self,
+        x0: Array,
+        p: Array,
+        lbx: Array,
+        ubx: Array,
+        lbg: Array,
+        ubg: Array,
+        lam_x0: Array | None = None,
+        lam_g0: Array | None = None,
     ) -> tuple[dict[str, Array], dict[str, Any]]:
         r"""Solve once.
 
@@ -144,7 +167,7 @@ class NLPSolver:
             arrays and the solver's statistics.
         """
         args = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
-        if lam_x0 is not None:
+        if lam_x0 is not None and lam_g0 is not None:
             args.update(lam_x0=lam_x0, lam_g0=lam_g0)
         raw = self.function(**args)
         stats = self.function.stats()

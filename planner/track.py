@@ -66,8 +66,14 @@ class Track:
     """
 
     def __init__(
-        self, x: Array, y: Array, kappa: Array, w_left: Array, w_right: Array,
-        name: str = "track", footprint: VehicleFootprint = VehicleFootprint(),
+        self,
+        x: Array,
+        y: Array,
+        kappa: Array,
+        w_left: Array,
+        w_right: Array,
+        name: str = "track",
+        footprint: VehicleFootprint = VehicleFootprint(),
     ) -> None:
         arrays = [np.asarray(a, dtype=np.float64) for a in (x, y, kappa, w_left, w_right)]
         if len({a.shape for a in arrays}) != 1 or arrays[0].ndim != 1:
@@ -79,8 +85,7 @@ class Track:
         self.length_m = float(cumulative_length(self.x, self.y)[-1])
         if np.any(self.w_left + self.w_right <= 2 * footprint.clearance_m):
             raise TrackError(
-                f"the road is narrower than the vehicle's footprint "
-                f"(2 x {footprint.clearance_m:.2f} m) somewhere."
+                f"the road is narrower than the vehicle's footprint (2 x {footprint.clearance_m:.2f} m) somewhere."
             )
 
     # --------------------------------------------------------------- queries
@@ -163,7 +168,10 @@ class Track:
 
     @classmethod
     def from_csv(
-        cls, path: str | Path, step_m: float = 1.0, smoothing_m: float = 6.0,
+        cls,
+        path: str | Path,
+        step_m: float = 1.0,
+        smoothing_m: float = 6.0,
         footprint: VehicleFootprint = VehicleFootprint(),
     ) -> Track:
         r"""Load a closed centreline in the race-track CSV format.
@@ -198,8 +206,10 @@ class Track:
             x, y, w_right, w_left = x[:-1], y[:-1], w_right[:-1], w_left[:-1]
         s = cumulative_length(x, y)
         if not MIN_LENGTH_M <= s[-1] <= MAX_LENGTH_M:
-            raise TrackError(f"{path}: the loop is {s[-1]:.4g} m long; a track must be {MIN_LENGTH_M:g} to "
-                             f"{MAX_LENGTH_M:g} m (are x_m, y_m in metres?).")
+            raise TrackError(
+                f"{path}: the loop is {s[-1]:.4g} m long; a track must be {MIN_LENGTH_M:g} to "
+                f"{MAX_LENGTH_M:g} m (are x_m, y_m in metres?)."
+            )
         steps = np.diff(s)
         if steps[-1] > 5 * np.median(steps[:-1]) + 1e-9:
             raise TrackError(
@@ -225,19 +235,21 @@ class Track:
         kappa = _heading_curvature(xs, ys)
         turns = int(round(float(np.sum(kappa)) * (s_smooth[-1] / n) / (2 * np.pi)))
         if abs(turns) != 1:
-            raise TrackError(f"{path}: the centreline turns {turns} times around (a figure-eight, an "
-                             "out-and-back line or a loop traced more than once); a track is one simple loop.")
+            raise TrackError(
+                f"{path}: the centreline turns {turns} times around (a figure-eight, an "
+                "out-and-back line or a loop traced more than once); a track is one simple loop."
+            )
         area = 0.5 * abs(float(np.dot(xs, np.roll(ys, -1)) - np.dot(ys, np.roll(xs, -1))))
         if area < 1e-3 * s_smooth[-1] ** 2:
-            raise TrackError(f"{path}: the centreline encloses almost no area ({area:.3g} m^2 for "
-                             f"{s_smooth[-1]:.0f} m): an out-and-back line, not a loop.")
+            raise TrackError(
+                f"{path}: the centreline encloses almost no area ({area:.3g} m^2 for "
+                f"{s_smooth[-1]:.0f} m): an out-and-back line, not a loop."
+            )
         return cls(xs, ys, kappa, wl, wr, name=Path(path).stem, footprint=footprint)
 
     def to_csv(self, path: str | Path) -> None:
         r"""Write the path in the race-track CSV format read by :meth:`from_csv`."""
-        table = pd.DataFrame(
-            {"x_m": self.x, "y_m": self.y, "w_tr_right_m": self.w_right, "w_tr_left_m": self.w_left}
-        )
+        table = pd.DataFrame({"x_m": self.x, "y_m": self.y, "w_tr_right_m": self.w_right, "w_tr_left_m": self.w_left})
         with open(path, "w") as f:
             f.write("# " + ",".join(CSV_COLUMNS) + "\n")
             table.to_csv(f, header=False, index=False, float_format="%.4f")
@@ -286,17 +298,17 @@ def _read_centreline(path: Path) -> pd.DataFrame:
 # (kind, length or radius, angle in degrees); positive angles turn left.
 _HANDLING_LAYOUT = [
     ("straight", 560.0, 0.0),
-    ("arc", 20.0, 180.0),     # hairpin
+    ("arc", 20.0, 180.0),  # hairpin
     ("straight", 280.0, 0.0),
-    ("arc", 180.0, -50.0),    # fast sweeper right
-    ("arc", 110.0, 95.0),     # sweeper left
-    ("arc", 30.0, 40.0),      # chicane
+    ("arc", 180.0, -50.0),  # fast sweeper right
+    ("arc", 110.0, 95.0),  # sweeper left
+    ("arc", 30.0, 40.0),  # chicane
     ("arc", 30.0, -80.0),
     ("arc", 30.0, 40.0),
     ("straight", 300.0, 0.0),
     ("arc", 50.0, 70.0),
     ("arc", 80.0, -45.0),
-    ("arc", 18.0, 165.0),     # hairpin
+    ("arc", 18.0, 165.0),  # hairpin
     ("straight", 360.0, 0.0),
     ("arc", 140.0, -55.0),
 ]
@@ -318,7 +330,7 @@ def _segment_lengths(lengths: Array) -> list[tuple[float, float]]:
 def _closing_directions() -> Array:
     headings = []
     heading = 0.0
-    for index, (kind, _, angle) in enumerate(_HANDLING_LAYOUT):
+    for index, (_, _, angle) in enumerate(_HANDLING_LAYOUT):
         if index in _CLOSING_STRAIGHTS:
             headings.append(heading)
         heading += math.radians(angle)
@@ -341,4 +353,4 @@ def _integrate_layout(lengths: Array, step_m: float) -> tuple[Array, Array, Arra
     x = np.concatenate([[0.0], np.cumsum(np.cos(psi_mid)) * step])
     y = np.concatenate([[0.0], np.cumsum(np.sin(psi_mid)) * step])
     s_all = np.arange(n + 1) * step
-    return x, y, np.append(kappa, kappa[0]), s_all
+    return tuple(np.asarray(a, dtype=np.float64) for a in (x, y, np.append(kappa, kappa[0]), s_all))  # type: ignore[return-value]

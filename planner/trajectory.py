@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -85,8 +86,16 @@ class Trajectory:
 
     @classmethod
     def from_nodes(
-        cls, s: Array, v: Array, d: Array, chi: Array, a_x: Array, kappa: Array,
-        kappa_ref: Array, h: float, **meta: object,
+        cls,
+        s: Array,
+        v: Array,
+        d: Array,
+        chi: Array,
+        a_x: Array,
+        kappa: Array,
+        kappa_ref: Array,
+        h: float,
+        **meta: Any,
     ) -> Trajectory:
         r"""Derive time, lateral acceleration and jerks from node values of a closed lap.
 
@@ -102,11 +111,20 @@ class Trajectory:
         """
         dt = h * (1 - kappa_ref * d) / (v * np.cos(chi))
         a_y = v**2 * kappa
-        df = pd.DataFrame({
-            "s": s, "t": np.concatenate([[0.0], np.cumsum(dt)[:-1]]), "v": v, "d": d, "chi": chi,
-            "a_x": a_x, "a_y": a_y,
-            "j_x": (np.roll(a_x, -1) - a_x) / dt, "j_y": (np.roll(a_y, -1) - a_y) / dt, "kappa": kappa,
-        })
+        df = pd.DataFrame(
+            {
+                "s": s,
+                "t": np.concatenate([[0.0], np.cumsum(dt)[:-1]]),
+                "v": v,
+                "d": d,
+                "chi": chi,
+                "a_x": a_x,
+                "a_y": a_y,
+                "j_x": (np.roll(a_x, -1) - a_x) / dt,
+                "j_y": (np.roll(a_y, -1) - a_y) / dt,
+                "kappa": kappa,
+            }
+        )
         return cls(df=df, lap_time_s=float(dt.sum()), kappa_ref=np.asarray(kappa_ref), step_m=h, **meta)
 
     def trapezoidal_lap_time(self) -> float:

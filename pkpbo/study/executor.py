@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, CancelledError, Executor, Future, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from typing import Any, TypeVar
 
 from tqdm.auto import tqdm
@@ -45,8 +45,9 @@ class StudyExecutor:
         ...         print(index, result)
     """
 
-    def __init__(self, workers: int | None = None, scheduler: str | None = None,
-                 retries: int = DEFAULT_RETRIES) -> None:
+    def __init__(
+        self, workers: int | None = None, scheduler: str | None = None, retries: int = DEFAULT_RETRIES
+    ) -> None:
         r"""
         Args:
             workers: Local worker processes (default: all cores); ignored with ``scheduler``.
@@ -58,7 +59,7 @@ class StudyExecutor:
         if workers is not None and workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}.")
         self.workers, self.scheduler, self.retries = workers, scheduler, retries
-        self._client = None
+        self._client: Any = None  # a distributed.Client once used (distributed is optional)
         self._executor: Executor | None = None
         self.replaced_pools = 0
         self.resubmitted = 0
@@ -110,20 +111,26 @@ class StudyExecutor:
         """
         for attempt in range(self.retries + 1):
             executor = self.executor
-            lost = (BankInfrastructureError, *lost_worker_errors())  # after the start: distributed's too
+            lost: tuple[type[BaseException], ...] = (
+                BankInfrastructureError,
+                *lost_worker_errors(),
+            )  # after the start: distributed's too
             try:
                 return task(executor)
             except lost as error:
                 if attempt == self.retries:
-                    raise LostWorkerError(f"the executor broke {attempt + 1} times ({error!r}); what finished "
-                                          "is kept: run the same command again to resume.") from error
+                    raise LostWorkerError(
+                        f"the executor broke {attempt + 1} times ({error!r}); what finished "
+                        "is kept: run the same command again to resume."
+                    ) from error
                 if not self.is_cluster:
                     self.replace_broken_pool(executor)
                 self.resubmitted += 1
         raise AssertionError("unreachable")
 
-    def map_jobs(self, function: Callable[..., Any], jobs: Sequence[tuple], desc: str,
-                 progress: bool = True) -> Iterator[tuple[int, Any]]:
+    def map_jobs(
+        self, function: Callable[..., Any], jobs: Sequence[tuple], desc: str, progress: bool = True
+    ) -> Iterator[tuple[int, Any]]:
         r"""Run ``function(*job)`` for every job; yield ``(index, result)`` as each finishes.
 
         Args:
@@ -165,12 +172,20 @@ class StudyExecutor:
             for future in pending:
                 future.cancel()
 
-    def _resubmit_lost(self, index: int, executor: Executor, attempts: list[int],
-                       error: BaseException | None, submit: Callable[[int], None]) -> None:
+    def _resubmit_lost(
+        self,
+        index: int,
+        executor: Executor,
+        attempts: list[int],
+        error: BaseException | None,
+        submit: Callable[[int], None],
+    ) -> None:
         attempts[index] += 1
         if attempts[index] > self.retries:
-            raise LostWorkerError(f"job {index} lost its worker {attempts[index]} times ({error!r}); "
-                                  "what finished is kept: run the same command again to resume.") from error
+            raise LostWorkerError(
+                f"job {index} lost its worker {attempts[index]} times ({error!r}); "
+                "what finished is kept: run the same command again to resume."
+            ) from error
         if not self.is_cluster:
             self.replace_broken_pool(executor)
         self.resubmitted += 1

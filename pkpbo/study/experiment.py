@@ -34,6 +34,7 @@ import subprocess
 import sys
 from dataclasses import asdict, replace
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 import torch
@@ -45,14 +46,22 @@ from pkpbo.study import report
 from pkpbo.study.executor import StudyExecutor
 from pkpbo.study.options import experiment_parser
 from pkpbo.study.runs import PBO_METHODS, run_glisp, run_pbo
-from planner.bank import temporary_beside
 from pkpbo.study.setup import StudyConfig, StudySetup, build_setup
+from planner.bank import temporary_beside
 
 DEFAULT_RESULTS = Path("results")
 #: Quick mode (the demo): coarse planner and grid, enough trials for an interval, the
 #: library's acquisition budget (8 x 256) and an optimum search strong enough for them.
-QUICK = {"trials": 5, "iterations": 15, "step_m": 10.0, "points_per_dim": 3, "refine_starts": 4,
-         "refine_evaluations": 150, "num_restarts": 8, "raw_samples": 256}
+QUICK: dict[str, Any] = {
+    "trials": 5,
+    "iterations": 15,
+    "step_m": 10.0,
+    "points_per_dim": 3,
+    "refine_starts": 4,
+    "refine_evaluations": 150,
+    "num_restarts": 8,
+    "raw_samples": 256,
+}
 
 
 def method_runner(name: str, preset: str | None = None, **overrides):
@@ -66,8 +75,16 @@ def method_runner(name: str, preset: str | None = None, **overrides):
     return lambda setup, trial: run_pbo(setup, name, trial, chosen, **overrides)
 
 
-def run_study(config: StudyConfig, methods: dict, folder: Path, command: str, workers: int | None,
-              cache: Path = DEFAULT_CACHE, figures: bool = True, scheduler: str | None = None) -> dict:
+def run_study(
+    config: StudyConfig,
+    methods: dict,
+    folder: Path,
+    command: str,
+    workers: int | None,
+    cache: Path = DEFAULT_CACHE,
+    figures: bool = True,
+    scheduler: str | None = None,
+) -> dict:
     r"""Run (or resume) every method x trial, then write the summary and figures.
 
     The bank is built, and with ``workers > 1`` or a ``scheduler`` and only named
@@ -155,7 +172,8 @@ def write_figures(runs: pd.DataFrame, setup, config: StudyConfig, folder: Path) 
     report.fig4_simple_regret(curves).savefig(folder / "fig4_simple_regret.png", dpi=110)
     report.fig5_queried_styles(runs, trajectory, Limits()).savefig(folder / "fig5_queried_styles.png", dpi=110)
     report.fig6_final_laps(runs, trajectory, setup.passenger_model, setup.dm_model).savefig(
-        folder / "fig6_final_laps.png", dpi=110)
+        folder / "fig6_final_laps.png", dpi=110
+    )
 
 
 def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: str = "pkpbo experiment") -> dict:
@@ -170,17 +188,24 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
     overrides = {k: v for k, v in (("trials", args.trials), ("iterations", args.iterations)) if v is not None}
     config = replace(config, **overrides)
     if args.passenger:
-        config = replace(config, passenger_style=args.passenger,
-                         dm_styles=[s for s in ("relaxed", "smooth", "brisk", "sporty", "racing") if s != args.passenger])
+        config = replace(
+            config,
+            passenger_style=args.passenger,
+            dm_styles=[s for s in ("relaxed", "smooth", "brisk", "sporty", "racing") if s != args.passenger],
+        )
     suffix = "-quick" if args.quick else ""
     figures = not args.no_figures
-    run = functools.partial(run_study, command=command, workers=args.workers, cache=args.cache,
-                              scheduler=args.scheduler)
+    run = functools.partial(
+        run_study, command=command, workers=args.workers, cache=args.cache, scheduler=args.scheduler
+    )
     if args.study == "paper":
         folder = args.output or args.results / f"paper_experiment{suffix}"
         # quick mode (the demo) leaves out the paper's method, the slowest to fit, to stay near 10 minutes
-        names = ("pk_pbo", "pibo_pbo", "standard_pbo", "glisp") if args.quick else (
-            "pk_pbo", "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")
+        names = (
+            ("pk_pbo", "pibo_pbo", "standard_pbo", "glisp")
+            if args.quick
+            else ("pk_pbo", "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")
+        )
         methods = {name: method_runner(name) for name in names}
         summary = run(config, methods, folder, figures=figures)
         print(report.markdown_table(summary, list(methods)))
@@ -188,10 +213,12 @@ def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: s
     if args.study == "misleading":
         config = replace(config, passenger_style="racing", dm_styles=["relaxed", "smooth", "brisk"])
         folder = args.output or args.results / f"misleading_prior{suffix}"
-        methods = {"pk_pbo": method_runner("pk_pbo"),
-                   "pk_pbo_fixed_beta": method_runner("pk_pbo_fixed_beta", "pk_pbo_paper"),
-                   "pk_pbo_learned_beta": method_runner("pk_pbo_learned_beta", "pk_pbo_paper", learn_beta=True),
-                   "standard_pbo": method_runner("standard_pbo")}
+        methods = {
+            "pk_pbo": method_runner("pk_pbo"),
+            "pk_pbo_fixed_beta": method_runner("pk_pbo_fixed_beta", "pk_pbo_paper"),
+            "pk_pbo_learned_beta": method_runner("pk_pbo_learned_beta", "pk_pbo_paper", learn_beta=True),
+            "standard_pbo": method_runner("standard_pbo"),
+        }
         summary = run(config, methods, folder, figures=False)
         print(report.markdown_table(summary, list(methods)))
         return summary
@@ -224,5 +251,5 @@ def _ablation_runner(name: str, strategy: str, **kwargs):
             pairs = select_pairs(prior.utilities, len(prior.pairs), strategy)
             setup = replace(setup, prior=PriorData.from_pairs(prior.grid, prior.utilities, pairs))
         return run_pbo(setup, name, trial, "pk_pbo_paper", **kwargs)
-    return run
 
+    return run

@@ -13,16 +13,27 @@ from pathlib import Path
 from pkpbo.defaults import DEFAULT_CACHE
 
 #: The scorecard's methods, in the order its tables report them.
-SCORECARD_METHODS = ("pk_pbo", "pk_pbo_refine", "pk_pbo_refine10", "pk_pbo_r2", "pk_pbo_paper", "pibo_pbo",
-                     "standard_pbo", "glisp")
+SCORECARD_METHODS = (
+    "pk_pbo",
+    "pk_pbo_refine",
+    "pk_pbo_refine10",
+    "pk_pbo_r2",
+    "pk_pbo_paper",
+    "pibo_pbo",
+    "standard_pbo",
+    "glisp",
+)
 #: The experiment's studies (``--study``).
 STUDIES = ("paper", "misleading", "loo", "ablation")
-_SCHEDULER_HELP = ("dask.distributed scheduler address, e.g. tcp://10.0.0.5:8786 "
-                   "(instead of the local pool; docs: Running studies on a cluster)")
+_SCHEDULER_HELP = (
+    "dask.distributed scheduler address, e.g. tcp://10.0.0.5:8786 "
+    "(instead of the local pool; docs: Running studies on a cluster)"
+)
 
 
-def scorecard_parser(prog: str = "pkpbo scorecard",
-                     output: Path = Path("results") / "scorecard") -> argparse.ArgumentParser:
+def scorecard_parser(
+    prog: str = "pkpbo scorecard", output: Path = Path("results") / "scorecard"
+) -> argparse.ArgumentParser:
     r"""The options of :func:`pkpbo.study.scorecard.main`.
 
     Args:
@@ -33,24 +44,38 @@ def scorecard_parser(prog: str = "pkpbo scorecard",
         The parser.
     """
     parser = argparse.ArgumentParser(
-        prog=prog, description="The scorecard: every leave-one-out passenger and the misleading prior, "
-        "noise-free and noisy.", epilog=f"example: {prog} --trials 5 --workers 2")
+        prog=prog,
+        description="The scorecard: every leave-one-out passenger and the misleading prior, noise-free and noisy.",
+        epilog=f"example: {prog} --trials 5 --workers 2",
+    )
     parser.add_argument("--trials", type=int, default=5)
     parser.add_argument("--iterations", type=int, default=50)
     parser.add_argument("--track", type=str, help="TUMFTM-format centreline CSV (default: built-in course)")
     parser.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     parser.add_argument("--scheduler", help=_SCHEDULER_HELP)
-    parser.add_argument("--num-restarts", type=int, default=8,
-                        help="optimize_acqf restarts of every PBO method (default 8, the library's)")
-    parser.add_argument("--raw-samples", type=int, default=256,
-                        help="optimize_acqf raw samples of every PBO method (default 256, the library's)")
-    parser.add_argument("--methods", default=",".join(SCORECARD_METHODS),
-                        help="comma-separated subset of " + ", ".join(SCORECARD_METHODS))
+    parser.add_argument(
+        "--num-restarts",
+        type=int,
+        default=8,
+        help="optimize_acqf restarts of every PBO method (default 8, the library's)",
+    )
+    parser.add_argument(
+        "--raw-samples",
+        type=int,
+        default=256,
+        help="optimize_acqf raw samples of every PBO method (default 256, the library's)",
+    )
+    parser.add_argument(
+        "--methods",
+        default=",".join(SCORECARD_METHODS),
+        help="comma-separated subset of " + ", ".join(SCORECARD_METHODS),
+    )
     parser.add_argument("--output", type=Path, default=output, help=f"results folder (default {output})")
     parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"cache folder (default {DEFAULT_CACHE})")
     parser.add_argument("--summarize-only", action="store_true", help="rewrite the summary from the runs there")
-    parser.add_argument("--cases", default="",
-                        help="comma-separated case names to run, e.g. loo-brisk-none (default: all 12)")
+    parser.add_argument(
+        "--cases", default="", help="comma-separated case names to run, e.g. loo-brisk-none (default: all 12)"
+    )
     parser.add_argument("--rerun", default="", help="comma-separated methods whose runs are deleted and run again")
     parser.add_argument("--judge", default="pk_pbo", help="the method the goals table judges (default pk_pbo)")
     parser.add_argument("--quick", action="store_true", help="3^5 grid, 10 m steps, fewer restarts (a smoke test)")
@@ -68,20 +93,27 @@ def experiment_parser(prog: str = "pkpbo experiment", results: Path = Path("resu
         The parser.
     """
     parser = argparse.ArgumentParser(
-        prog=prog, description="The paper's simulation study: PK-PBO vs standard PBO vs GLISp, and beyond.",
-        epilog=f"example: {prog} --quick")
+        prog=prog,
+        description="The paper's simulation study: PK-PBO vs standard PBO vs GLISp, and beyond.",
+        epilog=f"example: {prog} --quick",
+    )
     parser.add_argument("--study", choices=STUDIES, default="paper")
     parser.add_argument("--quick", action="store_true", help="5 trials, 15 iterations, 10 m steps, 3^5 grid")
     parser.add_argument("--trials", type=int)
     parser.add_argument("--iterations", type=int)
     parser.add_argument("--track", type=str, help="centreline CSV (x_m,y_m,w_tr_right_m,w_tr_left_m)")
     parser.add_argument("--passenger", type=str, help="passenger style (paper study)")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="local worker processes of the bank and of the runs (default: all cores)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local worker processes of the bank and of the runs (default: all cores)",
+    )
     parser.add_argument("--scheduler", help=_SCHEDULER_HELP)
     parser.add_argument("--output", type=Path, help="results folder of this study")
-    parser.add_argument("--results", type=Path, default=results,
-                        help=f"parent of the results folders (default {results})")
+    parser.add_argument(
+        "--results", type=Path, default=results, help=f"parent of the results folders (default {results})"
+    )
     parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"cache folder (default {DEFAULT_CACHE})")
     parser.add_argument("--no-figures", action="store_true")
     return parser

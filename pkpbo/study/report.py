@@ -23,9 +23,16 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-COLORS = {"pk_pbo": "tab:red", "pk_pbo_paper": "tab:purple", "standard_pbo": "black", "glisp": "tab:cyan",
-          "pk_pbo_r2": "tab:pink", "pibo_pbo": "tab:green",
-          "pk_pbo_fixed_beta": "tab:red", "pk_pbo_learned_beta": "tab:orange"}
+COLORS = {
+    "pk_pbo": "tab:red",
+    "pk_pbo_paper": "tab:purple",
+    "standard_pbo": "black",
+    "glisp": "tab:cyan",
+    "pk_pbo_r2": "tab:pink",
+    "pibo_pbo": "tab:green",
+    "pk_pbo_fixed_beta": "tab:red",
+    "pk_pbo_learned_beta": "tab:orange",
+}
 THETA_COLUMNS = [f"theta_{i}" for i in range(5)]
 
 
@@ -53,7 +60,8 @@ def add_regret(runs: pd.DataFrame, best_utility: float) -> tuple[pd.DataFrame, f
         raise OptimumBeatenError(
             f"{int(beaten.sum())} ride(s) beat the searched optimum {best_utility:.6g}, the best by "
             f"{row.utility - best_utility:.4g} ({where}); regret would be negative. Strengthen the search "
-            "(StudyConfig.refine_starts / refine_evaluations) instead of raising the optimum from runs.")
+            "(StudyConfig.refine_starts / refine_evaluations) instead of raising the optimum from runs."
+        )
     return runs.assign(regret=(best_utility - runs.utility).clip(lower=0.0)), float(best_utility)
 
 
@@ -80,28 +88,40 @@ def summarize(runs: pd.DataFrame, best_utility: float, threshold: float, iterati
     r"""The ``summary.json`` content (see the experiment issue for the shape)."""
     runs, best = add_regret(runs, best_utility)
     curves = simple_regret(runs, iterations)
-    summary: dict = {"command": command, "best_utility": best, "uncomfortable_regret_threshold": threshold,
-                     "iterations": iterations}
+    summary: dict = {
+        "command": command,
+        "best_utility": best,
+        "uncomfortable_regret_threshold": threshold,
+        "iterations": iterations,
+    }
     for method, group in curves.groupby("method"):
         stats = group.groupby("iteration").simple_regret
         queries = runs[(runs.method == method) & (runs.kind == "query")]
         recs = runs[(runs.method == method) & (runs.kind == "recommendation")]
         summary[method] = {
-            "simple_regret_median": _list(stats.median()), "simple_regret_min": _list(stats.min()),
+            "simple_regret_median": _list(stats.median()),
+            "simple_regret_min": _list(stats.min()),
             "simple_regret_max": _list(stats.max()),
-            "recommendation_regret_median": _list(recs.groupby("iteration").regret.median().reindex(range(iterations + 1))),
+            "recommendation_regret_median": _list(
+                recs.groupby("iteration").regret.median().reindex(range(iterations + 1))
+            ),
             "uncomfortable_share": float((queries.regret > threshold).mean()),
             "wall_time_s": float(runs[runs.method == method].groupby("trial").wall_time_s.first().sum()),
-            "wall_time_per_trial_median_s": float(runs[runs.method == method].groupby("trial").wall_time_s.first().median()),
+            "wall_time_per_trial_median_s": float(
+                runs[runs.method == method].groupby("trial").wall_time_s.first().median()
+            ),
             "trials": int(group.trial.nunique()),
-            "simple_regret_ci90": {str(i): _interval(group[group.iteration == i].simple_regret)
-                                   for i in _budgets(iterations)},
+            "simple_regret_ci90": {
+                str(i): _interval(group[group.iteration == i].simple_regret) for i in _budgets(iterations)
+            },
         }
     reference = next((m for m in ("pk_pbo", "pk_pbo_fixed_beta") if m in summary), None)
     if reference is not None and "standard_pbo" in summary:
         summary["pk_reference_method"] = reference
         target = summary[reference]["simple_regret_median"][1]
-        reached = [i for i, v in enumerate(summary["standard_pbo"]["simple_regret_median"]) if v is not None and v <= target]
+        reached = [
+            i for i, v in enumerate(summary["standard_pbo"]["simple_regret_median"]) if v is not None and v <= target
+        ]
         summary["std_iterations_to_reach_pk_iteration1"] = reached[0] if reached else None
     return summary
 
@@ -131,7 +151,10 @@ def standing(summary: dict, methods: list[str], reference: str = "pk_pbo") -> li
         parts = []
         for i in _budgets(summary["iterations"]):
             a, b = mine["simple_regret_median"][i], summary[other]["simple_regret_median"][i]
-            ca, cb = mine.get("simple_regret_ci90", {}).get(str(i)), summary[other].get("simple_regret_ci90", {}).get(str(i))
+            ca, cb = (
+                mine.get("simple_regret_ci90", {}).get(str(i)),
+                summary[other].get("simple_regret_ci90", {}).get(str(i)),
+            )
             if a is None or b is None:
                 continue
             word = "ahead" if a < b else "behind" if a > b else "level"
@@ -141,29 +164,41 @@ def standing(summary: dict, methods: list[str], reference: str = "pk_pbo") -> li
     return out
 
 
+def _regret_cell(method_summary: dict, i: int) -> str:
+    r"""``median [90% interval]`` of the simple regret at answer ``i``."""
+    ci = method_summary.get("simple_regret_ci90", {}).get(str(i))
+    return f"{method_summary['simple_regret_median'][i]:.4g}" + ("" if ci is None else f" [{ci[0]:.4g}, {ci[1]:.4g}]")
+
+
 def markdown_table(summary: dict, methods: list[str]) -> str:
     r"""Simple regret per budget (median [90% interval of the median]), standing and the rest."""
     its = _budgets(summary["iterations"])
-    head = "| method | trials | " + " | ".join(f"simple regret @ {i}" for i in its) + " | uncomfortable share | wall time (s) |"
+    head = (
+        "| method | trials | "
+        + " | ".join(f"simple regret @ {i}" for i in its)
+        + " | uncomfortable share | wall time (s) |"
+    )
     lines = [head, "|" + "---|" * (len(its) + 4)]
     for m in methods:
         s = summary[m]
-
-        def cell(i: int) -> str:
-            ci = s.get("simple_regret_ci90", {}).get(str(i))
-            return f"{s['simple_regret_median'][i]:.4g}" + ("" if ci is None else f" [{ci[0]:.4g}, {ci[1]:.4g}]")
-
-        lines.append(f"| {m} | {s['trials']} | " + " | ".join(cell(i) for i in its)
-                     + f" | {s['uncomfortable_share']:.2f} | {s['wall_time_s']:.0f} |")
+        lines.append(
+            f"| {m} | {s['trials']} | "
+            + " | ".join(_regret_cell(s, i) for i in its)
+            + f" | {s['uncomfortable_share']:.2f} | {s['wall_time_s']:.0f} |"
+        )
     if standing(summary, methods):
         lines += ["", "Where pk_pbo stands (median simple regret; 'clearly' = the 90% intervals do not overlap):", ""]
         lines += standing(summary, methods)
     if "std_iterations_to_reach_pk_iteration1" in summary:
         lines.append("")
-        lines.append(f"Standard PBO first reaches PK-PBO's iteration-1 simple regret at iteration "
-                     f"{summary['std_iterations_to_reach_pk_iteration1']} (median over trials; None = never).")
-    lines.append(f"\nUncomfortable: regret above {summary['uncomfortable_regret_threshold']:.4g} "
-                 "(the regret of the median grid theta). Command: `" + summary["command"] + "`")
+        lines.append(
+            f"Standard PBO first reaches PK-PBO's iteration-1 simple regret at iteration "
+            f"{summary['std_iterations_to_reach_pk_iteration1']} (median over trials; None = never)."
+        )
+    lines.append(
+        f"\nUncomfortable: regret above {summary['uncomfortable_regret_threshold']:.4g} "
+        "(the regret of the median grid theta). Command: `" + summary["command"] + "`"
+    )
     return "\n".join(lines) + "\n"
 
 
@@ -176,8 +211,15 @@ def fig3_regret_one_run(runs: pd.DataFrame, trial: int = 0):
         color = COLORS[method]
         won, lost = q[q.won], q[~q.won]
         ax.scatter(won.iteration, won.regret, marker="+", color=color, s=40, label=f"{method}: preferred")
-        ax.scatter(lost.iteration, lost.regret, marker="o", facecolors="none", edgecolors=color, s=20,
-                   label=f"{method}: less preferred")
+        ax.scatter(
+            lost.iteration,
+            lost.regret,
+            marker="o",
+            facecolors="none",
+            edgecolors=color,
+            s=20,
+            label=f"{method}: less preferred",
+        )
         ax.plot(q.groupby("iteration").regret.min().cummin(), color=color, label=f"{method}: simple regret")
     ax.set_yscale("symlog")
     ax.set_xlabel("PBO iteration")
@@ -193,8 +235,16 @@ def fig4_simple_regret(curves: pd.DataFrame):
     for method, group in curves.groupby("method"):
         stats = group[group.iteration > 0].groupby("iteration").simple_regret.agg(["mean", "min", "max"])
         x = 2 * stats.index.to_numpy()
-        ax.errorbar(x, stats["mean"], yerr=[stats["mean"] - stats["min"], stats["max"] - stats["mean"]],
-                    color=COLORS.get(method), label=method, capsize=2, linewidth=1.2, elinewidth=0.6)
+        ax.errorbar(
+            x,
+            stats["mean"],
+            yerr=[stats["mean"] - stats["min"], stats["max"] - stats["mean"]],
+            color=COLORS.get(method),
+            label=method,
+            capsize=2,
+            linewidth=1.2,
+            elinewidth=0.6,
+        )
     ax.set_yscale("symlog")
     ax.set_xlabel("planner evaluations (PBO: 2 per iteration; GLISp: 1 per comparison)")
     ax.set_ylabel("simple regret (mean, min-max over trials)")
@@ -212,7 +262,9 @@ def fig5_queried_styles(runs: pd.DataFrame, trajectory, limits):
             if lap is None:
                 continue
             left.plot(lap.df.s, lap.df.v * 3.6, color=COLORS[method], alpha=0.15, linewidth=0.6)
-            right.scatter(lap.df.a_y / limits.a_y_max, lap.df.a_x / limits.a_x_max, s=1, color=COLORS[method], alpha=0.1)
+            right.scatter(
+                lap.df.a_y / limits.a_y_max, lap.df.a_x / limits.a_x_max, s=1, color=COLORS[method], alpha=0.1
+            )
         left.plot([], [], color=COLORS[method], label=method)
     left.set_xlabel("s [m]")
     left.set_ylabel("speed [km/h]")
@@ -236,11 +288,19 @@ def fig6_final_laps(runs: pd.DataFrame, trajectory, passenger_model, dm_model, t
             ax.plot(lap.df.s, lap.df.v * 3.6, color=COLORS[row.method], label=f"{row.method} (final)")
     if lap is not None:
         s = lap.df.s.to_numpy()
-        for model, color, label in ((passenger_model, "tab:green", "passenger driver model"),
-                                    (dm_model, "0.5", "virtual DM driver model")):
+        for model, color, label in (
+            (passenger_model, "tab:green", "passenger driver model"),
+            (dm_model, "0.5", "virtual DM driver model"),
+        ):
             mean, var = model.predict(s)
-            ax.fill_between(s, (mean - 2 * np.sqrt(var)) * 3.6, (mean + 2 * np.sqrt(var)) * 3.6,
-                            color=color, alpha=0.3, label=f"{label} (2 sigma)")
+            ax.fill_between(
+                s,
+                (mean - 2 * np.sqrt(var)) * 3.6,
+                (mean + 2 * np.sqrt(var)) * 3.6,
+                color=color,
+                alpha=0.3,
+                label=f"{label} (2 sigma)",
+            )
     ax.set_xlabel("s [m]")
     ax.set_ylabel("speed [km/h]")
     ax.legend(fontsize="small")
@@ -254,9 +314,13 @@ def write_summary(summary: dict, methods: list[str], folder) -> None:
 
 
 #: Per-iteration diagnostics of :func:`fig_diagnostics`: column, axis label, log scale.
-DIAGNOSTICS_PANELS = (("simple_regret", "simple regret", True), ("face_share", "share of coordinates on a face", False),
-                      ("nearest_distance", "distance to nearest earlier ride (unit cube)", True),
-                      ("outputscale", "fitted outputscale", True), ("acquisition_value", "EUBO of the pair", False))
+DIAGNOSTICS_PANELS = (
+    ("simple_regret", "simple regret", True),
+    ("face_share", "share of coordinates on a face", False),
+    ("nearest_distance", "distance to nearest earlier ride (unit cube)", True),
+    ("outputscale", "fitted outputscale", True),
+    ("acquisition_value", "EUBO of the pair", False),
+)
 
 
 def fig_diagnostics(runs: pd.DataFrame, iterations: int, title: str = ""):

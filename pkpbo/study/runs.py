@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -27,9 +28,15 @@ from pkpbo.pipeline import require_extra
 
 #: Study methods that run through :class:`~botorch_pkpbo.loop.PBOLoop`: name -> settings preset
 #: (``None``: standard PBO, no prior).
-PBO_METHODS = {"pk_pbo": "pk_pbo", "pk_pbo_refine": "pk_pbo_refine", "pk_pbo_refine10": "pk_pbo_refine10",
-               "pk_pbo_r2": "pk_pbo_r2",
-               "pk_pbo_paper": "pk_pbo_paper", "pibo_pbo": "pibo_pbo", "standard_pbo": None}
+PBO_METHODS = {
+    "pk_pbo": "pk_pbo",
+    "pk_pbo_refine": "pk_pbo_refine",
+    "pk_pbo_refine10": "pk_pbo_refine10",
+    "pk_pbo_r2": "pk_pbo_r2",
+    "pk_pbo_paper": "pk_pbo_paper",
+    "pibo_pbo": "pibo_pbo",
+    "standard_pbo": None,
+}
 #: A ride closer than this (unit cube, Euclidean) to an earlier one repeats it.
 REPEAT_DISTANCE = 1e-3
 #: A coordinate within this share of the box width from a bound lies on a face.
@@ -58,14 +65,23 @@ def add_ride_diagnostics(table: pd.DataFrame, lower: np.ndarray, upper: np.ndarr
         earlier = queries & (iterations < iterations[i])
         if earlier.any():
             nearest[i] = float(np.min(np.linalg.norm(unit[earlier] - unit[i], axis=1)))
-    return table.assign(face_share=face, nearest_distance=nearest,
-                        repeat=np.nan_to_num(nearest, nan=np.inf) < REPEAT_DISTANCE).drop(columns=free)
+    return table.assign(
+        face_share=face, nearest_distance=nearest, repeat=np.nan_to_num(nearest, nan=np.inf) < REPEAT_DISTANCE
+    ).drop(columns=free)
 
 
 def _row(setup, method, trial, iteration, evaluation, kind, side, won, theta):
     full = setup.space.full(theta)
-    row = {"method": method, "trial": trial, "iteration": iteration, "evaluation": evaluation,
-           "kind": kind, "side": side, "won": won, "utility": float(setup.passenger.utility(theta))}
+    row = {
+        "method": method,
+        "trial": trial,
+        "iteration": iteration,
+        "evaluation": evaluation,
+        "kind": kind,
+        "side": side,
+        "won": won,
+        "utility": float(setup.passenger.utility(theta)),
+    }
     row.update({f"theta_{i}": value for i, value in enumerate(full)})
     row.update({f"free_{i}": value for i, value in enumerate(np.asarray(theta, dtype=np.float64).reshape(-1))})
     return row
@@ -76,8 +92,9 @@ def reset_passenger(setup, trial: int) -> None:
     setup.passenger.rng = np.random.default_rng([setup.config.seed, trial])
 
 
-def run_pbo(setup, method: str, trial: int, preset: str | None, progress: bool = True,
-            **overrides: object) -> pd.DataFrame:
+def run_pbo(
+    setup, method: str, trial: int, preset: str | None, progress: bool = True, **overrides: object
+) -> pd.DataFrame:
     r"""``iterations`` queries of the passenger by a :class:`PBOLoop`.
 
     Args:
@@ -96,14 +113,16 @@ def run_pbo(setup, method: str, trial: int, preset: str | None, progress: bool =
     settings = setup.config.pbo_settings(trial, preset or "pk_pbo_paper", **overrides)
     loop = PBOLoop(settings, prior=setup.prior if preset is not None else None)
     reset_passenger(setup, trial)
-    rows, start = [], time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", module="botorch")  # PairwiseGP's fit retries, NumericalWarning
         warnings.filterwarnings("ignore", module="linear_operator")
         if preset is not None:  # what a session would hand over before any answer
             rows.append(_row(setup, method, trial, 0, 0, "recommendation", "", False, loop.best()[0]))
-        for it in tqdm(range(1, setup.config.iterations + 1), desc=f"{method} trial {trial}", leave=False,
-                       disable=not progress):
+        for it in tqdm(
+            range(1, setup.config.iterations + 1), desc=f"{method} trial {trial}", leave=False, disable=not progress
+        ):
             a, b = loop.ask()
             chosen_with = loop.diagnostics()
             a_wins = bool(setup.passenger.prefer(a, b))
@@ -130,7 +149,8 @@ def run_glisp(setup, trial: int, progress: bool = True) -> pd.DataFrame:
     evaluations = 2 * cfg.iterations
     seen: dict[bytes, int] = {}
     recommended: set[int] = set()
-    rows, start = [], time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    start = time.perf_counter()
     bar = tqdm(total=evaluations, desc=f"glisp trial {trial}", leave=False, disable=not progress)
 
     def record(theta: np.ndarray) -> None:
@@ -153,8 +173,19 @@ def run_glisp(setup, trial: int, progress: bool = True) -> pd.DataFrame:
         if n_evaluations % 2 == 0 and n_evaluations // 2 not in recommended:
             # GLISp hands over the winner of its latest comparison (its incumbent)
             recommended.add(n_evaluations // 2)
-            rows.append(_row(setup, "glisp", trial, n_evaluations // 2, n_evaluations, "recommendation", "",
-                             False, x if x_wins else y))
+            rows.append(
+                _row(
+                    setup,
+                    "glisp",
+                    trial,
+                    n_evaluations // 2,
+                    n_evaluations,
+                    "recommendation",
+                    "",
+                    False,
+                    x if x_wins else y,
+                )
+            )
         return -1 if x_wins else 1
 
     solver = GLISp(bounds=(lower, upper), n_initial_random=2 * len(lower), display=0)

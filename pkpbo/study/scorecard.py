@@ -13,7 +13,8 @@ Methods: ``pk_pbo`` (the library's default, :data:`botorch_pkpbo.settings.METHOD
 ``glisp``, every method meeting the same passenger (same answer-noise stream per
 trial). Jobs (case x method x trial) run in a process pool (``--workers``, both cores
 by default) or on a ``dask.distributed`` cluster (``--scheduler``), through
-:class:`~pkpbo.study.executor.StudyExecutor` (a job whose worker is lost runs again), each written as it finishes to ``runs/<case>/<method>-trial<k>.csv``, so an
+:class:`~pkpbo.study.executor.StudyExecutor` (a job whose worker is lost runs again),
+each written as it finishes to ``runs/<case>/<method>-trial<k>.csv``, so an
 interrupted scorecard resumes where it stopped; trial 0 of every case runs first.
 ``scorecard.json`` / ``scorecard.md`` and ``scorecard.png`` are written from the data at
 the end (``--summarize-only`` rewrites them from whatever runs exist). The commit that
@@ -28,27 +29,33 @@ TUMFTM-format centreline, ``--cases`` for a subset of the cases, ``--output``,
 
 from __future__ import annotations
 
+import functools
 import json
 import shlex
 import sys
 import time
+from concurrent.futures import Executor
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
+from botorch_pkpbo.settings import METHODS as PBO_SETTINGS
 from pkpbo.pipeline import grid_bank
 from pkpbo.study import report
 from pkpbo.study import scorecard_summary as summary
-from botorch_pkpbo.settings import METHODS as PBO_SETTINGS
 from pkpbo.study.executor import StudyExecutor
-from pkpbo.study.options import SCORECARD_METHODS, scorecard_parser
 from pkpbo.study.experiment import QUICK, cached_setup, git_commit, run_named_job, write_atomically
+from pkpbo.study.options import SCORECARD_METHODS, scorecard_parser
 from pkpbo.study.runs import PBO_METHODS
 from pkpbo.study.setup import StudyConfig
+
+if TYPE_CHECKING:
+    from pkpbo.study.setup import StudySetup
 
 STYLES = ("relaxed", "smooth", "brisk", "sporty", "racing")
 METHODS = SCORECARD_METHODS
@@ -120,13 +127,16 @@ def _median_list(values: pd.Series, iterations: int) -> list[float | None]:
 
 
 def _intervals(per_trial: pd.DataFrame, column: str, iterations: int) -> dict[str, list[float] | None]:
-    return {str(i): (lambda ci: None if ci is None else list(ci))(
-        summary.median_interval(per_trial[per_trial.iteration == i][column].to_numpy()))
-        for i in REPORTED if i <= iterations}
+    return {
+        str(i): (lambda ci: None if ci is None else list(ci))(
+            summary.median_interval(per_trial[per_trial.iteration == i][column].to_numpy())
+        )
+        for i in REPORTED
+        if i <= iterations
+    }
 
 
-def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path,
-                   judged: str = "pk_pbo") -> dict | None:
+def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path, judged: str = "pk_pbo") -> dict | None:
     r"""The case's entry of ``scorecard.json`` from its runs (``None`` without runs)."""
     paths = sorted((folder / "runs" / case.name).glob("*.csv"))
     if not paths:
@@ -163,9 +173,13 @@ def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path,
     first_pair = runs[(runs.method == judged) & (runs.kind == "query") & (runs.iteration == 1)]
     first_ride = first_pair.groupby("trial").regret.min().median() if len(first_pair) else float("nan")
     return {
-        "study": case.study, "track": track_name(config.track), "passenger": case.passenger,
-        "dm_styles": list(case.dm_styles), "noise": case.noise,
-        "noise_std": float(setup.passenger.noise_std), "best_utility": best,
+        "study": case.study,
+        "track": track_name(config.track),
+        "passenger": case.passenger,
+        "dm_styles": list(case.dm_styles),
+        "noise": case.noise,
+        "noise_std": float(setup.passenger.noise_std),
+        "best_utility": best,
         "uncomfortable_regret_threshold": float(setup.uncomfortable_threshold),
         "dm_best_grid_regret": float(best - setup.passenger.utility(dm_best)),
         "pk_pbo_first_pair_better_ride_regret": None if not np.isfinite(first_ride) else float(first_ride),
@@ -182,7 +196,7 @@ def track_name(track: str | None) -> str:
 INTERIOR = ("smooth", "brisk", "sporty")
 
 
-def goals(case: dict, judged: str = "pk_pbo") -> list[tuple[str, bool | None, str]]:
+def goals(case: dict, judged: str = "pk_pbo") -> list[tuple[str, bool, str]]:
     r"""The keep-learning issue's goals of ``judged`` in one case (see :func:`scorecard_summary.goals`)."""
     interior = case["study"] == "loo" and case["passenger"] in INTERIOR
     return summary.goals(case, BASELINES, interior, judged)
@@ -194,16 +208,19 @@ def markdown(scorecard: dict) -> str:
     judged = scorecard.get("judged_method", "pk_pbo")
     commits = scorecard.get("runs_git_commits") or {"all methods": scorecard["git_commit"]}
     runs_by = ", ".join(f"{method} {commit}" for method, commit in commits.items())
-    lines = [f"# Scorecard\n\nCommand: `{scorecard['command']}` (runs by commit: {runs_by}; "
-             f"summary by {scorecard.get('summary_git_commit')}; wall time of this call "
-             f"{scorecard['wall_time_s']:.0f} s with {scorecard['workers']} worker(s)).\n",
-             "Simple regret (median over trials, [90% bootstrap interval of the median]) after n answers, "
-             "against one searched optimum per passenger and track; recommendation regret at 10 and 20 "
-             "answers and at the last; uncomfortable share of all queried rides; share of ride coordinates on a "
-             "face of the box after answer 5.\n",
-             "| case | method | trials | " + " | ".join(f"@{i}" for i in its)
-             + " | rec. @10 | rec. @20 | rec. @last | uncomf. | on faces |",
-             "|---|---|---|" + "---|" * (len(its) + 5)]
+    lines = [
+        f"# Scorecard\n\nCommand: `{scorecard['command']}` (runs by commit: {runs_by}; "
+        f"summary by {scorecard.get('summary_git_commit')}; wall time of this call "
+        f"{scorecard['wall_time_s']:.0f} s with {scorecard['workers']} worker(s)).\n",
+        "Simple regret (median over trials, [90% bootstrap interval of the median]) after n answers, "
+        "against one searched optimum per passenger and track; recommendation regret at 10 and 20 "
+        "answers and at the last; uncomfortable share of all queried rides; share of ride coordinates on a "
+        "face of the box after answer 5.\n",
+        "| case | method | trials | "
+        + " | ".join(f"@{i}" for i in its)
+        + " | rec. @10 | rec. @20 | rec. @last | uncomf. | on faces |",
+        "|---|---|---|" + "---|" * (len(its) + 5),
+    ]
 
     def fmt(value):
         return "-" if value is None else f"{value:.4g}"
@@ -217,34 +234,49 @@ def markdown(scorecard: dict) -> str:
     for case in scorecard["cases"]:
         for method, m in case["methods"].items():
             cells = [with_ci(m, "simple_regret_median", i) for i in its]
-            recs = [with_ci(m, "recommendation_regret_median", i) if i <= scorecard["iterations"] else "-"
-                    for i in (10, 20)]
+            recs = [
+                with_ci(m, "recommendation_regret_median", i) if i <= scorecard["iterations"] else "-" for i in (10, 20)
+            ]
             face = (m.get("diagnostics") or {}).get("face_share_after_5")
-            lines.append(f"| {case['study']} {case['passenger']} {case['noise']} | {method} | {m['trials']} | "
-                         + " | ".join(cells + recs) + f" | {fmt(m['recommendation_regret_median'][-1])} | "
-                         f"{m['uncomfortable_share']:.2f} | {fmt(face)} |")
-    lines += [f"\n## Share of trials won (lowest simple regret among {judged} and the baselines)\n",
-              "| case | answers | " + " | ".join((judged,) + BASELINES) + " |",
-              "|---|---|" + "---|" * (1 + len(BASELINES))]
+            lines.append(
+                f"| {case['study']} {case['passenger']} {case['noise']} | {method} | {m['trials']} | "
+                + " | ".join(cells + recs)
+                + f" | {fmt(m['recommendation_regret_median'][-1])} | "
+                f"{m['uncomfortable_share']:.2f} | {fmt(face)} |"
+            )
+    lines += [
+        f"\n## Share of trials won (lowest simple regret among {judged} and the baselines)\n",
+        "| case | answers | " + " | ".join((judged,) + BASELINES) + " |",
+        "|---|---|" + "---|" * (1 + len(BASELINES)),
+    ]
     for case in scorecard["cases"]:
         for i, shares in (case.get("win_share") or {}).items():
             if shares:
-                lines.append(f"| {case['study']} {case['passenger']} {case['noise']} | {i} | "
-                             + " | ".join(fmt(shares.get(m)) for m in (judged,) + BASELINES) + " |")
+                lines.append(
+                    f"| {case['study']} {case['passenger']} {case['noise']} | {i} | "
+                    + " | ".join(fmt(shares.get(m)) for m in (judged,) + BASELINES)
+                    + " |"
+                )
     lines += [f"\n## Goals of {judged}, per case\n", "| case | goal | met | numbers |", "|---|---|---|---|"]
     shortfalls = 0
     for case in scorecard["cases"]:
         for goal, met, numbers in goals(case, judged):
             shortfalls += not met
-            lines.append(f"| {case['study']} {case['passenger']} {case['noise']} | {goal} | "
-                         f"{'yes' if met else 'no'} | {numbers} |")
+            lines.append(
+                f"| {case['study']} {case['passenger']} {case['noise']} | {goal} | "
+                f"{'yes' if met else 'no'} | {numbers} |"
+            )
     for goal, met, numbers in summary.one_optimum_per_passenger(scorecard["cases"]):
         shortfalls += not met
         lines.append(f"| all | {goal} | {'yes' if met else 'no'} | {numbers} |")
     lines.append(f"\nShortfalls: {shortfalls}.")
-    lines.append("\nThe virtual DM's own best grid theta, regret for the passenger: "
-                 + ", ".join(f"{c['passenger']} ({c['study']}, {c['noise']}) {c['dm_best_grid_regret']:.4g}"
-                             for c in scorecard["cases"]) + ".")
+    lines.append(
+        "\nThe virtual DM's own best grid theta, regret for the passenger: "
+        + ", ".join(
+            f"{c['passenger']} ({c['study']}, {c['noise']}) {c['dm_best_grid_regret']:.4g}" for c in scorecard["cases"]
+        )
+        + "."
+    )
     return "\n".join(lines) + "\n"
 
 
@@ -254,8 +286,9 @@ def figure(scorecard: dict):
 
     n = len(scorecard["cases"])
     cols = max(1, min(6, n))
-    fig, axes = plt.subplots((n + cols - 1) // cols, cols, figsize=(3.2 * cols, 2.8 * ((n + cols - 1) // cols)),
-                             squeeze=False, sharex=True)
+    fig, axes = plt.subplots(
+        (n + cols - 1) // cols, cols, figsize=(3.2 * cols, 2.8 * ((n + cols - 1) // cols)), squeeze=False, sharex=True
+    )
     for ax, case in zip(axes.ravel(), scorecard["cases"]):
         for method, m in case["methods"].items():
             y = np.array([np.nan if v is None else v for v in m["simple_regret_median"]], dtype=float)
@@ -271,8 +304,9 @@ def figure(scorecard: dict):
     return fig
 
 
-def main(argv: list[str] | None = None, output: Path = Path("results") / "scorecard",
-         prog: str = "pkpbo scorecard") -> dict:
+def main(
+    argv: list[str] | None = None, output: Path = Path("results") / "scorecard", prog: str = "pkpbo scorecard"
+) -> dict:
     parser = scorecard_parser(prog, output)
     args = parser.parse_args(argv)
     methods = [m for m in args.methods.split(",") if m]
@@ -286,9 +320,13 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
     if unknown_cases:
         parser.error(f"unknown case(s) {unknown_cases}; choose from {names}")
     command = f"{prog} " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-    base = StudyConfig(track=args.track,
-                       iterations=args.iterations, trials=args.trials, num_restarts=args.num_restarts,
-                       raw_samples=args.raw_samples)
+    base = StudyConfig(
+        track=args.track,
+        iterations=args.iterations,
+        trials=args.trials,
+        num_restarts=args.num_restarts,
+        raw_samples=args.raw_samples,
+    )
     if args.quick:
         base = replace(base, **{k: v for k, v in QUICK.items() if k not in ("trials", "iterations")})
     folder = args.output
@@ -304,13 +342,22 @@ def main(argv: list[str] | None = None, output: Path = Path("results") / "scorec
         with StudyExecutor(workers=args.workers, scheduler=args.scheduler) as study:
             _run_all(base, methods, [c for c in cases() if c.name in chosen], folder, args.cache, study)
     commits = runs_commits(folder)
-    entries = [summarize_case(case, case.config(base), folder, args.cache, args.judge)
-               for case in tqdm(cases(), desc="summary")]
-    scorecard = {"command": command, "git_commit": commits.get(METHODS[0]), "runs_git_commits": commits,
-                 "summary_git_commit": git_commit(), "judged_method": args.judge,
-                 "iterations": args.iterations,
-                 "workers": args.workers, "cluster": args.scheduler is not None, "wall_time_s": time.perf_counter() - start,
-                 "cases": [e for e in entries if e is not None]}
+    entries = [
+        summarize_case(case, case.config(base), folder, args.cache, args.judge)
+        for case in tqdm(cases(), desc="summary")
+    ]
+    scorecard = {
+        "command": command,
+        "git_commit": commits.get(METHODS[0]),
+        "runs_git_commits": commits,
+        "summary_git_commit": git_commit(),
+        "judged_method": args.judge,
+        "iterations": args.iterations,
+        "workers": args.workers,
+        "cluster": args.scheduler is not None,
+        "wall_time_s": time.perf_counter() - start,
+        "cases": [e for e in entries if e is not None],
+    }
     (folder / "scorecard.json").write_text(json.dumps(scorecard, indent=2) + "\n")
     (folder / "scorecard.md").write_text(markdown(scorecard))
     figure(scorecard).savefig(folder / "scorecard.png", dpi=100)
@@ -354,6 +401,10 @@ def _write_runs_commits(folder: Path, commits: dict[str, str | None]) -> None:
     (folder / "runs_commit.txt").unlink(missing_ok=True)  # the single-commit file it replaces
 
 
+def _solve_bank(config: StudyConfig, cache: Path, executor: Executor) -> None:
+    grid_bank(config.planner_spec, config.space, config.points_per_dim, cache, executor=executor)
+
+
 def _one_config_per_bank(configs: list[StudyConfig]) -> list[StudyConfig]:
     r"""One of ``configs`` for each distinct trajectory bank (the cases share theirs)."""
     banks: dict[str, StudyConfig] = {}
@@ -371,8 +422,9 @@ def _twin_key(case: Case, method: str, trial: int) -> tuple:
     return (case.passenger, case.noise, dm, settings, trial)
 
 
-def _run_all(base: StudyConfig, methods: list[str], chosen: list[Case], folder: Path, cache: Path,
-             study: StudyExecutor) -> None:
+def _run_all(
+    base: StudyConfig, methods: list[str], chosen: list[Case], folder: Path, cache: Path, study: StudyExecutor
+) -> None:
     # workers write and read these: as absolute paths, as a worker's folder is not the driver's
     folder, cache = folder.resolve(), cache.resolve()
     jobs = [(case, method, trial) for trial in range(base.trials) for case in chosen for method in methods]
@@ -386,8 +438,7 @@ def _run_all(base: StudyConfig, methods: list[str], chosen: list[Case], folder: 
     done = {_twin_key(c, m, t): path_of(c, m, t) for c, m, t in jobs if path_of(c, m, t).exists()}
     for config in _one_config_per_bank([c.config(base) for c, _, _ in todo]):
         # on all workers, before the setups: setups running side by side would each solve the same bank
-        study.call(lambda executor: grid_bank(config.planner_spec, config.space, config.points_per_dim, cache,
-                                              executor=executor))
+        study.call(functools.partial(_solve_bank, config, cache))
     needed = {c.config(base).passenger_style + "|" + ",".join(c.dm_styles): c for c, _, _ in todo}
     # one setup per passenger first: it searches the passenger's optimum, which the
     # passenger's other setups then read from the cache instead of searching again

@@ -72,6 +72,7 @@ def diagnostics_summary(queries: pd.DataFrame) -> dict[str, float | None]:
         ``outputscale_last_median`` and ``outputscale_at_bound_share`` (fits within
         1% of the moderate prior's bound 50, or of 200 for the wide one).
     """
+
     def mean_of(column: str, rows: pd.DataFrame, how: str = "mean") -> float | None:
         if column not in rows or rows[column].isna().all():
             return None
@@ -79,11 +80,13 @@ def diagnostics_summary(queries: pd.DataFrame) -> dict[str, float | None]:
 
     later = queries[queries.iteration > 5]
     last = queries[queries.iteration == queries.iteration.max()]
-    out = {"face_share_after_5": mean_of("face_share", later),
-           "repeat_share": mean_of("repeat", queries),
-           "nearest_distance_median_after_5": mean_of("nearest_distance", later, "median"),
-           "outputscale_last_median": mean_of("outputscale", last, "median"),
-           "outputscale_at_bound_share": None}
+    out = {
+        "face_share_after_5": mean_of("face_share", later),
+        "repeat_share": mean_of("repeat", queries),
+        "nearest_distance_median_after_5": mean_of("nearest_distance", later, "median"),
+        "outputscale_last_median": mean_of("outputscale", last, "median"),
+        "outputscale_at_bound_share": None,
+    }
     if "outputscale" in queries and queries.outputscale.notna().any():
         scale = queries.outputscale.dropna()
         out["outputscale_at_bound_share"] = float(((scale > 0.99 * 50) & (scale < 50.01) | (scale > 0.99 * 200)).mean())
@@ -92,12 +95,17 @@ def diagnostics_summary(queries: pd.DataFrame) -> dict[str, float | None]:
 
 def best_baseline(methods: dict, key: str, i: int, baselines: tuple[str, ...]) -> tuple[str, float] | None:
     r"""``(name, value)`` of the lowest median ``key`` at ``i`` answers among ``baselines``."""
-    values = [(b, methods[b][key][i]) for b in baselines
-              if b in methods and i < len(methods[b][key]) and methods[b][key][i] is not None]
+    values = [
+        (b, methods[b][key][i])
+        for b in baselines
+        if b in methods and i < len(methods[b][key]) and methods[b][key][i] is not None
+    ]
     return min(values, key=lambda bv: bv[1]) if values else None
 
 
-def goals(case: dict, baselines: tuple[str, ...], interior: bool, method: str = "pk_pbo") -> list[tuple[str, bool, str]]:
+def goals(
+    case: dict, baselines: tuple[str, ...], interior: bool, method: str = "pk_pbo"
+) -> list[tuple[str, bool, str]]:
     r"""The keep-learning issue's goals for one case: ``(goal, met, numbers)``.
 
     Args:
@@ -121,11 +129,19 @@ def goals(case: dict, baselines: tuple[str, ...], interior: bool, method: str = 
             return
         name, best = reference
         ratio = mine[i] / best if best > 0 else (1.0 if mine[i] <= 0 else float("inf"))
-        out.append((f"{label} @{i} <= {factor:g}x best baseline", mine[i] <= factor * best + _SLACK,
-                    f"{mine[i]:.4g} vs {best:.4g} ({name}, {ratio:.2f}x)"))
+        out.append(
+            (
+                f"{label} @{i} <= {factor:g}x best baseline",
+                mine[i] <= factor * best + _SLACK,
+                f"{mine[i]:.4g} vs {best:.4g} ({name}, {ratio:.2f}x)",
+            )
+        )
 
-    simple = [(1, 1.0), (5, 1.0), (10, 1.0), (20, 1.0), (30, 1.1), (50, 1.1)] if interior else \
-        [(10, 1.25), (20, 1.25), (30, 1.25), (50, 1.25)]
+    simple = (
+        [(1, 1.0), (5, 1.0), (10, 1.0), (20, 1.0), (30, 1.1), (50, 1.1)]
+        if interior
+        else [(10, 1.25), (20, 1.25), (30, 1.25), (50, 1.25)]
+    )
     for i, factor in simple:
         against("simple_regret_median", "simple regret", i, factor)
     for i in (10, 20):
@@ -134,13 +150,23 @@ def goals(case: dict, baselines: tuple[str, ...], interior: bool, method: str = 
     reference = best_baseline(m, "simple_regret_median", 20, baselines)
     if len(curve) > 20 and curve[20] is not None and curve[5] is not None and reference is not None:
         behind = curve[20] > reference[1] + _SLACK
-        out.append(("no stall: behind the best baseline @20 => regret @20 < @5", (not behind) or curve[20] < curve[5],
-                    f"@5 {curve[5]:.4g}, @20 {curve[20]:.4g}, best baseline @20 {reference[1]:.4g}"))
+        out.append(
+            (
+                "no stall: behind the best baseline @20 => regret @20 < @5",
+                (not behind) or curve[20] < curve[5],
+                f"@5 {curve[5]:.4g}, @20 {curve[20]:.4g}, best baseline @20 {reference[1]:.4g}",
+            )
+        )
     if interior and "standard_pbo" in m and len(curve) > 10 and curve[10] is not None:
         std = [v for v in m["standard_pbo"]["simple_regret_median"] if v is not None]
         if std:
-            out.append(("headline: @10 <= standard PBO @last", curve[10] <= std[-1] + _SLACK,
-                        f"{curve[10]:.4g} vs {std[-1]:.4g}"))
+            out.append(
+                (
+                    "headline: @10 <= standard PBO @last",
+                    curve[10] <= std[-1] + _SLACK,
+                    f"{curve[10]:.4g} vs {std[-1]:.4g}",
+                )
+            )
     return out
 
 
@@ -149,6 +175,7 @@ def one_optimum_per_passenger(cases: list[dict]) -> list[tuple[str, bool, str]]:
     by_passenger: dict[tuple[str, str], set[float]] = {}
     for case in cases:
         by_passenger.setdefault((case["track"], case["passenger"]), set()).add(case["best_utility"])
-    return [(f"one optimum for {passenger} on {track}", len(values) == 1,
-             ", ".join(f"{v:.6g}" for v in sorted(values)))
-            for (track, passenger), values in by_passenger.items()]
+    return [
+        (f"one optimum for {passenger} on {track}", len(values) == 1, ", ".join(f"{v:.6g}" for v in sorted(values)))
+        for (track, passenger), values in by_passenger.items()
+    ]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from concurrent.futures import Executor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -64,8 +65,14 @@ class StudyConfig:
 
     def pbo_settings(self, trial: int, preset: str, **overrides: object) -> PBOSettings:
         r"""The loop settings of one trial of a named method (``overrides``: PBOSettings fields)."""
-        return PBOSettings.for_method(preset, self.space.bounds, seed=1000 * self.seed + trial,
-                                      num_restarts=self.num_restarts, raw_samples=self.raw_samples, **overrides)
+        return PBOSettings.for_method(
+            preset,
+            self.space.bounds,
+            seed=1000 * self.seed + trial,
+            num_restarts=self.num_restarts,
+            raw_samples=self.raw_samples,
+            **overrides,
+        )
 
     @property
     def space(self) -> ThetaSpace:
@@ -100,8 +107,9 @@ class StudySetup:
         return np.maximum(self.best_utility - np.asarray(utility), 0.0)
 
 
-def build_setup(config: StudyConfig, workers: int | None = None, cache: Path = DEFAULT_CACHE,
-                executor: Executor | None = None) -> StudySetup:
+def build_setup(
+    config: StudyConfig, workers: int | None = None, cache: Path = DEFAULT_CACHE, executor: Executor | None = None
+) -> StudySetup:
     r"""Build (or load from ``cache``) everything but the PBO runs.
 
     The trajectory bank is built on ``executor`` (e.g. a Dask cluster's), or else on a
@@ -113,8 +121,7 @@ def build_setup(config: StudyConfig, workers: int | None = None, cache: Path = D
     laps = synthetic_laps(track, seed=config.seed)
     passenger_model = DriverModel.fit(laps, styles=[config.passenger_style])
     dm_model = DriverModel.fit(laps, styles=config.dm_styles)
-    bank, points = grid_bank(spec, space, config.points_per_dim, cache, workers=workers,
-                              executor=executor, track=track)
+    bank, points = grid_bank(spec, space, config.points_per_dim, cache, workers=workers, executor=executor, track=track)
     probe = virtual_decision_maker(passenger_model, bank, space)
     fn = probe.trajectory_fn
     grid_key = config.key("track", "step_m", "points_per_dim", "free_dims", "fixed_theta", "seed")
@@ -122,8 +129,13 @@ def build_setup(config: StudyConfig, workers: int | None = None, cache: Path = D
     worst = float(np.min(grid_u[np.isfinite(grid_u)]))
     if config.noise not in NOISE_LEVELS:
         raise ValueError(f"noise must be one of {NOISE_LEVELS}, got {config.noise!r}.")
-    noise_std = 0.0 if config.noise == "none" else calibrated_noise_std(
-        np.where(np.isfinite(grid_u), grid_u, worst), config.points_per_dim, config.wrong_answer_rate)
+    noise_std = (
+        0.0
+        if config.noise == "none"
+        else calibrated_noise_std(
+            np.where(np.isfinite(grid_u), grid_u, worst), config.points_per_dim, config.wrong_answer_rate
+        )
+    )
     passenger = SimulatedPassenger(passenger_model, fn, noise_std=noise_std, seed=config.seed, failed_utility=worst)
     dm = virtual_decision_maker(dm_model, bank, space)
     dm_u = cached_utilities(dm, points, cache / f"grid_u-{'+'.join(sorted(config.dm_styles))}-{grid_key}.npy")
@@ -131,10 +143,13 @@ def build_setup(config: StudyConfig, workers: int | None = None, cache: Path = D
     dm_u = np.where(np.isfinite(dm_u), dm_u, dm.failed_utility)
     n_pairs = 3 ** len(space.free)
     prior = PriorData.from_pairs(points, dm_u, select_pairs(dm_u, n_pairs, config.pair_strategy))
-    best = best_achievable_utility(config, space, points, np.where(np.isfinite(grid_u), grid_u, worst), passenger, cache)
+    best = best_achievable_utility(
+        config, space, points, np.where(np.isfinite(grid_u), grid_u, worst), passenger, cache
+    )
     threshold = best - float(np.median(grid_u))  # regret of the median grid (random-like) theta
-    return StudySetup(config, track, space, bank, laps, passenger_model, dm_model, passenger, dm,
-                      prior, grid_u, best, threshold)
+    return StudySetup(
+        config, track, space, bank, laps, passenger_model, dm_model, passenger, dm, prior, grid_u, best, threshold
+    )
 
 
 def cached_utilities(decision_maker: VirtualDecisionMaker, points: Array, path: Path) -> Array:
@@ -151,8 +166,12 @@ def cached_utilities(decision_maker: VirtualDecisionMaker, points: Array, path: 
 
 
 def best_achievable_utility(
-    config: StudyConfig, space: ThetaSpace, points: Array, utilities: Array,
-    passenger: VirtualDecisionMaker, cache: Path,
+    config: StudyConfig,
+    space: ThetaSpace,
+    points: Array,
+    utilities: Array,
+    passenger: VirtualDecisionMaker,
+    cache: Path,
 ) -> float:
     r"""Max of the passenger's utility over the box, searched once per passenger and track.
 
@@ -164,16 +183,34 @@ def best_achievable_utility(
     a study measures regret on the same scale. Cached as JSON (value and ``theta``).
     A run that finds a better ride makes the study fail (:func:`report.add_regret`).
     """
-    key = config.key("passenger_style", "track", "step_m", "points_per_dim", "free_dims",
-                     "fixed_theta", "refine_starts", "refine_evaluations", "seed")
+    key = config.key(
+        "passenger_style",
+        "track",
+        "step_m",
+        "points_per_dim",
+        "free_dims",
+        "fixed_theta",
+        "refine_starts",
+        "refine_evaluations",
+        "seed",
+    )
     path = cache / f"best_utility-{OPTIMUM_SEARCH}-{key}.json"
     if path.exists():
         return float(json.loads(path.read_text())["best_utility"])
     theta, best = search_optimum(passenger, space, points, utilities, config.refine_starts, config.refine_evaluations)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = temporary_beside(path)
-    tmp.write_text(json.dumps({"best_utility": best, "theta": theta.tolist(), "grid_best": float(utilities.max()),
-                               "search": OPTIMUM_SEARCH, "config": asdict(config)}))
+    tmp.write_text(
+        json.dumps(
+            {
+                "best_utility": best,
+                "theta": theta.tolist(),
+                "grid_best": float(utilities.max()),
+                "search": OPTIMUM_SEARCH,
+                "config": asdict(config),
+            }
+        )
+    )
     os.replace(tmp, path)
     return best
 
@@ -182,8 +219,9 @@ def best_achievable_utility(
 OPTIMUM_SEARCH = "nm-restart-v2"
 
 
-def search_optimum(passenger: VirtualDecisionMaker, space: ThetaSpace, points: Array, utilities: Array,
-                   starts: int, evaluations: int) -> tuple[Array, float]:
+def search_optimum(
+    passenger: VirtualDecisionMaker, space: ThetaSpace, points: Array, utilities: Array, starts: int, evaluations: int
+) -> tuple[Array, float]:
     r"""``(theta, utility)`` of the best point found by :func:`best_achievable_utility`'s search."""
     lower, upper = space.bounds
     box = list(zip(lower, upper))
@@ -194,14 +232,24 @@ def search_optimum(passenger: VirtualDecisionMaker, space: ThetaSpace, points: A
     order = np.argsort(-utilities)
     best_theta, best = points[order[0]].copy(), float(utilities[order[0]])
     for start in points[order[:starts]]:
-        result = minimize(negative, start, method="Nelder-Mead", bounds=box,
-                          options={"maxfev": evaluations, "xatol": 1e-4, "fatol": 1e-6})
+        result = minimize(
+            negative,
+            start,
+            method="Nelder-Mead",
+            bounds=box,
+            options={"maxfev": evaluations, "xatol": 1e-4, "fatol": 1e-6},
+        )
         if -result.fun > best:
             best_theta, best = np.clip(result.x, lower, upper), -float(result.fun)
     step = 0.05 * (upper - lower)
     simplex = np.vstack([best_theta] + [np.clip(best_theta + step * e, lower, upper) for e in np.eye(len(lower))])
-    result = minimize(negative, best_theta, method="Nelder-Mead", bounds=box,
-                      options={"maxfev": evaluations, "xatol": 1e-5, "fatol": 1e-7, "initial_simplex": simplex})
+    result = minimize(
+        negative,
+        best_theta,
+        method="Nelder-Mead",
+        bounds=box,
+        options={"maxfev": evaluations, "xatol": 1e-5, "fatol": 1e-7, "initial_simplex": simplex},
+    )
     if -result.fun > best:
         best_theta, best = np.clip(result.x, lower, upper), -float(result.fun)
     return best_theta, best

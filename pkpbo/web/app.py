@@ -49,8 +49,11 @@ LOOPBACK_NAMES = ("127.0.0.1", "localhost", "::1")
 
 def _pair_series(engineer: dict[str, Any]) -> list[Series]:
     profiles = engineer["profiles"] if engineer["pending"] else {}
-    return [Series(f"ride {k.upper()}", profiles[k], color) for k, color in (("a", "#1f77b4"), ("b", "#ff7f0e"))
-            if k in profiles]
+    return [
+        Series(f"ride {k.upper()}", profiles[k], color)
+        for k, color in (("a", "#1f77b4"), ("b", "#ff7f0e"))
+        if k in profiles
+    ]
 
 
 def _best_series(engineer: dict[str, Any]) -> list[Series]:
@@ -58,7 +61,9 @@ def _best_series(engineer: dict[str, Any]) -> list[Series]:
         return f"after {entry['answers']} answer{'' if entry['answers'] == 1 else 's'}"
 
     best = engineer["best"]
-    out = [Series(f"previous best ({after(best[0])})", best[0]["profile"], "#888", dashed=True)] if len(best) > 1 else []
+    out = (
+        [Series(f"previous best ({after(best[0])})", best[0]["profile"], "#888", dashed=True)] if len(best) > 1 else []
+    )
     if best:
         out.append(Series(f"best ({after(best[-1])})", best[-1]["profile"], "#2ca02c"))
     return out
@@ -80,8 +85,9 @@ class BodyTooLarge(BadRequest):
     r"""A request body beyond :data:`~pkpbo.web.security.MAX_BODY_BYTES`."""
 
 
-def create_app(owner: SessionOwner, token: str | None = None,
-               allowed_hosts: Iterable[str] = LOOPBACK_NAMES) -> Starlette:
+def create_app(
+    owner: SessionOwner, token: str | None = None, allowed_hosts: Iterable[str] = LOOPBACK_NAMES
+) -> Starlette:
     r"""The ASGI app serving ``owner``'s session.
 
     Args:
@@ -125,14 +131,16 @@ def create_app(owner: SessionOwner, token: str | None = None,
     async def export(request: Request) -> Response:
         content = await run_in_threadpool(owner.export)
         name = f"{owner.path.stem}-export.zip"
-        return Response(content, media_type="application/zip",
-                        headers={"Content-Disposition": f'attachment; filename="{name}"'})
+        return Response(
+            content, media_type="application/zip", headers={"Content-Disposition": f'attachment; filename="{name}"'}
+        )
 
     def page(name: str, media_type: str = "text/html"):
         content = resources.files("pkpbo.web").joinpath("pages", name).read_bytes()  # read once
 
         async def serve_page(request: Request) -> Response:
             return Response(content, media_type=media_type)
+
         return serve_page
 
     routes = [
@@ -189,6 +197,7 @@ async def _json_body(request: Request, fields: dict[str, type | tuple[type, ...]
 def _error(status: int):
     async def handler(request: Request, exc: Exception) -> Response:
         return JSONResponse({"error": str(exc)}, status_code=status)
+
     return handler
 
 
@@ -258,8 +267,9 @@ def print_qr_code(url: str) -> None:
     segno.make(url, error="m").terminal(compact=True)
 
 
-def serve(path: str, host: str = "127.0.0.1", port: int = 8000, token: str | None = None,
-          precompute: bool = True) -> None:
+def serve(
+    path: str, host: str = "127.0.0.1", port: int = 8000, token: str | None = None, precompute: bool = True
+) -> None:
     r"""Serve a session file until interrupted (``pkpbo serve``).
 
     Serving beyond loopback requires a token; without ``token`` one is generated. The
@@ -278,8 +288,10 @@ def serve(path: str, host: str = "127.0.0.1", port: int = 8000, token: str | Non
         suffix = f"?token={token}" if token else ""
         display = f"[{shown}]" if ":" in shown else shown
         passenger = f"http://{display}:{port}/{suffix}"
-        print(f"serving {path}: passenger page {passenger} , engineer page http://{display}:{port}/engineer{suffix}",
-              flush=True)
+        print(
+            f"serving {path}: passenger page {passenger} , engineer page http://{display}:{port}/engineer{suffix}",
+            flush=True,
+        )
         if not is_loopback(host):
             print_qr_code(passenger)
             print(f"token: {token} (API clients send Authorization: Bearer {token})", flush=True)

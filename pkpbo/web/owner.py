@@ -21,17 +21,18 @@ import fcntl
 import os
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
-from typing import Any, Callable, TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
 from botorch_pkpbo.loop import WINNERS
 from botorch_pkpbo.session import AnswerError, AnswerRecorder, PreferenceSession, SessionError
 from pkpbo.rides import export_files, ride_profile, ride_summary, session_planner, zip_files
-from planner.limits import FEATURE_NAMES
 from planner import PlannerError
+from planner.limits import FEATURE_NAMES
 
 T = TypeVar("T")
 RIDES = ("a", "b")
@@ -57,20 +58,29 @@ class SessionOwner:
             for ``b`` while the passenger rides.
     """
 
-    def __init__(self, path: str | Path,
-                 planner_factory: Callable[[PreferenceSession], tuple[Any, Any]] = session_planner,
-                 precompute: bool = True) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        planner_factory: Callable[[PreferenceSession], tuple[Any, Any]] = session_planner,
+        precompute: bool = True,
+    ) -> None:
         self.path = Path(path)
         self.precompute = precompute
-        self._lock_fd = _lock_exclusively(self.path)
+        self._lock_fd: int | None = _lock_exclusively(self.path)
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pkpbo-session")
         self._queued = 0  # submitted calls not yet started: precomputing yields to them
         self._queue_lock = threading.Lock()
         self._rides: dict[bytes, tuple[dict[str, Any], Any]] = {}  # theta -> (summary, lap), recent ones
         self._guard = threading.Lock()  # guards the published snapshot
-        self._snapshot: dict[str, Any] = {"answers": 0, "last_answer_id": None, "planning": True, "pending": None, "driving": None,
-                                          "progress": {"stage": "opening the session", "step": 0, "steps": 3},
-                                          "error": None}
+        self._snapshot: dict[str, Any] = {
+            "answers": 0,
+            "last_answer_id": None,
+            "planning": True,
+            "pending": None,
+            "driving": None,
+            "progress": {"stage": "opening the session", "step": 0, "steps": 3},
+            "error": None,
+        }
         self._profiles: dict[str, dict[str, list[float]]] = {}  # of the presented rides
         self._best: list[dict[str, Any]] = []  # current and previous best, newest last
         try:
@@ -107,6 +117,7 @@ class SessionOwner:
             with self._queue_lock:
                 self._queued -= 1
             return fn()
+
         return self._worker.submit(started)
 
     def _request_waiting(self) -> bool:
@@ -237,8 +248,7 @@ class SessionOwner:
                 rides[name], laps[name] = self._plan_ride(theta)
             with self._guard:
                 self._profiles = {k: ride_profile(lap) for k, lap in laps.items() if lap is not None}
-            self._publish_answers(planning=False, progress=None,
-                                  pending={"pair_id": self._session.pending_id, **rides})
+            self._publish_answers(planning=False, progress=None, pending={"pair_id": self._session.pending_id, **rides})
         except Exception as exc:  # shown on the pages; the next answer or undo plans again
             self._publish(planning=False, progress=None, error=f"planning the next pair failed: {exc}")
             return
@@ -282,8 +292,10 @@ class SessionOwner:
         try:
             lap = self._planner.solve(theta)
         except PlannerError as exc:
-            return {"theta": [float(t) for t in theta],
-                    "error": f"{exc}. Answer 'No preference' to skip this pair."}, None
+            return {
+                "theta": [float(t) for t in theta],
+                "error": f"{exc}. Answer 'No preference' to skip this pair.",
+            }, None
         return ride_summary(theta, lap), lap
 
     def _update_best(self) -> None:
@@ -294,8 +306,13 @@ class SessionOwner:
             lap = self._planner.solve(theta)
         except (SessionError, PlannerError):
             return  # the engineer page keeps the last best; the passenger is not affected
-        entry = {"theta": [float(t) for t in theta], "posterior_mean": float(value),
-                 "answers": self._session.n_answers, "profile": ride_profile(lap), **ride_summary(theta, lap)}
+        entry = {
+            "theta": [float(t) for t in theta],
+            "posterior_mean": float(value),
+            "answers": self._session.n_answers,
+            "profile": ride_profile(lap),
+            **ride_summary(theta, lap),
+        }
         with self._guard:
             if self._best and self._best[-1]["answers"] == entry["answers"]:
                 self._best[-1] = entry

@@ -14,8 +14,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from matplotlib import rc_context
-from matplotlib.backends.backend_svg import FigureCanvasSVG
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_svg import FigureCanvasSVG
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
@@ -54,10 +54,12 @@ def _plot(size: tuple[float, float], series: Sequence[Series], draw: Callable[[A
 
 def speed_plot(series: Sequence[Series], title: str) -> bytes:
     r"""Speed over the distance along the lap, one line per series."""
+
     def draw(axes: Axes) -> None:
         for s in series:
-            axes.plot(s.profile["s_m"], s.profile["v_kmh"], color=s.color, lw=1.4, ls="--" if s.dashed else "-",
-                      label=s.label)
+            axes.plot(
+                s.profile["s_m"], s.profile["v_kmh"], color=s.color, lw=1.4, ls="--" if s.dashed else "-", label=s.label
+            )
         axes.set(xlabel="distance along the lap s [m]", ylabel="speed [km/h]", title=title)
         axes.grid(alpha=0.3)
         axes.legend(loc="lower right", fontsize=8)
@@ -67,6 +69,7 @@ def speed_plot(series: Sequence[Series], title: str) -> bytes:
 
 def gg_plot(series: Sequence[Series], title: str) -> bytes:
     r"""Longitudinal against lateral acceleration in g, equal scale, rings every 0.1 g."""
+
     def draw(axes: Axes) -> None:
         reach = max([abs(v) for s in series for key in ("a_x_g", "a_y_g") for v in s.profile[key]] + [RING_STEP_G])
         rings = math.ceil(reach / RING_STEP_G)
@@ -77,8 +80,14 @@ def gg_plot(series: Sequence[Series], title: str) -> bytes:
         for s in series:
             axes.scatter(s.profile["a_y_g"][::2], s.profile["a_x_g"][::2], s=3, color=s.color, label=s.label)
         limit = rings * RING_STEP_G * 1.05
-        axes.set(xlim=(-limit, limit), ylim=(-limit, limit), aspect="equal", title=title,
-                 xlabel="lateral a_y [g]", ylabel="longitudinal a_x [g]")
+        axes.set(
+            xlim=(-limit, limit),
+            ylim=(-limit, limit),
+            aspect="equal",
+            title=title,
+            xlabel="lateral a_y [g]",
+            ylabel="longitudinal a_x [g]",
+        )
         axes.axhline(0, color="#ccc", lw=0.6)
         axes.axvline(0, color="#ccc", lw=0.6)
         axes.legend(loc="upper right", fontsize=7, markerscale=3)

@@ -31,9 +31,11 @@ from urllib.parse import parse_qs
 MAX_BODY_BYTES = 16 * 1024
 TOKEN_COOKIE = "pkpbo_token"
 PAGES = ("/", "/engineer")
-CONTENT_SECURITY_POLICY = ("default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
-                           "img-src 'self' data:; connect-src 'self'; frame-ancestors 'none'; base-uri 'none'; "
-                           "form-action 'none'")
+CONTENT_SECURITY_POLICY = (
+    "default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
+    "img-src 'self' data:; connect-src 'self'; frame-ancestors 'none'; base-uri 'none'; "
+    "form-action 'none'"
+)
 SECURITY_HEADERS = [
     (b"content-security-policy", CONTENT_SECURITY_POLICY.encode()),
     (b"x-content-type-options", b"nosniff"),
@@ -49,20 +51,34 @@ def host_name(host_header: str) -> str:
     r"""The name of a ``Host`` header without its port (``[::1]:8000`` -> ``::1``)."""
     host = host_header.strip().lower()
     if host.startswith("["):
-        return host[1:host.find("]")] if "]" in host else host
+        return host[1 : host.find("]")] if "]" in host else host
     return host.rsplit(":", 1)[0] if host.count(":") == 1 else host
 
 
-async def send_plain(send: Callable, status: int, message: str, headers: Iterable[tuple[bytes, bytes]] = (),
-                     content_type: bytes = b"application/json") -> None:
+async def send_plain(
+    send: Callable,
+    status: int,
+    message: str,
+    headers: Iterable[tuple[bytes, bytes]] = (),
+    content_type: bytes = b"application/json",
+) -> None:
     r"""A short reply (JSON ``{"error": message}`` or an HTML page) with the security headers."""
     if content_type == b"application/json":
         body = json.dumps({"error": message}).encode()
     else:
         body = message.encode()
-    await send({"type": "http.response.start", "status": status,
-                "headers": [(b"content-type", content_type), (b"content-length", str(len(body)).encode()),
-                            *headers, *SECURITY_HEADERS]})
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", content_type),
+                (b"content-length", str(len(body)).encode()),
+                *headers,
+                *SECURITY_HEADERS,
+            ],
+        }
+    )
     await send({"type": "http.response.body", "body": body})
 
 
@@ -91,8 +107,10 @@ class SecurityMiddleware:
         async def send_with_headers(message: dict[str, Any]) -> None:
             if message["type"] == "http.response.start":
                 known = {k.lower() for k, _ in message.get("headers", [])}
-                message = {**message, "headers": [*message.get("headers", []),
-                                                  *[(k, v) for k, v in SECURITY_HEADERS if k not in known]]}
+                message = {
+                    **message,
+                    "headers": [*message.get("headers", []), *[(k, v) for k, v in SECURITY_HEADERS if k not in known]],
+                }
             await send(message)
 
         await self.app(scope, receive, send_with_headers)
@@ -101,8 +119,9 @@ class SecurityMiddleware:
         r"""``(status, message)`` if the request is refused, else ``None``."""
         host = headers.get("host", "")
         if host_name(host) not in self.allowed_hosts:
-            return 421, (f"this server does not answer to the name {host_name(host)!r}; "
-                         "open the address pkpbo serve printed.")
+            return 421, (
+                f"this server does not answer to the name {host_name(host)!r}; open the address pkpbo serve printed."
+            )
         navigation = scope["method"] in ("GET", "HEAD") and headers.get("sec-fetch-mode") == "navigate"
         origin = headers.get("origin")
         if origin is not None and not navigation and origin != f"{scope.get('scheme', 'http')}://{host}":
@@ -137,8 +156,13 @@ class TokenMiddleware:
         path = scope["path"]
         if path in PAGES and "token" in query and self._matches(query["token"]):
             cookie = f"{TOKEN_COOKIE}={query['token']}; HttpOnly; SameSite=Strict; Path=/"
-            await send_plain(send, 303, "", [(b"location", path.encode()), (b"set-cookie", cookie.encode())],
-                             content_type=b"text/plain")
+            await send_plain(
+                send,
+                303,
+                "",
+                [(b"location", path.encode()), (b"set-cookie", cookie.encode())],
+                content_type=b"text/plain",
+            )
             return
         if self._matches(self._given(headers)):
             await self.app(scope, receive, send)
@@ -146,8 +170,12 @@ class TokenMiddleware:
         if path in PAGES:
             await send_plain(send, 401, UNAUTHORIZED_PAGE, content_type=b"text/html; charset=utf-8")
         else:
-            await send_plain(send, 401, "missing or wrong token: send Authorization: Bearer TOKEN",
-                             [(b"www-authenticate", b'Bearer realm="pkpbo"')])
+            await send_plain(
+                send,
+                401,
+                "missing or wrong token: send Authorization: Bearer TOKEN",
+                [(b"www-authenticate", b'Bearer realm="pkpbo"')],
+            )
 
     def _matches(self, given: str) -> bool:
         return secrets.compare_digest(given.encode(), self.token)
@@ -171,4 +199,3 @@ UNAUTHORIZED_PAGE = """<!doctype html><html lang="en"><head><meta charset="utf-8
 <p>This page needs the link that <code>pkpbo serve</code> printed (or its QR code), which carries a
 one-time key. Ask the engineer for it, open it once, and this device is let in.</p>
 </body></html>"""
-

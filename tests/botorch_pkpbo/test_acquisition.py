@@ -5,9 +5,9 @@ import pytest
 import torch
 from botorch.acquisition.preference import AnalyticExpectedUtilityOfBestOption
 from botorch.acquisition.prior_guided import PriorGuidedAcquisitionFunction
+from botorch.fit import fit_gpytorch_mll
 from botorch.models import PairwiseGP
 from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
-from botorch.fit import fit_gpytorch_mll
 from scipy.stats import norm
 
 from botorch_pkpbo import UtilityPrior, grid
@@ -61,7 +61,9 @@ def test_theta_prior_is_the_interpolated_dm_scores_on_the_unit_cube(theta_prior)
     torch.testing.assert_close(theta_prior.log_prob(X), theta_prior.utility_prior.standardized(unit))
     torch.testing.assert_close(theta_prior(X), theta_prior.log_prob(X).exp())
     assert theta_prior(X)[0, 0] > theta_prior(X)[0, 1]  # the DM's optimum at -1 is more probable than a corner
-    assert ThetaPrior(theta_prior.utility_prior, BOUNDS, temperature=2.0).log_prob(X).allclose(theta_prior.log_prob(X) / 2)
+    assert (
+        ThetaPrior(theta_prior.utility_prior, BOUNDS, temperature=2.0).log_prob(X).allclose(theta_prior.log_prob(X) / 2)
+    )
     with pytest.raises(ValueError, match="temperature"):
         ThetaPrior(theta_prior.utility_prior, BOUNDS, temperature=0.0)
 

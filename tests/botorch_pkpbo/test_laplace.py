@@ -53,8 +53,7 @@ def named_raw_parameters(model):
 def test_evidence_gradient_matches_finite_differences(learn_beta):
     model = comparison_model(25, 30, seed=3)
     if learn_beta:
-        model = PriorInformedPairwiseGP(model.datapoints, model.comparisons, simulated=model.simulated,
-                                        learn_beta=True)
+        model = PriorInformedPairwiseGP(model.datapoints, model.comparisons, simulated=model.simulated, learn_beta=True)
     params = named_raw_parameters(model)
     model.zero_grad()
     evidence(model, backward=True)
@@ -104,8 +103,9 @@ def test_map_search_returns_the_factor_of_its_last_step():
     model = comparison_model(18, 25, seed=6)
     f, D, L = model.utility.detach(), model.D, model.covar_chol.detach()
     prior_mean = torch.zeros_like(f)
-    found, factor = find_map_utility(f + 0.3, prior_mean, model.covar.detach(), L, D, model.likelihood,
-                                     return_factor=True)
+    found, factor = find_map_utility(
+        f + 0.3, prior_mean, model.covar.detach(), L, D, model.likelihood, return_factor=True
+    )
     torch.testing.assert_close(found, f, atol=1e-8, rtol=0)
     B = torch.eye(18, dtype=f.dtype) + whitened_likelihood_hessian(model.likelihood, found, D, L)
     torch.testing.assert_close(factor @ factor.T, B, rtol=1e-7, atol=1e-7)

@@ -106,12 +106,8 @@ def test_matches_botorch_probit_inside_clamp(problem):
     utility = torch.tensor([0.3, -0.8, 0.5, 1.1, -0.4, 0.9], dtype=torch.float64)
     ours, theirs = SplitProbitLikelihood(), PairwiseProbitLikelihood()
     torch.testing.assert_close(ours.p(utility, D), theirs.p(utility, D))
-    torch.testing.assert_close(
-        ours.negative_log_gradient_sum(utility, D), theirs.negative_log_gradient_sum(utility, D)
-    )
-    torch.testing.assert_close(
-        ours.negative_log_hessian_sum(utility, D), theirs.negative_log_hessian_sum(utility, D)
-    )
+    torch.testing.assert_close(ours.negative_log_gradient_sum(utility, D), theirs.negative_log_gradient_sum(utility, D))
+    torch.testing.assert_close(ours.negative_log_hessian_sum(utility, D), theirs.negative_log_hessian_sum(utility, D))
 
 
 def test_split_logit_matches_botorch_logit_inside_clamp(problem):
@@ -121,12 +117,8 @@ def test_split_logit_matches_botorch_logit_inside_clamp(problem):
     assert isinstance(ours, PairwiseLogitLikelihood)
     torch.testing.assert_close(ours.p(utility, D), theirs.p(utility, D))
     torch.testing.assert_close(ours.log_p(utility, D), theirs.log_p(utility, D))
-    torch.testing.assert_close(
-        ours.negative_log_gradient_sum(utility, D), theirs.negative_log_gradient_sum(utility, D)
-    )
-    torch.testing.assert_close(
-        ours.negative_log_hessian_sum(utility, D), theirs.negative_log_hessian_sum(utility, D)
-    )
+    torch.testing.assert_close(ours.negative_log_gradient_sum(utility, D), theirs.negative_log_gradient_sum(utility, D))
+    torch.testing.assert_close(ours.negative_log_hessian_sum(utility, D), theirs.negative_log_hessian_sum(utility, D))
 
 
 def test_split_logit_is_the_logistic_closed_form_and_does_not_saturate():

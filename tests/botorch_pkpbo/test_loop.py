@@ -39,16 +39,19 @@ def answer(pair):
     return "a" if utility(pair[0]) >= utility(pair[1]) else "b"
 
 
-@pytest.mark.parametrize("bad, match", [
-    ({"bounds": ((0.0,), (0.0,))}, "lower < upper"),
-    ({"bounds": ((0.0, float("nan")), (1.0, 1.0))}, "finite"),
-    ({"bounds": ((0.0, 0.0, 0.0),)}, "2 x d"),
-    ({"beta": 0.0}, "beta"),
-    ({"beta": float("nan")}, "beta"),
-    ({"num_restarts": 0}, "num_restarts"),
-    ({"seed": -1}, "seed"),
-    ({"outputscale_prior": "narrow"}, "outputscale_prior"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        ({"bounds": ((0.0,), (0.0,))}, "lower < upper"),
+        ({"bounds": ((0.0, float("nan")), (1.0, 1.0))}, "finite"),
+        ({"bounds": ((0.0, 0.0, 0.0),)}, "2 x d"),
+        ({"beta": 0.0}, "beta"),
+        ({"beta": float("nan")}, "beta"),
+        ({"num_restarts": 0}, "num_restarts"),
+        ({"seed": -1}, "seed"),
+        ({"outputscale_prior": "narrow"}, "outputscale_prior"),
+    ],
+)
 def test_settings_reject_bad_values(bad, match):
     with pytest.raises(SettingsError, match=match):
         PBOSettings(**{"bounds": BOUNDS, **bad})
@@ -128,9 +131,16 @@ def test_map_search_warns_when_it_does_not_converge():
     model = PriorInformedPairwiseGP(X, C)
     prior_mean = torch.zeros(model.n, dtype=torch.float64)
     with pytest.warns(OptimizationWarning, match="MAP search stopped after 1 Newton steps"):
-        find_map_utility(x0=prior_mean, prior_mean=prior_mean, covar=model.covar.detach(),
-                         covar_chol=model.covar_chol.detach(), D=model.D, likelihood=model.likelihood,
-                         xtol=1e-30, max_iter=1)
+        find_map_utility(
+            x0=prior_mean,
+            prior_mean=prior_mean,
+            covar=model.covar.detach(),
+            covar_chol=model.covar_chol.detach(),
+            D=model.D,
+            likelihood=model.likelihood,
+            xtol=1e-30,
+            max_iter=1,
+        )
 
 
 def quadratic_prior(sign: float = 1.0, optimum: float = 0.3) -> PriorData:
@@ -166,8 +176,10 @@ def test_paper_settings_ask_both_rides_by_eubo():
 
 
 def fitted_outputscale(outputscale_prior: str, model_selection: str) -> tuple[float, PriorInformedPairwiseGP]:
-    loop = PBOLoop(settings(simulated_comparisons=True, model_selection=model_selection,
-                            outputscale_prior=outputscale_prior), quadratic_prior())
+    loop = PBOLoop(
+        settings(simulated_comparisons=True, model_selection=model_selection, outputscale_prior=outputscale_prior),
+        quadratic_prior(),
+    )
     rng = np.random.default_rng(3)
     for _ in range(12):  # consistent answers keep rewarding a larger outputscale
         a, b = rng.random(2), rng.random(2)
@@ -188,8 +200,9 @@ def test_outputscale_prior_setting_reaches_every_fitted_model(model_selection):
 
 
 def test_beta_grows_with_the_passengers_comparisons():
-    loop = PBOLoop(settings(prior_mean=False, simulated_comparisons=True, beta=4.0, beta_doubling_answers=2.0),
-                   quadratic_prior())
+    loop = PBOLoop(
+        settings(prior_mean=False, simulated_comparisons=True, beta=4.0, beta_doubling_answers=2.0), quadratic_prior()
+    )
     assert loop.beta == 4.0
     for _ in range(3):
         loop.tell(answer(loop.ask()))
@@ -198,8 +211,9 @@ def test_beta_grows_with_the_passengers_comparisons():
 
 
 def test_learned_beta_gets_the_prior_scale_asked_for():
-    loop = PBOLoop(settings(prior_mean=False, simulated_comparisons=True, learn_beta=True, beta_prior_scale=2.5),
-                   quadratic_prior())
+    loop = PBOLoop(
+        settings(prior_mean=False, simulated_comparisons=True, learn_beta=True, beta_prior_scale=2.5), quadratic_prior()
+    )
     loop.tell(answer(loop.ask()))
     prior = loop.model().likelihood.beta_prior
     assert prior.scale.item() == pytest.approx(2.5) and prior.loc.item() == pytest.approx(np.log(10.0))
@@ -207,8 +221,10 @@ def test_learned_beta_gets_the_prior_scale_asked_for():
 
 @pytest.mark.parametrize("sign, expected", [(1.0, "prior"), (-1.0, "plain")])
 def test_evidence_selection_drops_a_misleading_prior(sign, expected):
-    loop = PBOLoop(settings(prior_mean=False, simulated_comparisons=True, model_selection="evidence", seed=1),
-                   quadratic_prior(sign))
+    loop = PBOLoop(
+        settings(prior_mean=False, simulated_comparisons=True, model_selection="evidence", seed=1),
+        quadratic_prior(sign),
+    )
     rng = np.random.default_rng(0)
     for _ in range(10):  # answers about random pairs, from the true utility
         a, b = rng.random(2), rng.random(2)
@@ -220,8 +236,7 @@ def test_evidence_selection_drops_a_misleading_prior(sign, expected):
 def test_prior_mean_option_puts_the_dm_utilities_in_the_model():
     # Evidence selection after one answer is a near tie between the two models; it
     # is tested on its own above.
-    loop = PBOLoop(settings(prior_mean=True, simulated_comparisons=False, model_selection="none"),
-                   quadratic_prior())
+    loop = PBOLoop(settings(prior_mean=True, simulated_comparisons=False, model_selection="none"), quadratic_prior())
     model = loop.model()
     assert model.utility_prior is not None and len(model.likelihood.simulated or []) == 0
     loop.tell(answer(loop.ask()))
@@ -325,10 +340,15 @@ def test_diagnostics_report_the_kernel_and_beta_of_the_model_that_chose_the_pair
     d = loop.diagnostics()
     kernel = loop.model().covar_module
     assert d["outputscale"] == pytest.approx(float(kernel.outputscale))
-    assert [d["lengthscale_0"], d["lengthscale_1"]] == pytest.approx(kernel.base_kernel.lengthscale.reshape(-1).tolist())
+    assert [d["lengthscale_0"], d["lengthscale_1"]] == pytest.approx(
+        kernel.base_kernel.lengthscale.reshape(-1).tolist()
+    )
     assert d["beta"] == pytest.approx(10.0) and d["selected_model"] == "prior"
     from botorch.acquisition.preference import AnalyticExpectedUtilityOfBestOption
-    expected = AnalyticExpectedUtilityOfBestOption(pref_model=loop.model())(torch.as_tensor(np.stack(pair)).unsqueeze(0))
+
+    expected = AnalyticExpectedUtilityOfBestOption(pref_model=loop.model())(
+        torch.as_tensor(np.stack(pair)).unsqueeze(0)
+    )
     assert d["acquisition_value"] == pytest.approx(float(expected))
 
 

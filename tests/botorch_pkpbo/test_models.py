@@ -81,7 +81,10 @@ def test_large_beta_removes_simulated_influence():
     gaps = []
     for beta in (1.0, 1e2, 1e4, 1e6):
         model = PriorInformedPairwiseGP(
-            X, torch.cat([primary, sim]), simulated=mask, beta=beta,
+            X,
+            torch.cat([primary, sim]),
+            simulated=mask,
+            beta=beta,
             covar_module=copy.deepcopy(reference.covar_module),
         )
         gaps.append((model.posterior(Xt).mean - reference.posterior(Xt).mean).abs().max().item())
@@ -130,8 +133,16 @@ def data():
         (lambda X, C: (X, torch.cat([C, torch.tensor([[0, 8]])]), {}), IndexError, r"\[0, 7\]"),
         (lambda X, C: (X, torch.cat([C, torch.tensor([[-1, 2]])]), {}), IndexError, "indices"),
         (lambda X, C: (X, torch.cat([C, torch.tensor([[3, 3]])]), {}), ValueError, "itself"),
-        (lambda X, C: (X.index_put((torch.tensor([2]),), torch.tensor(float("nan"), dtype=torch.float64)), C, {}), ValueError, r"NaN or inf in row\(s\) \[2\]"),
-        (lambda X, C: (X.index_put((torch.tensor([1]),), torch.tensor(float("inf"), dtype=torch.float64)), C, {}), ValueError, "NaN or inf"),
+        (
+            lambda X, C: (X.index_put((torch.tensor([2]),), torch.tensor(float("nan"), dtype=torch.float64)), C, {}),
+            ValueError,
+            r"NaN or inf in row\(s\) \[2\]",
+        ),
+        (
+            lambda X, C: (X.index_put((torch.tensor([1]),), torch.tensor(float("inf"), dtype=torch.float64)), C, {}),
+            ValueError,
+            "NaN or inf",
+        ),
         (lambda X, C: (X, C, {"simulated": torch.ones(5, dtype=torch.bool)}), ValueError, "one entry per comparison"),
         (lambda X, C: (X, C, {"simulated": torch.ones(6)}), TypeError, "bool tensor"),
         (lambda X, C: (X, C, {"beta": 0.0}), ValueError, "beta"),
@@ -222,24 +233,29 @@ def test_construct_inputs_from_ranking_dataset():
     assert model.comparisons.tolist() == PairwiseGP.construct_inputs(dataset)["comparisons"].tolist()
     sim_X, sim_C = torch.rand(4, 2, dtype=torch.float64), torch.tensor([[0, 1], [2, 3]])
     merged = PriorInformedPairwiseGP.construct_inputs(
-        dataset, simulated_datapoints=sim_X, simulated_comparisons=sim_C, beta=3.0)  # as Ax's model_options
+        dataset, simulated_datapoints=sim_X, simulated_comparisons=sim_C, beta=3.0
+    )  # as Ax's model_options
     built = PriorInformedPairwiseGP(**merged)
     expected = PriorInformedPairwiseGP.from_comparison_sets(
-        values, PairwiseGP.construct_inputs(dataset)["comparisons"], sim_X, sim_C, beta=3.0)
+        values, PairwiseGP.construct_inputs(dataset)["comparisons"], sim_X, sim_C, beta=3.0
+    )
     assert built.simulated.tolist() == [False] * 3 + [True] * 2 and built.likelihood.beta.item() == 3.0
     assert torch.equal(built.datapoints, expected.datapoints) and torch.equal(built.comparisons, expected.comparisons)
     with pytest.raises(ValueError, match="together"):
         PriorInformedPairwiseGP.construct_inputs(dataset, simulated_datapoints=sim_X)
     with pytest.raises(ValueError, match="not both"):
-        PriorInformedPairwiseGP.construct_inputs(dataset, simulated=mask, simulated_datapoints=sim_X,
-                                                 simulated_comparisons=sim_C)
+        PriorInformedPairwiseGP.construct_inputs(
+            dataset, simulated=mask, simulated_datapoints=sim_X, simulated_comparisons=sim_C
+        )
 
 
 def test_state_dict_round_trip():
     model, _ = fitted_model()
     clone = PriorInformedPairwiseGP(
-        model.unconsolidated_datapoints, model.unconsolidated_comparisons,
-        simulated=model.simulated, input_transform=Normalize(3, bounds=model.input_transform.bounds),
+        model.unconsolidated_datapoints,
+        model.unconsolidated_comparisons,
+        simulated=model.simulated,
+        input_transform=Normalize(3, bounds=model.input_transform.bounds),
     )
     clone.load_state_dict(model.state_dict())
     X = torch.rand(4, 3, dtype=torch.float64)
@@ -309,8 +325,9 @@ def test_logit_equals_pairwise_gp_with_logit_where_clamp_inactive(seed, with_bet
     outputscale = 0.2 + 0.8 * torch.rand((), generator=g, dtype=torch.float64)
     theirs = PairwiseGP(X, C, likelihood=PairwiseLogitLikelihood())
     kwargs = {"simulated": torch.rand(len(C), generator=g) < 0.5, "beta": 1.0} if with_beta_one else {}
-    ours = PriorInformedPairwiseGP(X, C, PairwiseLogitLikelihood(), covar_module=copy.deepcopy(theirs.covar_module),
-                                   **kwargs)
+    ours = PriorInformedPairwiseGP(
+        X, C, PairwiseLogitLikelihood(), covar_module=copy.deepcopy(theirs.covar_module), **kwargs
+    )
     set_hypers(theirs, lengthscale, outputscale)
     set_hypers(ours, lengthscale, outputscale)
     assert max_abs_logit(ours) < 8

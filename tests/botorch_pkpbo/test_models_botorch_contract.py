@@ -20,12 +20,12 @@ import pytest
 import torch
 from botorch.acquisition import PosteriorMean
 from botorch.acquisition.logei import qLogNoisyExpectedImprovement
+from botorch.acquisition.objective import ScalarizedPosteriorTransform
 from botorch.acquisition.preference import (
     AnalyticExpectedUtilityOfBestOption,
     PairwiseBayesianActiveLearningByDisagreement,
     qExpectedUtilityOfBestOption,
 )
-from botorch.acquisition.objective import ScalarizedPosteriorTransform
 from botorch.exceptions.errors import UnsupportedError
 from botorch.exceptions.warnings import OptimizationWarning
 from botorch.fit import fit_gpytorch_mll
@@ -50,7 +50,7 @@ DTYPES = (torch.float32, torch.float64)
 #: What ours does on purpose where BoTorch's tests expect BoTorch's behaviour.
 INTENDED = {
     "likelihood": "BoTorch's probit or logit likelihood is used as our split likelihood of that link, "
-                  "without BoTorch's clamps (|z| <= 3, |logit| <= 8)",
+    "without BoTorch's clamps (|z| <= 3, |logit| <= 8)",
     "outputscale_prior": "LogNormalPrior(log 4, 0.5) on [0.005, 50] instead of SmoothedBoxPrior(0.01, 100)",
     "consolidation": "comparisons that merging would turn into (i, i) raise ValueError",
 }
@@ -205,8 +205,11 @@ def test_condition_on_observations(case):
     fantasy = model.condition_on_observations(X_f, C_f)
     assert fantasy is not model
     same_inputs = model.condition_on_observations(X_f[0], C_f)
-    for test_X in (torch.rand(4, 2, dtype=dtype), torch.rand(*batch_shape, 4, 2, dtype=dtype),
-                   torch.rand(*fantasy_shape, *batch_shape, 4, 2, dtype=dtype)):
+    for test_X in (
+        torch.rand(4, 2, dtype=dtype),
+        torch.rand(*batch_shape, 4, 2, dtype=dtype),
+        torch.rand(*fantasy_shape, *batch_shape, 4, 2, dtype=dtype),
+    ):
         expected = fantasy_shape + batch_shape + torch.Size([4, 1])
         assert fantasy.posterior(test_X).mean.shape == expected
         assert same_inputs.posterior(test_X).mean.shape == expected
@@ -260,7 +263,9 @@ def test_load_state_dict_recomputes_the_posterior(cls):
 
 
 @pytest.mark.parametrize("cls", CLASSES)
-@pytest.mark.parametrize("acqf_class", [AnalyticExpectedUtilityOfBestOption, PairwiseBayesianActiveLearningByDisagreement])
+@pytest.mark.parametrize(
+    "acqf_class", [AnalyticExpectedUtilityOfBestOption, PairwiseBayesianActiveLearningByDisagreement]
+)
 def test_preference_acquisition_q(cls, acqf_class):
     torch.manual_seed(0)
     X, Y = torch.rand(2, 3, dtype=torch.float64), torch.rand(2, 2, dtype=torch.float64)
@@ -273,8 +278,11 @@ def test_preference_acquisition_q(cls, acqf_class):
                 acqf(torch.rand(q, 3, dtype=torch.float64))
         assert torch.isfinite(acqf(torch.rand(2, 3, dtype=torch.float64))).all()
         if acqf_class is AnalyticExpectedUtilityOfBestOption:
-            acqf = acqf_class(pref_model=pref_model, outcome_model=outcome_model,
-                              previous_winner=torch.rand(1, d, dtype=torch.float64))
+            acqf = acqf_class(
+                pref_model=pref_model,
+                outcome_model=outcome_model,
+                previous_winner=torch.rand(1, d, dtype=torch.float64),
+            )
             assert torch.isfinite(acqf(torch.rand(1, 3, dtype=torch.float64))).all()
             for q in (2, 3):
                 with pytest.raises((UnsupportedError, AssertionError)):
@@ -341,5 +349,7 @@ def test_likelihood_interface(batch_shape, likelihood_cls):
     assert likelihood.negative_log_hessian_sum(utility=utility, D=D).shape == (*batch_shape, n, n)
     reference = PairwiseProbitLikelihood()  # inside BoTorch's |z| <= 3 clamp the two agree
     assert torch.allclose(probs, reference.p(utility=utility, D=D))
-    assert torch.allclose(likelihood.negative_log_hessian_sum(utility=utility, D=D),
-                          reference.negative_log_hessian_sum(utility=utility, D=D))
+    assert torch.allclose(
+        likelihood.negative_log_hessian_sum(utility=utility, D=D),
+        reference.negative_log_hessian_sum(utility=utility, D=D),
+    )

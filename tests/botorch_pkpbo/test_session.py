@@ -42,8 +42,9 @@ def prior_file(tmp_path):
 
 
 def new_session(tmp_path, prior_file, name="s.pkpbo", **kwargs):
-    return PreferenceSession.create(tmp_path / name, BOUNDS, prior=prior_file, seed=2, num_restarts=2,
-                                    raw_samples=32, **kwargs)
+    return PreferenceSession.create(
+        tmp_path / name, BOUNDS, prior=prior_file, seed=2, num_restarts=2, raw_samples=32, **kwargs
+    )
 
 
 def set_meta(path, key, value):
@@ -276,20 +277,33 @@ def test_schema_1_file_is_upgraded_on_open(tmp_path):
             theta_b TEXT NOT NULL, answer TEXT CHECK (answer IN ('a', 'b', 'none')), answered_at TEXT,
             undone INTEGER NOT NULL DEFAULT 0);"""
     )
-    config = {"bounds": BOUNDS.tolist(), "beta": 3.0, "learn_beta": False, "seed": 7, "prior_ref": None,
-              "prior_sha256": None, "library_version": "0.1.0", "num_restarts": 2, "raw_samples": 32,
-              "created_at": "2026-01-01T00:00:00.000+00:00", "metadata": {}}
+    config = {
+        "bounds": BOUNDS.tolist(),
+        "beta": 3.0,
+        "learn_beta": False,
+        "seed": 7,
+        "prior_ref": None,
+        "prior_sha256": None,
+        "library_version": "0.1.0",
+        "num_restarts": 2,
+        "raw_samples": 32,
+        "created_at": "2026-01-01T00:00:00.000+00:00",
+        "metadata": {},
+    }
     db.executemany("INSERT INTO meta VALUES (?, ?)", [("schema_version", "1"), ("config", json.dumps(config))])
-    db.execute("INSERT INTO queries (asked_at, theta_a, theta_b, answer, answered_at) VALUES ('t', '[0.1, 0.2]', "
-               "'[0.5, 0.5]', 'a', 't')")
+    db.execute(
+        "INSERT INTO queries (asked_at, theta_a, theta_b, answer, answered_at) VALUES ('t', '[0.1, 0.2]', "
+        "'[0.5, 0.5]', 'a', 't')"
+    )
     db.commit()
     db.close()
     with PreferenceSession.open(path) as session:
         assert session.n_answers == 1
         assert session.settings.beta == 3.0 and session.settings.seed == 7
     db = sqlite3.connect(path)
-    version, stored = (db.execute(f"SELECT value FROM meta WHERE key = '{k}'").fetchone()[0]
-                       for k in ("schema_version", "config"))
+    version, stored = (
+        db.execute(f"SELECT value FROM meta WHERE key = '{k}'").fetchone()[0] for k in ("schema_version", "config")
+    )
     db.close()
     assert version == "2" and json.loads(stored)["settings"]["raw_samples"] == 32
 
@@ -326,13 +340,16 @@ def test_crafted_config_and_missing_folder_are_clear_errors(tmp_path, prior_file
     assert not (tmp_path / "no").exists()
 
 
-@pytest.mark.parametrize("pairs, grid_nan, match", [
-    ([[0, -1]], False, "outside"),
-    ([[2, 2]], False, "with itself"),
-    (np.zeros((0, 2), dtype=int), False, "non-empty"),
-    ([[0.0, 1.0]], False, "integer"),
-    ([[0, 1]], True, "NaN"),
-])
+@pytest.mark.parametrize(
+    "pairs, grid_nan, match",
+    [
+        ([[0, -1]], False, "outside"),
+        ([[2, 2]], False, "with itself"),
+        (np.zeros((0, 2), dtype=int), False, "non-empty"),
+        ([[0.0, 1.0]], False, "integer"),
+        ([[0, 1]], True, "NaN"),
+    ],
+)
 def test_bad_priors_are_refused(tmp_path, pairs, grid_nan, match):
     points = grid(BOUNDS, 3)
     if grid_nan:

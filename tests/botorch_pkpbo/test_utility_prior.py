@@ -41,7 +41,9 @@ def model_pair(scale: float):
     prior = UtilityPrior.from_grid(points, -((points - 0.3) ** 2).sum(1), BOUNDS, scale=scale, lengthscale=0.3)
     X = torch.rand(8, 2, dtype=torch.float64)
     C = torch.tensor([[0, 1], [2, 3], [4, 5], [6, 7], [1, 2]])
-    model = PriorInformedPairwiseGP(X, C, utility_prior=prior, input_transform=Normalize(2, bounds=torch.tensor(BOUNDS)))
+    model = PriorInformedPairwiseGP(
+        X, C, utility_prior=prior, input_transform=Normalize(2, bounds=torch.tensor(BOUNDS))
+    )
     return model, prior, X, C
 
 
@@ -49,8 +51,15 @@ def test_prior_mean_model_equals_a_direct_map_search_with_that_mean():
     model, prior, X, C = model_pair(scale=1.7)
     m = prior(X).detach()  # Normalize on the unit box is the identity
     plain = SplitProbitLikelihood()
-    f = find_map_utility(x0=m.clone(), prior_mean=m, covar=model.covar.detach(), covar_chol=model.covar_chol.detach(),
-                         D=model.D, likelihood=plain, xtol=1e-12)
+    f = find_map_utility(
+        x0=m.clone(),
+        prior_mean=m,
+        covar=model.covar.detach(),
+        covar_chol=model.covar_chol.detach(),
+        D=model.D,
+        likelihood=plain,
+        xtol=1e-12,
+    )
     # the model searches the residual h = f - m with m as an offset in every comparison
     torch.testing.assert_close(model.utility.detach() + m, f, atol=1e-7, rtol=0)
     model.eval()
@@ -79,7 +88,9 @@ def test_scale_gradient_of_the_evidence_matches_finite_differences():
 def test_prior_only_model_predicts_the_prior_mean():
     points = grid(BOUNDS, 4)
     prior = UtilityPrior.from_grid(points, -points.sum(1), BOUNDS, scale=2.0, lengthscale=0.3)
-    model = PriorInformedPairwiseGP(None, None, utility_prior=prior, input_transform=Normalize(2, bounds=torch.tensor(BOUNDS)))
+    model = PriorInformedPairwiseGP(
+        None, None, utility_prior=prior, input_transform=Normalize(2, bounds=torch.tensor(BOUNDS))
+    )
     model.eval()
     T = torch.rand(5, 2, dtype=torch.float64)
     posterior = model.posterior(T)
@@ -91,7 +102,10 @@ def test_evidence_is_the_laplace_formula():
     model, _, _, _ = model_pair(scale=1.0)
     f = model.utility.detach()
     K, W = model.covar.detach(), model.likelihood.negative_log_hessian_sum(utility=f, D=model.D).detach()
-    expected = (model.likelihood.log_p(f, model.D).sum() - 0.5 * f @ torch.linalg.solve(K, f)
-                - 0.5 * torch.logdet(torch.eye(len(f), dtype=f.dtype) + K @ W))
+    expected = (
+        model.likelihood.log_p(f, model.D).sum()
+        - 0.5 * f @ torch.linalg.solve(K, f)
+        - 0.5 * torch.logdet(torch.eye(len(f), dtype=f.dtype) + K @ W)
+    )
     assert float(laplace_log_evidence(model)) == pytest.approx(float(expected), rel=1e-8)
     assert math.isfinite(float(expected))

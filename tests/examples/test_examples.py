@@ -10,8 +10,17 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_prior_informed_loop_runs_fast(tmp_path):
     output = tmp_path / "loop.csv"
     result = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "prior_informed_loop.py"), "--iterations", "3", "--output", str(output)],
-        capture_output=True, text=True, timeout=600,
+        [
+            sys.executable,
+            str(ROOT / "examples" / "prior_informed_loop.py"),
+            "--iterations",
+            "3",
+            "--output",
+            str(output),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert result.returncode == 0, result.stderr
     assert "simple regret per iteration" in result.stdout
@@ -22,8 +31,9 @@ def test_prior_informed_loop_runs_fast(tmp_path):
 
 
 def run_example(name, *args):
-    result = subprocess.run([sys.executable, str(ROOT / "examples" / name), *args],
-                            capture_output=True, text=True, timeout=900)
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / name), *args], capture_output=True, text=True, timeout=900
+    )
     assert result.returncode == 0, result.stderr
     return result.stdout
 

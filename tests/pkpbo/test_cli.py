@@ -18,8 +18,26 @@ def workdir(tmp_path_factory):
 @pytest.fixture(scope="module")
 def prior(workdir):
     out = workdir / "prior.npz"
-    code = main(["prior", "build", "--out", str(out), "--grid", "2", "--step", "10", "--workers", "1",
-                 "--styles", "relaxed,smooth,sporty,racing", "--pairs", "20", "--cache", str(workdir / "cache")])
+    code = main(
+        [
+            "prior",
+            "build",
+            "--out",
+            str(out),
+            "--grid",
+            "2",
+            "--step",
+            "10",
+            "--workers",
+            "1",
+            "--styles",
+            "relaxed,smooth,sporty,racing",
+            "--pairs",
+            "20",
+            "--cache",
+            str(workdir / "cache"),
+        ]
+    )
     assert code == 0 and out.exists()
     return out
 
@@ -54,8 +72,23 @@ def test_session_walkthrough(workdir, prior, capsys):
         (["session", "answer", "missing.pkpbo", "a"], "session file not found"),
         (["session", "answer", "x.pkpbo"], "give the winner"),
         (["session", "new", "x.pkpbo", "--track", "no_such_track.csv"], "track file not found"),
-        (["prior", "build", "--out", "p.npz", "--laps", "no_laps.csv", "--grid", "2", "--step", "10",
-          "--workers", "1"], "laps file not found"),
+        (
+            [
+                "prior",
+                "build",
+                "--out",
+                "p.npz",
+                "--laps",
+                "no_laps.csv",
+                "--grid",
+                "2",
+                "--step",
+                "10",
+                "--workers",
+                "1",
+            ],
+            "laps file not found",
+        ),
         (["session", "new", "x.pkpbo", "--step", "0"], "planner step must be a positive"),
         (["session", "new", "x.pkpbo", "--step", "nan"], "planner step must be a positive"),
         (["session", "new", "x.pkpbo", "--beta", "nan"], "beta must be a positive finite"),
@@ -83,16 +116,31 @@ def test_console_script_help_and_exit_codes(tmp_path):
     for argv in (["--help"], ["session", "ask", "--help"], ["bank", "build", "--help"]):
         result = subprocess.run([sys.executable, "-m", "pkpbo", *argv], capture_output=True, text=True)
         assert result.returncode == 0 and "example:" in result.stdout
-    result = subprocess.run([sys.executable, "-m", "pkpbo", "session", "status", str(tmp_path / "none.pkpbo")],
-                            capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, "-m", "pkpbo", "session", "status", str(tmp_path / "none.pkpbo")],
+        capture_output=True,
+        text=True,
+    )
     assert result.returncode == 2 and "Traceback" not in result.stderr
 
 
 def test_bank_build_on_a_dask_scheduler(tmp_path, capsys):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        code = main(["bank", "build", "--grid", "2", "--step", "10", "--scheduler", cluster.scheduler_address,
-                     "--cache", str(tmp_path)])
+        code = main(
+            [
+                "bank",
+                "build",
+                "--grid",
+                "2",
+                "--step",
+                "10",
+                "--scheduler",
+                cluster.scheduler_address,
+                "--cache",
+                str(tmp_path),
+            ]
+        )
     assert code == 0
     assert "32 thetas, 0 failed" in capsys.readouterr().out
 
@@ -133,8 +181,22 @@ def test_prior_build_checks_the_laps_before_solving_the_bank(tmp_path, monkeypat
 
     monkeypatch.setattr(TrajectoryBank, "build", no_solving)
     monkeypatch.chdir(tmp_path)
-    argv = ["prior", "build", "--out", "p.npz", "--laps", "no_laps.csv", "--grid", "2", "--step", "10",
-            "--workers", "1", "--cache", str(tmp_path / "cache")]
+    argv = [
+        "prior",
+        "build",
+        "--out",
+        "p.npz",
+        "--laps",
+        "no_laps.csv",
+        "--grid",
+        "2",
+        "--step",
+        "10",
+        "--workers",
+        "1",
+        "--cache",
+        str(tmp_path / "cache"),
+    ]
     assert main(argv) == 2
     assert "laps file not found" in capsys.readouterr().err
 
@@ -159,17 +221,30 @@ HEAVY_MODULES = ("torch", "botorch", "gpytorch", "casadi", "pandas")
 
 def heavy_imports_of(argv: list[str]) -> subprocess.CompletedProcess:
     r"""Run ``pkpbo argv`` in a fresh interpreter; its stdout ends with the heavy modules it imported."""
-    script = ("import sys\nfrom pkpbo.cli import main\n"
-              f"try:\n    code = main({argv!r})\nexcept SystemExit as e:\n    code = e.code\n"
-              f"print('HEAVY', sorted(m for m in {HEAVY_MODULES!r} if m in sys.modules), 'CODE', code)")
+    script = (
+        "import sys\nfrom pkpbo.cli import main\n"
+        f"try:\n    code = main({argv!r})\nexcept SystemExit as e:\n    code = e.code\n"
+        f"print('HEAVY', sorted(m for m in {HEAVY_MODULES!r} if m in sys.modules), 'CODE', code)"
+    )
     return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
 
 
-@pytest.mark.parametrize("argv", [
-    ["--help"], ["bank", "build", "--help"], ["prior", "build", "--help"], ["session", "new", "--help"],
-    ["session", "ask", "--help"], ["session", "answer", "--help"], ["session", "best", "--help"],
-    ["serve", "--help"], ["experiment", "--help"], ["scorecard", "--help"], ["demo", "--help"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--help"],
+        ["bank", "build", "--help"],
+        ["prior", "build", "--help"],
+        ["session", "new", "--help"],
+        ["session", "ask", "--help"],
+        ["session", "answer", "--help"],
+        ["session", "best", "--help"],
+        ["serve", "--help"],
+        ["experiment", "--help"],
+        ["scorecard", "--help"],
+        ["demo", "--help"],
+    ],
+)
 def test_help_imports_neither_torch_nor_botorch(argv):
     run = heavy_imports_of(argv)
     assert run.returncode == 0, run.stderr

@@ -5,9 +5,16 @@ from pkpbo.pipeline import PlannerSpec
 from pkpbo.rides import COMFORT_BANDS_G, G, comfort_hint, ride_profile, ride_summary
 
 
-@pytest.mark.parametrize("typical, word", [(0.0, "gentle"), (COMFORT_BANDS_G[0], "gentle"),
-                                           (COMFORT_BANDS_G[0] + 1e-6, "moderate"), (COMFORT_BANDS_G[1], "moderate"),
-                                           (COMFORT_BANDS_G[1] + 1e-6, "sporty")])
+@pytest.mark.parametrize(
+    "typical, word",
+    [
+        (0.0, "gentle"),
+        (COMFORT_BANDS_G[0], "gentle"),
+        (COMFORT_BANDS_G[0] + 1e-6, "moderate"),
+        (COMFORT_BANDS_G[1], "moderate"),
+        (COMFORT_BANDS_G[1] + 1e-6, "sporty"),
+    ],
+)
 def test_comfort_bands(typical, word):
     assert comfort_hint(typical).startswith(word)
 

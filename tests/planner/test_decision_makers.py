@@ -5,9 +5,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from botorch_pkpbo.prior_data import build_prior
 from planner.decision_makers import FailedTrajectoryWarning, SimulatedPassenger, VirtualDecisionMaker
 from planner.driver_model import DriverModel
-from botorch_pkpbo.prior_data import build_prior
 
 from .test_driver_model import LENGTH, synthetic
 

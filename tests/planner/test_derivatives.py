@@ -6,8 +6,8 @@ import pytest
 
 from planner import LapPlanner, Track
 from planner import compiling as compiling_module
-from planner.compiling import CompileError, c_compiler, compile_functions
 from planner import simulate as simulate_module
+from planner.compiling import CompileError, c_compiler, compile_functions
 from planner.derivatives import ORACLE_DERIVATIVES, compiled_oracle, lap_derivatives
 from planner.horizon import HorizonOCP
 from planner.ocp import LapOCP
@@ -15,8 +15,9 @@ from planner.solver import FATROP_OPTIONS, IPOPT_OPTIONS
 
 STEP = 20.0
 #: CI installs gcc and sets PKPBO_REQUIRE_COMPILER, so these never skip there.
-needs_compiler = pytest.mark.skipif(c_compiler() is None and not os.environ.get("PKPBO_REQUIRE_COMPILER"),
-                                    reason="no C compiler on this machine")
+needs_compiler = pytest.mark.skipif(
+    c_compiler() is None and not os.environ.get("PKPBO_REQUIRE_COMPILER"), reason="no C compiler on this machine"
+)
 
 
 @pytest.fixture(scope="module")
@@ -137,16 +138,22 @@ def test_an_unwritable_cache_folder_is_a_compile_error(tmp_path, monkeypatch):
 @needs_compiler
 def test_compiled_oracle_equals_casadis_own(tmp_path):
     window = HorizonOCP(8, 20.0)
-    solver = ca.nlpsol("window", "fatrop", window.nlp, {**FATROP_OPTIONS, "structure_detection": "auto",
-                                                         "equality": [bool(e) for e in window.is_equality]})
+    solver = ca.nlpsol(
+        "window",
+        "fatrop",
+        window.nlp,
+        {**FATROP_OPTIONS, "structure_detection": "auto", "equality": [bool(e) for e in window.is_equality]},
+    )
     compiled = compiled_oracle(solver, tmp_path)
     assert sorted(compiled) == sorted(ORACLE_DERIVATIVES)
     rng = np.random.default_rng(0)
     for name in ORACLE_DERIVATIVES:
         own = solver.get_function(name)
         inputs = [rng.uniform(0.5, 2.0, own.size_in(i)) for i in range(own.n_in())]
-        for a, b in zip(own(*inputs) if own.n_out() > 1 else [own(*inputs)],
-                        compiled[name](*inputs) if own.n_out() > 1 else [compiled[name](*inputs)]):
+        for a, b in zip(
+            own(*inputs) if own.n_out() > 1 else [own(*inputs)],
+            compiled[name](*inputs) if own.n_out() > 1 else [compiled[name](*inputs)],
+        ):
             assert a.sparsity() == b.sparsity()
             np.testing.assert_allclose(_dense(b), _dense(a), rtol=1e-13, atol=1e-13)
 

@@ -72,7 +72,9 @@ def test_correlated_noise_shrinks_utility_differences():
     a, b = 15 + 3 * np.sin(2 * np.pi * s / LENGTH), 16 + 3 * np.sin(2 * np.pi * s / LENGTH)
     assert diag.log_likelihood(s, a) > diag.log_likelihood(s, b)
     assert corr.log_likelihood(s, a) > corr.log_likelihood(s, b)
-    assert abs(diag.log_likelihood(s, a) - diag.log_likelihood(s, b)) > abs(corr.log_likelihood(s, a) - corr.log_likelihood(s, b))
+    assert abs(diag.log_likelihood(s, a) - diag.log_likelihood(s, b)) > abs(
+        corr.log_likelihood(s, a) - corr.log_likelihood(s, b)
+    )
 
 
 @pytest.mark.parametrize(

@@ -39,16 +39,19 @@ def test_open_resampling_holds_ends():
     assert laps.v.tolist() == [10.0, 19.0, 10.0, 19.0]
 
 
-@pytest.mark.parametrize("change, match", [
-    (lambda t: t.assign(s=t.s / 1000), "covers"),            # s in km
-    (lambda t: t.assign(s=t.s * 3), "track is"),             # s up to 3x the track
-    (lambda t: t.assign(s=t.s - 50), "track is"),            # negative s
-    (lambda t: t[t.s < 45], "covers|at least"),              # half a lap
-    (lambda t: t.groupby("lap").head(2), "at least 10"),     # a 2-row lap
-    (lambda t: t.assign(v=t.v * 1e6), "m/s"),                # speeds x 1e6
-    (lambda t: t.iloc[:0], "no rows"),                       # header only
-    (lambda t: t.assign(lap=np.where(t.s > 80, np.nan, t.lap)), "without a lap id"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (lambda t: t.assign(s=t.s / 1000), "covers"),  # s in km
+        (lambda t: t.assign(s=t.s * 3), "track is"),  # s up to 3x the track
+        (lambda t: t.assign(s=t.s - 50), "track is"),  # negative s
+        (lambda t: t[t.s < 45], "covers|at least"),  # half a lap
+        (lambda t: t.groupby("lap").head(2), "at least 10"),  # a 2-row lap
+        (lambda t: t.assign(v=t.v * 1e6), "m/s"),  # speeds x 1e6
+        (lambda t: t.iloc[:0], "no rows"),  # header only
+        (lambda t: t.assign(lap=np.where(t.s > 80, np.nan, t.lap)), "without a lap id"),
+    ],
+)
 def test_implausible_laps_are_refused(tmp_path, change, match):
     path = tmp_path / "laps.csv"
     change(laps_table()).to_csv(path, index=False)

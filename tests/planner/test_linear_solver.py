@@ -13,8 +13,9 @@ from planner.solver import IPOPT_OPTIONS, NLPSolver
 
 STEP = 20.0
 #: CI installs g++ and sets PKPBO_REQUIRE_COMPILER, so these never skip there.
-needs_cxx = pytest.mark.skipif(cxx_compiler() is None and not os.environ.get("PKPBO_REQUIRE_COMPILER"),
-                               reason="no C++ compiler on this machine")
+needs_cxx = pytest.mark.skipif(
+    cxx_compiler() is None and not os.environ.get("PKPBO_REQUIRE_COMPILER"), reason="no C++ compiler on this machine"
+)
 INT, DOUBLE = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
 
 
@@ -42,10 +43,22 @@ class MA27Calls:
         liw = ctypes.c_int(2 * (2 * rows.size + 3 * n + 1))
         iw, self.ikeep, iw1 = np.zeros(liw.value, np.int32), np.zeros(3 * n, np.int32), np.zeros(2 * n, np.int32)
         self.nsteps, iflag, ops = ctypes.c_int(0), ctypes.c_int(0), ctypes.c_double(0)
-        self.lib.ma27ad(ctypes.byref(self.n), ctypes.byref(self.nz), self._i(self.irn), self._i(self.icn),
-                        self._i(iw), ctypes.byref(liw), self._i(self.ikeep), self._i(iw1), ctypes.byref(self.nsteps),
-                        ctypes.byref(iflag), self._i(self.icntl), self._d(self.cntl), self._i(self.info),
-                        ctypes.byref(ops))
+        self.lib.ma27ad(
+            ctypes.byref(self.n),
+            ctypes.byref(self.nz),
+            self._i(self.irn),
+            self._i(self.icn),
+            self._i(iw),
+            ctypes.byref(liw),
+            self._i(self.ikeep),
+            self._i(iw1),
+            ctypes.byref(self.nsteps),
+            ctypes.byref(iflag),
+            self._i(self.icntl),
+            self._d(self.cntl),
+            self._i(self.info),
+            ctypes.byref(ops),
+        )
         self.values = values
         self.la = ctypes.c_int(la if la is not None else 5 * int(self.info[4]))
         self.liw = ctypes.c_int(5 * int(self.info[5]))
@@ -64,18 +77,42 @@ class MA27Calls:
         self.iw = np.zeros(self.liw.value, np.int32)
         self.maxfrt = ctypes.c_int(0)
         iw1 = np.zeros(2 * self.n.value, np.int32)
-        self.lib.ma27bd(ctypes.byref(self.n), ctypes.byref(self.nz), self._i(self.irn), self._i(self.icn),
-                        self._d(self.a), ctypes.byref(self.la), self._i(self.iw), ctypes.byref(self.liw),
-                        self._i(self.ikeep), ctypes.byref(self.nsteps), ctypes.byref(self.maxfrt), self._i(iw1),
-                        self._i(self.icntl), self._d(self.cntl), self._i(self.info))
+        self.lib.ma27bd(
+            ctypes.byref(self.n),
+            ctypes.byref(self.nz),
+            self._i(self.irn),
+            self._i(self.icn),
+            self._d(self.a),
+            ctypes.byref(self.la),
+            self._i(self.iw),
+            ctypes.byref(self.liw),
+            self._i(self.ikeep),
+            ctypes.byref(self.nsteps),
+            ctypes.byref(self.maxfrt),
+            self._i(iw1),
+            self._i(self.icntl),
+            self._d(self.cntl),
+            self._i(self.info),
+        )
         return self.info.copy()
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         x = np.ascontiguousarray(rhs, dtype=np.float64).copy()
         w, iw1 = np.zeros(self.maxfrt.value), np.zeros(max(self.nsteps.value, 1), np.int32)
-        self.lib.ma27cd(ctypes.byref(self.n), self._d(self.a), ctypes.byref(self.la), self._i(self.iw),
-                        ctypes.byref(self.liw), self._d(w), ctypes.byref(self.maxfrt), self._d(x), self._i(iw1),
-                        ctypes.byref(self.nsteps), self._i(self.icntl), self._i(self.info))
+        self.lib.ma27cd(
+            ctypes.byref(self.n),
+            self._d(self.a),
+            ctypes.byref(self.la),
+            self._i(self.iw),
+            ctypes.byref(self.liw),
+            self._d(w),
+            ctypes.byref(self.maxfrt),
+            self._d(x),
+            self._i(iw1),
+            ctypes.byref(self.nsteps),
+            self._i(self.icntl),
+            self._i(self.info),
+        )
         return x
 
 
@@ -140,10 +177,22 @@ def test_an_index_out_of_range_is_refused_by_the_analysis():
     K = kkt_matrix(6, 2, 0)
     calls = MA27Calls(K)
     calls.irn[0] = 99
-    calls.lib.ma27ad(ctypes.byref(calls.n), ctypes.byref(calls.nz), calls._i(calls.irn), calls._i(calls.icn),
-                     calls._i(np.zeros(1000, np.int32)), ctypes.byref(ctypes.c_int(1000)), calls._i(calls.ikeep),
-                     calls._i(np.zeros(12, np.int32)), ctypes.byref(calls.nsteps), ctypes.byref(ctypes.c_int(0)),
-                     calls._i(calls.icntl), calls._d(calls.cntl), calls._i(calls.info), ctypes.byref(ctypes.c_double()))
+    calls.lib.ma27ad(
+        ctypes.byref(calls.n),
+        ctypes.byref(calls.nz),
+        calls._i(calls.irn),
+        calls._i(calls.icn),
+        calls._i(np.zeros(1000, np.int32)),
+        ctypes.byref(ctypes.c_int(1000)),
+        calls._i(calls.ikeep),
+        calls._i(np.zeros(12, np.int32)),
+        ctypes.byref(calls.nsteps),
+        ctypes.byref(ctypes.c_int(0)),
+        calls._i(calls.icntl),
+        calls._d(calls.cntl),
+        calls._i(calls.info),
+        ctypes.byref(ctypes.c_double()),
+    )
     assert calls.info[0] == 1
 
 
@@ -154,8 +203,9 @@ def planners():
 
 
 @needs_cxx
-@pytest.mark.parametrize("theta", [[-1.0, -1.0, -1.0, -2.0, -2.0], [-3.0, -3.0, -2.0, -3.0, -3.0],
-                                   [1.0, 1.0, 0.5, 1.0, 1.0]])
+@pytest.mark.parametrize(
+    "theta", [[-1.0, -1.0, -1.0, -2.0, -2.0], [-3.0, -3.0, -2.0, -3.0, -3.0], [1.0, 1.0, 0.5, 1.0, 1.0]]
+)
 def test_ldl_and_mumps_plan_the_same_lap(planners, theta):
     ldl, mumps = planners
     assert (ldl.linear_solver, mumps.linear_solver) == ("ldl", "mumps")
@@ -170,8 +220,12 @@ def test_ldl_and_mumps_plan_the_same_lap(planners, theta):
 def test_a_lap_that_fails_with_ldl_is_solved_again_with_mumps(planners):
     ldl, mumps = planners
     theta = [-1.0, -1.0, -1.0, -2.0, -2.0]
-    failing = ca.nlpsol("lap", "ipopt", ldl.lap_ocp.nlp,
-                        {**IPOPT_OPTIONS, **ldl._derivative_options, **ldl_options(), "ipopt.max_iter": 2})
+    failing = ca.nlpsol(
+        "lap",
+        "ipopt",
+        ldl.lap_ocp.nlp,
+        {**IPOPT_OPTIONS, **ldl._derivative_options, **ldl_options(), "ipopt.max_iter": 2},
+    )
     assert not isinstance(ldl.lap_solver.fallback, NLPSolver)  # built only when needed
     original, ldl.lap_solver.function = ldl.lap_solver.function, failing
     try:
@@ -202,8 +256,10 @@ def test_without_a_cxx_compiler_auto_uses_mumps_with_a_warning_and_ldl_raises(mo
 @needs_cxx
 def test_ldl_and_mumps_drive_the_same_closed_loop_with_ipopt_windows():
     track, theta = Track.handling_course(), np.array([-2.0, -1.0, -1.0, -2.0, -1.0])
-    laps = [LapPlanner(track, step_m=STEP, solver="ipopt", linear_solver=name).closed_loop(theta)
-            for name in ("ldl", "mumps")]
+    laps = [
+        LapPlanner(track, step_m=STEP, solver="ipopt", linear_solver=name).closed_loop(theta)
+        for name in ("ldl", "mumps")
+    ]
     assert laps[0].success and laps[1].success
     assert laps[0].iterations == laps[1].iterations
     assert laps[0].lap_time_s == pytest.approx(laps[1].lap_time_s, rel=1e-12)

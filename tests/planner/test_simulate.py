@@ -129,8 +129,11 @@ def test_unknown_solver():
         LapPlanner(Track.handling_course(), step_m=STEP, solver="snopt")
 
 
-NEIGHBOURS = [(np.array([-1.0, -2.0, -1.0, -3.0, 0.0]), 1, 1.0), (np.array([0.0, -3.0, -1.0, -1.0, -2.0]), 3, -1.0),
-              (np.array([-2.0, 0.0, 1.0, -1.0, -1.0]), 0, 1.0)]
+NEIGHBOURS = [
+    (np.array([-1.0, -2.0, -1.0, -3.0, 0.0]), 1, 1.0),
+    (np.array([0.0, -3.0, -1.0, -1.0, -2.0]), 3, -1.0),
+    (np.array([-2.0, 0.0, 1.0, -1.0, -1.0]), 0, 1.0),
+]
 
 
 @pytest.mark.parametrize("theta, dim, step", NEIGHBOURS)
@@ -165,7 +168,9 @@ def test_bad_warm_starts_are_refused(planner, tmp_path):
     with pytest.raises(ValueError, match="another problem"):
         planner.solve(theta, warm_start=other_step)
     angle = np.linspace(0, 2 * np.pi, 400, endpoint=False)
-    oval = pd.DataFrame({"x_m": 120 * np.cos(angle), "y_m": 70 * np.sin(angle), "w_tr_right_m": 5.0, "w_tr_left_m": 5.0})
+    oval = pd.DataFrame(
+        {"x_m": 120 * np.cos(angle), "y_m": 70 * np.sin(angle), "w_tr_right_m": 5.0, "w_tr_left_m": 5.0}
+    )
     oval.to_csv(tmp_path / "oval.csv", index=False)
     other_track = LapPlanner(Track.from_csv(tmp_path / "oval.csv"), step_m=STEP).solve(theta)
     with pytest.raises(ValueError, match="another problem"):

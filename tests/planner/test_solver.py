@@ -30,7 +30,10 @@ def test_ipopt_warm_options():
     options = ipopt_warm_options(1e-3, 1e-4)
     assert options["ipopt.warm_start_init_point"] == "yes"
     assert options["ipopt.mu_init"] == 1e-3
-    pushes = {key: value for key, value in options.items() if key.startswith("ipopt.warm_start_") and "push" in key
-              or key.endswith("_frac")}
+    pushes = {
+        key: value
+        for key, value in options.items()
+        if key.startswith("ipopt.warm_start_") and "push" in key or key.endswith("_frac")
+    }
     assert len(pushes) == 5 and set(pushes.values()) == {1e-4}
     assert {key: options[key] for key in IPOPT_OPTIONS} == IPOPT_OPTIONS  # the cold lap's settings otherwise

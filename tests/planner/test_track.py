@@ -46,8 +46,11 @@ def test_csv_round_trip_smooths_noisy_centreline(course, tmp_path):
     rng = np.random.default_rng(0)
     idx = np.arange(0, course.s.size, 4)  # 4 m spacing, like recorded centrelines
     raw = Track(
-        course.x[idx] + rng.normal(0, 0.1, idx.size), course.y[idx] + rng.normal(0, 0.1, idx.size),
-        course.kappa[idx], course.w_left[idx], course.w_right[idx],
+        course.x[idx] + rng.normal(0, 0.1, idx.size),
+        course.y[idx] + rng.normal(0, 0.1, idx.size),
+        course.kappa[idx],
+        course.w_left[idx],
+        course.w_right[idx],
     )
     path = tmp_path / "noisy.csv"
     raw.to_csv(path)
@@ -61,7 +64,10 @@ def test_csv_round_trip_smooths_noisy_centreline(course, tmp_path):
     # the remaining error is the smoothing's pull towards the inside of the hairpins
     assert smooth_error < 0.015 and raw_error > 3 * smooth_error
     assert np.abs(loaded.kappa - truth).mean() < 0.002
-    assert np.abs((loaded.w_left + loaded.w_right) - np.interp(loaded.s, course.s, course.w_left + course.w_right)).max() < 0.5
+    assert (
+        np.abs((loaded.w_left + loaded.w_right) - np.interp(loaded.s, course.s, course.w_left + course.w_right)).max()
+        < 0.5
+    )
 
 
 def write(path, text):
@@ -118,15 +124,18 @@ def write_loop(path, x, y, width=4.0):
     return path
 
 
-@pytest.mark.parametrize("shape, match", [
-    ("inf_width", "inf"),
-    ("inf_x", "inf"),
-    ("tiny_circle", "long; a track must be"),
-    ("huge_circle", "long; a track must be"),
-    ("twice", "turns 2 times|crosses itself"),
-    ("figure_eight", "turns 0 times|crosses itself"),
-    ("out_and_back", "no area|crosses itself|coincide|turns 0 times"),
-])
+@pytest.mark.parametrize(
+    "shape, match",
+    [
+        ("inf_width", "inf"),
+        ("inf_x", "inf"),
+        ("tiny_circle", "long; a track must be"),
+        ("huge_circle", "long; a track must be"),
+        ("twice", "turns 2 times|crosses itself"),
+        ("figure_eight", "turns 0 times|crosses itself"),
+        ("out_and_back", "no area|crosses itself|coincide|turns 0 times"),
+    ],
+)
 def test_degenerate_tracks_are_refused(tmp_path, shape, match):
     t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
     x, y, width = 200 * np.cos(t), 200 * np.sin(t), np.full(t.size, 4.0)

@@ -19,8 +19,17 @@ from pkpbo.study.setup import StudyConfig
 
 distributed = pytest.importorskip("distributed")
 
-TINY = StudyConfig(free_dims=[2, 3], points_per_dim=3, iterations=3, trials=2, step_m=10.0,
-                   refine_starts=3, refine_evaluations=40, num_restarts=2, raw_samples=32)
+TINY = StudyConfig(
+    free_dims=[2, 3],
+    points_per_dim=3,
+    iterations=3,
+    trials=2,
+    step_m=10.0,
+    refine_starts=3,
+    refine_evaluations=40,
+    num_restarts=2,
+    raw_samples=32,
+)
 CASES = [c for c in scorecard.cases() if c.name == "loo-brisk-none"]
 METHODS = ["pk_pbo", "glisp"]
 DASK = str(Path(sys.executable).with_name("dask"))
@@ -49,20 +58,23 @@ def local_runs(tmp_path_factory):
 
 def test_a_local_cluster_gives_the_same_runs_as_the_local_pool(local_runs, tmp_path):
     reference, cache = local_runs
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with StudyExecutor(scheduler=cluster.scheduler_address) as study:
             scorecard._run_all(TINY, METHODS, CASES, tmp_path, cache, study)
     assert_same_runs(tmp_path, reference)
 
 
 def start_worker(scheduler_file: Path) -> subprocess.Popen:
-    return subprocess.Popen([DASK, "worker", "--scheduler-file", str(scheduler_file), "--nthreads", "1",
-                             "--no-nanny", "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return subprocess.Popen(
+        [DASK, "worker", "--scheduler-file", str(scheduler_file), "--nthreads", "1", "--no-nanny", "--no-dashboard"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
 
 
 def busy_worker_pid(client) -> int:
     r"""The pid of a worker that is running a task now."""
+
     def busy() -> list[str]:
         return [address for address, keys in client.processing().items() if keys]
 
@@ -82,8 +94,13 @@ def wait_for(condition, timeout: float, what: str) -> None:
 def test_a_real_scheduler_finishes_the_study_when_a_worker_is_killed(local_runs, tmp_path):
     reference, cache = local_runs
     scheduler_file = tmp_path / "scheduler.json"
-    processes = [subprocess.Popen([DASK, "scheduler", "--scheduler-file", str(scheduler_file), "--port", "0",
-                                   "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    processes = [
+        subprocess.Popen(
+            [DASK, "scheduler", "--scheduler-file", str(scheduler_file), "--port", "0", "--no-dashboard"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
     try:
         wait_for(scheduler_file.exists, 120, "the scheduler")
         address = json.loads(scheduler_file.read_text())["address"]

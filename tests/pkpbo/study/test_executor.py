@@ -60,8 +60,9 @@ def test_an_error_of_the_job_itself_is_not_retried():
     assert study.resubmitted == 0
 
 
-@pytest.mark.parametrize("kwargs, match", [({"workers": 0}, "workers must be >= 1"),
-                                           ({"retries": -1}, "retries must be >= 0")])
+@pytest.mark.parametrize(
+    "kwargs, match", [({"workers": 0}, "workers must be >= 1"), ({"retries": -1}, "retries must be >= 0")]
+)
 def test_bad_executor_arguments_are_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):
         StudyExecutor(**kwargs)

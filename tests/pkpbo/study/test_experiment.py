@@ -3,11 +3,20 @@ import pandas as pd
 import pytest
 
 from pkpbo.study import report
-from pkpbo.study.setup import StudyConfig
 from pkpbo.study.experiment import method_runner, run_study
+from pkpbo.study.setup import StudyConfig
 
-TINY = StudyConfig(free_dims=[2, 3], points_per_dim=3, iterations=3, trials=1, step_m=10.0,
-                   refine_starts=3, refine_evaluations=40, num_restarts=2, raw_samples=32)
+TINY = StudyConfig(
+    free_dims=[2, 3],
+    points_per_dim=3,
+    iterations=3,
+    trials=1,
+    step_m=10.0,
+    refine_starts=3,
+    refine_evaluations=40,
+    num_restarts=2,
+    raw_samples=32,
+)
 
 
 @pytest.fixture(scope="module")
@@ -21,8 +30,16 @@ def tiny_study(tmp_path_factory):
 
 def test_tiny_end_to_end_writes_data_and_figures(tiny_study):
     folder, _, summary = tiny_study
-    for name in ("queries.csv", "summary.json", "summary.md", "simple_regret.csv", "fig3_regret_one_run.png",
-                 "fig4_simple_regret.png", "fig5_queried_styles.png", "fig6_final_laps.png"):
+    for name in (
+        "queries.csv",
+        "summary.json",
+        "summary.md",
+        "simple_regret.csv",
+        "fig3_regret_one_run.png",
+        "fig4_simple_regret.png",
+        "fig5_queried_styles.png",
+        "fig6_final_laps.png",
+    ):
         assert (folder / name).stat().st_size > 0, name
     queries = pd.read_csv(folder / "queries.csv")
     assert (queries.regret >= 0).all()
@@ -41,8 +58,17 @@ def test_run_csvs_carry_the_diagnostics(tiny_study):
     folder, _, _ = tiny_study
     pk = pd.read_csv(folder / "runs" / "pk_pbo-trial0.csv")
     queries = pk[pk.kind == "query"]
-    for column in ("face_share", "nearest_distance", "repeat", "outputscale", "lengthscale_0", "lengthscale_1",
-                   "beta", "selected_model", "acquisition_value"):
+    for column in (
+        "face_share",
+        "nearest_distance",
+        "repeat",
+        "outputscale",
+        "lengthscale_0",
+        "lengthscale_1",
+        "beta",
+        "selected_model",
+        "acquisition_value",
+    ):
         assert column in pk, column
     assert queries.face_share.between(0, 1).all() and queries.outputscale.gt(0).all()
     assert queries[queries.iteration > 1].nearest_distance.ge(0).all()
@@ -69,8 +95,15 @@ def test_resume_recomputes_only_missing_runs(tiny_study):
         inner = method_runner(name)
         return lambda setup, trial: calls.append(name) or inner(setup, trial)
 
-    run_study(TINY, {n: counting(n) for n in ("pk_pbo", "standard_pbo", "glisp")}, folder, "test",
-              workers=1, cache=cache, figures=False)
+    run_study(
+        TINY,
+        {n: counting(n) for n in ("pk_pbo", "standard_pbo", "glisp")},
+        folder,
+        "test",
+        workers=1,
+        cache=cache,
+        figures=False,
+    )
     assert calls == ["glisp"]
 
 
@@ -86,9 +119,19 @@ def test_regret_bookkeeping_on_known_utilities():
     rows = []
     for method, utilities in (("pk_pbo", [9, 11, 12, 5]), ("standard_pbo", [1, 2, 3, 4])):
         for k, u in enumerate(utilities, start=1):
-            rows.append({"method": method, "trial": 0, "iteration": (k + 1) // 2, "evaluation": k,
-                         "kind": "query", "side": "ab"[(k + 1) % 2], "won": k % 2 == 1, "utility": u,
-                         "wall_time_s": 1.0})
+            rows.append(
+                {
+                    "method": method,
+                    "trial": 0,
+                    "iteration": (k + 1) // 2,
+                    "evaluation": k,
+                    "kind": "query",
+                    "side": "ab"[(k + 1) % 2],
+                    "won": k % 2 == 1,
+                    "utility": u,
+                    "wall_time_s": 1.0,
+                }
+            )
     runs = pd.DataFrame(rows)
     summary = report.summarize(runs, best_utility=12.0, threshold=6.0, iterations=2, command="x")
     assert summary["best_utility"] == 12.0
@@ -100,8 +143,7 @@ def test_regret_bookkeeping_on_known_utilities():
 
 
 def test_a_run_that_beats_the_searched_optimum_fails_loudly():
-    runs = pd.DataFrame({"method": ["glisp", "pk_pbo"], "trial": [3, 0], "iteration": [7, 1],
-                         "utility": [12.5, 9.0]})
+    runs = pd.DataFrame({"method": ["glisp", "pk_pbo"], "trial": [3, 0], "iteration": [7, 1], "utility": [12.5, 9.0]})
     with pytest.raises(report.OptimumBeatenError, match=r"beat the searched optimum 12.*glisp.*trial=3"):
         report.add_regret(runs, 12.0)
     # within the planner's tolerance it is the optimum, not a better ride

@@ -31,6 +31,7 @@ def test_face_share_distance_and_repeats_in_closed_form():
 
 def test_a_ride_just_beyond_the_repeat_distance_is_new():
     lower, upper = np.zeros(2), np.ones(2)
-    table = add_ride_diagnostics(rows([[(0.5, 0.5), (0.2, 0.2)], [(0.5 + 2 * REPEAT_DISTANCE, 0.5), (0.7, 0.7)]]),
-                                 lower, upper)
+    table = add_ride_diagnostics(
+        rows([[(0.5, 0.5), (0.2, 0.2)], [(0.5 + 2 * REPEAT_DISTANCE, 0.5), (0.7, 0.7)]]), lower, upper
+    )
     assert not table.repeat.any()

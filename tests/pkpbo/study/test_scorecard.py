@@ -19,7 +19,8 @@ def test_cases_cover_every_passenger_and_the_misleading_prior_at_both_noise_leve
         else:
             assert case.passenger == "racing" and case.dm_styles == MISLEADING_DM
     assert {(c.passenger, c.noise) for c in all_cases if c.study == "loo"} == {
-        (s, n) for s in STYLES for n in ("none", "noisy")}
+        (s, n) for s in STYLES for n in ("none", "noisy")
+    }
 
 
 def test_final_recommendation_metrics_closed_form():
@@ -35,12 +36,26 @@ def test_final_recommendation_metrics_closed_form():
 
 
 def test_markdown_lists_every_method_of_every_case():
-    method = {"trials": 2, "simple_regret_median": [None, 5.0, 4.0], "recommendation_regret_median": [None, 6.0, 3.0],
-              "rms_speed_error_kmh": 1.5, "within_2sigma_share": 0.9, "uncomfortable_share": 0.1}
-    case = {"study": "loo", "passenger": "brisk", "noise": "none", "dm_best_grid_regret": 12.0,
-            "track": "handling_course", "best_utility": 1.0, "methods": {"pk_pbo": method, "glisp": method}}
-    text = markdown({"command": "c", "git_commit": "x", "wall_time_s": 1.0, "workers": 2, "iterations": 2,
-                     "cases": [case]})
+    method = {
+        "trials": 2,
+        "simple_regret_median": [None, 5.0, 4.0],
+        "recommendation_regret_median": [None, 6.0, 3.0],
+        "rms_speed_error_kmh": 1.5,
+        "within_2sigma_share": 0.9,
+        "uncomfortable_share": 0.1,
+    }
+    case = {
+        "study": "loo",
+        "passenger": "brisk",
+        "noise": "none",
+        "dm_best_grid_regret": 12.0,
+        "track": "handling_course",
+        "best_utility": 1.0,
+        "methods": {"pk_pbo": method, "glisp": method},
+    }
+    text = markdown(
+        {"command": "c", "git_commit": "x", "wall_time_s": 1.0, "workers": 2, "iterations": 2, "cases": [case]}
+    )
     assert "| loo brisk none | pk_pbo | 2 | 5 |" in text and "| loo brisk none | glisp |" in text
     assert "one optimum for brisk on handling_course | yes" in text
 
@@ -54,18 +69,30 @@ def test_rerun_deletes_only_that_methods_runs_and_commit(tmp_path, monkeypatch):
     assert scorecard.runs_commits(tmp_path) == {m: "old" for m in scorecard.METHODS}
     scorecard.delete_runs(tmp_path, ["pk_pbo"])
     assert sorted(p.name for p in (tmp_path / "runs" / "loo-brisk-none").iterdir()) == [
-        "glisp-trial0.csv", "pk_pbo_paper-trial0.csv"]
+        "glisp-trial0.csv",
+        "pk_pbo_paper-trial0.csv",
+    ]
     scorecard.record_runs_commit(tmp_path, list(scorecard.METHODS))
     commits = scorecard.runs_commits(tmp_path)
     assert commits["pk_pbo"] == "new" and commits["glisp"] == "old" and commits["pk_pbo_paper"] == "old"
     assert not (tmp_path / "runs_commit.txt").exists()
-    text = markdown({"command": "c", "git_commit": "new", "runs_git_commits": commits, "wall_time_s": 1.0,
-                     "workers": 2, "iterations": 2, "cases": []})
+    text = markdown(
+        {
+            "command": "c",
+            "git_commit": "new",
+            "runs_git_commits": commits,
+            "wall_time_s": 1.0,
+            "workers": 2,
+            "iterations": 2,
+            "cases": [],
+        }
+    )
     assert "pk_pbo new, pk_pbo_refine old, pk_pbo_refine10 old, pk_pbo_r2 old, pk_pbo_paper old" in text
 
 
-@pytest.mark.parametrize("argv, match", [(["--cases", "loo-brisk-nope"], "unknown case"),
-                                         (["--rerun", "pk_pbo_new"], "unknown method")])
+@pytest.mark.parametrize(
+    "argv, match", [(["--cases", "loo-brisk-nope"], "unknown case"), (["--rerun", "pk_pbo_new"], "unknown method")]
+)
 def test_scorecard_refuses_unknown_cases_and_methods(tmp_path, capsys, argv, match):
     with pytest.raises(SystemExit):
         scorecard.main(argv + ["--output", str(tmp_path)])

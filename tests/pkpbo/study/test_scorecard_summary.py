@@ -15,10 +15,18 @@ def test_median_interval_brackets_the_median_and_is_reproducible():
 
 
 def test_win_shares_split_ties_and_skip_unfinished_trials():
-    curves = pd.DataFrame([
-        {"method": m, "trial": t, "iteration": 10, "simple_regret": r}
-        for m, t, r in [("pk_pbo", 0, 1.0), ("glisp", 0, 2.0), ("pk_pbo", 1, 3.0), ("glisp", 1, 3.0),
-                        ("pk_pbo", 2, 5.0)]])
+    curves = pd.DataFrame(
+        [
+            {"method": m, "trial": t, "iteration": 10, "simple_regret": r}
+            for m, t, r in [
+                ("pk_pbo", 0, 1.0),
+                ("glisp", 0, 2.0),
+                ("pk_pbo", 1, 3.0),
+                ("glisp", 1, 3.0),
+                ("pk_pbo", 2, 5.0),
+            ]
+        ]
+    )
     shares = win_shares(curves, 10)
     assert shares == {"glisp": pytest.approx(0.25), "pk_pbo": pytest.approx(0.75)}
     assert win_shares(curves, 20) == {}
@@ -31,8 +39,9 @@ def method(simple, rec=None):
 def test_goals_compare_with_the_best_baseline_per_budget_and_flag_a_stall():
     flat = [None] + [10.0] * 30
     learning = [None] + [20.0] * 9 + [5.0] * 21
-    case = {"methods": {"pk_pbo": method(flat), "glisp": method(learning),
-                        "standard_pbo": method([None] + [50.0] * 30)}}
+    case = {
+        "methods": {"pk_pbo": method(flat), "glisp": method(learning), "standard_pbo": method([None] + [50.0] * 30)}
+    }
     result = {g: (met, numbers) for g, met, numbers in goals(case, ("standard_pbo", "glisp"), interior=True)}
     assert result["simple regret @5 <= 1x best baseline"][0] is True
     assert result["simple regret @10 <= 1x best baseline"] == (False, "10 vs 5 (glisp, 2.00x)")
@@ -44,9 +53,11 @@ def test_goals_compare_with_the_best_baseline_per_budget_and_flag_a_stall():
 
 
 def test_one_optimum_per_passenger_and_track():
-    cases = [{"track": "t", "passenger": "brisk", "best_utility": 1.0},
-             {"track": "t", "passenger": "brisk", "best_utility": 1.0},
-             {"track": "t", "passenger": "relaxed", "best_utility": 2.0},
-             {"track": "t", "passenger": "relaxed", "best_utility": 2.5}]
+    cases = [
+        {"track": "t", "passenger": "brisk", "best_utility": 1.0},
+        {"track": "t", "passenger": "brisk", "best_utility": 1.0},
+        {"track": "t", "passenger": "relaxed", "best_utility": 2.0},
+        {"track": "t", "passenger": "relaxed", "best_utility": 2.5},
+    ]
     met = {goal: ok for goal, ok, _ in one_optimum_per_passenger(cases)}
     assert met == {"one optimum for brisk on t": True, "one optimum for relaxed on t": False}

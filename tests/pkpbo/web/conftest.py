@@ -6,11 +6,19 @@ from botorch_pkpbo.session import PreferenceSession
 from pkpbo.pipeline import PlannerSpec
 from planner import DEFAULT_THETA_BOUNDS
 
+LOCAL = "http://127.0.0.1:8000"
+
 
 def make_session(path, step_m: float = 10.0) -> None:
     r"""A standard-PBO session file on the built-in course (10 m steps: fast rides)."""
-    PreferenceSession.create(path, DEFAULT_THETA_BOUNDS, seed=0, num_restarts=2, raw_samples=32,
-                             metadata={"planner": PlannerSpec(None, step_m).asdict()}).close()
+    PreferenceSession.create(
+        path,
+        DEFAULT_THETA_BOUNDS,
+        seed=0,
+        num_restarts=2,
+        raw_samples=32,
+        metadata={"planner": PlannerSpec(None, step_m).asdict()},
+    ).close()
 
 
 def wait_for(predicate, timeout: float = 120.0, every: float = 0.1):
@@ -29,3 +37,17 @@ def session_file(tmp_path):
     path = tmp_path / "alice.pkpbo"
     make_session(path)
     return path
+
+
+@pytest.fixture
+def served(session_file):
+    r"""``(owner, client)``: the session served in-process (starlette's test client)."""
+    from starlette.testclient import TestClient
+
+    from pkpbo.web.app import create_app
+    from pkpbo.web.owner import SessionOwner
+
+    owner = SessionOwner(session_file)
+    with TestClient(create_app(owner), base_url=LOCAL) as client:
+        yield owner, client
+    owner.close()

@@ -15,14 +15,11 @@ import pytest
 pytest.importorskip("starlette", reason="pkpbo serve needs the 'web' extra")
 from starlette.testclient import TestClient  # noqa: E402
 
-from pkpbo.web.app import check_port_free, create_app, is_loopback  # noqa: E402
 from botorch_pkpbo.session import PreferenceSession  # noqa: E402
 from pkpbo.rides import session_planner  # noqa: E402
+from pkpbo.web.app import check_port_free, create_app, is_loopback  # noqa: E402
 from pkpbo.web.owner import OwnedElsewhereError, SessionOwner  # noqa: E402
-from tests.pkpbo.web.conftest import wait_for  # noqa: E402
-
-
-LOCAL = "http://127.0.0.1:8000"
+from tests.pkpbo.web.conftest import LOCAL, wait_for  # noqa: E402
 
 
 def rows(path):
@@ -32,14 +29,6 @@ def rows(path):
         return db.execute("SELECT id, answer, undone FROM queries ORDER BY id").fetchall()
     finally:
         db.close()
-
-
-@pytest.fixture
-def served(session_file):
-    owner = SessionOwner(session_file)
-    with TestClient(create_app(owner), base_url=LOCAL) as client:
-        yield owner, client
-    owner.close()
 
 
 def pending(client):
@@ -77,20 +66,26 @@ def test_second_tap_and_stale_pair_get_409_and_record_nothing(served, session_fi
     assert [r[1] for r in rows(session_file)] == ["a", None]
 
 
-@pytest.mark.parametrize("body, status, match", [
-    (b"{not json", 400, "not JSON"),
-    (b"[1, 2]", 400, "JSON object"),
-    (b'{"winner": "a"}', 400, "missing field 'pair_id'"),
-    (b'{"pair_id": "1", "winner": "a"}', 400, "wrong type"),
-    (b'{"pair_id": true, "winner": "a"}', 400, "wrong type"),
-    (b'{"pair_id": PAIR, "winner": "c"}', 400, "unknown winner"),
-])
+@pytest.mark.parametrize(
+    "body, status, match",
+    [
+        (b"{not json", 400, "not JSON"),
+        (b"[1, 2]", 400, "JSON object"),
+        (b'{"winner": "a"}', 400, "missing field 'pair_id'"),
+        (b'{"pair_id": "1", "winner": "a"}', 400, "wrong type"),
+        (b'{"pair_id": true, "winner": "a"}', 400, "wrong type"),
+        (b'{"pair_id": PAIR, "winner": "c"}', 400, "unknown winner"),
+    ],
+)
 def test_bad_answers_are_refused_and_change_nothing(served, session_file, body, status, match):
     _, client = served
     pair = pending(client)
     before = rows(session_file)
-    reply = client.post("/api/answer", content=body.replace(b"PAIR", str(pair["pair_id"]).encode()),
-                        headers={"Content-Type": "application/json"})
+    reply = client.post(
+        "/api/answer",
+        content=body.replace(b"PAIR", str(pair["pair_id"]).encode()),
+        headers={"Content-Type": "application/json"},
+    )
     assert reply.status_code == status and match in reply.json()["error"]
     assert rows(session_file) == before
 
@@ -107,7 +102,9 @@ def test_undo_withdraws_and_replans(served, session_file):
         refused = client.post("/api/undo", json=body)
         assert refused.status_code in (400, 409) and rows(session_file)[0] == (pair["pair_id"], "a", 0)
     assert client.post("/api/undo", json={"pair_id": pair["pair_id"]}).json() == {
-        "withdrawn": pair["pair_id"], "answers": 0}
+        "withdrawn": pair["pair_id"],
+        "answers": 0,
+    }
     withdrawn = [r for r in rows(session_file) if r[0] <= second["pair_id"]]
     assert withdrawn == [(pair["pair_id"], "a", 1), (second["pair_id"], None, 1)]
     assert pending(client)["pair_id"] > second["pair_id"]  # planned again, from no answers
@@ -177,13 +174,19 @@ def free_port() -> int:
 
 
 def start_server(path, port, *flags):
-    return subprocess.Popen([sys.executable, "-m", "pkpbo.cli", "serve", str(path), "--port", str(port), *flags],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    return subprocess.Popen(
+        [sys.executable, "-m", "pkpbo.cli", "serve", str(path), "--port", str(port), *flags],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
 
 
 def http(port, path, body=None):
-    request = urllib.request.Request(f"http://127.0.0.1:{port}{path}", data=None if body is None else
-                                     json.dumps(body).encode(), headers={"Content-Type": "application/json"})
+    request = urllib.request.Request(
+        f"http://127.0.0.1:{port}{path}",
+        data=None if body is None else json.dumps(body).encode(),
+        headers={"Content-Type": "application/json"},
+    )
     with urllib.request.urlopen(request, timeout=30) as reply:
         return json.loads(reply.read())
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from tests.pkpbo.web.conftest import make_session, wait_for
-from tests.pkpbo.web.test_app import free_port, http, rows, start_server, _try
+from tests.pkpbo.web.test_app import _try, free_port, http, rows, start_server
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 if not Path(CHROMIUM).exists():
@@ -27,8 +27,15 @@ if not Path(CHROMIUM).exists():
     pytest.skip("Debian's chromium is not installed", allow_module_level=True)
 sync_api = pytest.importorskip("playwright.sync_api")
 
-FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync"]
+FLAGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 @pytest.fixture(scope="module")
@@ -140,8 +147,9 @@ def test_reload_mid_planning_shows_the_same_pending_pair(browser, planning_serve
     engineer.wait_for_selector("text=Best theta after")
     engineer.wait_for_function("() => plotsKey && plotsKey.split('|')[1] !== '-'")  # the best's plot requested
     engineer.wait_for_function("() => document.getElementById('best-speed').complete")
-    widths = engineer.evaluate("() => [...document.querySelectorAll('.scroll, .plots')]"
-                               ".map(e => e.getBoundingClientRect().right)")
+    widths = engineer.evaluate(
+        "() => [...document.querySelectorAll('.scroll, .plots')].map(e => e.getBoundingClientRect().right)"
+    )
     assert max(widths) <= 1440  # tables scroll inside their own box
     assert engineer.evaluate("() => document.documentElement.scrollWidth") <= 1440
     engineer.click("button[data-ride='a']")
@@ -158,7 +166,7 @@ def test_a_page_of_another_site_cannot_answer(browser, server, tmp_path):
     port, path = server
     shown = http(port, "/api/state")["pending"]["pair_id"]
     target = f"http://127.0.0.1:{port}/api/answer"
-    body = '{"pair_id": %d, "winner": "a", "pad": "' % shown
+    body = f'{{"pair_id": {shown}, "winner": "a", "pad": "'
     (tmp_path / "evil.html").write_text(f"""<!doctype html><html><body>
 <form id="f" method="POST" action="{target}" enctype="text/plain">
 <input name='{body}' value='"}}'></form>
@@ -184,8 +192,9 @@ def test_the_token_leaves_the_address_bar_and_the_page_still_works(browser, sess
     process = start_server(session_file, port, "--token", "s3cret")
 
     def ready():
-        request = urllib.request.Request(f"http://127.0.0.1:{port}/api/state",
-                                         headers={"Authorization": "Bearer s3cret"})
+        request = urllib.request.Request(
+            f"http://127.0.0.1:{port}/api/state", headers={"Authorization": "Bearer s3cret"}
+        )
         with urllib.request.urlopen(request, timeout=30) as reply:
             return json.loads(reply.read())["pending"]
 
@@ -214,9 +223,12 @@ BUTTONS = ("#answer-a", "#answer-b", "#answer-none", "#undo")
 def assert_buttons_in_view(page, state):
     viewport = page.viewport_size
     for selector in BUTTONS:
-        box = page.eval_on_selector(selector, "e => { const r = e.getBoundingClientRect(); "
-                                              "return {top: r.top, bottom: r.bottom, left: r.left, right: r.right, "
-                                              "height: r.height, font: parseFloat(getComputedStyle(e).fontSize)}; }")
+        box = page.eval_on_selector(
+            selector,
+            "e => { const r = e.getBoundingClientRect(); "
+            "return {top: r.top, bottom: r.bottom, left: r.left, right: r.right, "
+            "height: r.height, font: parseFloat(getComputedStyle(e).fontSize)}; }",
+        )
         assert 0 <= box["top"] and box["bottom"] <= viewport["height"], (state, selector, box, viewport)
         assert 0 <= box["left"] and box["right"] <= viewport["width"], (state, selector, box)
         assert box["height"] >= 48 and box["font"] >= 16, (state, selector, box)

@@ -4,7 +4,8 @@ pytest.importorskip("starlette", reason="pkpbo serve needs the 'web' extra")
 
 from pkpbo.web.app import served_names  # noqa: E402
 from pkpbo.web.security import MAX_BODY_BYTES, host_name  # noqa: E402
-from tests.pkpbo.web.test_app import LOCAL, pending, rows, served  # noqa: E402, F401 (served: a fixture)
+from tests.pkpbo.web.conftest import LOCAL  # noqa: E402
+from tests.pkpbo.web.test_app import pending, rows  # noqa: E402
 
 EVIL = "http://evil.example"
 
@@ -14,20 +15,38 @@ def answer(client, pair, **kwargs):
     return client.post("/api/answer", **kwargs)
 
 
-@pytest.mark.parametrize("kwargs, status, match", [
-    ({"headers": {"Origin": EVIL}}, 403, "other web sites"),
-    ({"headers": {"Sec-Fetch-Site": "cross-site"}}, 403, "other web sites"),
-    ({"headers": {"Host": "evil.example"}}, 421, "does not answer to the name 'evil.example'"),
-    ({"headers": {"Host": "rebound.example:8000", "Origin": "http://rebound.example:8000"}}, 421, "rebound"),
-    ({"content": b'{"pair_id": PAIR, "winner": "a"}', "headers": {"Content-Type": "text/plain"}}, 415,
-     "application/json"),
-    ({"content": b"pair_id=PAIR&winner=a", "headers": {"Content-Type": "application/x-www-form-urlencoded",
-                                                         "Origin": EVIL, "Sec-Fetch-Site": "cross-site"}},
-     403, "other web sites"),
-    ({"content": b"pair_id=PAIR&winner=a", "headers": {"Content-Type": "application/x-www-form-urlencoded"}},
-     415, "application/json"),
-    ({"content": b" " * (MAX_BODY_BYTES + 1), "headers": {"Content-Type": "application/json"}}, 413, "larger"),
-])
+@pytest.mark.parametrize(
+    "kwargs, status, match",
+    [
+        ({"headers": {"Origin": EVIL}}, 403, "other web sites"),
+        ({"headers": {"Sec-Fetch-Site": "cross-site"}}, 403, "other web sites"),
+        ({"headers": {"Host": "evil.example"}}, 421, "does not answer to the name 'evil.example'"),
+        ({"headers": {"Host": "rebound.example:8000", "Origin": "http://rebound.example:8000"}}, 421, "rebound"),
+        (
+            {"content": b'{"pair_id": PAIR, "winner": "a"}', "headers": {"Content-Type": "text/plain"}},
+            415,
+            "application/json",
+        ),
+        (
+            {
+                "content": b"pair_id=PAIR&winner=a",
+                "headers": {
+                    "Content-Type": "application/x-www-form-urlencoded",
+                    "Origin": EVIL,
+                    "Sec-Fetch-Site": "cross-site",
+                },
+            },
+            403,
+            "other web sites",
+        ),
+        (
+            {"content": b"pair_id=PAIR&winner=a", "headers": {"Content-Type": "application/x-www-form-urlencoded"}},
+            415,
+            "application/json",
+        ),
+        ({"content": b" " * (MAX_BODY_BYTES + 1), "headers": {"Content-Type": "application/json"}}, 413, "larger"),
+    ],
+)
 def test_requests_from_elsewhere_are_refused_and_record_nothing(served, session_file, kwargs, status, match):
     _, client = served
     pair = pending(client)
@@ -74,8 +93,11 @@ def test_every_response_carries_the_security_headers(served):
         reply = client.get(url)
         assert reply.status_code == 200, url
         policy = reply.headers["content-security-policy"]
-        assert "script-src 'self'" in policy and "frame-ancestors 'none'" in policy and "unsafe-inline" not in (
-            policy.split("script-src")[1].split(";")[0])
+        assert (
+            "script-src 'self'" in policy
+            and "frame-ancestors 'none'" in policy
+            and "unsafe-inline" not in (policy.split("script-src")[1].split(";")[0])
+        )
         assert reply.headers["x-content-type-options"] == "nosniff"
         assert reply.headers["referrer-policy"] == "no-referrer" and reply.headers["cache-control"] == "no-store"
     assert "<script>" not in client.get("/").text and "<script>" not in client.get("/engineer").text  # no inline script
