@@ -37,6 +37,7 @@ from botorch.exceptions.errors import ModelFittingError
 from botorch.exceptions.warnings import OptimizationWarning
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import PairwiseGP
+from botorch.models.likelihoods.pairwise import PairwiseLikelihood, PairwiseLogitLikelihood, PairwiseProbitLikelihood
 from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
 from botorch.models.transforms.input import Normalize
 from botorch.optim import optimize_acqf
@@ -346,7 +347,7 @@ class PBOLoop:
     def _fitted_model(self) -> PairwiseGP:
         if self.prior is None or not self.settings.model_uses_prior():
             self.selected_model = "plain"
-            return _fit(PairwiseGP(self.X, self.C, input_transform=self._transform()))
+            return _fit(PairwiseGP(self.X, self.C, likelihood=self._likelihood(), input_transform=self._transform()))
         model = self._prior_model()
         self.selected_model = "prior"
         if self.settings.model_selection == "evidence" and len(self.C) > 0:
@@ -380,9 +381,17 @@ class PBOLoop:
     def _fit_answers_model(self) -> PriorInformedPairwiseGP:
         return _fit(
             PriorInformedPairwiseGP(
-                self.X, self.C, covar_module=self._covar_module(), input_transform=self._transform()
+                self.X,
+                self.C,
+                self._likelihood(),
+                covar_module=self._covar_module(),
+                input_transform=self._transform(),
             )
         )
+
+    def _likelihood(self) -> PairwiseLikelihood:
+        r"""BoTorch's likelihood of the settings' link (the models make it split)."""
+        return PairwiseLogitLikelihood() if self.settings.link == "logit" else PairwiseProbitLikelihood()
 
     def _transform(self) -> Normalize:
         return Normalize(self.d, bounds=self.bounds)
@@ -393,6 +402,7 @@ class PBOLoop:
     def _prior_model(self) -> PriorInformedPairwiseGP:
         s, prior = self.settings, self._known_prior()
         kwargs = {
+            "likelihood": self._likelihood(),
             "input_transform": self._transform(),
             "utility_prior": self._utility_prior(),
             "covar_module": self._covar_module(),
@@ -425,6 +435,7 @@ class PBOLoop:
         simulation_only = PriorInformedPairwiseGP(
             prior.datapoints,
             prior.comparisons,
+            likelihood=self._likelihood(),
             simulated=prior.simulated,
             beta=float(model.likelihood.beta),
             covar_module=copy.deepcopy(model.covar_module),

@@ -17,6 +17,8 @@ import numpy.typing as npt
 ACQUISITIONS = ("eubo", "eubo_incumbent", "incumbent_first", "eubo_refine")
 MODEL_SELECTIONS = ("none", "evidence")
 RECOMMENDATIONS = ("box", "asked", "answers")
+#: The links of the comparisons' likelihood (``PBOSettings.link``).
+LINKS = ("probit", "logit")
 
 
 class SettingsError(ValueError):
@@ -81,6 +83,11 @@ class PBOSettings:
             model of the passenger's comparisons alone
             (:meth:`~botorch_pkpbo.loop.PBOLoop.answers_model`), so the prior chooses
             rides to ask but never outvotes what the passenger said.
+        link: The link of every comparison's likelihood: ``"probit"`` (the paper's,
+            :class:`~botorch_pkpbo.likelihoods.SplitProbitLikelihood`) or ``"logit"``
+            (Bradley-Terry, :class:`~botorch_pkpbo.likelihoods.SplitLogitLikelihood`;
+            heavier tails, so an answer against the model costs less). Standard PBO
+            uses BoTorch's likelihood of the same link.
     """
 
     bounds: tuple[tuple[float, ...], tuple[float, ...]]
@@ -99,6 +106,7 @@ class PBOSettings:
     prior_exponent: float = 0.0
     recommendation: str = "box"
     refine_from: int = 2
+    link: str = "probit"
 
     def __post_init__(self) -> None:
         bounds = np.asarray(self.bounds, dtype=np.float64)
@@ -127,6 +135,8 @@ class PBOSettings:
             raise SettingsError(
                 f"outputscale_prior must be one of {sorted(OUTPUTSCALE_PRIORS)}, got {self.outputscale_prior!r}."
             )
+        if self.link not in LINKS:
+            raise SettingsError(f"link must be one of {LINKS}, got {self.link!r}.")
         if self.recommendation not in RECOMMENDATIONS:
             raise SettingsError(f"recommendation must be one of {RECOMMENDATIONS}, got {self.recommendation!r}.")
         if self.prior_exponent and self.acquisition != "eubo_incumbent":

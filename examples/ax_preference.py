@@ -1,4 +1,8 @@
-r"""Prior-informed preference learning inside an Ax experiment.
+r"""
+Inside an Ax experiment
+=======================
+
+Prior-informed preference learning inside an Ax experiment.
 
 An Ax ``Experiment`` whose single metric is Ax's pairwise preference query
 (``Keys.PAIRWISE_PREFERENCE_QUERY``): every trial is a batch of two arms, the preferred
@@ -148,7 +152,7 @@ def run(prior: PriorData | None, answers: int, seed: int) -> list[dict]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0] if __doc__ else None)
     parser.add_argument("--answers", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=Path, default=Path("ax_preference.csv"))
@@ -162,7 +166,22 @@ def main() -> None:
     table.to_csv(args.output, index=False)
     print(f"prior: {len(prior.comparisons)} simulated comparisons on {len(prior.datapoints)} grid points")
     print("simple regret per answer (Ax + qEUBO):")
-    print(table.pivot(index="answer", columns="method", values="simple_regret").round(3).to_string())
+    curves = table.pivot(index="answer", columns="method", values="simple_regret")
+    print(curves.round(3).to_string())
+    regret_figure(curves).savefig(args.output.with_suffix(".png"), dpi=110)
+
+
+def regret_figure(curves: pd.DataFrame):
+    r"""Simple regret per answer of both Ax loops."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    for method in curves.columns:
+        ax.plot(curves.index, curves[method], marker="o", label=method)
+    ax.set(xlabel="passenger answers", ylabel="simple regret", yscale="log", title="Ax + qEUBO")
+    ax.legend()
+    fig.tight_layout()
+    return fig
 
 
 if __name__ == "__main__":

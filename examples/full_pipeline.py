@@ -1,4 +1,8 @@
-r"""The full pipeline: laps -> driver model -> virtual DM -> prior -> PK-PBO.
+r"""
+The full pipeline, laps to learned theta
+========================================
+
+The full pipeline: laps -> driver model -> virtual DM -> prior -> PK-PBO.
 
 1. Demonstration laps (here the synthetic ones; use ``planner.laps.load_laps``
    for recordings).
@@ -29,7 +33,7 @@ from planner.driver_model import DriverModel
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0] if __doc__ else None)
     parser.add_argument("--fast", action="store_true")
     args = parser.parse_args()
     warnings.filterwarnings("ignore", module="linear_operator")

@@ -1,4 +1,8 @@
-r"""A durable passenger session in Python: ask, tell, close, reopen, export.
+r"""
+A durable passenger session
+===========================
+
+A durable passenger session in Python: ask, tell, close, reopen, export.
 
 The answers come from a simulated passenger (a synthetic driving style); with a real
 passenger the engineer calls ``session.tell("a" | "b" | "none")`` after both rides.
@@ -25,7 +29,7 @@ from planner.driver_model import DriverModel
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0] if __doc__ else None)
     parser.add_argument("--fast", action="store_true")
     args = parser.parse_args()
     warnings.filterwarnings("ignore", module="linear_operator")

@@ -1,4 +1,8 @@
-r"""Prior-informed vs standard PBO in a plain BoTorch loop on a synthetic 5-D utility.
+r"""
+A plain BoTorch loop with the prior
+===================================
+
+Prior-informed vs standard PBO in a plain BoTorch loop on a synthetic 5-D utility.
 
 A simulated passenger has a quadratic utility with its optimum at ``X_STAR``; a
 virtual decision maker believes the optimum lies at ``X_STAR + SHIFT``. The virtual
@@ -87,7 +91,7 @@ def run(method: str, iterations: int, seed: int, prior) -> list[dict]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0] if __doc__ else None)
     parser.add_argument("--iterations", type=int, default=15)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=Path, default=Path("results/prior_informed_loop.csv"))
@@ -102,7 +106,21 @@ def main() -> None:
     print(table.to_string(float_format=lambda v: f"{v:.4f}"))
     args.output.parent.mkdir(parents=True, exist_ok=True)
     pd.DataFrame(rows).to_csv(args.output, index=False)
-    print(f"wrote {args.output} in {time.perf_counter() - start:.0f} s")
+    regret_figure(table).savefig(args.output.with_suffix(".png"), dpi=110)
+    print(f"wrote {args.output} and its figure in {time.perf_counter() - start:.0f} s")
+
+
+def regret_figure(table: pd.DataFrame):
+    r"""Simple regret per iteration of both loops (from the CSV's table)."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    for method in table.columns:
+        ax.plot(table.index, table[method], marker="o", label=method.replace("_", "-"))
+    ax.set(xlabel="passenger answers", ylabel="simple regret", yscale="log")
+    ax.legend()
+    fig.tight_layout()
+    return fig
 
 
 if __name__ == "__main__":

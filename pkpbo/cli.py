@@ -106,7 +106,7 @@ def cmd_session_new(args) -> int:
     from planner import DEFAULT_THETA_BOUNDS
 
     spec = PlannerSpec.from_user(args.track, args.step)  # fail now, not at the first ride
-    overrides = {"seed": args.seed, **({} if args.beta is None else {"beta": args.beta})}
+    overrides = {"seed": args.seed, "link": args.link, **({} if args.beta is None else {"beta": args.beta})}
     settings = PBOSettings.for_method(args.method, DEFAULT_THETA_BOUNDS, **overrides)
     session = PreferenceSession.create(
         args.file, prior=args.prior, settings=settings, metadata={"planner": spec.asdict()}
@@ -339,6 +339,12 @@ def parser() -> argparse.ArgumentParser:
         help="prior-informed method (default pk_pbo; pk_pbo_paper is the paper's)",
     )
     p.add_argument("--beta", type=float, default=None, help="sigma_sim / sigma (default: the method's, 10)")
+    p.add_argument(
+        "--link",
+        choices=["probit", "logit"],
+        default="probit",
+        help="likelihood link of the comparisons (default probit, the paper's; logit: Bradley-Terry)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--track", help="centreline CSV of the rides (default: built-in course)")
     p.add_argument("--step", type=float, default=5.0)

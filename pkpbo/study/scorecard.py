@@ -280,12 +280,13 @@ def markdown(scorecard: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def figure(scorecard: dict):
-    r"""Simple regret vs answers per case (median over trials), one panel per case."""
+def figure(scorecard: dict, columns: int = 6):
+    r"""Simple regret vs answers per case (median over trials), one panel per case, at
+    most ``columns`` panels a row."""
     import matplotlib.pyplot as plt
 
     n = len(scorecard["cases"])
-    cols = max(1, min(6, n))
+    cols = max(1, min(columns, n))
     fig, axes = plt.subplots(
         (n + cols - 1) // cols, cols, figsize=(3.2 * cols, 2.8 * ((n + cols - 1) // cols)), squeeze=False, sharex=True
     )

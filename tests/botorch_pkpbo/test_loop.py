@@ -50,6 +50,7 @@ def answer(pair):
         ({"num_restarts": 0}, "num_restarts"),
         ({"seed": -1}, "seed"),
         ({"outputscale_prior": "narrow"}, "outputscale_prior"),
+        ({"link": "cauchit"}, "link"),
     ],
 )
 def test_settings_reject_bad_values(bad, match):
@@ -392,3 +393,29 @@ def test_answers_recommendation_ranks_by_the_passengers_comparisons_alone():
         means = plain.posterior(rides).mean.reshape(-1)
     assert value == pytest.approx(float(means.max()))
     np.testing.assert_array_equal(best, rides[int(torch.argmax(means))].numpy())
+
+
+@pytest.mark.parametrize("with_prior", [True, False])
+def test_logit_link_reaches_every_model_of_the_loop(with_prior):
+    from botorch.models.likelihoods.pairwise import PairwiseLogitLikelihood
+
+    from botorch_pkpbo import SplitLogitLikelihood
+
+    loop = PBOLoop(settings(link="logit", seed=1), prior=small_prior() if with_prior else None)
+    for _ in range(3):
+        pair = loop.ask()
+        loop.tell(answer(pair))
+    model = loop.model()
+    assert isinstance(model.likelihood, PairwiseLogitLikelihood)
+    if with_prior and loop.selected_model == "prior":
+        assert isinstance(model.likelihood, SplitLogitLikelihood) and bool(model.simulated.any())
+    if with_prior:
+        assert isinstance(loop.answers_model().likelihood, SplitLogitLikelihood)
+    theta, _ = loop.best()
+    assert theta.shape == (2,)
+
+
+def test_old_settings_without_a_link_read_as_probit():
+    values = settings().asdict()
+    del values["link"]
+    assert PBOSettings.from_dict(values).link == "probit"
