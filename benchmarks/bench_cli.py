@@ -24,20 +24,10 @@ import time
 from pathlib import Path
 
 from botorch_pkpbo.session import PreferenceSession
+from pkpbo.cli import command_paths
 
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_cli.json"
-HELPS = (
-    ["--help"],
-    ["bank", "build", "--help"],
-    ["prior", "build", "--help"],
-    ["session", "new", "--help"],
-    ["session", "ask", "--help"],
-    ["session", "answer", "--help"],
-    ["serve", "--help"],
-    ["experiment", "--help"],
-    ["scorecard", "--help"],
-    ["demo", "--help"],
-)
+HELPS = [[*path, "--help"] for path in command_paths()]  # every command of the parser
 
 
 def seconds(args: list[str]) -> float:

@@ -493,13 +493,10 @@ class PriorInformedPairwiseGP(PairwiseGP):
         r"""Build the model from a primary and a simulated data set.
 
         Identical datapoints (exact equality) of the two sets are merged, so a
-        passenger's ride at a grid point of the prior shares its latent utility.
+        passenger's ride at a grid point of the prior shares its latent utility
+        (:func:`merge_comparison_sets`, whose arguments the first four are).
 
         Args:
-            datapoints: ``n x d`` primary datapoints (may have ``n = 0``).
-            comparisons: ``m x 2`` primary comparisons into ``datapoints``.
-            simulated_datapoints: ``n_sim x d`` datapoints of the virtual DM.
-            simulated_comparisons: ``m_sim x 2`` comparisons into those.
             **kwargs: Passed to the constructor (``beta``, ``learn_beta``, ...).
 
         Returns:

@@ -418,6 +418,18 @@ def parser() -> argparse.ArgumentParser:
     return top
 
 
+def command_paths(top: argparse.ArgumentParser | None = None) -> list[list[str]]:
+    r"""Every command of the parser as the words that name it, e.g. ``["session", "ask"]``
+    (``[]`` is ``pkpbo`` itself): what ``--help`` can be asked of."""
+    top = top or parser()
+    paths: list[list[str]] = [[]]
+    for action in top._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                paths += [[name, *rest] for rest in command_paths(sub)]
+    return paths
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     top = parser()

@@ -5,7 +5,7 @@ import sys
 import pandas as pd
 import pytest
 
-from pkpbo.cli import main
+from pkpbo.cli import command_paths, main
 from planner import Track
 from planner.bank import PlannerConfig
 
@@ -229,22 +229,7 @@ def heavy_imports_of(argv: list[str]) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
 
 
-@pytest.mark.parametrize(
-    "argv",
-    [
-        ["--help"],
-        ["bank", "build", "--help"],
-        ["prior", "build", "--help"],
-        ["session", "new", "--help"],
-        ["session", "ask", "--help"],
-        ["session", "answer", "--help"],
-        ["session", "best", "--help"],
-        ["serve", "--help"],
-        ["experiment", "--help"],
-        ["scorecard", "--help"],
-        ["demo", "--help"],
-    ],
-)
+@pytest.mark.parametrize("argv", [[*path, "--help"] for path in command_paths()], ids=" ".join)
 def test_help_imports_neither_torch_nor_botorch(argv):
     run = heavy_imports_of(argv)
     assert run.returncode == 0, run.stderr
