@@ -184,6 +184,7 @@ def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path, j
         "dm_best_grid_regret": float(best - setup.passenger.utility(dm_best)),
         "pk_pbo_first_pair_better_ride_regret": None if not np.isfinite(first_ride) else float(first_ride),
         "win_share": wins,
+        "passenger_consistency": summary.one_passenger(runs[runs.kind == "query"], theta_columns),
         "methods": methods,
     }
 

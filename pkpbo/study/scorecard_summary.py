@@ -167,7 +167,41 @@ def goals(
                     f"{curve[10]:.4g} vs {std[-1]:.4g}",
                 )
             )
+    consistency = case.get("passenger_consistency")
+    if consistency is not None:
+        out.append(
+            (
+                "one passenger: every ride's utility is one number in all runs",
+                consistency["rides_with_two_utilities"] == 0,
+                f"{consistency['rides_with_two_utilities']} of {consistency['rides']} rides with two utilities "
+                f"(largest spread {consistency['largest_spread']:.4g})",
+            )
+        )
     return out
+
+
+def one_passenger(queries: pd.DataFrame, theta_columns: list[str], rtol: float = 1e-9) -> dict[str, float]:
+    r"""Whether every run of a case met the same passenger: a ride (theta) asked in several
+    runs must have one utility. Runs made on two caches whose driver models differ do not,
+    and their regrets are then not comparable.
+
+    Args:
+        queries: The case's query rows (``utility`` and the theta columns).
+        theta_columns: The theta columns.
+        rtol: Relative tolerance of "the same utility".
+
+    Returns:
+        ``rides`` (distinct thetas), ``rides_with_two_utilities`` and ``largest_spread``.
+    """
+    keyed = queries.assign(**{c: queries[c].round(9) for c in theta_columns})
+    spread = keyed.groupby(theta_columns).utility.agg(lambda u: u.max() - u.min())
+    scale = keyed.groupby(theta_columns).utility.agg(lambda u: u.abs().max())
+    inconsistent = spread > rtol * (1.0 + scale)
+    return {
+        "rides": int(len(spread)),
+        "rides_with_two_utilities": int(inconsistent.sum()),
+        "largest_spread": float(spread.max()) if len(spread) else 0.0,
+    }
 
 
 def one_optimum_per_passenger(cases: list[dict]) -> list[tuple[str, bool, str]]:

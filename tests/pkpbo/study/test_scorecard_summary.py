@@ -2,7 +2,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pkpbo.study.scorecard_summary import goals, median_interval, one_optimum_per_passenger, win_shares
+from pkpbo.study.scorecard_summary import goals, median_interval, one_optimum_per_passenger, one_passenger, win_shares
 
 
 def test_median_interval_brackets_the_median_and_is_reproducible():
@@ -61,3 +61,25 @@ def test_one_optimum_per_passenger_and_track():
     ]
     met = {goal: ok for goal, ok, _ in one_optimum_per_passenger(cases)}
     assert met == {"one optimum for brisk on t": True, "one optimum for relaxed on t": False}
+
+
+def test_one_passenger_flags_a_ride_with_two_utilities():
+    import pandas as pd
+
+    queries = pd.DataFrame(
+        {
+            "theta_0": [0.0, 0.0, 1.0, 1.0, 2.0],
+            "theta_1": [1.0, 1.0, 0.0, 0.0, 2.0],
+            "utility": [-10.0, -10.0, -5.0, -5.3, -1.0],
+        }
+    )
+    same = one_passenger(queries.iloc[[0, 1, 2, 4]], ["theta_0", "theta_1"])
+    assert same == {"rides": 3, "rides_with_two_utilities": 0, "largest_spread": 0.0}
+    mixed = one_passenger(queries, ["theta_0", "theta_1"])
+    assert mixed["rides_with_two_utilities"] == 1 and mixed["largest_spread"] == pytest.approx(0.3)
+    case = {
+        "methods": {"pk_pbo": {"simple_regret_median": [1.0], "recommendation_regret_median": [1.0]}},
+        "passenger_consistency": mixed,
+    }
+    (goal,) = [g for g in goals(case, ("glisp",), interior=False) if g[0].startswith("one passenger")]
+    assert goal[1] is False and "1 of 3 rides" in goal[2]
