@@ -222,7 +222,11 @@ class TrajectoryBank:
         tasks = self._tasks(unique, stored)
         if tasks:
             own = executor is None
-            pool = executor or ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=worker_context())
+            pool = (
+                executor
+                if executor is not None
+                else ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=worker_context())
+            )
             try:
                 futures = {pool.submit(function, self.config, argument): argument for function, argument in tasks}
                 bar = tqdm(
