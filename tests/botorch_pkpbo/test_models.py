@@ -11,6 +11,7 @@ from botorch.acquisition.preference import (
 from botorch.exceptions.warnings import InputDataWarning
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import PairwiseGP
+from botorch.models.likelihoods.pairwise import PairwiseLogitLikelihood, PairwiseProbitLikelihood
 from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
 from botorch.models.transforms.input import Normalize
 from botorch.optim import optimize_acqf
@@ -44,20 +45,37 @@ def assert_same_posterior(a, b, X):
     torch.testing.assert_close(pa.covariance_matrix, pb.covariance_matrix, atol=1e-8, rtol=0)
 
 
+def max_abs_logit(model):
+    return (model.D @ model.utility.unsqueeze(-1)).abs().max().item()
+
+
+#: BoTorch's likelihood class, and where it is not clamped (|z| < 3, |logit| < 8).
+LINKS = {
+    "probit": (PairwiseProbitLikelihood, lambda m: max_abs_z(m) < 3),
+    "logit": (PairwiseLogitLikelihood, lambda m: max_abs_logit(m) < 8),
+}
+
+
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("with_beta_one", [False, True])
-def test_equals_pairwise_gp_where_clamp_inactive(seed, with_beta_one):
+@pytest.mark.parametrize("link", sorted(LINKS))
+def test_equals_pairwise_gp_where_clamp_inactive(seed, with_beta_one, link):
+    likelihood_cls, unclamped = LINKS[link]
     X, C, _ = random_problem(n=15, d=3, m=25, seed=seed)
     g = torch.Generator().manual_seed(seed)
     lengthscale = 0.3 + torch.rand(3, generator=g, dtype=torch.float64)
     outputscale = 0.2 + 0.8 * torch.rand((), generator=g, dtype=torch.float64)
-    theirs = PairwiseGP(X, C)
+    theirs = PairwiseGP(X, C, likelihood=likelihood_cls())
     kwargs = {"simulated": torch.rand(len(C), generator=g) < 0.5, "beta": 1.0} if with_beta_one else {}
-    ours = PriorInformedPairwiseGP(X, C, covar_module=copy.deepcopy(theirs.covar_module), **kwargs)
+    ours = PriorInformedPairwiseGP(X, C, likelihood_cls(), covar_module=copy.deepcopy(theirs.covar_module), **kwargs)
     set_hypers(theirs, lengthscale, outputscale)
     set_hypers(ours, lengthscale, outputscale)
-    assert max_abs_z(ours) < 3
+    assert unclamped(ours)
     assert_same_posterior(theirs, ours, torch.rand(7, 3, dtype=torch.float64))
+    for model in (theirs, ours):
+        model.train()
+    evidence = [PairwiseLaplaceMarginalLogLikelihood(m.likelihood, m)(m(X), C).item() for m in (theirs, ours)]
+    assert evidence[0] == pytest.approx(evidence[1], rel=1e-7)
 
 
 def test_equals_pairwise_gp_in_batch_mode():
@@ -310,38 +328,8 @@ def test_pairwise_gp_signature_likelihood_by_position_and_keyword():
         PriorInformedPairwiseGP(X, C, given, beta=4.0)
 
 
-def max_abs_logit(model):
-    return (model.D @ model.utility.unsqueeze(-1)).abs().max().item()
-
-
-@pytest.mark.parametrize("seed", range(4))
-@pytest.mark.parametrize("with_beta_one", [False, True])
-def test_logit_equals_pairwise_gp_with_logit_where_clamp_inactive(seed, with_beta_one):
-    from botorch.models.likelihoods.pairwise import PairwiseLogitLikelihood
-
-    X, C, _ = random_problem(n=15, d=3, m=25, seed=seed)
-    g = torch.Generator().manual_seed(seed)
-    lengthscale = 0.3 + torch.rand(3, generator=g, dtype=torch.float64)
-    outputscale = 0.2 + 0.8 * torch.rand((), generator=g, dtype=torch.float64)
-    theirs = PairwiseGP(X, C, likelihood=PairwiseLogitLikelihood())
-    kwargs = {"simulated": torch.rand(len(C), generator=g) < 0.5, "beta": 1.0} if with_beta_one else {}
-    ours = PriorInformedPairwiseGP(
-        X, C, PairwiseLogitLikelihood(), covar_module=copy.deepcopy(theirs.covar_module), **kwargs
-    )
-    set_hypers(theirs, lengthscale, outputscale)
-    set_hypers(ours, lengthscale, outputscale)
-    assert max_abs_logit(ours) < 8
-    assert_same_posterior(theirs, ours, torch.rand(7, 3, dtype=torch.float64))
-    for model in (theirs, ours):
-        model.train()
-    evidence = [PairwiseLaplaceMarginalLogLikelihood(m.likelihood, m)(m(X), C).item() for m in (theirs, ours)]
-    assert evidence[0] == pytest.approx(evidence[1], rel=1e-7)
-
-
 def test_logit_simulated_comparisons_count_less_with_larger_beta():
     X, C, _ = random_problem(n=12, d=2, m=20, seed=5)
-    from botorch.models.likelihoods.pairwise import PairwiseLogitLikelihood
-
     sim = torch.arange(len(C)) % 2 == 0
     spans = []
     for beta in (1.0, 10.0, 1000.0):
