@@ -132,26 +132,6 @@ class AnswerRecorder:
             pending = self._store.active_rows(answered=False)
         return pending[-1][0] if pending else None
 
-    def answer_pending(self, winner: str) -> int:
-        r"""Commit ``winner`` for whatever pair is pending.
-
-        Returns:
-            The number of answers in the file after the call.
-
-        Raises:
-            AnswerError: No pair is pending (or another process answered it first).
-        """
-        check_winner(winner)
-        pair_id = self.pending_id()
-        if pair_id is None:
-            raise AnswerError(f"no pending pair in {self._store.path}; ask for one first.")
-        recorded, answers, _ = self.answer(pair_id, winner)
-        if not recorded:
-            raise ConcurrentAnswerError(
-                "this pair was already answered (or undone) by another process; nothing was recorded. Ask again."
-            )
-        return answers
-
     def undo(self, pair_id: int) -> tuple[bool, int, int | None]:
         r"""Withdraw the last answer if it is pair ``pair_id``'s.
 

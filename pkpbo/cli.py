@@ -147,15 +147,17 @@ def cmd_session_ask(args) -> int:
 def cmd_session_answer(args) -> int:
     if args.simulate:
         return _answer_simulated(args)
-    from botorch_pkpbo.answers import AnswerError, AnswerRecorder  # stdlib only: the answer is saved at once
+    from botorch_pkpbo.answers import AnswerRecorder  # stdlib only: the answer is saved at once
 
     with AnswerRecorder.open(args.file) as recorder:
-        if recorder.pending_id() is None:
+        pair_id = recorder.pending_id()
+        if pair_id is None:
             raise UserError(f"no pending pair in {args.file}; run: pkpbo session ask {args.file}")
-        try:
-            answers = recorder.answer_pending(args.winner)
-        except AnswerError as exc:
-            raise UserError(str(exc)) from exc
+        recorded, answers, _ = recorder.answer(pair_id, args.winner)
+    if not recorded:
+        raise UserError(
+            "this pair was already answered (or undone) by another process; nothing was recorded. Ask again."
+        )
     print(f"recorded answer {args.winner!r} ({answers} answer(s) so far)")
     return 0
 

@@ -194,9 +194,9 @@ def one_passenger(queries: pd.DataFrame, theta_columns: list[str], rtol: float =
         ``rides`` (distinct thetas), ``rides_with_two_utilities`` and ``largest_spread``.
     """
     keyed = queries.assign(**{c: queries[c].round(9) for c in theta_columns})
-    spread = keyed.groupby(theta_columns).utility.agg(lambda u: u.max() - u.min())
-    scale = keyed.groupby(theta_columns).utility.agg(lambda u: u.abs().max())
-    inconsistent = spread > rtol * (1.0 + scale)
+    per_ride = keyed.groupby(theta_columns).utility.agg(["min", "max"])
+    spread = per_ride["max"] - per_ride["min"]
+    inconsistent = spread > rtol * (1.0 + per_ride.abs().max(axis=1))
     return {
         "rides": int(len(spread)),
         "rides_with_two_utilities": int(inconsistent.sum()),

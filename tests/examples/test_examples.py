@@ -90,17 +90,13 @@ def test_ax_example_runs_and_the_prior_helps(tmp_path):
 def test_front_page_example_runs():
     import re
 
+    import torch
+
     text = (ROOT / "docs" / "index.rst").read_text()
     block = re.search(r"\.\. code-block:: python\n\n((?:   .*\n|\n)+)", text).group(1)
     code = "\n".join(line[3:] for line in block.splitlines())
     namespace: dict = {}
     exec(compile(code, "docs/index.rst", "exec"), namespace)
-    pair = torch_stack(namespace["theta_a"], namespace["theta_b"])
+    pair = torch.stack([namespace["theta_a"], namespace["theta_b"]])
     assert pair.shape == (2, 2) and bool(((pair >= 0) & (pair <= 1)).all())
     assert namespace["model"].simulated.tolist() == [False, True, True, True, False]
-
-
-def torch_stack(*tensors):
-    import torch
-
-    return torch.stack(tensors)
