@@ -58,7 +58,7 @@ from botorch_pkpbo.answers import WINNERS
 from botorch_pkpbo.laplace import laplace_log_evidence
 from botorch_pkpbo.models import PriorInformedPairwiseGP, default_covar_module
 from botorch_pkpbo.prior_data import PriorData
-from botorch_pkpbo.settings import PBOSettings
+from botorch_pkpbo.settings import FIRST_AGAINST_INCUMBENT, PBOSettings
 from botorch_pkpbo.utility_prior import UtilityPrior
 
 Array = npt.NDArray[np.float64]
@@ -245,7 +245,7 @@ class PBOLoop:
         against_incumbent = (
             s.acquisition == "eubo_incumbent"
             or refine
-            or (s.acquisition in ("incumbent_first", "eubo_refine") and first)
+            or (s.acquisition in FIRST_AGAINST_INCUMBENT and first)
         )
         if against_incumbent:
             incumbent = torch.as_tensor(self.best()[0])  # the DM's best grid point before any answer
@@ -265,7 +265,15 @@ class PBOLoop:
                     prior_exponent=exponent,
                     region=region,
                 )
-        model = self.model()
+        if s.acquisition == "answers_challenger" and self.prior is not None:
+            incumbent = torch.as_tensor(self.best()[0])
+            answers = self.answers_model()
+            with isolated_rng(self._step_seed(_ASK)):
+                return next_pair_against_incumbent(
+                    answers, self.bounds, incumbent, s.num_restarts, s.raw_samples, generator
+                )
+        hedge = s.acquisition == "eubo_hedge" and self.prior is not None and self.n_answers % 2 == 1
+        model = self.answers_model() if hedge else self.model()
         with isolated_rng(self._step_seed(_ASK)):
             return next_pair(model, self.bounds, s.num_restarts, s.raw_samples, generator)
 

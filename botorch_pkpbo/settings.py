@@ -14,7 +14,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-ACQUISITIONS = ("eubo", "eubo_incumbent", "incumbent_first", "eubo_refine")
+ACQUISITIONS = ("eubo", "eubo_incumbent", "incumbent_first", "eubo_refine", "answers_challenger", "eubo_hedge")
+#: The acquisitions whose first pair is the incumbent against EUBO's best challenger.
+FIRST_AGAINST_INCUMBENT = ("incumbent_first", "eubo_refine", "answers_challenger", "eubo_hedge")
 MODEL_SELECTIONS = ("none", "evidence")
 RECOMMENDATIONS = ("box", "asked", "answers")
 #: The links of the comparisons' likelihood (``PBOSettings.link``).
@@ -228,6 +230,8 @@ METHODS: dict[str, dict[str, Any]] = {
     "pk_pbo_r2": dict(_PK_PBO_R2),
     "pk_pbo_refine": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked"},
     "pk_pbo_refine10": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked", "refine_from": 10},
+    "pk_pbo_challenge": {**_PK_PBO_R2, "acquisition": "answers_challenger"},
+    "pk_pbo_hedge": {**_PK_PBO_R2, "acquisition": "eubo_hedge"},
     "pk_pbo_paper": {
         "beta": 10.0,
         "learn_beta": False,

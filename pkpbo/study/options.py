@@ -18,6 +18,8 @@ SCORECARD_METHODS = (
     "pk_pbo_refine",
     "pk_pbo_refine10",
     "pk_pbo_r2",
+    "pk_pbo_challenge",
+    "pk_pbo_hedge",
     "pk_pbo_paper",
     "pibo_pbo",
     "standard_pbo",

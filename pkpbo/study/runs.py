@@ -33,6 +33,8 @@ PBO_METHODS = {
     "pk_pbo_refine": "pk_pbo_refine",
     "pk_pbo_refine10": "pk_pbo_refine10",
     "pk_pbo_r2": "pk_pbo_r2",
+    "pk_pbo_challenge": "pk_pbo_challenge",
+    "pk_pbo_hedge": "pk_pbo_hedge",
     "pk_pbo_paper": "pk_pbo_paper",
     "pibo_pbo": "pibo_pbo",
     "standard_pbo": None,
