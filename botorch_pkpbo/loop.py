@@ -243,9 +243,7 @@ class PBOLoop:
             s.acquisition == "eubo_refine" and not first and self.n_answers >= s.refine_from and self.n_answers % 2 == 0
         )
         against_incumbent = (
-            s.acquisition == "eubo_incumbent"
-            or refine
-            or (s.acquisition in FIRST_AGAINST_INCUMBENT and first)
+            s.acquisition == "eubo_incumbent" or refine or (s.acquisition in FIRST_AGAINST_INCUMBENT and first)
         )
         if against_incumbent:
             incumbent = torch.as_tensor(self.best()[0])  # the DM's best grid point before any answer

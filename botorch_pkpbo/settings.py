@@ -48,7 +48,15 @@ class PBOSettings:
             second pair after the first is the incumbent against EUBO's best
             challenger in a region around it
             (:func:`~botorch_pkpbo.acquisition.refine_half_width`), so the winner
-            keeps being challenged nearby while EUBO's pairs keep exploring. The
+            keeps being challenged nearby while EUBO's pairs keep exploring;
+            ``"answers_challenger"``: like ``"incumbent_first"``, but every later pair
+            is the incumbent against the challenger that maximizes EUBO under the
+            model of the passenger's answers alone
+            (:meth:`~botorch_pkpbo.loop.PBOLoop.answers_model`), so the prior picks
+            the ride to beat and the answers pick where to look;
+            ``"eubo_hedge"``: like ``"incumbent_first"``, but every second pair is
+            EUBO's pair under the answers model, so a prior that misleads cannot keep
+            every pair inside its own favourite region. The
             incumbent is the recommendation (:meth:`~botorch_pkpbo.loop.PBOLoop.best`),
             and before any answer the virtual DM's best grid point, so the first
             ride already uses what the prior knows.

@@ -52,13 +52,15 @@ from pkpbo.study.executor import StudyExecutor
 from pkpbo.study.experiment import QUICK, cached_setup, git_commit, run_named_job, write_atomically
 from pkpbo.study.options import SCORECARD_METHODS, scorecard_parser
 from pkpbo.study.runs import PBO_METHODS
-from pkpbo.study.setup import StudyConfig
+from pkpbo.study.setup import StudyConfig, passenger_fingerprint
 
 if TYPE_CHECKING:
     from pkpbo.study.setup import StudySetup
 
 STYLES = ("relaxed", "smooth", "brisk", "sporty", "racing")
 METHODS = SCORECARD_METHODS
+#: The file of a case folder that names the passenger its runs met (:func:`check_passenger`).
+PASSENGER_FILE = "passenger.json"
 #: The baselines the goals compare against (the best of them, per budget).
 BASELINES = ("standard_pbo", "glisp", "pibo_pbo")
 #: Methods that ignore the virtual DM: their runs depend on the passenger, noise and
@@ -98,11 +100,43 @@ def cases() -> list[Case]:
     return out
 
 
-def prepare_case(config: StudyConfig, cache: Path) -> str:
-    r"""Build a case's cached setup (grid utilities, best utility) in a worker."""
+def prepare_case(config: StudyConfig, cache: Path) -> dict[str, object]:
+    r"""Build a case's cached setup (grid utilities, best utility) in a worker.
+
+    Returns:
+        The passenger's :func:`~pkpbo.study.setup.passenger_fingerprint`.
+    """
     torch.set_num_threads(1)
-    cached_setup(config, cache)
-    return config.passenger_style
+    return passenger_fingerprint(cached_setup(config, cache))
+
+
+def check_passenger(folder: Path, fingerprint: dict[str, object]) -> None:
+    r"""Refuse to add runs to a case folder whose runs met another passenger.
+
+    The first runs of a case write ``passenger.json`` (the
+    :func:`~pkpbo.study.setup.passenger_fingerprint`); later runs must match it.
+
+    Args:
+        folder: A case's runs folder.
+        fingerprint: The passenger this cache's runs would meet.
+
+    Raises:
+        SystemExit: If the folder's runs met another passenger (e.g. a cache built on
+            another machine), naming what differs.
+    """
+    path = folder / PASSENGER_FILE
+    if not path.exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(fingerprint, indent=2) + "\n")
+        return
+    stored = json.loads(path.read_text())
+    differs = sorted(k for k in set(stored) | set(fingerprint) if stored.get(k) != fingerprint.get(k))
+    if differs:
+        detail = "; ".join(f"{k}: runs {stored.get(k)!r}, this cache {fingerprint.get(k)!r}" for k in differs)
+        raise SystemExit(
+            f"the runs in {folder} met another passenger than this cache's ({detail}); their regrets would not "
+            "be comparable. Run with the cache those runs were made with, or move the runs away."
+        )
 
 
 def run_job(config: StudyConfig, method: str, trial: int, path: Path, cache: Path) -> Path:
@@ -445,9 +479,13 @@ def _run_all(
     # one setup per passenger first: it searches the passenger's optimum, which the
     # passenger's other setups then read from the cache instead of searching again
     first = {c.passenger: c for c in needed.values()}
+    fingerprints: dict[str, dict[str, object]] = {}
     for wave in (list(first.values()), [c for c in needed.values() if c not in first.values()]):
-        for _ in study.map_jobs(prepare_case, [(c.config(base), cache) for c in wave], desc="scorecard: setups"):
-            pass
+        jobs_of_wave = [(c.config(base), cache) for c in wave]
+        for index, fingerprint in study.map_jobs(prepare_case, jobs_of_wave, desc="scorecard: setups"):
+            fingerprints[wave[index].passenger] = fingerprint
+    for case in {c for c, _, _ in todo}:
+        check_passenger(folder / "runs" / case.name, fingerprints[case.passenger])
     twins: dict[tuple, list[Path]] = {}
     runs: list[tuple] = []
     for c, m, t in todo:

@@ -152,6 +152,29 @@ def build_setup(
     )
 
 
+def passenger_fingerprint(setup: StudySetup) -> dict[str, object]:
+    r"""What identifies the passenger a study's runs meet, whatever the noise.
+
+    Two caches whose banks solved the grid's laps differently (another machine's solver
+    build can end in other local optima of the planner) give one ride two utilities:
+    their runs are not comparable. The fingerprint holds the passenger's style, the
+    track, its best achievable utility and a hash of its grid utilities.
+
+    Args:
+        setup: A study setup.
+
+    Returns:
+        A JSON-serializable dict; equal dicts mean the same passenger.
+    """
+    grid = np.nan_to_num(np.asarray(setup.grid_utilities, dtype=np.float64), nan=0.0, posinf=1e300, neginf=-1e300)
+    return {
+        "passenger": setup.config.passenger_style,
+        "track": setup.config.track,
+        "best_utility": float(setup.best_utility),
+        "grid_utilities_sha256": hashlib.sha256(np.round(grid, 6).tobytes()).hexdigest()[:16],
+    }
+
+
 def cached_utilities(decision_maker: VirtualDecisionMaker, points: Array, path: Path) -> Array:
     r"""A decision maker's utilities of the grid points, cached as ``.npy``."""
     if path.exists():

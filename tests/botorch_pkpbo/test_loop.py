@@ -150,7 +150,7 @@ def quadratic_prior(sign: float = 1.0, optimum: float = 0.3) -> PriorData:
     return PriorData.from_pairs(points, u, select_pairs(u, 9))
 
 
-@pytest.mark.parametrize("acquisition", ["eubo_incumbent", "incumbent_first"])
+@pytest.mark.parametrize("acquisition", ["eubo_incumbent", "incumbent_first", "answers_challenger", "eubo_hedge"])
 def test_first_pair_contains_the_virtual_dms_best_grid_point(acquisition):
     prior = quadratic_prior()
     loop = PBOLoop(settings(acquisition=acquisition, prior_mean=False, simulated_comparisons=True), prior)
@@ -160,10 +160,46 @@ def test_first_pair_contains_the_virtual_dms_best_grid_point(acquisition):
     np.testing.assert_array_equal(first[0], dm_best)
     loop.tell(answer(first))
     second = loop.ask()
-    if acquisition == "eubo_incumbent":  # every pair: the posterior-mean argmax and a challenger
+    if acquisition in ("eubo_incumbent", "answers_challenger"):  # the posterior-mean argmax and a challenger
         np.testing.assert_allclose(second[0], loop.best()[0])
     else:
         assert not np.allclose(second[0], loop.best()[0])  # later pairs are EUBO's q = 2 pair
+
+
+def spy_on(monkeypatch, name):
+    import botorch_pkpbo.loop as loop_module
+
+    calls = []
+    original = getattr(loop_module, name)
+
+    def spy(model, *args, **kwargs):
+        calls.append(model)
+        return original(model, *args, **kwargs)
+
+    monkeypatch.setattr(loop_module, name, spy)
+    return calls
+
+
+def test_answers_challenger_challenges_the_prior_models_incumbent_with_the_answers_models_eubo(monkeypatch):
+    loop = PBOLoop(settings(acquisition="answers_challenger", model_selection="none"), quadratic_prior())
+    loop.tell(answer(loop.ask()))
+    calls = spy_on(monkeypatch, "next_pair_against_incumbent")
+    pair = loop.ask()
+    assert calls == [loop.answers_model()] and loop.answers_model() is not loop.model()
+    np.testing.assert_allclose(pair[0], loop.best()[0])  # the prior-informed model's recommendation
+
+
+def test_eubo_hedge_asks_every_second_pair_from_the_answers_model(monkeypatch):
+    loop = PBOLoop(settings(acquisition="eubo_hedge", model_selection="none"), quadratic_prior())
+    loop.tell(answer(loop.ask()))  # the first pair: the incumbent and a challenger, no next_pair
+    calls = spy_on(monkeypatch, "next_pair")
+    hedged = []
+    for _ in range(4):
+        pair = loop.ask()
+        hedged.append(loop.n_answers % 2 == 1)
+        assert calls[-1] is (loop.answers_model() if hedged[-1] else loop.model())
+        loop.tell(answer(pair))
+    assert hedged == [True, False, True, False] and loop.answers_model() is not loop.model()
 
 
 def test_paper_settings_ask_both_rides_by_eubo():

@@ -1,3 +1,4 @@
+import json
 from dataclasses import replace
 from types import SimpleNamespace
 
@@ -7,7 +8,7 @@ import pytest
 
 from pkpbo.study import scorecard
 from pkpbo.study.scorecard import MISLEADING_DM, STYLES, cases, final_recommendation_metrics, markdown
-from pkpbo.study.setup import StudyConfig
+from pkpbo.study.setup import StudyConfig, passenger_fingerprint
 
 
 def test_cases_cover_every_passenger_and_the_misleading_prior_at_both_noise_levels():
@@ -87,7 +88,8 @@ def test_rerun_deletes_only_that_methods_runs_and_commit(tmp_path, monkeypatch):
             "cases": [],
         }
     )
-    assert "pk_pbo new, pk_pbo_refine old, pk_pbo_refine10 old, pk_pbo_r2 old, pk_pbo_paper old" in text
+    by_commit = ", ".join(f"{m} {'new' if m == 'pk_pbo' else 'old'}" for m in scorecard.METHODS)
+    assert f"runs by commit: {by_commit}" in text
 
 
 @pytest.mark.parametrize(
@@ -107,3 +109,35 @@ def test_every_case_shares_one_bank_which_is_built_once_before_the_setups():
     assert scorecard._one_config_per_bank(configs) == [configs[0]]
     coarser = [replace(c, step_m=10.0) for c in configs[:2]]
     assert len(scorecard._one_config_per_bank(configs + coarser)) == 2
+
+
+def _setup_with(grid_utilities, best_utility=-1.0, style="brisk"):
+    return SimpleNamespace(
+        config=StudyConfig(passenger_style=style),
+        grid_utilities=np.asarray(grid_utilities, dtype=np.float64),
+        best_utility=best_utility,
+    )
+
+
+def test_passenger_fingerprint_is_the_same_for_the_same_passenger_and_tells_another_apart():
+    grid = [-3.0, -2.0, float("nan"), -1.5]
+    same = passenger_fingerprint(_setup_with(grid))
+    assert same == passenger_fingerprint(_setup_with(list(grid)))
+    assert same["passenger"] == "brisk" and same["best_utility"] == -1.0
+    assert (
+        passenger_fingerprint(_setup_with([-3.0, -2.0, float("nan"), -1.6]))["grid_utilities_sha256"]
+        != (same["grid_utilities_sha256"])
+    )
+    assert passenger_fingerprint(_setup_with(grid, best_utility=-0.5)) != same
+
+
+def test_check_passenger_writes_the_first_fingerprint_then_refuses_another(tmp_path):
+    folder = tmp_path / "runs" / "loo-brisk-none"
+    first = passenger_fingerprint(_setup_with([-3.0, -2.0]))
+    scorecard.check_passenger(folder, first)
+    assert json.loads((folder / scorecard.PASSENGER_FILE).read_text()) == first
+    scorecard.check_passenger(folder, dict(first))  # the same passenger again: accepted
+    other = passenger_fingerprint(_setup_with([-3.0, -2.5]))
+    with pytest.raises(SystemExit, match="another passenger.*grid_utilities_sha256"):
+        scorecard.check_passenger(folder, other)
+    assert json.loads((folder / scorecard.PASSENGER_FILE).read_text()) == first  # nothing overwritten
