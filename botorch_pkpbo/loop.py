@@ -270,7 +270,12 @@ class PBOLoop:
                 return next_pair_against_incumbent(
                     answers, self.bounds, incumbent, s.num_restarts, s.raw_samples, generator
                 )
-        hedge = s.acquisition == "eubo_hedge" and self.prior is not None and self.n_answers % 2 == 1
+        hedge = (
+            s.acquisition == "eubo_hedge"
+            and self.prior is not None
+            and self.n_answers >= s.hedge_from
+            and self.n_answers % 2 == 1
+        )
         model = self.answers_model() if hedge else self.model()
         with isolated_rng(self._step_seed(_ASK)):
             return next_pair(model, self.bounds, s.num_restarts, s.raw_samples, generator)

@@ -86,6 +86,9 @@ class PBOSettings:
             construction. ``0``: off.
         refine_from: With ``"eubo_refine"``, the number of answers from which on every
             second pair is a refinement pair (before it, EUBO's pairs explore).
+        hedge_from: With ``"eubo_hedge"``, the number of answers from which on every
+            second pair comes from the answers model (before it, every pair is the
+            model's own, as with ``"incumbent_first"``).
         recommendation: ``"box"``: the posterior-mean argmax over the box (the
             paper's); ``"asked"``: the posterior-mean argmax among the rides the
             passenger has judged, so the recommendation is a ride they know and moves
@@ -116,6 +119,7 @@ class PBOSettings:
     prior_exponent: float = 0.0
     recommendation: str = "box"
     refine_from: int = 2
+    hedge_from: int = 1
     link: str = "probit"
 
     def __post_init__(self) -> None:
@@ -127,8 +131,10 @@ class PBOSettings:
         object.__setattr__(self, "bounds", tuple(tuple(float(v) for v in row) for row in bounds))
         if not (isinstance(self.beta, (int, float)) and math.isfinite(self.beta) and self.beta > 0):
             raise SettingsError(f"beta must be a positive finite number, got {self.beta!r}.")
-        if isinstance(self.refine_from, bool) or not isinstance(self.refine_from, int) or self.refine_from < 1:
-            raise SettingsError(f"refine_from must be a positive integer, got {self.refine_from!r}.")
+        for name in ("refine_from", "hedge_from"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise SettingsError(f"{name} must be a positive integer, got {value!r}.")
         for name in ("num_restarts", "raw_samples"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -240,6 +246,7 @@ METHODS: dict[str, dict[str, Any]] = {
     "pk_pbo_refine10": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked", "refine_from": 10},
     "pk_pbo_challenge": {**_PK_PBO_R2, "acquisition": "answers_challenger"},
     "pk_pbo_hedge": {**_PK_PBO_R2, "acquisition": "eubo_hedge"},
+    "pk_pbo_hedge10": {**_PK_PBO_R2, "acquisition": "eubo_hedge", "hedge_from": 10},
     "pk_pbo_paper": {
         "beta": 10.0,
         "learn_beta": False,

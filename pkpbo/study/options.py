@@ -20,6 +20,7 @@ SCORECARD_METHODS = (
     "pk_pbo_r2",
     "pk_pbo_challenge",
     "pk_pbo_hedge",
+    "pk_pbo_hedge10",
     "pk_pbo_paper",
     "pibo_pbo",
     "standard_pbo",

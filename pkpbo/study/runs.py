@@ -35,6 +35,7 @@ PBO_METHODS = {
     "pk_pbo_r2": "pk_pbo_r2",
     "pk_pbo_challenge": "pk_pbo_challenge",
     "pk_pbo_hedge": "pk_pbo_hedge",
+    "pk_pbo_hedge10": "pk_pbo_hedge10",
     "pk_pbo_paper": "pk_pbo_paper",
     "pibo_pbo": "pibo_pbo",
     "standard_pbo": None,

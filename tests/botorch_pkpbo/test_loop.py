@@ -51,6 +51,7 @@ def answer(pair):
         ({"seed": -1}, "seed"),
         ({"outputscale_prior": "narrow"}, "outputscale_prior"),
         ({"link": "cauchit"}, "link"),
+        ({"hedge_from": 0}, "hedge_from"),
     ],
 )
 def test_settings_reject_bad_values(bad, match):
@@ -189,17 +190,18 @@ def test_answers_challenger_challenges_the_prior_models_incumbent_with_the_answe
     np.testing.assert_allclose(pair[0], loop.best()[0])  # the prior-informed model's recommendation
 
 
-def test_eubo_hedge_asks_every_second_pair_from_the_answers_model(monkeypatch):
-    loop = PBOLoop(settings(acquisition="eubo_hedge", model_selection="none"), quadratic_prior())
+@pytest.mark.parametrize("hedge_from, expected", [(1, [True, False, True, False]), (3, [False, False, True, False])])
+def test_eubo_hedge_asks_every_second_pair_from_the_answers_model(monkeypatch, hedge_from, expected):
+    loop = PBOLoop(settings(acquisition="eubo_hedge", model_selection="none", hedge_from=hedge_from), quadratic_prior())
     loop.tell(answer(loop.ask()))  # the first pair: the incumbent and a challenger, no next_pair
     calls = spy_on(monkeypatch, "next_pair")
     hedged = []
     for _ in range(4):
         pair = loop.ask()
-        hedged.append(loop.n_answers % 2 == 1)
+        hedged.append(loop.n_answers >= hedge_from and loop.n_answers % 2 == 1)
         assert calls[-1] is (loop.answers_model() if hedged[-1] else loop.model())
         loop.tell(answer(pair))
-    assert hedged == [True, False, True, False] and loop.answers_model() is not loop.model()
+    assert hedged == expected and loop.answers_model() is not loop.model()
 
 
 def test_paper_settings_ask_both_rides_by_eubo():
