@@ -8,7 +8,9 @@ as prior mean, its comparisons with noise ``beta`` (fixed, learned, or growing w
 the answers), and optionally evidence-based selection against the plain model. The
 pair is either both EUBO rides (:func:`~botorch_pkpbo.acquisition.next_pair`, the
 paper's) or the incumbent against EUBO's challenger
-(:func:`~botorch_pkpbo.acquisition.next_pair_against_incumbent`). Without prior data
+(:func:`~botorch_pkpbo.acquisition.next_pair_against_incumbent`), and some pairs may
+be chosen with the answers model (the same kernel on the passenger's comparisons alone:
+``"eubo_hedge"``, ``"answers_challenger"``). Without prior data
 the model is BoTorch's :class:`~botorch.models.PairwiseGP` and the first pair is
 drawn at random, as in standard PBO. :class:`botorch_pkpbo.session.PreferenceSession`
 adds durable storage.
@@ -263,22 +265,26 @@ class PBOLoop:
                     prior_exponent=exponent,
                     region=region,
                 )
-        if s.acquisition == "answers_challenger" and self.prior is not None:
+        if s.acquisition == "answers_challenger" and self._pair_from_answers_model():
             incumbent = torch.as_tensor(self.best()[0])
             answers = self.answers_model()
             with isolated_rng(self._step_seed(_ASK)):
                 return next_pair_against_incumbent(
                     answers, self.bounds, incumbent, s.num_restarts, s.raw_samples, generator
                 )
-        hedge = (
-            s.acquisition == "eubo_hedge"
-            and self.prior is not None
-            and self.n_answers >= s.hedge_from
-            and self.n_answers % 2 == 1
-        )
-        model = self.answers_model() if hedge else self.model()
+        model = self.answers_model() if self._pair_from_answers_model() else self.model()
         with isolated_rng(self._step_seed(_ASK)):
             return next_pair(model, self.bounds, s.num_restarts, s.raw_samples, generator)
+
+    def _pair_from_answers_model(self) -> bool:
+        r"""Whether the next pair is chosen with the answers model (``"answers_challenger"``
+        after the first pair, every second ``"eubo_hedge"`` pair from ``hedge_from``)."""
+        s = self.settings
+        if self.prior is None or len(self.C) == 0:
+            return False
+        if s.acquisition == "answers_challenger":
+            return True
+        return s.acquisition == "eubo_hedge" and self.n_answers >= s.hedge_from and self.n_answers % 2 == 1
 
     def tell(self, winner: str) -> None:
         r"""Record the answer to the pending pair: ``"a"``, ``"b"`` or ``"none"``.
@@ -504,15 +510,18 @@ class PBOLoop:
 
         Returns:
             ``outputscale``, ``lengthscale_0..d-1`` (unit cube), ``beta`` (NaN for a
-            plain model), ``selected_model`` and ``acquisition_value`` (analytic EUBO
-            of the pending pair); NaN / ``None`` where no model chose the pair (the
-            random or belief-drawn first pair).
+            plain model), ``selected_model``, ``acquisition_value`` (analytic EUBO
+            of the pending pair under the selected model) and ``pair_model``
+            (``"answers"`` if the answers model chose the pair, else ``"selected"``);
+            NaN / ``None`` where no model chose the pair (the random or belief-drawn
+            first pair).
         """
         out: dict[str, float | str | None] = {
             "outputscale": math.nan,
             "beta": math.nan,
             "selected_model": None,
             "acquisition_value": math.nan,
+            "pair_model": None,
         }
         out.update({f"lengthscale_{i}": math.nan for i in range(self.d)})
         model = self._model
@@ -527,6 +536,7 @@ class PBOLoop:
             math.nan if beta is None or self.selected_model == "plain" else float(torch.as_tensor(beta).detach())
         )
         out["selected_model"] = self.selected_model
+        out["pair_model"] = "answers" if self._pair_from_answers_model() else "selected"
         out["acquisition_value"] = pair_eubo(model, torch.as_tensor(np.stack(self.pending)))
         return out
 

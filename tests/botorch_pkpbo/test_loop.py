@@ -200,6 +200,7 @@ def test_eubo_hedge_asks_every_second_pair_from_the_answers_model(monkeypatch, h
         pair = loop.ask()
         hedged.append(loop.n_answers >= hedge_from and loop.n_answers % 2 == 1)
         assert calls[-1] is (loop.answers_model() if hedged[-1] else loop.model())
+        assert loop.diagnostics()["pair_model"] == ("answers" if hedged[-1] else "selected")
         loop.tell(answer(pair))
     assert hedged == expected and loop.answers_model() is not loop.model()
 
