@@ -222,7 +222,7 @@ class PBOSettings:
         return cls(**values)
 
 
-#: The round-2 default, the default still (and kept by name as ``pk_pbo_r2``): the DM's
+#: The round-2 default (kept by name as ``pk_pbo_r2``): the DM's
 #: best grid point against EUBO's challenger in the first pair, then both rides by EUBO;
 #: evidence-based model selection.
 _PK_PBO_R2: dict[str, Any] = {
@@ -232,6 +232,10 @@ _PK_PBO_R2: dict[str, Any] = {
     "recommendation": "box",
 }
 
+#: Round 3's default: round 2's pairs for the first 10 answers, then every second pair is
+#: EUBO's pair under the answers model (measured best on the scorecard: docs/methods.rst).
+_PK_PBO_R3: dict[str, Any] = {**_PK_PBO_R2, "acquisition": "eubo_hedge", "hedge_from": 10}
+
 #: Named methods: field values over the defaults. ``pk_pbo`` is the library's default
 #: (see ``docs/methods.rst`` for how it was measured); ``pk_pbo_r2`` the previous
 #: default; ``pk_pbo_paper`` is the paper's method [Theiner2025prior]_ (243 simulated
@@ -240,13 +244,13 @@ _PK_PBO_R2: dict[str, Any] = {
 #: ``PairwiseGP``, no simulated comparisons) whose challenger is chosen by piBO
 #: [Hvarfner2022pibo]_ with the virtual DM's belief, against the incumbent.
 METHODS: dict[str, dict[str, Any]] = {
-    "pk_pbo": dict(_PK_PBO_R2),  # round 3's scorecard kept round 2's default (docs/methods.rst)
+    "pk_pbo": dict(_PK_PBO_R3),
     "pk_pbo_r2": dict(_PK_PBO_R2),
     "pk_pbo_refine": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked"},
     "pk_pbo_refine10": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked", "refine_from": 10},
     "pk_pbo_challenge": {**_PK_PBO_R2, "acquisition": "answers_challenger"},
     "pk_pbo_hedge": {**_PK_PBO_R2, "acquisition": "eubo_hedge"},
-    "pk_pbo_hedge10": {**_PK_PBO_R2, "acquisition": "eubo_hedge", "hedge_from": 10},
+    "pk_pbo_hedge10": dict(_PK_PBO_R3),
     "pk_pbo_paper": {
         "beta": 10.0,
         "learn_beta": False,
