@@ -180,7 +180,7 @@ def goals(
     return out
 
 
-def one_passenger(queries: pd.DataFrame, theta_columns: list[str], rtol: float = 1e-9) -> dict[str, float]:
+def one_passenger(queries: pd.DataFrame, theta_columns: list[str], rtol: float = 1e-6) -> dict[str, float]:
     r"""Whether every run of a case met the same passenger: a ride (theta) asked in several
     runs must have one utility. Runs made on two caches whose driver models differ do not,
     and their regrets are then not comparable.
@@ -188,7 +188,9 @@ def one_passenger(queries: pd.DataFrame, theta_columns: list[str], rtol: float =
     Args:
         queries: The case's query rows (``utility`` and the theta columns).
         theta_columns: The theta columns.
-        rtol: Relative tolerance of "the same utility".
+        rtol: Relative tolerance of "the same utility": the planner's solve tolerance,
+            as two rides whose thetas agree to 9 decimals are grouped as one but may
+            be solved apart (8.7e-7 on a utility of about -300 was seen).
 
     Returns:
         ``rides`` (distinct thetas), ``rides_with_two_utilities`` and ``largest_spread``.

@@ -75,6 +75,13 @@ def test_one_passenger_flags_a_ride_with_two_utilities():
     )
     same = one_passenger(queries.iloc[[0, 1, 2, 4]], ["theta_0", "theta_1"])
     assert same == {"rides": 3, "rides_with_two_utilities": 0, "largest_spread": 0.0}
+    within_solve_tolerance = queries.iloc[[0, 1, 2, 4]].assign(utility=lambda q: q.utility * (1 + 1e-8))
+    assert (
+        one_passenger(pd.concat([queries.iloc[[0, 1, 2, 4]], within_solve_tolerance]), ["theta_0", "theta_1"])[
+            "rides_with_two_utilities"
+        ]
+        == 0
+    )
     mixed = one_passenger(queries, ["theta_0", "theta_1"])
     assert mixed["rides_with_two_utilities"] == 1 and mixed["largest_spread"] == pytest.approx(0.3)
     case = {
