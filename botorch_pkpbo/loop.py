@@ -265,14 +265,14 @@ class PBOLoop:
                     prior_exponent=exponent,
                     region=region,
                 )
-        if s.acquisition == "answers_challenger" and self._pair_from_answers_model():
+        from_answers = self._pair_from_answers_model()
+        if from_answers and s.acquisition == "answers_challenger":
             incumbent = torch.as_tensor(self.best()[0])
-            answers = self.answers_model()
             with isolated_rng(self._step_seed(_ASK)):
                 return next_pair_against_incumbent(
-                    answers, self.bounds, incumbent, s.num_restarts, s.raw_samples, generator
+                    self.answers_model(), self.bounds, incumbent, s.num_restarts, s.raw_samples, generator
                 )
-        model = self.answers_model() if self._pair_from_answers_model() else self.model()
+        model = self.answers_model() if from_answers else self.model()
         with isolated_rng(self._step_seed(_ASK)):
             return next_pair(model, self.bounds, s.num_restarts, s.raw_samples, generator)
 

@@ -24,22 +24,12 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from botorch_pkpbo.loop import PBOLoop
+from botorch_pkpbo.settings import METHODS
 from pkpbo.pipeline import require_extra
 
 #: Study methods that run through :class:`~botorch_pkpbo.loop.PBOLoop`: name -> settings preset
 #: (``None``: standard PBO, no prior).
-PBO_METHODS = {
-    "pk_pbo": "pk_pbo",
-    "pk_pbo_refine": "pk_pbo_refine",
-    "pk_pbo_refine10": "pk_pbo_refine10",
-    "pk_pbo_r2": "pk_pbo_r2",
-    "pk_pbo_challenge": "pk_pbo_challenge",
-    "pk_pbo_hedge": "pk_pbo_hedge",
-    "pk_pbo_hedge10": "pk_pbo_hedge10",
-    "pk_pbo_paper": "pk_pbo_paper",
-    "pibo_pbo": "pibo_pbo",
-    "standard_pbo": None,
-}
+PBO_METHODS: dict[str, str | None] = {**{name: name for name in METHODS}, "standard_pbo": None}
 #: A ride closer than this (unit cube, Euclidean) to an earlier one repeats it.
 REPEAT_DISTANCE = 1e-3
 #: A coordinate within this share of the box width from a bound lies on a face.

@@ -155,10 +155,11 @@ def build_setup(
 def passenger_fingerprint(setup: StudySetup) -> dict[str, object]:
     r"""What identifies the passenger a study's runs meet, whatever the noise.
 
-    Two caches whose banks solved the grid's laps differently (another machine's solver
-    build can end in other local optima of the planner) give one ride two utilities:
-    their runs are not comparable. The fingerprint holds the passenger's style, the
-    track, its best achievable utility and a hash of its grid utilities.
+    Two caches built on different machines gave one ride two utilities (every shared
+    ride of three passengers differed; whether the driver model or the laps moved was
+    not established): their runs are not comparable. The fingerprint holds the
+    passenger's style, the track, its best achievable utility and a hash of its grid
+    utilities, so it catches either.
 
     Args:
         setup: A study setup.
