@@ -42,10 +42,10 @@ import numpy as np
 from tqdm import tqdm
 
 from botorch_pkpbo.prior_data import grid
-from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Track
-from planner.bank import PlannerConfig, TrajectoryBank
-from planner.ocp import LapOCP
-from planner.solver import NLPSolver
+from planner import DEFAULT_THETA_BOUNDS, LapPlanner, PlannerSettings, Track
+from planner.bank import TrajectoryBank
+from planner.ocp.lap_ocp import LapOCP
+from planner.ocp.solver import NLPSolver
 
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_planner.json"
 
@@ -95,7 +95,9 @@ def _lap_solvers(track: Track, step_m: float) -> dict[str, tuple[LapOCP, NLPSolv
         builds = []
         for _ in range(3):
             start = time.perf_counter()
-            planner = LapPlanner(track, step_m, derivatives=derivatives, linear_solver=linear_solver)
+            planner = LapPlanner(
+                track, PlannerSettings(step_m=step_m, derivatives=derivatives, linear_solver=linear_solver)
+            )
             builds.append(time.perf_counter() - start)
         solvers[name] = (planner.lap_ocp, planner.lap_solver, statistics.median(builds))
     return solvers
@@ -137,7 +139,7 @@ def cold_against_previous(track: Track, step_m: float, thetas: np.ndarray) -> di
 
 
 #: The previous release's warm start (one barrier for every distance), measured beside
-#: the distance-scaled one of :data:`planner.solver.WARM_BARRIERS`.
+#: the distance-scaled one of :data:`planner.ocp.solver.WARM_BARRIERS`.
 PREVIOUS_WARM_BARRIER = (1e-4, 1e-6)
 #: Distances of ``warm_by_distance``, in grid steps along one coordinate.
 WARM_FRACTIONS = (0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 1.0)
@@ -204,7 +206,7 @@ CLOSED_LOOPS = {"ipopt": ("ipopt", "auto"), "fatrop": ("fatrop", "auto"), "fatro
 def closed_loops(track: Track, step_m: float, thetas: np.ndarray) -> dict:
     out = {}
     for name, (solver, derivatives) in CLOSED_LOOPS.items():
-        planner = LapPlanner(track, step_m, solver=solver, derivatives=derivatives)
+        planner = LapPlanner(track, PlannerSettings(step_m=step_m, solver=solver, derivatives=derivatives))
         planner.closed_loop(thetas[0], allow_failure=True)  # builds the window solver
         times, failures, fallbacks = [], 0, 0
         for theta in tqdm(thetas, desc=f"closed loop ({name})"):
@@ -228,7 +230,7 @@ def closed_loops(track: Track, step_m: float, thetas: np.ndarray) -> dict:
 
 def bank_throughput(track: Track, step_m: float, thetas: np.ndarray, workers: int) -> dict:
     with tempfile.TemporaryDirectory() as folder:
-        bank = TrajectoryBank(PlannerConfig(track, step_m), folder)
+        bank = TrajectoryBank(track, PlannerSettings(step_m=step_m), folder)
         start = time.perf_counter()
         summary = bank.build(thetas, workers=workers)
         elapsed = time.perf_counter() - start
@@ -242,7 +244,7 @@ def bank_throughput(track: Track, step_m: float, thetas: np.ndarray, workers: in
 
 
 def bank_warm_chains(track: Track, step_m: float, lines: int, repeats: int = 2, seed: int = 4) -> dict:
-    r"""Cold against warm-chained banks (:attr:`PlannerConfig.warm_start`) on ``lines``
+    r"""Cold against warm-chained banks (:attr:`PlannerSettings.warm_start`) on ``lines``
     random lines of the 5^5 grid along the last weight, 2 workers, built alternately
     ``repeats`` times each from empty folders: medians, their ratio, lap-time agreement."""
     levels = np.linspace(DEFAULT_THETA_BOUNDS[0, 0], DEFAULT_THETA_BOUNDS[1, 0], 5)
@@ -253,7 +255,7 @@ def bank_warm_chains(track: Track, step_m: float, lines: int, repeats: int = 2, 
     for _ in range(repeats):
         for warm in (False, True):
             with tempfile.TemporaryDirectory() as folder:
-                bank = TrajectoryBank(PlannerConfig(track, step_m, warm_start=warm), folder)
+                bank = TrajectoryBank(track, PlannerSettings(step_m=step_m, warm_start=warm), folder)
                 start = time.perf_counter()
                 summary = bank.build(thetas, workers=2)
                 walls[warm].append(time.perf_counter() - start)
@@ -285,7 +287,7 @@ def main() -> None:
     parser.add_argument("--output", type=Path, default=RESULTS)
     args = parser.parse_args()
     track = Track.handling_course()
-    planner = LapPlanner(track, args.step)
+    planner = LapPlanner(track, PlannerSettings(step_m=args.step))
     thetas = box_thetas(args.random)
     result = {
         "settings": {

@@ -27,11 +27,11 @@ import numpy as np
 import torch
 
 from botorch_pkpbo.prior_data import build_prior, grid
-from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Track
-from planner.bank import PlannerConfig, TrajectoryBank
-from planner.decision_makers import VirtualDecisionMaker
-from planner.demonstrations import synthetic_laps
-from planner.driver_model import DriverModel
+from planner import DEFAULT_THETA_BOUNDS, LapPlanner, PlannerSettings, Track
+from planner.bank import TrajectoryBank
+from planner.drivers.decision_makers import VirtualDecisionMaker
+from planner.drivers.demonstrations import synthetic_laps
+from planner.drivers.driver_model import DriverModel
 
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_prior.json"
 
@@ -48,7 +48,7 @@ def timed(fn, repeats: int) -> tuple[float, object]:
 def full_prior(track: Track, model: DriverModel, points_per_dim: int, workers: int) -> dict:
     with tempfile.TemporaryDirectory() as folder:
         start = time.perf_counter()
-        bank = TrajectoryBank(PlannerConfig(track, 5.0), folder)
+        bank = TrajectoryBank(track, PlannerSettings(step_m=5.0), folder)
         bank.build(grid(DEFAULT_THETA_BOUNDS, points_per_dim), workers=workers)
         bank_s = time.perf_counter() - start
         prior = build_prior(VirtualDecisionMaker(model, bank.trajectory), DEFAULT_THETA_BOUNDS, points_per_dim)
@@ -74,7 +74,7 @@ def main() -> None:
     track = Track.handling_course()
     laps = synthetic_laps(track)
     fit_s, model = timed(lambda: DriverModel.fit(laps), args.repeats)
-    lap = LapPlanner(track, 5.0).solve(np.array([-1.0, -2.0, 0.0, -1.0, -2.0]))
+    lap = LapPlanner(track, PlannerSettings(step_m=5.0)).solve(np.array([-1.0, -2.0, 0.0, -1.0, -2.0]))
     s, v = lap.df.s.to_numpy(), lap.df.v.to_numpy()
     ll_s, _ = timed(lambda: model.log_likelihood(s, v), 50)
     result = {

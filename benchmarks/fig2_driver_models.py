@@ -21,9 +21,9 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from planner import Track  # noqa: E402
-from planner.demonstrations import STYLES, synthetic_laps  # noqa: E402
-from planner.driver_model import DriverModel  # noqa: E402
-from planner.plotting import track_map  # noqa: E402
+from planner.drivers.demonstrations import STYLES, synthetic_laps  # noqa: E402
+from planner.drivers.driver_model import DriverModel  # noqa: E402
+from planner.ocp.plotting import track_map  # noqa: E402
 
 OUTPUT = Path(__file__).resolve().parents[1] / "docs" / "figures"
 

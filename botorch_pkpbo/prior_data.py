@@ -225,7 +225,7 @@ def build_prior(
     r"""Grid, utilities and selected comparisons of a virtual decision maker.
 
     Args:
-        decision_maker: Scores thetas (e.g. ``planner.decision_makers.VirtualDecisionMaker``,
+        decision_maker: Scores thetas (e.g. ``planner.drivers.decision_makers.VirtualDecisionMaker``,
             whose trajectories typically come from a bank built over the same grid).
         bounds: ``2 x d`` box of theta.
         points_per_dim: Grid points per dimension.

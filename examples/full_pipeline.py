@@ -4,7 +4,7 @@ The full pipeline, laps to learned theta
 
 The full pipeline: laps -> driver model -> virtual DM -> prior -> PK-PBO.
 
-1. Demonstration laps (here the synthetic ones; use ``planner.laps.load_laps``
+1. Demonstration laps (here the synthetic ones; use ``planner.drivers.laps.load_laps``
    for recordings).
 2. A heteroscedastic GP driver model of four styles (the virtual DM's) and one of the
    fifth (the simulated passenger's).
@@ -28,8 +28,8 @@ import numpy as np
 from botorch_pkpbo import PBOLoop, PBOSettings
 from pkpbo import PlannerSpec, ThetaSpace, demonstration_laps, grid_bank, prior_from_laps
 from planner import DEFAULT_THETA_BOUNDS
-from planner.decision_makers import SimulatedPassenger
-from planner.driver_model import DriverModel
+from planner.drivers.decision_makers import SimulatedPassenger
+from planner.drivers.driver_model import DriverModel
 
 
 def main() -> None:

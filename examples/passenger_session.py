@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from botorch_pkpbo.session import PreferenceSession
-from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Track
-from planner.decision_makers import SimulatedPassenger
-from planner.demonstrations import synthetic_laps
-from planner.driver_model import DriverModel
+from planner import DEFAULT_THETA_BOUNDS, LapPlanner, PlannerSettings, Track
+from planner.drivers.decision_makers import SimulatedPassenger
+from planner.drivers.demonstrations import synthetic_laps
+from planner.drivers.driver_model import DriverModel
 
 
 def main() -> None:
@@ -35,7 +35,7 @@ def main() -> None:
     warnings.filterwarnings("ignore", module="linear_operator")
     step_m, answers = (10.0, 2) if args.fast else (5.0, 6)
     track = Track.handling_course()
-    planner = LapPlanner(track, step_m=step_m)
+    planner = LapPlanner(track, PlannerSettings(step_m=step_m))
     passenger = SimulatedPassenger(DriverModel.fit(synthetic_laps(track, styles=["brisk"])), planner.solve)
 
     folder = Path(tempfile.mkdtemp())

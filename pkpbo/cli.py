@@ -22,7 +22,7 @@ def user_errors() -> tuple[type[BaseException], ...]:
     from botorch_pkpbo.session import SessionError
     from botorch_pkpbo.settings import SettingsError
     from planner import PlannerError, TrackError
-    from planner.laps import LapDataError
+    from planner.drivers.laps import LapDataError
 
     return (
         SessionError,
@@ -177,9 +177,9 @@ def _answer_simulated(args) -> int:
 
 def _simulated_answer(session, style: str) -> str:
     from pkpbo.rides import session_planner
-    from planner.decision_makers import SimulatedPassenger
-    from planner.demonstrations import STYLES, synthetic_laps
-    from planner.driver_model import DriverModel
+    from planner.drivers.decision_makers import SimulatedPassenger
+    from planner.drivers.demonstrations import STYLES, synthetic_laps
+    from planner.drivers.driver_model import DriverModel
 
     if style not in STYLES:
         raise UserError(f"unknown style {style!r}; choose from {', '.join(STYLES)}.")

@@ -9,10 +9,9 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import math
 from collections.abc import Iterator, Sequence
 from concurrent.futures import Executor
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,12 +21,12 @@ import pandas as pd
 
 from botorch_pkpbo.prior_data import PriorData, build_prior, grid
 from pkpbo.defaults import DEFAULT_CACHE, MissingExtraError, require_extra  # noqa: F401 (the first two re-exported)
-from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Track
-from planner.bank import PlannerConfig, TrajectoryBank
-from planner.decision_makers import VirtualDecisionMaker
-from planner.demonstrations import STYLES, synthetic_laps
-from planner.driver_model import DriverModel
-from planner.laps import load_laps
+from planner import DEFAULT_THETA_BOUNDS, LapPlanner, PlannerSettings, Track
+from planner.bank import TrajectoryBank
+from planner.drivers.decision_makers import VirtualDecisionMaker
+from planner.drivers.demonstrations import STYLES, synthetic_laps
+from planner.drivers.driver_model import DriverModel
+from planner.drivers.laps import load_laps
 
 Array = npt.NDArray[np.float64]
 logger = logging.getLogger(__name__)
@@ -40,44 +39,52 @@ def load_track(path: str | Path | None) -> Track:
 
 @dataclass(frozen=True)
 class PlannerSpec:
-    r"""A planner configuration a person can write down: track file and step.
+    r"""Where the track is and how laps are planned on it, as a person writes it down.
 
-    Stored with sessions (``asdict``) and embedded in study configurations.
+    Stored with sessions (:meth:`asdict`) and embedded in study configurations.
 
     Attributes:
         track: Centreline CSV (absolute path), ``None`` for the built-in course.
-        step_m: Planner step (m).
+        settings: The planner's settings (:class:`~planner.settings.PlannerSettings`).
     """
 
     track: str | None = None
-    step_m: float = 5.0
+    settings: PlannerSettings = PlannerSettings()
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.step_m, (int, float)) and math.isfinite(self.step_m) and self.step_m > 0):
-            raise ValueError(f"the planner step must be a positive number of metres, got {self.step_m!r}.")
+        if not isinstance(self.settings, PlannerSettings):
+            raise TypeError(f"settings must be a PlannerSettings, got {type(self.settings).__name__}.")
 
     @classmethod
     def from_user(cls, track: str | Path | None, step_m: float) -> PlannerSpec:
         r"""Resolve the track path and check that the track loads."""
-        spec = cls(None if track is None else str(Path(track).resolve()), float(step_m))
+        spec = cls(None if track is None else str(Path(track).resolve()), PlannerSettings(step_m=float(step_m)))
         spec.load_track()
         return spec
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> PlannerSpec:
+        r"""The inverse of :meth:`asdict`; also reads the ``{"track", "step_m"}`` of older sessions."""
+        if "settings" in values:
+            return cls(values.get("track"), PlannerSettings.from_dict(values["settings"]))
+        return cls(values.get("track"), PlannerSettings(step_m=values.get("step_m", PlannerSettings.step_m)))
+
+    @property
+    def step_m(self) -> float:
+        r"""The planner step (m)."""
+        return self.settings.step_m
 
     def load_track(self) -> Track:
         r"""The track."""
         return load_track(self.track)
 
-    def config(self, track: Track | None = None) -> PlannerConfig:
-        r"""The planner package's (picklable) configuration."""
-        return PlannerConfig(track or self.load_track(), self.step_m)
-
     def planner(self, track: Track | None = None) -> LapPlanner:
         r"""A :class:`~planner.LapPlanner` for this specification."""
-        return self.config(track).planner()
+        return LapPlanner(track or self.load_track(), self.settings)
 
     def asdict(self) -> dict[str, Any]:
         r"""JSON-serializable fields."""
-        return asdict(self)
+        return {"track": self.track, "settings": self.settings.asdict()}
 
 
 class ThetaSpace:
@@ -142,12 +149,13 @@ def grid_bank(
     r"""Build (or resume) the trajectory bank over the grid of the free dimensions.
 
     ``warm_start`` solves the grid's lines as warm-start chains, into a bank of its own
-    (:attr:`planner.bank.PlannerConfig.warm_start`).
+    (:attr:`planner.settings.PlannerSettings.warm_start`).
 
     Returns:
         ``(bank, points)``: the bank and the ``N x d_free`` grid points.
     """
-    bank = TrajectoryBank(replace(spec.config(track), warm_start=warm_start), cache / "bank")
+    settings = spec.settings.replace(warm_start=warm_start)
+    bank = TrajectoryBank(track or spec.load_track(), settings, cache / "bank")
     points = grid(space.bounds, points_per_dim)
     bank.build(np.array([space.full(p) for p in points]), executor=executor, workers=workers)
     return bank, points

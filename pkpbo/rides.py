@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 from botorch_pkpbo.session import PreferenceSession, SessionError  # noqa: E402
 from pkpbo.pipeline import PlannerSpec  # noqa: E402
 from planner import LapPlanner, Limits, Track, Trajectory  # noqa: E402
-from planner.plotting import gg_diagram, track_map, velocity_profile  # noqa: E402
+from planner.ocp.plotting import gg_diagram, track_map, velocity_profile  # noqa: E402
 
 G = 9.81  # m/s^2 per g
 #: Typical (time-weighted RMS) total acceleration in g up to which a ride reads as
@@ -31,7 +31,7 @@ def session_planner(session: PreferenceSession) -> tuple[Track, LapPlanner]:
     r"""The track and the planner of a session's rides (its stored ``PlannerSpec``)."""
     meta = session.config["metadata"]
     # sessions made before the planner spec was nested stored its fields flat
-    spec = PlannerSpec(**meta.get("planner", {k: meta[k] for k in ("track", "step_m") if k in meta}))
+    spec = PlannerSpec.from_dict(meta.get("planner", {k: meta[k] for k in ("track", "step_m") if k in meta}))
     track = spec.load_track()
     return track, spec.planner(track)
 

@@ -1,9 +1,10 @@
 r"""The CasADi spatial-domain MPC trajectory planner: the black box ``theta -> Trajectory``."""
 
-from planner.limits import DEFAULT_THETA_BOUNDS, FEATURE_NAMES, Limits
-from planner.simulate import LapPlanner
+from planner.ocp.lap_planner import LapPlanner
+from planner.ocp.limits import DEFAULT_THETA_BOUNDS, FEATURE_NAMES, Limits
+from planner.ocp.trajectory import PlannerError, Trajectory
+from planner.settings import PlannerSettings, PlannerSettingsError
 from planner.track import Track, TrackError, VehicleFootprint
-from planner.trajectory import PlannerError, Trajectory
 
 __all__ = [
     "DEFAULT_THETA_BOUNDS",
@@ -11,6 +12,8 @@ __all__ = [
     "LapPlanner",
     "Limits",
     "PlannerError",
+    "PlannerSettings",
+    "PlannerSettingsError",
     "Track",
     "TrackError",
     "Trajectory",

@@ -4,7 +4,9 @@ Every ``theta`` is solved in a worker process through any
 :class:`concurrent.futures.Executor` (a local process pool by default, or a
 ``dask.distributed`` cluster through ``Client.get_executor()``). Each result is
 written as its own Parquet file (a failure as a small JSON record) under a folder
-keyed by the planner's configuration (track, step, limits, solver, warm starts),
+keyed by the track and every planner setting that changes a lap
+(:meth:`~planner.settings.PlannerSettings.lap_key`: step, limits, the derivatives and
+factorization "auto" resolved to on this machine, warm starts),
 named by a hash of ``theta``. A build that is interrupted resumes without recomputing
 finished thetas; a failed solve is recorded, never fatal. With warm starts, a grid's
 lines along the last weight are solved as chains, each lap warm-started from the one
@@ -32,10 +34,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from tqdm.auto import tqdm
 
-from planner.limits import Limits
-from planner.simulate import LapPlanner
+from planner.ocp.lap_planner import LapPlanner
+from planner.ocp.trajectory import Trajectory
+from planner.settings import PlannerSettings
 from planner.track import Track
-from planner.trajectory import Trajectory
 
 Array = npt.NDArray[np.float64]
 _PLANNERS: dict[str, LapPlanner] = {}
@@ -70,26 +72,15 @@ class BankInfrastructureError(RuntimeError):
 
 
 @dataclass(frozen=True)
-class PlannerConfig:
-    r"""What a worker needs to build its own :class:`LapPlanner` (picklable)."""
+class LapSpec:
+    r"""What a worker needs to build its own :class:`LapPlanner` (picklable): a track and
+    the planner settings resolved on the machine that keys the bank."""
 
     track: Track
-    step_m: float = 5.0
-    limits: Limits = Limits()
-    solver: str = "ipopt"
-    #: Solve a grid's lines as warm-start chains (:func:`warm_chains`); such a bank has
-    #: its own folder, as its laps differ from cold ones (lap times by about 1e-5, more
-    #: where a warm start ends in another local optimum: ``docs/pipeline.rst``).
-    warm_start: bool = False
-
-    def key(self) -> str:
-        text = f"{self.track.cache_key()}|{self.step_m!r}|{self.limits!r}|{self.solver}"
-        if self.warm_start:  # appended, so that the keys of cold banks stay as they were
-            text += "|warm-chains"
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
+    settings: PlannerSettings
 
     def planner(self) -> LapPlanner:
-        return LapPlanner(self.track, self.step_m, self.limits, self.solver)
+        return LapPlanner(self.track, self.settings)
 
 
 def theta_key(theta: Array) -> str:
@@ -117,16 +108,16 @@ def worker_context() -> multiprocessing.context.BaseContext:
     return context
 
 
-def _worker_planner(config: PlannerConfig) -> LapPlanner:
-    key = config.key()
+def _worker_planner(spec: LapSpec) -> LapPlanner:
+    key = spec.settings.lap_key(spec.track)
     if key not in _PLANNERS:
-        _PLANNERS[key] = config.planner()
+        _PLANNERS[key] = spec.planner()
     return _PLANNERS[key]
 
 
-def solve_in_worker(config: PlannerConfig, theta: Array) -> Trajectory:
+def solve_in_worker(spec: LapSpec, theta: Array) -> Trajectory:
     r"""Solve one ``theta`` with the worker process's planner (built once per process)."""
-    return _worker_planner(config).solve(theta, allow_failure=True)
+    return _worker_planner(spec).solve(theta, allow_failure=True)
 
 
 def warm_chains(thetas: Array) -> list[Array]:
@@ -147,14 +138,14 @@ def warm_chains(thetas: Array) -> list[Array]:
     return [np.array(sorted(line, key=lambda theta: theta[-1])) for line in lines.values()]
 
 
-def solve_chain_in_worker(config: PlannerConfig, chain: Array) -> list[Trajectory | Exception]:
+def solve_chain_in_worker(spec: LapSpec, chain: Array) -> list[Trajectory | Exception]:
     r"""Solve a chain of thetas, each warm-started from the lap before it (the first, and
     any after a failure, cold), with the worker process's planner.
 
     Returns:
         Per theta its lap (without its solver solution) or the exception its solve raised.
     """
-    planner, previous = _worker_planner(config), None
+    planner, previous = _worker_planner(spec), None
     outcomes: list[Trajectory | Exception] = []
     for theta in chain:
         try:
@@ -169,20 +160,27 @@ def solve_chain_in_worker(config: PlannerConfig, chain: Array) -> list[Trajector
 
 
 class TrajectoryBank:
-    r"""Solved laps for a planner configuration, stored under ``cache_dir``.
+    r"""Solved laps of one track and planner settings, stored under ``cache_dir``.
+
+    The settings are resolved on this machine (:meth:`PlannerSettings.resolved`): laps
+    solved with other derivatives or another factorization get another folder, never
+    one folder of mixed laps.
 
     Args:
-        config: The planner configuration.
+        track: The track.
+        settings: The planner settings (``"auto"`` choices resolved here).
         cache_dir: Root folder of the cache.
 
     Example:
-        >>> bank = TrajectoryBank(PlannerConfig(Track.handling_course()), "cache/bank")
+        >>> bank = TrajectoryBank(Track.handling_course(), PlannerSettings(), "cache/bank")
         >>> summary = bank.build(thetas, workers=2)  # doctest: +SKIP
     """
 
-    def __init__(self, config: PlannerConfig, cache_dir: str | Path) -> None:
-        self.config = config
-        self.folder = Path(cache_dir) / config.key()
+    def __init__(self, track: Track, settings: PlannerSettings, cache_dir: str | Path) -> None:
+        self.track, self.settings = track, settings.resolved(track)
+        self.spec = LapSpec(track, self.settings)
+        self.key = self.settings.lap_key(track)
+        self.folder = Path(cache_dir) / self.key
         self.folder.mkdir(parents=True, exist_ok=True)
 
     def _paths(self, theta: Array) -> tuple[Path, Path]:
@@ -203,7 +201,7 @@ class TrajectoryBank:
     ) -> pd.DataFrame:
         r"""Solve every ``theta`` not yet stored and return the summary of all.
 
-        Each theta is solved cold, or with :attr:`PlannerConfig.warm_start` the thetas
+        Each theta is solved cold, or with :attr:`PlannerSettings.warm_start` the thetas
         are solved as :func:`warm_chains`, one chain per task.
 
         Args:
@@ -228,7 +226,7 @@ class TrajectoryBank:
                 else ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=worker_context())
             )
             try:
-                futures = {pool.submit(function, self.config, argument): argument for function, argument in tasks}
+                futures = {pool.submit(function, self.spec, argument): argument for function, argument in tasks}
                 bar = tqdm(
                     total=len(unique), initial=sum(stored), disable=not progress, desc="trajectory bank", unit="theta"
                 )
@@ -242,10 +240,10 @@ class TrajectoryBank:
 
     def _tasks(self, thetas: list[Array], stored: list[bool]) -> list[tuple]:
         r"""``(function, argument)`` for the workers: each theta not yet stored, or with
-        :attr:`PlannerConfig.warm_start` each chain with a theta not yet stored, solved
+        :attr:`PlannerSettings.warm_start` each chain with a theta not yet stored, solved
         whole (the stored ones again too), so that its laps do not depend on where an
         earlier build was interrupted."""
-        if not self.config.warm_start:
+        if not self.settings.warm_start:
             return [(solve_in_worker, theta) for theta, done in zip(thetas, stored) if not done]
         pending = {theta_key(theta) for theta, done in zip(thetas, stored) if not done}
         return [
@@ -299,7 +297,7 @@ class TrajectoryBank:
         if not self.is_done(theta):
             future: Future = Future()
             try:
-                future.set_result(solve_in_worker(self.config, theta))
+                future.set_result(solve_in_worker(self.spec, theta))
             except Exception as exc:  # stored as a failure, like a crashed worker
                 future.set_exception(exc)
             self._store(theta, future)

@@ -112,12 +112,6 @@ class Track:
         psi = np.arctan2(np.gradient(self.y), np.gradient(self.x))
         return np.arctan2(self._periodic(np.sin(psi), s), self._periodic(np.cos(psi), s))
 
-    @property
-    def turning_number(self) -> int:
-        r"""Net turns of the closed path (+1 counter-clockwise, -1 clockwise)."""
-        step = self.length_m / self.s.size
-        return int(round(float(np.sum(self.kappa)) * step / (2 * np.pi)))
-
     def xy(self, s: npt.ArrayLike, d: npt.ArrayLike = 0.0) -> tuple[Array, Array]:
         r"""Cartesian position of the point at arc length ``s`` and offset ``d``."""
         psi = self.heading(s)

@@ -1,7 +1,7 @@
 r"""The scorecard: every leave-one-out passenger and the misleading prior, noise-free and noisy.
 
 Cases (each with ``noise`` ``none`` and ``noisy``, see
-:func:`planner.decision_makers.calibrated_noise_std`):
+:func:`planner.drivers.decision_makers.calibrated_noise_std`):
 
 * ``loo``: each of the five synthetic styles as the passenger, the virtual DM's driver
   model from the other four;

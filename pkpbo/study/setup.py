@@ -22,11 +22,11 @@ from scipy.optimize import minimize
 from botorch_pkpbo.prior_data import PriorData, select_pairs
 from botorch_pkpbo.settings import PBOSettings
 from pkpbo.pipeline import DEFAULT_CACHE, PlannerSpec, ThetaSpace, check_styles, grid_bank, virtual_decision_maker
-from planner import Track
+from planner import PlannerSettings, Track
 from planner.bank import TrajectoryBank, temporary_beside
-from planner.decision_makers import SimulatedPassenger, VirtualDecisionMaker, calibrated_noise_std
-from planner.demonstrations import synthetic_laps
-from planner.driver_model import DriverModel
+from planner.drivers.decision_makers import SimulatedPassenger, VirtualDecisionMaker, calibrated_noise_std
+from planner.drivers.demonstrations import synthetic_laps
+from planner.drivers.driver_model import DriverModel
 
 Array = npt.NDArray[np.float64]
 NOISE_LEVELS = ("none", "noisy")
@@ -61,7 +61,7 @@ class StudyConfig:
     @property
     def planner_spec(self) -> PlannerSpec:
         r"""The planner configuration of the study."""
-        return PlannerSpec(self.track, self.step_m)
+        return PlannerSpec(self.track, PlannerSettings(step_m=self.step_m))
 
     def pbo_settings(self, trial: int, preset: str, **overrides: object) -> PBOSettings:
         r"""The loop settings of one trial of a named method (``overrides``: PBOSettings fields)."""
@@ -124,7 +124,8 @@ def build_setup(
     bank, points = grid_bank(spec, space, config.points_per_dim, cache, workers=workers, executor=executor, track=track)
     probe = virtual_decision_maker(passenger_model, bank, space)
     fn = probe.trajectory_fn
-    grid_key = config.key("track", "step_m", "points_per_dim", "free_dims", "fixed_theta", "seed")
+    # the bank's key too: utilities of laps solved with other planner choices are kept apart
+    grid_key = config.key("track", "step_m", "points_per_dim", "free_dims", "fixed_theta", "seed") + "-" + bank.key
     grid_u = cached_utilities(probe, points, cache / f"grid_u-{config.passenger_style}-{grid_key}.npy")
     worst = float(np.min(grid_u[np.isfinite(grid_u)]))
     if config.noise not in NOISE_LEVELS:
@@ -144,7 +145,7 @@ def build_setup(
     n_pairs = 3 ** len(space.free)
     prior = PriorData.from_pairs(points, dm_u, select_pairs(dm_u, n_pairs, config.pair_strategy))
     best = best_achievable_utility(
-        config, space, points, np.where(np.isfinite(grid_u), grid_u, worst), passenger, cache
+        config, space, points, np.where(np.isfinite(grid_u), grid_u, worst), passenger, cache, bank.key
     )
     threshold = best - float(np.median(grid_u))  # regret of the median grid (random-like) theta
     return StudySetup(
@@ -196,6 +197,7 @@ def best_achievable_utility(
     utilities: Array,
     passenger: VirtualDecisionMaker,
     cache: Path,
+    lap_key: str,
 ) -> float:
     r"""Max of the passenger's utility over the box, searched once per passenger and track.
 
@@ -204,7 +206,8 @@ def best_achievable_utility(
     the best point found with a small simplex (a restart, so a simplex that collapsed
     early does not end the search). It depends on the passenger, the track, the planner
     and the grid only, never on the noise, the virtual DM or any run, so every case of
-    a study measures regret on the same scale. Cached as JSON (value and ``theta``).
+    a study measures regret on the same scale. Cached as JSON (value and ``theta``), under the
+    bank's ``lap_key`` too.
     A run that finds a better ride makes the study fail (:func:`report.add_regret`).
     """
     key = config.key(
@@ -218,7 +221,7 @@ def best_achievable_utility(
         "refine_evaluations",
         "seed",
     )
-    path = cache / f"best_utility-{OPTIMUM_SEARCH}-{key}.json"
+    path = cache / f"best_utility-{OPTIMUM_SEARCH}-{key}-{lap_key}.json"
     if path.exists():
         return float(json.loads(path.read_text())["best_utility"])
     theta, best = search_optimum(passenger, space, points, utilities, config.refine_starts, config.refine_evaluations)

@@ -32,7 +32,7 @@ from botorch_pkpbo.loop import WINNERS
 from botorch_pkpbo.session import AnswerError, AnswerRecorder, PreferenceSession, SessionError
 from pkpbo.rides import export_files, ride_profile, ride_summary, session_planner, zip_files
 from planner import PlannerError
-from planner.limits import FEATURE_NAMES
+from planner.ocp.limits import FEATURE_NAMES
 
 T = TypeVar("T")
 RIDES = ("a", "b")

@@ -6,8 +6,7 @@ import pandas as pd
 import pytest
 
 from pkpbo.cli import command_paths, main
-from planner import Track
-from planner.bank import PlannerConfig
+from planner import PlannerSettings, Track
 
 
 @pytest.fixture(scope="module")
@@ -153,7 +152,7 @@ def test_bank_build_with_warm_starts_has_a_bank_of_its_own(tmp_path, capsys):
     folders = list((tmp_path / "bank").iterdir())
     assert len(folders) == 1 and len(list(folders[0].glob("*.parquet"))) == 32
     assert folders[0].name in warm
-    assert folders[0].name == PlannerConfig(Track.handling_course(), 10.0, warm_start=True).key()
+    assert folders[0].name == PlannerSettings(step_m=10.0, warm_start=True).lap_key(Track.handling_course())
 
 
 def test_missing_extra_names_it(monkeypatch):

@@ -1,4 +1,3 @@
-import dataclasses
 import json
 from concurrent.futures import Future, ThreadPoolExecutor
 
@@ -6,15 +5,19 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from planner import Limits, Track
-from planner.bank import PlannerConfig, TrajectoryBank, solve_chain_in_worker, solve_in_worker, theta_key, warm_chains
+from planner import Limits, PlannerSettings, Track
+from planner.bank import LapSpec, TrajectoryBank, solve_chain_in_worker, solve_in_worker, theta_key, warm_chains
 
 THETAS = np.array([[-2.0, -2.0, -1.0, -2.0, -2.0], [-1.0, -1.0, 0.0, -1.0, -1.0], [0.0, 0.0, 0.0, 0.0, 0.0]])
 
 
 @pytest.fixture(scope="module")
 def config():
-    return PlannerConfig(Track.handling_course(), step_m=10.0)
+    return LapSpec(Track.handling_course(), PlannerSettings(step_m=10.0))
+
+
+def bank_of(spec: LapSpec, folder) -> TrajectoryBank:
+    return TrajectoryBank(spec.track, spec.settings, folder)
 
 
 class CountingExecutor(ThreadPoolExecutor):
@@ -30,7 +33,7 @@ class CountingExecutor(ThreadPoolExecutor):
 
 
 def test_build_stores_and_resumes(config, tmp_path):
-    bank = TrajectoryBank(config, tmp_path)
+    bank = bank_of(config, tmp_path)
     first = CountingExecutor()
     summary = bank.build(THETAS[:2], executor=first, progress=False)
     assert summary.success.all() and len(first.submitted) == 2
@@ -45,8 +48,9 @@ def test_build_stores_and_resumes(config, tmp_path):
 
 
 def test_failures_are_recorded_not_fatal(tmp_path):
-    config = PlannerConfig(Track.handling_course(), step_m=10.0, limits=Limits(kappa_max=0.01))
-    bank = TrajectoryBank(config, tmp_path)
+    bank = TrajectoryBank(
+        Track.handling_course(), PlannerSettings(step_m=10.0, limits=Limits(kappa_max=0.01)), tmp_path
+    )
     summary = bank.build(THETAS[:1], executor=ThreadPoolExecutor(1), progress=False)
     assert not summary.success.any() and summary.status.iloc[0] != "not solved"
     assert bank.load(THETAS[0]) is None
@@ -55,7 +59,7 @@ def test_failures_are_recorded_not_fatal(tmp_path):
 
 
 def test_worker_exception_is_recorded(config, tmp_path):
-    bank = TrajectoryBank(config, tmp_path)
+    bank = bank_of(config, tmp_path)
     future = Future()
     future.set_exception(RuntimeError("worker died"))
     bank._store(THETAS[2], future)
@@ -65,17 +69,34 @@ def test_worker_exception_is_recorded(config, tmp_path):
 
 def test_unknown_theta_raises(config, tmp_path):
     with pytest.raises(KeyError, match="not in the bank"):
-        TrajectoryBank(config, tmp_path).load(THETAS[0])
+        bank_of(config, tmp_path).load(THETAS[0])
 
 
-def test_cache_key_depends_on_configuration(config):
-    other = PlannerConfig(config.track, step_m=5.0)
-    assert config.key() != other.key()
+def test_cache_key_depends_on_what_changes_a_lap(config, tmp_path):
+    track, settings = config.track, config.settings
+    assert settings.lap_key(track) != settings.replace(step_m=5.0).lap_key(track)
+    assert settings.lap_key(track) != settings.replace(limits=Limits(v_max=20.0)).lap_key(track)
     assert theta_key(np.zeros(5)) == theta_key(-np.zeros(5))
 
 
+def test_the_key_records_what_auto_resolved_to(config, tmp_path):
+    track, settings = config.track, config.settings
+    auto = bank_of(config, tmp_path)
+    assert "auto" not in (auto.settings.derivatives, auto.settings.linear_solver)
+    resolved = settings.replace(derivatives=auto.settings.derivatives, linear_solver=auto.settings.linear_solver)
+    assert TrajectoryBank(track, resolved, tmp_path).folder == auto.folder  # "auto" is what it resolved to
+    symbolic = TrajectoryBank(track, settings.replace(derivatives="symbolic"), tmp_path)
+    mumps = TrajectoryBank(track, settings.replace(linear_solver="mumps"), tmp_path)
+    assert len({auto.folder, symbolic.folder, mumps.folder}) == 3  # laps of other choices kept apart
+
+
+def test_the_horizon_solver_is_not_in_the_key(config):
+    track, settings = config.track, config.settings
+    assert settings.replace(solver="ipopt").lap_key(track) == settings.replace(solver="fatrop").lap_key(track)
+
+
 def test_default_process_pool(config, tmp_path):
-    summary = TrajectoryBank(config, tmp_path).build(THETAS[:2], workers=2, progress=False)
+    summary = bank_of(config, tmp_path).build(THETAS[:2], workers=2, progress=False)
     assert summary.success.all()
 
 
@@ -83,13 +104,13 @@ def test_dask_local_cluster(config, tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with distributed.Client(cluster) as client:
-            summary = TrajectoryBank(config, tmp_path).build(THETAS, executor=client.get_executor(), progress=False)
+            summary = bank_of(config, tmp_path).build(THETAS, executor=client.get_executor(), progress=False)
     assert summary.success.all()
     assert summary.lap_time_s.notna().all()
 
 
 def test_trajectory_solves_missing_thetas_once(config, tmp_path):
-    bank = TrajectoryBank(config, tmp_path)
+    bank = bank_of(config, tmp_path)
     first = bank.trajectory(THETAS[0])
     assert bank.is_done(THETAS[0]) and first.success
     second = bank.trajectory(THETAS[0])
@@ -107,7 +128,7 @@ def test_a_broken_pool_is_raised_and_never_cached(config, tmp_path):
             future.set_exception(BrokenProcessPool("a worker was killed"))
             return future
 
-    bank = TrajectoryBank(config, tmp_path)
+    bank = bank_of(config, tmp_path)
     with pytest.raises(BankInfrastructureError, match="nothing was recorded"):
         bank.build(THETAS[:2], executor=BrokenPool(1), progress=False)
     assert not any(bank.is_done(theta) for theta in THETAS[:2])  # a re-run retries them
@@ -128,10 +149,9 @@ def test_warm_chains_are_lines_along_the_last_weight():
 
 
 def test_a_warm_bank_has_the_cold_laps_and_its_own_folder(config, tmp_path):
-    warm_config = dataclasses.replace(config, warm_start=True)
-    assert warm_config.key() != config.key()
-    assert PlannerConfig(config.track, step_m=10.0).key() == config.key()  # cold keys as before
-    cold_bank, warm_bank = TrajectoryBank(config, tmp_path), TrajectoryBank(warm_config, tmp_path)
+    warm_config = LapSpec(config.track, config.settings.replace(warm_start=True))
+    assert warm_config.settings.lap_key(config.track) != config.settings.lap_key(config.track)
+    cold_bank, warm_bank = bank_of(config, tmp_path), bank_of(warm_config, tmp_path)
     thetas = np.vstack([LINE, LONE])
     cold_bank.build(thetas, executor=ThreadPoolExecutor(1), progress=False)
     executor = CountingExecutor()
@@ -147,7 +167,7 @@ def test_a_warm_bank_has_the_cold_laps_and_its_own_folder(config, tmp_path):
 
 
 def test_a_warm_bank_resumes_a_chain_with_the_same_laps(config, tmp_path):
-    bank = TrajectoryBank(dataclasses.replace(config, warm_start=True), tmp_path)
+    bank = bank_of(LapSpec(config.track, config.settings.replace(warm_start=True)), tmp_path)
     bank.build(LINE, executor=ThreadPoolExecutor(1), progress=False)
     middle = warm_chains(LINE)[0][1]
     before = bank.load(middle)

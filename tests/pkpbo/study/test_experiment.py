@@ -155,7 +155,7 @@ def test_noisy_study_passenger_is_calibrated(tiny_study):
     from dataclasses import replace
 
     from pkpbo.study.setup import build_setup
-    from planner.decision_makers import calibrated_noise_std
+    from planner.drivers.decision_makers import calibrated_noise_std
 
     _, cache, _ = tiny_study
     quiet = build_setup(TINY, workers=1, cache=cache)

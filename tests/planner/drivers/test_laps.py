@@ -2,7 +2,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from planner.laps import LapDataError, load_laps, resample_laps
+from planner.drivers.laps import LapDataError, load_laps, resample_laps
 
 
 def laps_table():

@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Limits, PlannerError, Track
+from planner import DEFAULT_THETA_BOUNDS, LapPlanner, Limits, PlannerError, PlannerSettings, Track
 
 STEP = 10.0
 CORNERS = np.array(list(itertools.product(*DEFAULT_THETA_BOUNDS.T)))
@@ -13,7 +13,7 @@ CORNERS = np.array(list(itertools.product(*DEFAULT_THETA_BOUNDS.T)))
 
 @pytest.fixture(scope="module")
 def planner():
-    return LapPlanner(Track.handling_course(), step_m=STEP)
+    return LapPlanner(Track.handling_course(), PlannerSettings(step_m=STEP))
 
 
 @pytest.fixture(scope="module")
@@ -41,13 +41,13 @@ def test_every_box_corner_solves_within_constraints(planner, corner_laps):
 
 def test_euler_lap_time_agrees_with_mean_speed_recount_at_5m_steps():
     # the planner's default step; at 10 m the discretization error alone reaches 1.6%
-    planner = LapPlanner(Track.handling_course(), step_m=5.0)
+    planner = LapPlanner(Track.handling_course(), PlannerSettings(step_m=5.0))
     deviation = [abs(lap.lap_time_s / lap.trapezoidal_lap_time() - 1) for lap in map(planner.solve, CORNERS)]
     assert max(deviation) < 0.01
 
 
 def test_recount_detects_a_speed_jump():
-    planner = LapPlanner(Track.handling_course(), step_m=STEP)
+    planner = LapPlanner(Track.handling_course(), PlannerSettings(step_m=STEP))
     lap = planner.solve(np.full(5, -1.0))
     honest = lap.lap_time_s / lap.trapezoidal_lap_time() - 1
     lap.df.loc[10, "v"] = 2.0  # slow at one node, back at speed at the next
@@ -88,7 +88,7 @@ def test_time_weight_dominates_when_comfort_is_cheap(corner_laps):
 
 
 def test_impossible_problem_raises_planner_error():
-    planner = LapPlanner(Track.handling_course(), step_m=STEP, limits=Limits(kappa_max=0.01))
+    planner = LapPlanner(Track.handling_course(), PlannerSettings(step_m=STEP, limits=Limits(kappa_max=0.01)))
     theta = np.full(5, -1.0)
     with pytest.raises(PlannerError, match="did not converge") as info:
         planner.solve(theta)
@@ -108,7 +108,7 @@ def test_bad_theta_raises(planner, theta, match):
 
 @pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
 def test_closed_loop_drives_a_feasible_lap_close_to_the_full_lap(solver):
-    planner = LapPlanner(Track.handling_course(), step_m=STEP, solver=solver)
+    planner = LapPlanner(Track.handling_course(), PlannerSettings(step_m=STEP, solver=solver))
     theta = np.array([-1.0, -2.0, 0.0, -1.0, -2.0])
     lap = planner.solve(theta)
     driven = planner.closed_loop(theta, horizon_m=200.0)
@@ -119,14 +119,14 @@ def test_closed_loop_drives_a_feasible_lap_close_to_the_full_lap(solver):
 
 def test_solvers_agree_on_the_closed_loop():
     track, theta = Track.handling_course(), np.array([-2.0, -1.0, -1.0, -2.0, -1.0])
-    laps = [LapPlanner(track, step_m=STEP, solver=s).closed_loop(theta) for s in ("ipopt", "fatrop")]
+    laps = [LapPlanner(track, PlannerSettings(step_m=STEP, solver=s)).closed_loop(theta) for s in ("ipopt", "fatrop")]
     np.testing.assert_allclose(laps[0].df.v, laps[1].df.v, atol=5e-3)  # FATROP's tol is 1e-5, Ipopt's 1e-7
     assert laps[1].lap_time_s == pytest.approx(laps[0].lap_time_s, rel=1e-4)
 
 
 def test_unknown_solver():
     with pytest.raises(ValueError, match="unknown solver"):
-        LapPlanner(Track.handling_course(), step_m=STEP, solver="snopt")
+        LapPlanner(Track.handling_course(), PlannerSettings(step_m=STEP, solver="snopt"))
 
 
 NEIGHBOURS = [
@@ -164,7 +164,7 @@ def test_a_near_warm_start_gives_the_cold_lap_in_fewer_iterations(planner, dista
 
 def test_bad_warm_starts_are_refused(planner, tmp_path):
     theta = np.array([-1.0, -1.0, -1.0, -2.0, -2.0])
-    other_step = LapPlanner(Track.handling_course(), step_m=STEP * 2).solve(theta)
+    other_step = LapPlanner(Track.handling_course(), PlannerSettings(step_m=STEP * 2)).solve(theta)
     with pytest.raises(ValueError, match="another problem"):
         planner.solve(theta, warm_start=other_step)
     angle = np.linspace(0, 2 * np.pi, 400, endpoint=False)
@@ -172,7 +172,7 @@ def test_bad_warm_starts_are_refused(planner, tmp_path):
         {"x_m": 120 * np.cos(angle), "y_m": 70 * np.sin(angle), "w_tr_right_m": 5.0, "w_tr_left_m": 5.0}
     )
     oval.to_csv(tmp_path / "oval.csv", index=False)
-    other_track = LapPlanner(Track.from_csv(tmp_path / "oval.csv"), step_m=STEP).solve(theta)
+    other_track = LapPlanner(Track.from_csv(tmp_path / "oval.csv"), PlannerSettings(step_m=STEP)).solve(theta)
     with pytest.raises(ValueError, match="another problem"):
         planner.solve(theta, warm_start=other_track)
     without = dataclasses.replace(planner.solve(theta), solution=None)

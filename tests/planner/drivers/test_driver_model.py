@@ -3,8 +3,8 @@ import pandas as pd
 import pytest
 from scipy.stats import multivariate_normal
 
-from planner.driver_model import DriverModel
-from planner.laps import LapDataError
+from planner.drivers.driver_model import DriverModel
+from planner.drivers.laps import LapDataError
 
 LENGTH = 400.0
 

@@ -5,11 +5,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from planner import LapPlanner, Track
-from planner import compiling as compiling_module
-from planner.compiling import CompileError, cxx_compiler
-from planner.linear_solver import ldl_library, ldl_options
-from planner.solver import IPOPT_OPTIONS, NLPSolver
+from planner import LapPlanner, PlannerSettings, Track
+from planner.ocp import compiling as compiling_module
+from planner.ocp.compiling import CompileError, cxx_compiler
+from planner.ocp.linear_solver import ldl_library, ldl_options
+from planner.ocp.solver import IPOPT_OPTIONS, NLPSolver
 
 STEP = 20.0
 #: CI installs g++ and sets PKPBO_REQUIRE_COMPILER, so these never skip there.
@@ -199,7 +199,9 @@ def test_an_index_out_of_range_is_refused_by_the_analysis():
 @pytest.fixture(scope="module")
 def planners():
     track = Track.handling_course()
-    return LapPlanner(track, step_m=STEP, linear_solver="ldl"), LapPlanner(track, step_m=STEP, linear_solver="mumps")
+    return LapPlanner(track, PlannerSettings(step_m=STEP, linear_solver="ldl")), LapPlanner(
+        track, PlannerSettings(step_m=STEP, linear_solver="mumps")
+    )
 
 
 @needs_cxx
@@ -240,24 +242,24 @@ def test_a_lap_that_fails_with_ldl_is_solved_again_with_mumps(planners):
 
 def test_unknown_linear_solver_is_refused():
     with pytest.raises(ValueError, match="unknown linear_solver 'ma57'"):
-        LapPlanner(Track.handling_course(), step_m=STEP, linear_solver="ma57")
+        LapPlanner(Track.handling_course(), PlannerSettings(step_m=STEP, linear_solver="ma57"))
 
 
 def test_without_a_cxx_compiler_auto_uses_mumps_with_a_warning_and_ldl_raises(monkeypatch):
     monkeypatch.setattr(compiling_module, "cxx_compiler", lambda: None)
     with pytest.warns(RuntimeWarning, match="no C\\+\\+ compiler found"):
-        planner = LapPlanner(Track.handling_course(), step_m=STEP)
+        planner = LapPlanner(Track.handling_course(), PlannerSettings(step_m=STEP))
     assert planner.linear_solver == "mumps"
     assert planner.solve([-1.0, -1.0, -1.0, -2.0, -2.0]).success
     with pytest.raises(CompileError, match="no C\\+\\+ compiler found"):
-        LapPlanner(Track.handling_course(), step_m=STEP, linear_solver="ldl")
+        LapPlanner(Track.handling_course(), PlannerSettings(step_m=STEP, linear_solver="ldl"))
 
 
 @needs_cxx
 def test_ldl_and_mumps_drive_the_same_closed_loop_with_ipopt_windows():
     track, theta = Track.handling_course(), np.array([-2.0, -1.0, -1.0, -2.0, -1.0])
     laps = [
-        LapPlanner(track, step_m=STEP, solver="ipopt", linear_solver=name).closed_loop(theta)
+        LapPlanner(track, PlannerSettings(step_m=STEP, solver="ipopt", linear_solver=name)).closed_loop(theta)
         for name in ("ldl", "mumps")
     ]
     assert laps[0].success and laps[1].success

@@ -6,8 +6,8 @@ import pandas as pd
 import pytest
 
 from botorch_pkpbo.prior_data import build_prior
-from planner.decision_makers import FailedTrajectoryWarning, SimulatedPassenger, VirtualDecisionMaker
-from planner.driver_model import DriverModel
+from planner.drivers.decision_makers import FailedTrajectoryWarning, SimulatedPassenger, VirtualDecisionMaker
+from planner.drivers.driver_model import DriverModel
 
 from .test_driver_model import LENGTH, synthetic
 
@@ -95,7 +95,7 @@ def test_build_prior_selects_and_caches(model, tmp_path):
 def test_calibrated_noise_answers_a_median_neighbour_pair_wrongly_at_the_asked_rate():
     from scipy.stats import norm
 
-    from planner.decision_makers import calibrated_noise_std
+    from planner.drivers.decision_makers import calibrated_noise_std
 
     u = np.add.outer([0.0, 1.0, 2.0], [0.0, 1.0, 3.5])  # neighbour differences: 1 (x6), 1 (x3), 2.5 (x3)
     sigma = calibrated_noise_std(u.ravel(), 3, wrong_answer_rate=0.2)

@@ -1,7 +1,7 @@
 r"""The lap NLP's derivatives from one node's, compiled to C.
 
-The lap NLP (:class:`planner.ocp.LapOCP`) is a sum of node terms, node ``k`` coupled
-only to node ``k + 1`` (:func:`planner.ocp.lap_node_function`). CasADi's default
+The lap NLP (:class:`planner.ocp.lap_ocp.LapOCP`) is a sum of node terms, node ``k`` coupled
+only to node ``k + 1`` (:func:`planner.ocp.lap_ocp.lap_node_function`). CasADi's default
 oracle differentiates the whole flattened lap instead: about 400,000 SX instructions
 for the Lagrangian Hessian at 5 m, evaluated in CasADi's virtual machine, and too
 large to compile (gcc ran 220 s at ``-O1`` and was killed). Here the gradient,
@@ -14,7 +14,7 @@ scattered into the lap's sparse matrices by a constant matrix. They are handed t
 With MUMPS, a lap solve took about 0.83x the time with CasADi's own derivatives, with
 the same iterates up to rounding (``benchmarks/bench_planner.py``, ``cold_vs_previous``,
 ``compiled``); what was left was mostly Ipopt's linear algebra, which
-:mod:`planner.linear_solver` then made faster. A compiled library depends on the node
+:mod:`planner.ocp.linear_solver` then made faster. A compiled library depends on the node
 function (model and limits) and on the number of nodes, because the loop over the nodes
 is compiled too (with the loop in CasADi's virtual machine a solve took 0.87x instead of
 0.83x, 40 thetas, one run each), but not on the track's curvature, which is an input.
@@ -32,8 +32,8 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sps
 
-from planner.compiling import compile_functions
-from planner.ocp import with_successor
+from planner.ocp.compiling import compile_functions
+from planner.ocp.lap_ocp import with_successor
 
 Array = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -78,7 +78,7 @@ def lap_derivatives(
     r"""``nlpsol`` options ``grad_f``, ``jac_g`` and ``hess_lag`` of the lap NLP, compiled.
 
     Args:
-        node: :func:`planner.ocp.lap_node_function` (``z, kappa_ref, h, theta -> cost, g``).
+        node: :func:`planner.ocp.lap_ocp.lap_node_function` (``z, kappa_ref, h, theta -> cost, g``).
         n_nodes: ``N``.
         node_data: ``2 x N`` reference curvatures (``LapOCP.node_kappa_ref``).
         h: Step length (m).

@@ -1,6 +1,6 @@
 r"""The receding-horizon problem: ``H`` stages from the vehicle's current state.
 
-Same stage cost, model and constraints as :class:`planner.ocp.LapOCP`, over a window of
+Same stage cost, model and constraints as :class:`planner.ocp.lap_ocp.LapOCP`, over a window of
 ``H`` steps ahead of the vehicle, in *staged* form so that a structure-exploiting
 solver (FATROP) can use it as well as Ipopt: the state ``x = [q, d, chi, a_x^-, a_y^-,
 dt^-]`` carries ``q = v^2`` and the previous step's accelerations (``a_y`` as the
@@ -10,7 +10,7 @@ constraint is ``x_{k+1} = F(x_k, u_k)`` or a path constraint of one stage. The c
 time step has a positive lower bound: without it FATROP's objective ran to ``-4e9`` at
 infeasible iterates. The first jerk is taken against the acceleration applied in the
 previous step, so over a closed-loop lap every forward-difference jerk is penalized
-once. A terminal bound ``v_H <= v_safe(s_H)`` (:func:`planner.ocp.safe_speed`) keeps
+once. A terminal bound ``v_H <= v_safe(s_H)`` (:func:`planner.ocp.lap_ocp.safe_speed`) keeps
 every window recursively feasible: from ``v_safe`` every later bend can be taken.
 """
 
@@ -20,10 +20,10 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
-from planner.constraints import friction_ellipse, node_bounds
-from planner.limits import N_WEIGHTS, Limits
-from planner.model import SpatialKinematicModel
-from planner.ocp import jerk_cost, stage_cost, weights
+from planner.ocp.constraints import friction_ellipse, node_bounds
+from planner.ocp.lap_ocp import jerk_cost, stage_cost, weights
+from planner.ocp.limits import N_WEIGHTS, Limits
+from planner.ocp.model import SpatialKinematicModel
 
 Array = npt.NDArray[np.float64]
 #: Stage states: ``q = v^2``, ``d``, ``chi`` and the previous step's accelerations and time step.
@@ -37,7 +37,7 @@ class HorizonOCP:
     r"""An ``H``-stage window, built once; the track enters as parameters.
 
     The problem only (variables, cost, constraints, bounds, shifts);
-    :class:`planner.solver.NLPSolver` solves it. Decision vector
+    :class:`planner.ocp.solver.NLPSolver` solves it. Decision vector
     ``[x_0, u_0, x_1, u_1, ..., u_{H-1}, x_H]`` with states :data:`STATES` and
     inputs :data:`INPUTS`; parameters ``theta`` and ``kappa_ref`` at the ``H``
     stages. Road bounds, the initial state and the terminal speed bound are

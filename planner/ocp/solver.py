@@ -1,6 +1,6 @@
 r"""Solvers of the planner's problems, kept apart from the problem definitions.
 
-A problem (:class:`planner.ocp.LapOCP`, :class:`planner.horizon.HorizonOCP`) says what
+A problem (:class:`planner.ocp.lap_ocp.LapOCP`, :class:`planner.ocp.horizon_ocp.HorizonOCP`) says what
 is optimized: variables, cost, constraints, bounds. An :class:`NLPSolver` says how: a
 CasADi ``nlpsol`` built from a problem's NLP with one solver's options, as
 ``AcadosOcp`` and ``AcadosOcpSolver`` are kept apart in acados.
@@ -16,6 +16,8 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
+from planner.settings import SOLVERS
+
 Array = npt.NDArray[np.float64]
 
 #: The full lap (and the base of the other Ipopt settings). ``barrier_tol_factor = 100``
@@ -24,7 +26,7 @@ Array = npt.NDArray[np.float64]
 #: was enough to change the committed scorecard's runs from their second answer on
 #: (``loo-brisk-none``, all 5 trials of ``pk_pbo``), so it is not used. ``tol = 1e-6``
 #: (0.87x) moves laps by 2e-5.
-#: :class:`planner.simulate.LapPlanner` replaces MUMPS by :mod:`planner.linear_solver`'s
+#: :class:`planner.ocp.lap_planner.LapPlanner` replaces MUMPS by :mod:`planner.ocp.linear_solver`'s
 #: LDL^T where it compiles (the same iterates up to rounding).
 IPOPT_OPTIONS = {
     "ipopt.print_level": 0,
@@ -107,9 +109,6 @@ def ipopt_warm_options(mu_init: float, bound_push: float) -> dict[str, Any]:
         for name in ("bound_push", "mult_bound_push", "slack_bound_push", "bound_frac", "slack_bound_frac")
     }
     return {**IPOPT_OPTIONS, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": mu_init, **push}
-
-
-SOLVERS = ("ipopt", "fatrop")
 
 
 class NLPSolver:

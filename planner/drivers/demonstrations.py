@@ -37,8 +37,8 @@ import numpy.typing as npt
 import pandas as pd
 from scipy import sparse
 
+from planner.drivers.laps import OPTIONAL, REQUIRED, validate_laps
 from planner.geometry import periodic_gaussian_smooth
-from planner.laps import OPTIONAL, REQUIRED, validate_laps
 from planner.track import Track
 
 Array = npt.NDArray[np.float64]

@@ -1,7 +1,7 @@
 r"""Decision makers that compare planner parameterizations by a driver model.
 
 The virtual decision maker of [Theiner2025prior]_ (step 2) scores ``theta`` by the log
-likelihood of the trajectory it produces under a :class:`~planner.driver_model.DriverModel`
+likelihood of the trajectory it produces under a :class:`~planner.drivers.driver_model.DriverModel`
 and always prefers the higher score. A :class:`SimulatedPassenger` follows the same
 principle with another driver model, optionally answering with probit noise (real
 passengers are inconsistent), and counts its queries.
@@ -29,7 +29,7 @@ import numpy.typing as npt
 import pandas as pd
 from scipy.special import ndtr, ndtri
 
-from planner.driver_model import DriverModel
+from planner.drivers.driver_model import DriverModel
 
 Array = npt.NDArray[np.float64]
 

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from planner import Track
-from planner.demonstrations import STYLES, driving_line, synthetic_laps
+from planner.drivers.demonstrations import STYLES, driving_line, synthetic_laps
 
 
 @pytest.fixture(scope="module")

@@ -4,14 +4,14 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from planner import LapPlanner, Track
-from planner import compiling as compiling_module
-from planner import simulate as simulate_module
-from planner.compiling import CompileError, c_compiler, compile_functions
-from planner.derivatives import ORACLE_DERIVATIVES, compiled_oracle, lap_derivatives
-from planner.horizon import HorizonOCP
-from planner.ocp import LapOCP
-from planner.solver import FATROP_OPTIONS, IPOPT_OPTIONS
+from planner import LapPlanner, PlannerSettings, Track
+from planner.ocp import compiling as compiling_module
+from planner.ocp import lap_planner as simulate_module
+from planner.ocp.compiling import CompileError, c_compiler, compile_functions
+from planner.ocp.derivatives import ORACLE_DERIVATIVES, compiled_oracle, lap_derivatives
+from planner.ocp.horizon_ocp import HorizonOCP
+from planner.ocp.lap_ocp import LapOCP
+from planner.ocp.solver import FATROP_OPTIONS, IPOPT_OPTIONS
 
 STEP = 20.0
 #: CI installs gcc and sets PKPBO_REQUIRE_COMPILER, so these never skip there.
@@ -76,8 +76,8 @@ def test_compiled_hessian_is_the_upper_triangle(ocp, compiled):
 @needs_compiler
 def test_compiled_and_symbolic_planners_plan_the_same_lap():
     track = Track.handling_course()
-    symbolic = LapPlanner(track, step_m=STEP, derivatives="symbolic")
-    compiled = LapPlanner(track, step_m=STEP, derivatives="compiled")
+    symbolic = LapPlanner(track, PlannerSettings(step_m=STEP, derivatives="symbolic"))
+    compiled = LapPlanner(track, PlannerSettings(step_m=STEP, derivatives="compiled"))
     assert (symbolic.derivatives, compiled.derivatives) == ("symbolic", "compiled")
     for theta in ([-1.0, -1.0, -1.0, -2.0, -2.0], [1.0, -3.0, 1.0, -3.0, 1.0]):
         a, b = symbolic.solve(theta), compiled.solve(theta)
@@ -88,17 +88,17 @@ def test_compiled_and_symbolic_planners_plan_the_same_lap():
 
 def test_unknown_derivatives_are_refused():
     with pytest.raises(ValueError, match="unknown derivatives 'jit'"):
-        LapPlanner(Track.handling_course(), step_m=STEP, derivatives="jit")
+        LapPlanner(Track.handling_course(), PlannerSettings(step_m=STEP, derivatives="jit"))
 
 
 def test_without_a_compiler_auto_falls_back_with_a_warning_and_compiled_raises(monkeypatch):
     monkeypatch.setattr(compiling_module, "c_compiler", lambda: None)
     with pytest.warns(RuntimeWarning, match="no C compiler found"):
-        planner = LapPlanner(Track.handling_course(), step_m=STEP)
+        planner = LapPlanner(Track.handling_course(), PlannerSettings(step_m=STEP))
     assert planner.derivatives == "symbolic"
     assert planner.solve([-1.0, -1.0, -1.0, -2.0, -2.0]).success
     with pytest.raises(CompileError, match="no C compiler found"):
-        LapPlanner(Track.handling_course(), step_m=STEP, derivatives="compiled")
+        LapPlanner(Track.handling_course(), PlannerSettings(step_m=STEP, derivatives="compiled"))
 
 
 def test_a_failing_compiler_is_reported_with_its_output(monkeypatch, tmp_path):
@@ -164,9 +164,9 @@ def test_compiled_and_symbolic_planners_drive_the_same_closed_loop(solver, monke
     compiles = []
     monkeypatch.setattr(simulate_module, "compiled_oracle", lambda f: compiles.append(f) or compiled_oracle(f))
     track, theta = Track.handling_course(), np.array([-2.0, -1.0, -1.0, -2.0, -1.0])
-    symbolic = LapPlanner(track, step_m=STEP, solver=solver, derivatives="symbolic").closed_loop(theta)
+    symbolic = LapPlanner(track, PlannerSettings(step_m=STEP, solver=solver, derivatives="symbolic")).closed_loop(theta)
     assert compiles == []
-    compiled = LapPlanner(track, step_m=STEP, solver=solver, derivatives="compiled").closed_loop(theta)
+    compiled = LapPlanner(track, PlannerSettings(step_m=STEP, solver=solver, derivatives="compiled")).closed_loop(theta)
     assert len(compiles) == 1  # the window solver's, once
     assert symbolic.success and compiled.success
     assert compiled.iterations == symbolic.iterations
@@ -180,8 +180,8 @@ def test_a_window_that_does_not_compile_is_differentiated_symbolically_or_raises
         raise CompileError("gcc ran out of memory")
 
     theta = np.array([-2.0, -1.0, -1.0, -2.0, -1.0])
-    auto = LapPlanner(Track.handling_course(), step_m=STEP)
-    compiled = LapPlanner(Track.handling_course(), step_m=STEP, derivatives="compiled")
+    auto = LapPlanner(Track.handling_course(), PlannerSettings(step_m=STEP))
+    compiled = LapPlanner(Track.handling_course(), PlannerSettings(step_m=STEP, derivatives="compiled"))
     monkeypatch.setattr(simulate_module, "compiled_oracle", no_compiling)
     with pytest.warns(RuntimeWarning, match="windows are differentiated symbolically"):
         assert auto.closed_loop(theta).success

@@ -1,6 +1,6 @@
 r"""Constraints and variable bounds shared by the lap and the receding-horizon problems.
 
-Both problems (:class:`planner.ocp.LapOCP`, :class:`planner.horizon.HorizonOCP`) use the
+Both problems (:class:`planner.ocp.lap_ocp.LapOCP`, :class:`planner.ocp.horizon_ocp.HorizonOCP`) use the
 same friction ellipse and the same bounds on the node variables; they are built here
 once, by variable name, so a change of a limit reaches both.
 """
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from planner.limits import Limits
+from planner.ocp.limits import Limits
 
 #: Variables of a lap node, in the order of the lap NLP's decision matrix rows.
 NODE_VARIABLES = ("q", "d", "chi", "a_pos", "a_neg", "kappa")

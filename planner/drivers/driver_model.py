@@ -52,7 +52,7 @@ from gpytorch.means import ConstantMean
 from gpytorch.mlls import ExactMarginalLogLikelihood
 from torch import Tensor
 
-from planner.laps import LapDataError, resample_laps, validate_laps
+from planner.drivers.laps import LapDataError, resample_laps, validate_laps
 
 Array = npt.NDArray[np.float64]
 #: Relative jitter schedule of the Cholesky factorizations: ``jitter * mean(diag)``.

@@ -3,14 +3,14 @@ r"""The parameterized optimal control problems, built once with ``theta`` as a p
 Stage cost ``dt_k + w^T phi_k dt_k`` with ``w = 10**theta`` and
 ``phi = [a_x,pos^2, a_x,neg^2, a_y^2, j_x^2, j_y^2]`` [Theiner2025prior]_; in the cost
 ``a_y`` is the step's mean lateral acceleration
-(:meth:`planner.model.SpatialKinematicModel.step_lateral_acceleration`), in the
+(:meth:`planner.ocp.model.SpatialKinematicModel.step_lateral_acceleration`), in the
 friction ellipse the node value ``v_k^2 kappa_k``. The
 longitudinal acceleration is split as ``a_x = a_pos - a_neg`` with both ``>= 0``, so
 the cost is smooth (a ``fmax`` kink made Ipopt take 600-1000 iterations at some
 corners). Jerks are forward differences ``j_k = (a_{k+1} - a_k) / dt_k``, so
 ``j^2 dt = (a_{k+1} - a_k)^2 / dt``.
 
-Constraints: dynamics (:mod:`planner.model`), friction ellipse
+Constraints: dynamics (:mod:`planner.ocp.model`), friction ellipse
 ``(a_x / a_x,max)^2 + (a_y / a_y,max)^2 <= 1``, ``v_min <= v <= v_max``, road bounds
 intersected with ``kappa_ref d <= 1 - margin``, ``|chi| <= chi_max``,
 ``|kappa| <= kappa_max``, ``0 <= a_pos, a_neg <= a_x,max``.
@@ -27,9 +27,9 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
-from planner.constraints import NODE_VARIABLES, friction_ellipse, node_bounds
-from planner.limits import N_WEIGHTS, Limits
-from planner.model import SpatialKinematicModel
+from planner.ocp.constraints import NODE_VARIABLES, friction_ellipse, node_bounds
+from planner.ocp.limits import N_WEIGHTS, Limits
+from planner.ocp.model import SpatialKinematicModel
 from planner.track import Track, TrackError
 
 Array = npt.NDArray[np.float64]
@@ -203,7 +203,7 @@ class LapOCP:
     r"""A full lap as one periodic NLP over ``N`` nodes (node ``N`` is node ``0``).
 
     The problem only: variables (a ``6 x N`` matrix, rows :data:`NODE_VARIABLES`),
-    cost, constraints, bounds and the initial guess; :class:`planner.solver.NLPSolver`
+    cost, constraints, bounds and the initial guess; :class:`planner.ocp.solver.NLPSolver`
     solves it.
 
     Args:

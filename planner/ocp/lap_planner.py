@@ -10,33 +10,31 @@ from collections.abc import Callable
 import numpy as np
 import numpy.typing as npt
 
-from planner.compiling import CompileError
-from planner.derivatives import compiled_oracle, lap_derivatives
-from planner.horizon import HorizonOCP
-from planner.limits import DEFAULT_THETA_BOUNDS, Limits, check_theta
-from planner.linear_solver import LINEAR_SOLVERS, ldl_options
-from planner.model import SpatialKinematicModel
-from planner.ocp import LapOCP, safe_speed
-from planner.solver import (
+from planner.ocp.compiling import CompileError
+from planner.ocp.derivatives import compiled_oracle, lap_derivatives
+from planner.ocp.horizon_ocp import HorizonOCP
+from planner.ocp.lap_ocp import LapOCP, safe_speed
+from planner.ocp.limits import DEFAULT_THETA_BOUNDS, check_theta
+from planner.ocp.linear_solver import ldl_options
+from planner.ocp.model import SpatialKinematicModel
+from planner.ocp.solver import (
     FATROP_OPTIONS,
     IPOPT_OPTIONS,
     IPOPT_WINDOW_OPTIONS,
-    SOLVERS,
     NLPSolver,
     ipopt_warm_options,
     warm_barrier,
 )
+from planner.ocp.trajectory import PlannerError, SolverSolution, Trajectory
+from planner.settings import PlannerSettings
 from planner.track import Track
-from planner.trajectory import PlannerError, SolverSolution, Trajectory
 
 Array = npt.NDArray[np.float64]
-#: How :class:`LapPlanner` evaluates the lap NLP's derivatives.
-DERIVATIVES = ("auto", "compiled", "symbolic")
 
 
 def _compiled_or_fallback(build: Callable[[], dict], required: bool, fallback: str, stacklevel: int) -> dict:
     r"""``build()`` (solver options of compiled code), or, if it raises
-    :class:`~planner.compiling.CompileError`, ``{}`` with a ``RuntimeWarning`` that says
+    :class:`~planner.ocp.compiling.CompileError`, ``{}`` with a ``RuntimeWarning`` that says
     what is used instead (``fallback``); the error itself if the compiled code is ``required``."""
     try:
         return build()
@@ -56,37 +54,12 @@ class LapPlanner:
 
     Args:
         track: The track.
-        step_m: Spatial step (m).
-        limits: Vehicle limits.
-        solver: The receding-horizon windows' solver (staged problems):
-            ``"fatrop"`` (the default) or ``"ipopt"`` (see ``linear_solver``). A window FATROP
-            does not converge on is re-solved by Ipopt (counted in the closed-loop
-            trajectory's ``fallback_windows``). The periodic lap NLP is not staged
-            and always uses Ipopt, as in the paper. Measured with
-            ``benchmarks/bench_planner.py``: FATROP drives a closed-loop lap in
-            about 0.8x the wall time of Ipopt with the LDL^T factorization (0.4x of
-            Ipopt with MUMPS), lap times within 2e-5 (see
-            :data:`planner.solver.FATROP_OPTIONS` for its tolerance).
+        settings: The planner's settings (step, limits, solvers, derivatives;
+            :class:`~planner.settings.PlannerSettings`).
         theta_bounds: ``2 x 5`` box that ``theta`` must lie in.
-        derivatives: How the lap NLP's derivatives are evaluated: ``"compiled"``
-            (one node's derivatives compiled to C, :mod:`planner.derivatives`; needs a
-            C compiler), ``"symbolic"`` (CasADi's own oracle over the whole lap, as in
-            earlier releases) or ``"auto"`` (compiled if that works, else symbolic
-            with a warning). Both give the same lap up to rounding. With compiled
-            derivatives the receding-horizon windows evaluate CasADi's own
-            derivatives compiled to C as well (compiled on the first closed loop of a
-            horizon, about 6 s at 200 m and 5 m steps, then cached on disk):
-            the same closed-loop laps, in about 0.8x the time.
-        linear_solver: How Ipopt factorizes its KKT systems, the lap's and the
-            receding-horizon windows': ``"ldl"`` (our
-            sparse LDL^T, :mod:`planner.linear_solver`; needs a C++ compiler), ``"mumps"``
-            (as in earlier releases) or ``"auto"`` (``"ldl"`` if it compiles, else MUMPS
-            with a warning). Both give the same lap up to rounding; with ``"ldl"`` a lap
-            or window that does not converge is solved again with MUMPS before it counts
-            as failed.
 
     Example:
-        >>> planner = LapPlanner(Track.handling_course(), step_m=10.0)
+        >>> planner = LapPlanner(Track.handling_course(), PlannerSettings(step_m=10.0))
         >>> lap = planner.solve(np.array([-1.0, -1.0, -1.0, -2.0, -2.0]))
         >>> round(lap.lap_time_s) > 0
         True
@@ -95,20 +68,15 @@ class LapPlanner:
     def __init__(
         self,
         track: Track,
-        step_m: float = 5.0,
-        limits: Limits = Limits(),
-        solver: str = "fatrop",
+        settings: PlannerSettings = PlannerSettings(),
         theta_bounds: Array = DEFAULT_THETA_BOUNDS,
-        derivatives: str = "auto",
-        linear_solver: str = "auto",
     ) -> None:
-        if solver not in SOLVERS:
-            raise ValueError(f"unknown solver {solver!r}; available: {', '.join(SOLVERS)}.")
-        if derivatives not in DERIVATIVES:
-            raise ValueError(f"unknown derivatives {derivatives!r}; use one of {', '.join(DERIVATIVES)}.")
-        if linear_solver not in LINEAR_SOLVERS:
-            raise ValueError(f"unknown linear_solver {linear_solver!r}; use one of {', '.join(LINEAR_SOLVERS)}.")
-        self.track, self.step_m, self.limits, self.solver = track, step_m, limits, solver
+        if not isinstance(settings, PlannerSettings):
+            raise TypeError(f"settings must be a PlannerSettings, got {type(settings).__name__}.")
+        self.track, self.settings = track, settings
+        self.step_m, self.limits, self.solver = settings.step_m, settings.limits, settings.solver
+        step_m, limits = self.step_m, self.limits
+        derivatives, linear_solver = settings.derivatives, settings.linear_solver
         self.theta_bounds = np.asarray(theta_bounds, dtype=np.float64)
         self.model = SpatialKinematicModel()
         self.lap_ocp = LapOCP(track, step_m, limits, self.model)
@@ -135,7 +103,7 @@ class LapPlanner:
                 raising :class:`PlannerError`.
             warm_start: A lap this planner solved before, of any theta: its primal and
                 dual solution start Ipopt, with a starting barrier that grows with the
-                distance to its theta (:data:`~planner.solver.WARM_BARRIERS`). If the
+                distance to its theta (:data:`~planner.ocp.solver.WARM_BARRIERS`). If the
                 warm solve does not converge, the lap is solved cold. A lap of another
                 track, step or limits is refused (``ValueError``). It gives the cold lap
                 (lap times within about 1e-5) unless it ends in another local optimum
@@ -213,7 +181,7 @@ class LapPlanner:
         )
 
     def _window_derivatives(self, solver: NLPSolver) -> dict:
-        r"""A window solver's derivatives compiled (:func:`planner.derivatives.compiled_oracle`),
+        r"""A window solver's derivatives compiled (:func:`planner.ocp.derivatives.compiled_oracle`),
         if this planner compiles its derivatives; ``{}`` for CasADi's virtual machine."""
         if self.derivatives == "symbolic":
             return {}

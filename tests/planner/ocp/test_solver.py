@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from planner.solver import IPOPT_OPTIONS, WARM_BARRIERS, ipopt_warm_options, warm_barrier
+from planner.ocp.solver import IPOPT_OPTIONS, WARM_BARRIERS, ipopt_warm_options, warm_barrier
 
 
 def test_warm_barrier_grows_with_the_distance():

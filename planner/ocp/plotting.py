@@ -12,9 +12,9 @@ import numpy as np  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
-from planner.limits import Limits  # noqa: E402
+from planner.ocp.limits import Limits  # noqa: E402
+from planner.ocp.trajectory import Trajectory  # noqa: E402
 from planner.track import Track  # noqa: E402
-from planner.trajectory import Trajectory  # noqa: E402
 
 
 def velocity_profile(ax: Axes, laps: Sequence[Trajectory], labels: Sequence[str] | None = None, **style) -> Axes:
@@ -60,14 +60,3 @@ def track_map(ax: Axes, track: Track, lap: Trajectory | None = None) -> Axes:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     return ax
-
-
-def lap_overview(track: Track, laps: Sequence[Trajectory], labels: Sequence[str], limits: Limits = Limits()):
-    r"""One figure with velocity profiles, g-g diagram and the map of the first lap."""
-    fig, axes = plt.subplots(1, 3, figsize=(16, 4.5), gridspec_kw={"width_ratios": [2, 1, 1.4]})
-    velocity_profile(axes[0], laps, labels)
-    for lap, label in zip(laps, labels):
-        gg_diagram(axes[1], [lap], limits, label=label)
-    track_map(axes[2], track, laps[0])
-    fig.tight_layout()
-    return fig
