@@ -388,3 +388,41 @@ def _beta_closure(module: SplitPairwiseLikelihood, value: Tensor) -> None:
     # BoTorch's fit retries set parameters to prior samples; keep them admissible
     lower = module.raw_beta_constraint.lower_bound.item()
     module.beta = value.clamp_min(lower + 1e-6)
+
+
+def split_likelihood(
+    likelihood: PairwiseLikelihood | None,
+    beta: float = 10.0,
+    learn_beta: bool = False,
+    beta_prior: Prior | None = None,
+) -> SplitPairwiseLikelihood:
+    r"""The split likelihood a model uses for the ``likelihood`` a user gave.
+
+    BoTorch's probit and logit likelihoods name a link; the model uses that link for
+    the passenger and the same link scaled by ``beta`` for the simulation.
+
+    Args:
+        likelihood: ``None`` (probit), BoTorch's ``PairwiseProbitLikelihood`` or
+            ``PairwiseLogitLikelihood``, or a :class:`SplitPairwiseLikelihood`.
+        beta: Ratio ``sigma_sim / sigma`` for a likelihood built here.
+        learn_beta: Fit ``beta`` with the kernel, for a likelihood built here.
+        beta_prior: Prior on a learned ``beta``, for a likelihood built here.
+
+    Returns:
+        ``likelihood`` itself if it is split already, else a new split likelihood.
+    """
+    if isinstance(likelihood, SplitPairwiseLikelihood):
+        if beta != 10.0 or learn_beta or beta_prior is not None:
+            raise ValueError(
+                "give beta, learn_beta and beta_prior to the likelihood, not to the model, "
+                "when passing a split likelihood."
+            )
+        return likelihood
+    if likelihood is None or type(likelihood) is PairwiseProbitLikelihood:
+        return SplitProbitLikelihood(beta=beta, learn_beta=learn_beta, beta_prior=beta_prior)
+    if type(likelihood) is PairwiseLogitLikelihood:
+        return SplitLogitLikelihood(beta=beta, learn_beta=learn_beta, beta_prior=beta_prior)
+    raise TypeError(
+        f"likelihood must be BoTorch's PairwiseProbitLikelihood or PairwiseLogitLikelihood, a "
+        f"SplitProbitLikelihood or SplitLogitLikelihood, or None; got {type(likelihood).__name__}."
+    )

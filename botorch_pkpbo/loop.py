@@ -1,19 +1,14 @@
 r"""An in-memory ask/tell PBO loop, standard or prior-informed [Theiner2025prior]_.
 
 Each :meth:`PBOLoop.ask` fits a fresh model to all answers so far (a deterministic
-function of the data: the same answers give the same next pair) and maximizes EUBO.
-With prior data the model is a :class:`~botorch_pkpbo.models.PriorInformedPairwiseGP`
-built as :class:`~botorch_pkpbo.settings.PBOSettings` says: the virtual DM's utilities
-as prior mean, its comparisons with noise ``beta`` (fixed, learned, or growing with
-the answers), and optionally evidence-based selection against the plain model. The
-pair is either both EUBO rides (:func:`~botorch_pkpbo.acquisition.next_pair`, the
-paper's) or the incumbent against EUBO's challenger
-(:func:`~botorch_pkpbo.acquisition.next_pair_against_incumbent`), and some pairs may
-be chosen with the answers model (the same kernel on the passenger's comparisons alone:
-``"eubo_hedge"``, ``"answers_challenger"``). Without prior data
-the model is BoTorch's :class:`~botorch.models.PairwiseGP` and the first pair is
-drawn at random, as in standard PBO. :class:`botorch_pkpbo.session.PreferenceSession`
-adds durable storage.
+function of the data: the same answers give the same next pair) and asks the pair
+policy of :attr:`PBOSettings.acquisition <botorch_pkpbo.settings.PBOSettings>` for the
+next pair. The loop's jobs live in their own modules: the models and the evidence
+selection in :mod:`botorch_pkpbo.fitting`, the pair policies in
+:mod:`botorch_pkpbo.policies`, the recommendation rules in
+:mod:`botorch_pkpbo.recommendation`. Without prior data the model is BoTorch's
+:class:`~botorch.models.PairwiseGP` and the first pair is drawn at random, as in
+standard PBO. :class:`botorch_pkpbo.session.session.PreferenceSession` adds durable storage.
 
 Randomness is local to the loop: every fit and acquisition runs inside
 :func:`isolated_rng`, which seeds torch's and NumPy's generators from the loop's seed
@@ -27,41 +22,21 @@ import contextlib
 import copy
 import logging
 import math
-import warnings
 from collections.abc import Iterator, Sequence
-from typing import cast
 
 import numpy as np
 import numpy.typing as npt
 import torch
 from botorch.acquisition import PosteriorMean
-from botorch.exceptions.errors import ModelFittingError
-from botorch.exceptions.warnings import OptimizationWarning
-from botorch.fit import fit_gpytorch_mll
 from botorch.models import PairwiseGP
-from botorch.models.likelihoods.pairwise import PairwiseLikelihood, PairwiseLogitLikelihood, PairwiseProbitLikelihood
-from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
-from botorch.models.transforms.input import Normalize
-from botorch.optim import optimize_acqf
-from botorch.posteriors import GPyTorchPosterior
-from gpytorch.kernels import ScaleKernel
-from gpytorch.priors import LogNormalPrior
 
-from botorch_pkpbo.acquisition import (
-    ThetaPrior,
-    next_pair,
-    next_pair_against_incumbent,
-    pair_eubo,
-    prior_guided_exponent,
-    refine_half_width,
-    trust_region,
-)
-from botorch_pkpbo.answers import WINNERS
-from botorch_pkpbo.laplace import laplace_log_evidence
-from botorch_pkpbo.models import PriorInformedPairwiseGP, default_covar_module
+from botorch_pkpbo.acquisition import ThetaPrior, pair_eubo
+from botorch_pkpbo.fitting import ModelBuilder
+from botorch_pkpbo.names import WINNERS
+from botorch_pkpbo.policies import PairContext, pair_policy
 from botorch_pkpbo.prior_data import PriorData
-from botorch_pkpbo.settings import FIRST_AGAINST_INCUMBENT, PBOSettings
-from botorch_pkpbo.utility_prior import UtilityPrior
+from botorch_pkpbo.recommendation import RECOMMENDATION_RULES, RecommendationContext
+from botorch_pkpbo.settings import PBOSettings
 
 Array = npt.NDArray[np.float64]
 #: One answer: ``(theta_a, theta_b, winner)`` with winner ``"a"``, ``"b"`` or ``"none"``.
@@ -69,7 +44,7 @@ Answer = tuple[npt.ArrayLike, npt.ArrayLike, str]
 logger = logging.getLogger(__name__)
 
 # Offsets that give the fit, the acquisition and the recommendation of step n their
-# own seeds (kept from the first release, so results are reproduced exactly).
+# own seeds (fixed, so that recorded sessions and runs are reproduced exactly).
 _FIT, _ASK, _BEST, _SEED_STRIDE = 0, 1000, 2000, 7919
 _SPECULATED_KEPT = 9  # speculated next pairs remembered (three per answer are made: a, b, none)
 
@@ -122,18 +97,23 @@ class PBOLoop:
                 "pass prior=None for standard PBO."
             )
         self.prior = prior
-        self._utility_prior_template: UtilityPrior | None = None
+        self._builder = ModelBuilder(settings, prior)
+        self._policy = pair_policy(settings)
         self.X = torch.empty(0, self.d, dtype=torch.float64)
         self.C = torch.empty(0, 2, dtype=torch.long)
         self.pending: tuple[Array, Array] | None = None
         self.n_answers = 0
-        self._model: PairwiseGP | None = None
-        self._answers_model: PairwiseGP | None = None
-        self._best: tuple[Array, float] | None = None
         self._ties: list[tuple[Array, Array]] = []  # pairs answered "none"
         #: Which model the last fit used: ``"prior"`` or ``"plain"`` (evidence selection).
         self.selected_model: str | None = None
         self._speculated: dict[bytes, tuple[Array, Array]] = {}  # state_key -> next pair
+        self._invalidate()
+
+    def _invalidate(self) -> None:
+        r"""Forget everything fitted to the data: the one place the caches are reset."""
+        self._model: PairwiseGP | None = None
+        self._answers_model: PairwiseGP | None = None
+        self._best: tuple[Array, float] | None = None
 
     def _step_seed(self, offset: int) -> int:
         return self.settings.seed * _SEED_STRIDE + offset + self.n_answers
@@ -178,7 +158,8 @@ class PBOLoop:
         clone.X, clone.C, clone._ties = self.X.clone(), self.C.clone(), list(self._ties)
         # refit as a loop restored from these answers would (after "none" too: the fit's
         # seed depends on the answer count), so the pair is exactly the one it asks
-        clone._speculated, clone._model, clone._best, clone._answers_model = {}, None, None, None
+        clone._speculated = {}
+        clone._invalidate()
         clone.tell(winner)
         key = clone.state_key()
         if key not in self._speculated:  # asked again (e.g. after an interruption): the memo answers
@@ -231,60 +212,27 @@ class PBOLoop:
         r"""piBO's belief over ``theta`` from the virtual DM's utilities (see :class:`ThetaPrior`)."""
         if self.prior is None:
             raise LoopError("a prior-guided acquisition needs prior data.")
-        if self._utility_prior_template is None:  # the interpolation is solved once per loop
-            self._utility_prior_template = UtilityPrior.from_grid(
-                self.prior.grid, self.prior.utilities, self.settings.bounds_array
-            )
-        return ThetaPrior(self._utility_prior_template, self.bounds)
+        return ThetaPrior(self._builder.utility_prior_template(), self.bounds)
+
+    def _pair_context(self) -> PairContext:
+        s = self.settings
+        return PairContext(
+            bounds=self.bounds,
+            n_comparisons=len(self.C),
+            n_answers=self.n_answers,
+            has_prior=self.prior is not None,
+            model=self.model,
+            answers_model=self.answers_model,
+            incumbent=lambda: torch.as_tensor(self.best()[0]),
+            theta_prior=self.theta_prior,
+            seeded=lambda: isolated_rng(self._step_seed(_ASK)),
+            generator=torch.Generator().manual_seed(s.seed * 100_003 + self.n_answers),
+            num_restarts=s.num_restarts,
+            raw_samples=s.raw_samples,
+        )
 
     def _acquire(self) -> torch.Tensor:
-        s = self.settings
-        generator = torch.Generator().manual_seed(s.seed * 100_003 + self.n_answers)
-        first = len(self.C) == 0
-        refine = (
-            s.acquisition == "eubo_refine" and not first and self.n_answers >= s.refine_from and self.n_answers % 2 == 0
-        )
-        against_incumbent = (
-            s.acquisition == "eubo_incumbent" or refine or (s.acquisition in FIRST_AGAINST_INCUMBENT and first)
-        )
-        if against_incumbent:
-            incumbent = torch.as_tensor(self.best()[0])  # the DM's best grid point before any answer
-            model = self.model()
-            prior = self.theta_prior() if s.prior_exponent > 0 else None
-            exponent = prior_guided_exponent(s.prior_exponent, len(self.C))
-            region = trust_region(incumbent, self.bounds, refine_half_width(len(self.C))) if refine else None
-            with isolated_rng(self._step_seed(_ASK)):
-                return next_pair_against_incumbent(
-                    model,
-                    self.bounds,
-                    incumbent,
-                    s.num_restarts,
-                    s.raw_samples,
-                    generator,
-                    prior=prior,
-                    prior_exponent=exponent,
-                    region=region,
-                )
-        from_answers = self._pair_from_answers_model()
-        if from_answers and s.acquisition == "answers_challenger":
-            incumbent = torch.as_tensor(self.best()[0])
-            with isolated_rng(self._step_seed(_ASK)):
-                return next_pair_against_incumbent(
-                    self.answers_model(), self.bounds, incumbent, s.num_restarts, s.raw_samples, generator
-                )
-        model = self.answers_model() if from_answers else self.model()
-        with isolated_rng(self._step_seed(_ASK)):
-            return next_pair(model, self.bounds, s.num_restarts, s.raw_samples, generator)
-
-    def _pair_from_answers_model(self) -> bool:
-        r"""Whether the next pair is chosen with the answers model (``"answers_challenger"``
-        after the first pair, every second ``"eubo_hedge"`` pair from ``hedge_from``)."""
-        s = self.settings
-        if self.prior is None or len(self.C) == 0:
-            return False
-        if s.acquisition == "answers_challenger":
-            return True
-        return s.acquisition == "eubo_hedge" and self.n_answers >= s.hedge_from and self.n_answers % 2 == 1
+        return self._policy.next_pair(self._pair_context())
 
     def tell(self, winner: str) -> None:
         r"""Record the answer to the pending pair: ``"a"``, ``"b"`` or ``"none"``.
@@ -313,7 +261,7 @@ class PBOLoop:
         order = [0, 1] if winner == "a" else [1, 0]
         self.C = torch.cat([self.C, torch.tensor([order]) + len(self.X)])
         self.X = torch.cat([self.X, pair])
-        self._model, self._best, self._answers_model = None, None, None
+        self._invalidate()
 
     def restore(self, answers: Sequence[Answer], pending: tuple[npt.ArrayLike, npt.ArrayLike] | None = None) -> None:
         r"""Replace the loop's state by recorded answers and an optional pending pair.
@@ -325,7 +273,8 @@ class PBOLoop:
         """
         self.X = torch.empty(0, self.d, dtype=torch.float64)
         self.C = torch.empty(0, 2, dtype=torch.long)
-        self._model, self._best, self._ties, self._answers_model = None, None, [], None
+        self._ties = []
+        self._invalidate()
         for theta_a, theta_b, winner in answers:
             if winner not in WINNERS:
                 raise LoopError(f"winner must be one of {WINNERS}, got {winner!r}.")
@@ -345,7 +294,10 @@ class PBOLoop:
             if self.prior is None and len(self.C) == 0:
                 raise LoopError("standard PBO has no model before the first answer.")
             with isolated_rng(self._step_seed(_FIT)):
-                self._model = self._fitted_model()
+                fitted = self._builder.select(self.X, self.C, self.beta)
+            self._model, self.selected_model = fitted.model, fitted.name
+            if fitted.answers_model is not None:
+                self._answers_model = fitted.answers_model
         return self._model
 
     @property
@@ -354,27 +306,6 @@ class PBOLoop:
         s = self.settings
         growth = 1.0 + len(self.C) / s.beta_doubling_answers if s.beta_doubling_answers > 0 else 1.0
         return s.beta * growth
-
-    def _utility_prior(self) -> UtilityPrior | None:
-        if not self.settings.prior_mean or self.prior is None:
-            return None
-        self.theta_prior()  # builds the interpolation once per loop
-        return copy.deepcopy(self._utility_prior_template)  # a fresh scale each fit: results depend on data only
-
-    def _fitted_model(self) -> PairwiseGP:
-        if self.prior is None or not self.settings.model_uses_prior():
-            self.selected_model = "plain"
-            return _fit(PairwiseGP(self.X, self.C, likelihood=self._likelihood(), input_transform=self._transform()))
-        model = self._prior_model()
-        self.selected_model = "prior"
-        if self.settings.model_selection == "evidence" and len(self.C) > 0:
-            plain = self._answers_model = self._fit_answers_model()
-            gain = self._evidence_given_prior(model) - float(laplace_log_evidence(plain))
-            logger.info("log p(D | prior) - log p(D) = %.3f after %d comparisons", gain, len(self.C))
-            if gain < 0:
-                self.selected_model = "plain"
-                return plain
-        return model
 
     def answers_model(self) -> PairwiseGP:
         r"""A model of the passenger's comparisons alone (the kernel of :meth:`model`, no prior; cached).
@@ -392,74 +323,8 @@ class PBOLoop:
                 self.model()  # with evidence selection, its fit makes the answers model too
                 if self._answers_model is None:
                     with isolated_rng(self._step_seed(_FIT)):
-                        self._answers_model = self._fit_answers_model()
+                        self._answers_model = self._builder.answers_model(self.X, self.C)
         return self._answers_model
-
-    def _fit_answers_model(self) -> PriorInformedPairwiseGP:
-        return _fit(
-            PriorInformedPairwiseGP(
-                self.X,
-                self.C,
-                self._likelihood(),
-                covar_module=self._covar_module(),
-                input_transform=self._transform(),
-            )
-        )
-
-    def _likelihood(self) -> PairwiseLikelihood:
-        r"""BoTorch's likelihood of the settings' link (the models make it split)."""
-        return PairwiseLogitLikelihood() if self.settings.link == "logit" else PairwiseProbitLikelihood()
-
-    def _transform(self) -> Normalize:
-        return Normalize(self.d, bounds=self.bounds)
-
-    def _covar_module(self) -> ScaleKernel:
-        return default_covar_module(self.d, outputscale_prior=self.settings.outputscale_prior)
-
-    def _prior_model(self) -> PriorInformedPairwiseGP:
-        s, prior = self.settings, self._known_prior()
-        kwargs = {
-            "likelihood": self._likelihood(),
-            "input_transform": self._transform(),
-            "utility_prior": self._utility_prior(),
-            "covar_module": self._covar_module(),
-        }
-        if s.simulated_comparisons:
-            beta_prior = LogNormalPrior(math.log(self.beta), s.beta_prior_scale) if s.learn_beta else None
-            model = PriorInformedPairwiseGP.from_comparison_sets(
-                self.X,
-                self.C,
-                prior.datapoints,
-                prior.comparisons,
-                beta=self.beta,
-                learn_beta=s.learn_beta,
-                beta_prior=beta_prior,
-                **kwargs,
-            )
-        elif len(self.C) > 0:
-            model = PriorInformedPairwiseGP(self.X, self.C, **kwargs)
-        else:  # the prior mean alone, before the first answer: nothing to fit
-            return PriorInformedPairwiseGP(None, None, **kwargs)
-        return _fit(model)
-
-    def _evidence_given_prior(self, model: PriorInformedPairwiseGP) -> float:
-        r"""``log p(D | prior)``: with simulated comparisons ``log p(D, D_sim) - log p(D_sim)``
-        at the joint fit's hyperparameters; with the prior mean alone ``log p(D)``."""
-        evidence = float(laplace_log_evidence(model))
-        if not self.settings.simulated_comparisons:
-            return evidence
-        prior = self._known_prior()
-        simulation_only = PriorInformedPairwiseGP(
-            prior.datapoints,
-            prior.comparisons,
-            likelihood=self._likelihood(),
-            simulated=prior.simulated,
-            beta=float(model.likelihood.beta),
-            covar_module=copy.deepcopy(model.covar_module),
-            input_transform=self._transform(),
-            utility_prior=copy.deepcopy(model.utility_prior),
-        )
-        return evidence - float(laplace_log_evidence(simulation_only))
 
     def best(self) -> tuple[Array, float]:
         r"""The recommended ``theta`` and its posterior mean utility (cached).
@@ -479,31 +344,22 @@ class PBOLoop:
                     with torch.no_grad():
                         value = float(PosteriorMean(model)(theta.unsqueeze(0)))
                 self._best = (theta[0].numpy().copy(), value)
-            elif self.settings.recommendation in ("asked", "answers"):
-                self._best = self._best_asked(
-                    self.model() if self.settings.recommendation == "asked" else self.answers_model()
-                )
             else:
-                model = self.model()
-                with isolated_rng(self._step_seed(_BEST)):
-                    candidate, acq_value = optimize_acqf(
-                        PosteriorMean(model),
-                        bounds=self.bounds,
-                        q=1,
-                        num_restarts=self.settings.num_restarts,
-                        raw_samples=self.settings.raw_samples,
-                    )
-                self._best = (candidate[0].detach().numpy().copy(), float(cast(torch.Tensor, acq_value)))
+                rule = RECOMMENDATION_RULES[self.settings.recommendation]
+                self._best = rule(self._recommendation_context())
         best, value = self._best
         return best.copy(), value
 
-    def _best_asked(self, model: PairwiseGP) -> tuple[Array, float]:
-        r"""The judged ride of largest posterior mean under ``model`` (the first of equals: stable order)."""
-        rides = torch.unique(self.X, dim=0)
-        with torch.no_grad():
-            mean = cast(GPyTorchPosterior, model.posterior(rides)).mean.reshape(-1)
-        index = int(torch.argmax(mean))
-        return rides[index].numpy().copy(), float(mean[index])
+    def _recommendation_context(self) -> RecommendationContext:
+        return RecommendationContext(
+            rides=self.X,
+            bounds=self.bounds,
+            model=self.model,
+            answers_model=self.answers_model,
+            seeded=lambda: isolated_rng(self._step_seed(_BEST)),
+            num_restarts=self.settings.num_restarts,
+            raw_samples=self.settings.raw_samples,
+        )
 
     def diagnostics(self) -> dict[str, float | str | None]:
         r"""What the pending pair was chosen with: the fitted kernel, beta, the model, EUBO.
@@ -536,7 +392,7 @@ class PBOLoop:
             math.nan if beta is None or self.selected_model == "plain" else float(torch.as_tensor(beta).detach())
         )
         out["selected_model"] = self.selected_model
-        out["pair_model"] = "answers" if self._pair_from_answers_model() else "selected"
+        out["pair_model"] = "answers" if self._policy.uses_answers_model(self._pair_context()) else "selected"
         out["acquisition_value"] = pair_eubo(model, torch.as_tensor(np.stack(self.pending)))
         return out
 
@@ -545,19 +401,3 @@ def _same_pair(pair: torch.Tensor, tie: tuple[Array, Array], atol: float = 1e-3)
     a, b = (torch.as_tensor(t, dtype=pair.dtype) for t in tie)
     close = lambda x, y: bool((x - y).abs().max() < atol)  # noqa: E731
     return (close(pair[0], a) and close(pair[1], b)) or (close(pair[0], b) and close(pair[1], a))
-
-
-def _fit(model: PairwiseGP) -> PairwiseGP:
-    r"""Fit the hyperparameters; a failed fit keeps the restored ones, with a warning."""
-    try:
-        fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
-    except ModelFittingError as exc:
-        # A passenger session must go on: keep the hyperparameters the fit restored
-        # and say so, rather than stop the loop.
-        logger.warning("hyperparameter fit failed (%s); using the model's current hyperparameters.", exc)
-        warnings.warn(
-            f"hyperparameter fit failed ({exc}); using the model's current hyperparameters for this iteration.",
-            OptimizationWarning,
-            stacklevel=3,
-        )
-    return model

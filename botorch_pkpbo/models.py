@@ -20,27 +20,30 @@ Differences from ``PairwiseGP`` beyond the likelihood:
 
 from __future__ import annotations
 
-import math
 import warnings
 from typing import Any, cast
 
 import torch
 from botorch.exceptions.errors import UnsupportedError
 from botorch.exceptions.warnings import InputDataWarning
-from botorch.models.likelihoods.pairwise import PairwiseLikelihood, PairwiseLogitLikelihood, PairwiseProbitLikelihood
+from botorch.models.likelihoods.pairwise import PairwiseLikelihood
 from botorch.models.pairwise_gp import PairwiseGP, _check_strict_input, _scaled_psd_safe_cholesky
 from botorch.models.transforms.input import InputTransform
 from botorch.utils.datasets import SupervisedDataset
 from gpytorch import settings
-from gpytorch.constraints import GreaterThan, Interval
 from gpytorch.distributions import MultivariateNormal
-from gpytorch.kernels import RBFKernel, ScaleKernel
-from gpytorch.priors import GammaPrior, LogNormalPrior, Prior
+from gpytorch.kernels import ScaleKernel
+from gpytorch.priors import Prior
 from linear_operator.operators import RootLinearOperator
 from torch import Tensor
 
+from botorch_pkpbo.comparisons import merge_comparison_sets  # noqa: F401 (part of this API)
+from botorch_pkpbo.kernels import OUTPUTSCALE_PRIORS, default_covar_module  # noqa: F401 (part of this API)
 from botorch_pkpbo.laplace import LaplaceCovarianceLinearOperator, attach_implicit_gradient, find_map_utility
-from botorch_pkpbo.likelihoods import SplitLogitLikelihood, SplitPairwiseLikelihood, SplitProbitLikelihood
+from botorch_pkpbo.likelihoods import (
+    SplitPairwiseLikelihood,
+    split_likelihood,
+)
 from botorch_pkpbo.utility_prior import UtilityPrior
 from botorch_pkpbo.validation import (
     check_comparisons,
@@ -48,44 +51,6 @@ from botorch_pkpbo.validation import (
     check_datapoints,
     check_simulated_mask,
 )
-
-
-def split_likelihood(
-    likelihood: PairwiseLikelihood | None,
-    beta: float = 10.0,
-    learn_beta: bool = False,
-    beta_prior: Prior | None = None,
-) -> SplitPairwiseLikelihood:
-    r"""The split likelihood a model uses for the ``likelihood`` a user gave.
-
-    BoTorch's probit and logit likelihoods name a link; the model uses that link for
-    the passenger and the same link scaled by ``beta`` for the simulation.
-
-    Args:
-        likelihood: ``None`` (probit), BoTorch's ``PairwiseProbitLikelihood`` or
-            ``PairwiseLogitLikelihood``, or a :class:`SplitPairwiseLikelihood`.
-        beta: Ratio ``sigma_sim / sigma`` for a likelihood built here.
-        learn_beta: Fit ``beta`` with the kernel, for a likelihood built here.
-        beta_prior: Prior on a learned ``beta``, for a likelihood built here.
-
-    Returns:
-        ``likelihood`` itself if it is split already, else a new split likelihood.
-    """
-    if isinstance(likelihood, SplitPairwiseLikelihood):
-        if beta != 10.0 or learn_beta or beta_prior is not None:
-            raise ValueError(
-                "give beta, learn_beta and beta_prior to the likelihood, not to the model, "
-                "when passing a split likelihood."
-            )
-        return likelihood
-    if likelihood is None or type(likelihood) is PairwiseProbitLikelihood:
-        return SplitProbitLikelihood(beta=beta, learn_beta=learn_beta, beta_prior=beta_prior)
-    if type(likelihood) is PairwiseLogitLikelihood:
-        return SplitLogitLikelihood(beta=beta, learn_beta=learn_beta, beta_prior=beta_prior)
-    raise TypeError(
-        f"likelihood must be BoTorch's PairwiseProbitLikelihood or PairwiseLogitLikelihood, a "
-        f"SplitProbitLikelihood or SplitLogitLikelihood, or None; got {type(likelihood).__name__}."
-    )
 
 
 class PriorInformedPairwiseGP(PairwiseGP):
@@ -506,128 +471,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
         return cls(X, C, simulated=mask, **kwargs)
 
 
-def merge_comparison_sets(
-    datapoints: Tensor,
-    comparisons: Tensor,
-    simulated_datapoints: Tensor,
-    simulated_comparisons: Tensor,
-) -> tuple[Tensor, Tensor, Tensor]:
-    r"""One data set from a primary and a simulated one, identical points merged.
-
-    Args:
-        datapoints: ``n x d`` primary datapoints (may have ``n = 0``).
-        comparisons: ``m x 2`` primary comparisons into ``datapoints``.
-        simulated_datapoints: ``n_sim x d`` datapoints of the virtual DM.
-        simulated_comparisons: ``m_sim x 2`` comparisons into those.
-
-    Returns:
-        ``(datapoints, comparisons, simulated)``: the unique points, the primary
-        comparisons first and then the simulated ones, and the ``m + m_sim`` mask.
-    """
-    for X, C in ((datapoints, comparisons), (simulated_datapoints, simulated_comparisons)):
-        check_datapoints(X)
-        check_comparisons(C, X.shape[-2], torch.Size())
-    if datapoints.shape[-1] != simulated_datapoints.shape[-1]:
-        raise ValueError(
-            f"primary datapoints have d={datapoints.shape[-1]} but simulated ones "
-            f"have d={simulated_datapoints.shape[-1]}."
-        )
-    stacked = torch.cat([datapoints, simulated_datapoints.to(datapoints)], dim=-2)
-    unique, inverse = torch.unique(stacked, dim=0, return_inverse=True)
-    n = datapoints.shape[-2]
-    all_comparisons = torch.cat([inverse[comparisons.long()], inverse[simulated_comparisons.long() + n]], dim=0)
-    mask = torch.cat(
-        [torch.zeros(len(comparisons), dtype=torch.bool), torch.ones(len(simulated_comparisons), dtype=torch.bool)]
-    )
-    return unique, all_comparisons, mask
-
-
 def _default_xtol(dtype: torch.dtype) -> float:
     r"""MAP-search tolerance: ``1e-9`` in float64, a few float32 ulps in float32 (1e-9
     lies below float32's resolution, so the search could never stop)."""
     return max(1e-9, 100 * torch.finfo(dtype).eps)
-
-
-#: Named outputscale priors of :func:`default_covar_module`: ``(median, log-space
-#: standard deviation, upper bound)`` of a log-normal prior on the outputscale.
-OUTPUTSCALE_PRIORS: dict[str, tuple[float, float, float]] = {
-    "moderate": (4.0, 0.5, 50.0),
-    "wide": (10.0, 1.5, 200.0),
-}
-
-#: Priors that keep the first releases' sigmoid-bounded outputscale started at 1 (the
-#: kernel ``pk_pbo_paper`` was published with); the others are fitted on the log scale
-#: of :func:`_bounded_log_constraint`, started at the prior's median.
-_SIGMOID_BOUNDED_PRIORS = frozenset({"wide"})
-
-
-def default_covar_module(
-    dim: int | None, batch_shape: torch.Size = torch.Size(), outputscale_prior: str = "moderate"
-) -> ScaleKernel:
-    r"""``PairwiseGP``'s default kernel with a log-normal prior on the outputscale.
-
-    The RBF kernel, its ``Gamma(2.4, 2.7)`` lengthscale prior and the outputscale's
-    lower bound 0.005 are BoTorch's. BoTorch's ``SmoothedBoxPrior(0.01, 100)`` on the
-    outputscale is replaced by a log-normal: without the clamp of BoTorch's probit,
-    consistent comparisons keep rewarding a larger outputscale (a posterior that is
-    ever surer of every answer), so the evidence maximum would land on the box
-    prior's steep wall at 100, where L-BFGS-B stops with ``ABNORMAL``.
-
-    * ``"moderate"`` (the default): ``LogNormal(log 4, 0.5)``, at most 50: a utility
-      standard deviation of about 2 probit noise units (95% range of the outputscale
-      about [1.5, 10.7]). Measured on the scorecard's cases, it keeps EUBO exploring
-      where ``"wide"`` let a noise-free passenger's answers drive the outputscale to
-      its bound and the search stall (``docs/experiment.rst``). The outputscale starts
-      at the median and is fitted on a log scale whose bound L-BFGS-B enforces.
-    * ``"wide"``: ``LogNormal(log 10, 1.5)``, at most 200 (95% range about
-      [0.5, 190]); the kernel of the first releases (gpytorch's sigmoid-bounded
-      outputscale, started at 1), kept for ``pk_pbo_paper``.
-
-    Args:
-        dim: Input dimension ``d`` (one lengthscale per dimension), or ``None`` for
-            one shared lengthscale (a prior-only model, as ``PairwiseGP(None, None)``).
-        batch_shape: Batch shape of the kernel.
-        outputscale_prior: A key of :data:`OUTPUTSCALE_PRIORS`.
-
-    Returns:
-        A float64 ``ScaleKernel(RBFKernel)``.
-    """
-    if outputscale_prior not in OUTPUTSCALE_PRIORS:
-        raise ValueError(f"outputscale_prior must be one of {sorted(OUTPUTSCALE_PRIORS)}, got {outputscale_prior!r}.")
-    median, log_sd, upper = OUTPUTSCALE_PRIORS[outputscale_prior]
-    lengthscale_prior = GammaPrior(concentration=2.4, rate=2.7)
-    lengthscale_mode = (lengthscale_prior.concentration - 1) / lengthscale_prior.rate
-    return ScaleKernel(
-        RBFKernel(
-            batch_shape=batch_shape,
-            ard_num_dims=dim,
-            lengthscale_prior=lengthscale_prior,
-            lengthscale_constraint=GreaterThan(lower_bound=1e-4, transform=None, initial_value=lengthscale_mode),
-            dtype=torch.float64,
-        ),
-        outputscale_prior=LogNormalPrior(loc=math.log(median), scale=log_sd),
-        outputscale_constraint=(
-            Interval(lower_bound=0.005, upper_bound=upper, initial_value=1.0)
-            if outputscale_prior in _SIGMOID_BOUNDED_PRIORS
-            else _bounded_log_constraint(0.005, upper, initial_value=median)
-        ),
-        dtype=torch.float64,
-    )
-
-
-def _bounded_log_constraint(lower: float, upper: float, initial_value: float) -> Interval:
-    r"""``lower + (upper - lower) exp(raw)`` with ``raw <= 0``: a log scale whose upper
-    bound L-BFGS-B enforces as a bound on ``raw``.
-
-    Consistent comparisons push the outputscale to its upper bound. Behind gpytorch's
-    default sigmoid the bound lies at ``raw = +inf``: L-BFGS-B crawls towards it with
-    a vanishing gradient (at 600 points / 300 comparisons of ``benchmarks/bench_model.py``
-    46 evidence evaluations behind the sigmoid, 22 on this scale, same optimum).
-    """
-    return Interval(
-        lower_bound=lower,
-        upper_bound=upper,
-        transform=torch.exp,
-        inv_transform=torch.log,
-        initial_value=initial_value,
-    )

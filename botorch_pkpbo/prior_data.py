@@ -22,7 +22,7 @@ import numpy.typing as npt
 import torch
 from torch import Tensor
 
-PAIR_STRATEGIES = ("largest_difference", "spread")
+from botorch_pkpbo.names import PAIR_STRATEGIES
 
 
 class UtilityModel(Protocol):

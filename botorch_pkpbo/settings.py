@@ -1,7 +1,7 @@
 r"""Settings of a PBO loop, one dataclass shared by the loop, sessions and studies.
 
 :class:`PBOSettings` is what :class:`~botorch_pkpbo.loop.PBOLoop` is built from, what a
-:class:`~botorch_pkpbo.session.PreferenceSession` stores (``asdict``) and what a study
+:class:`~botorch_pkpbo.session.session.PreferenceSession` stores (``asdict``) and what a study
 configuration embeds, so that the loop's options are declared once.
 """
 
@@ -14,13 +14,19 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-ACQUISITIONS = ("eubo", "eubo_incumbent", "incumbent_first", "eubo_refine", "answers_challenger", "eubo_hedge")
-#: The acquisitions whose first pair is the incumbent against EUBO's best challenger.
-FIRST_AGAINST_INCUMBENT = ("incumbent_first", "eubo_refine", "answers_challenger", "eubo_hedge")
-MODEL_SELECTIONS = ("none", "evidence")
-RECOMMENDATIONS = ("box", "asked", "answers")
-#: The links of the comparisons' likelihood (``PBOSettings.link``).
-LINKS = ("probit", "logit")
+from botorch_pkpbo.methods import METHODS, canonical_method
+from botorch_pkpbo.names import (
+    ACQUISITIONS,
+    LINKS,
+    MODEL_SELECTIONS,
+    RECOMMENDATIONS,
+    Acquisition,
+    Link,
+    ModelSelection,
+    Recommendation,
+)
+
+__all__ = ["METHODS", "PBOSettings", "SettingsError"]
 
 
 class SettingsError(ValueError):
@@ -76,8 +82,8 @@ class PBOSettings:
             the prior, ``log p(D | prior)``, beats that of the plain model,
             ``log p(D)``; ``"none"``: always the prior-informed model.
         outputscale_prior: The kernel's outputscale prior, a key of
-            :data:`~botorch_pkpbo.models.OUTPUTSCALE_PRIORS` (``"moderate"``, the
-            default, or ``"wide"``, the first releases' and ``pk_pbo_paper``'s).
+            :data:`~botorch_pkpbo.kernels.OUTPUTSCALE_PRIORS` (``"moderate"``, the
+            default, or ``"wide"``, ``pk_pbo_paper``'s).
         prior_exponent: piBO's ``gamma`` [Hvarfner2022pibo]_: if positive, the
             challenger of ``"eubo_incumbent"`` maximizes its expected improvement
             over the incumbent times ``pi(x)^(gamma / (n + 1))``, ``pi`` the virtual
@@ -109,18 +115,18 @@ class PBOSettings:
     seed: int = 0
     num_restarts: int = 8
     raw_samples: int = 256
-    acquisition: str = "incumbent_first"
+    acquisition: Acquisition = "incumbent_first"
     prior_mean: bool = False
     simulated_comparisons: bool = True
     beta_doubling_answers: float = 0.0
     beta_prior_scale: float = 1.0
-    model_selection: str = "evidence"
+    model_selection: ModelSelection = "evidence"
     outputscale_prior: str = "moderate"
     prior_exponent: float = 0.0
-    recommendation: str = "box"
+    recommendation: Recommendation = "box"
     refine_from: int = 2
     hedge_from: int = 1
-    link: str = "probit"
+    link: Link = "probit"
 
     def __post_init__(self) -> None:
         bounds = np.asarray(self.bounds, dtype=np.float64)
@@ -145,7 +151,7 @@ class PBOSettings:
             raise SettingsError(f"acquisition must be one of {ACQUISITIONS}, got {self.acquisition!r}.")
         if self.model_selection not in MODEL_SELECTIONS:
             raise SettingsError(f"model_selection must be one of {MODEL_SELECTIONS}, got {self.model_selection!r}.")
-        from botorch_pkpbo.models import OUTPUTSCALE_PRIORS  # torch: only when settings are checked
+        from botorch_pkpbo.kernels import OUTPUTSCALE_PRIORS  # torch: only when settings are checked
 
         if self.outputscale_prior not in OUTPUTSCALE_PRIORS:
             raise SettingsError(
@@ -174,16 +180,18 @@ class PBOSettings:
         r"""Settings of a named method (see :data:`METHODS`) over ``bounds``.
 
         Args:
-            method: A key of :data:`METHODS`.
+            method: A key of :data:`METHODS` or of
+                :data:`~botorch_pkpbo.methods.METHOD_ALIASES`.
             bounds: ``2 x d`` box of ``theta``.
             **overrides: Further fields (``seed``, ``num_restarts``, ...).
 
         Returns:
             The settings.
         """
-        if method not in METHODS:
+        name = canonical_method(method)
+        if name not in METHODS:
             raise SettingsError(f"unknown method {method!r}; choose one of {sorted(METHODS)}.")
-        values = {**METHODS[method], **overrides}
+        values = {**METHODS[name], **overrides}
         return cls(bounds=np.asarray(bounds, dtype=np.float64).tolist(), **values)
 
     def uses_prior(self) -> bool:
@@ -220,53 +228,3 @@ class PBOSettings:
         if "bounds" not in values:
             raise SettingsError("PBO settings need 'bounds'.")
         return cls(**values)
-
-
-#: The round-2 default (kept by name as ``pk_pbo_r2``): the DM's
-#: best grid point against EUBO's challenger in the first pair, then both rides by EUBO;
-#: evidence-based model selection.
-_PK_PBO_R2: dict[str, Any] = {
-    "acquisition": "incumbent_first",
-    "model_selection": "evidence",
-    "prior_exponent": 0.0,
-    "recommendation": "box",
-}
-
-#: Round 3's default: round 2's pairs for the first 10 answers, then every second pair is
-#: EUBO's pair under the answers model (measured best on the scorecard: docs/methods.rst).
-_PK_PBO_R3: dict[str, Any] = {**_PK_PBO_R2, "acquisition": "eubo_hedge", "hedge_from": 10}
-
-#: Named methods: field values over the defaults. ``pk_pbo`` is the library's default
-#: (see ``docs/methods.rst`` for how it was measured); ``pk_pbo_r2`` the previous
-#: default; ``pk_pbo_paper`` is the paper's method [Theiner2025prior]_ (243 simulated
-#: comparisons with fixed ``beta = 10``, both rides by EUBO, zero prior mean; the first
-#: releases' wide outputscale prior); ``pibo_pbo`` is standard PBO (BoTorch's
-#: ``PairwiseGP``, no simulated comparisons) whose challenger is chosen by piBO
-#: [Hvarfner2022pibo]_ with the virtual DM's belief, against the incumbent.
-METHODS: dict[str, dict[str, Any]] = {
-    "pk_pbo": dict(_PK_PBO_R3),
-    "pk_pbo_r2": dict(_PK_PBO_R2),
-    "pk_pbo_refine": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked"},
-    "pk_pbo_refine10": {**_PK_PBO_R2, "acquisition": "eubo_refine", "recommendation": "asked", "refine_from": 10},
-    "pk_pbo_challenge": {**_PK_PBO_R2, "acquisition": "answers_challenger"},
-    "pk_pbo_hedge": {**_PK_PBO_R2, "acquisition": "eubo_hedge"},
-    "pk_pbo_hedge10": dict(_PK_PBO_R3),
-    "pk_pbo_paper": {
-        "beta": 10.0,
-        "learn_beta": False,
-        "acquisition": "eubo",
-        "prior_mean": False,
-        "simulated_comparisons": True,
-        "beta_doubling_answers": 0.0,
-        "model_selection": "none",
-        "outputscale_prior": "wide",
-    },
-    "pibo_pbo": {
-        "acquisition": "eubo_incumbent",
-        "prior_mean": False,
-        "simulated_comparisons": False,
-        "model_selection": "none",
-        "prior_exponent": 3.0,
-        "recommendation": "box",
-    },
-}

@@ -13,7 +13,8 @@ import sys
 import warnings
 from pathlib import Path
 
-from botorch_pkpbo.settings import METHODS  # numpy only: the heavy imports wait for the command
+from botorch_pkpbo.methods import METHODS  # stdlib only: the heavy imports wait for the command
+from botorch_pkpbo.names import LINKS, PAIR_STRATEGIES, WINNERS
 from pkpbo.defaults import DEFAULT_CACHE, MissingExtraError, require_extra
 
 
@@ -147,7 +148,7 @@ def cmd_session_ask(args) -> int:
 def cmd_session_answer(args) -> int:
     if args.simulate:
         return _answer_simulated(args)
-    from botorch_pkpbo.answers import AnswerRecorder  # stdlib only: the answer is saved at once
+    from botorch_pkpbo.session.recorder import AnswerRecorder  # stdlib only: the answer is saved at once
 
     with AnswerRecorder.open(args.file) as recorder:
         pair_id = recorder.pending_id()
@@ -325,7 +326,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--laps", type=Path, help="laps file (CSV/Parquet: lap,style,s,v); default: synthetic laps")
     p.add_argument("--styles", help="comma-separated styles for the driver model (default: all)")
     p.add_argument("--pairs", type=int, default=None, help="number of comparisons (default 3^5 = 243)")
-    p.add_argument("--strategy", default="largest_difference", choices=["largest_difference", "spread"])
+    p.add_argument("--strategy", default="largest_difference", choices=PAIR_STRATEGIES)
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic laps")
 
     session = sub.add_parser("session", help="passenger sessions").add_subparsers(dest="session_command", required=True)
@@ -343,7 +344,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--beta", type=float, default=None, help="sigma_sim / sigma (default: the method's, 10)")
     p.add_argument(
         "--link",
-        choices=["probit", "logit"],
+        choices=LINKS,
         default="probit",
         help="likelihood link of the comparisons (default probit, the paper's; logit: Bradley-Terry)",
     )
@@ -363,7 +364,7 @@ def parser() -> argparse.ArgumentParser:
         "pkpbo session answer alice.pkpbo b",
     )
     p.add_argument("file", type=Path)
-    p.add_argument("winner", nargs="?", choices=["a", "b", "none"], default=None)
+    p.add_argument("winner", nargs="?", choices=WINNERS, default=None)
     p.add_argument("--simulate", metavar="STYLE", help="let a simulated passenger of a synthetic style answer")
     for name, func, help_ in (
         ("undo", cmd_session_undo, "withdraw the last answer"),

@@ -10,22 +10,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from botorch_pkpbo.methods import METHOD_ALIASES, METHODS
 from pkpbo.defaults import DEFAULT_CACHE
 
-#: The scorecard's methods, in the order its tables report them.
-SCORECARD_METHODS = (
-    "pk_pbo",
-    "pk_pbo_refine",
-    "pk_pbo_refine10",
-    "pk_pbo_r2",
-    "pk_pbo_challenge",
-    "pk_pbo_hedge",
-    "pk_pbo_hedge10",
-    "pk_pbo_paper",
-    "pibo_pbo",
-    "standard_pbo",
-    "glisp",
-)
+#: The scorecard's methods, in the order its tables report them: every named method of
+#: the library, then the two baselines without a prior.
+SCORECARD_METHODS = (*METHODS, "standard_pbo", "glisp")
+#: What ``--methods`` accepts: the methods and the earlier names of some of them.
+KNOWN_METHODS = (*SCORECARD_METHODS, *METHOD_ALIASES)
 #: The experiment's studies (``--study``).
 STUDIES = ("paper", "misleading", "loo", "ablation")
 _SCHEDULER_HELP = (

@@ -23,16 +23,20 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+#: A colour per method: every scorecard method, the earlier names and the ablation's variants.
 COLORS = {
     "pk_pbo": "tab:red",
+    "pk_pbo_incumbent_first": "tab:pink",
+    "pk_pbo_refine": "gold",
+    "pk_pbo_refine10": "goldenrod",
+    "pk_pbo_challenge": "tab:gray",
+    "pk_pbo_hedge": "tab:brown",
     "pk_pbo_paper": "tab:purple",
+    "pibo_pbo": "tab:green",
     "standard_pbo": "black",
     "glisp": "tab:cyan",
     "pk_pbo_r2": "tab:pink",
     "pk_pbo_hedge10": "tab:olive",
-    "pk_pbo_hedge": "tab:brown",
-    "pk_pbo_challenge": "tab:gray",
-    "pibo_pbo": "tab:green",
     "pk_pbo_fixed_beta": "tab:red",
     "pk_pbo_learned_beta": "tab:orange",
 }

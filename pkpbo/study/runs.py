@@ -24,12 +24,12 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from botorch_pkpbo.loop import PBOLoop
-from botorch_pkpbo.settings import METHODS
+from botorch_pkpbo.methods import METHOD_ALIASES, METHODS
 from pkpbo.pipeline import require_extra
 
 #: Study methods that run through :class:`~botorch_pkpbo.loop.PBOLoop`: name -> settings preset
 #: (``None``: standard PBO, no prior).
-PBO_METHODS: dict[str, str | None] = {**{name: name for name in METHODS}, "standard_pbo": None}
+PBO_METHODS: dict[str, str | None] = {**{name: name for name in (*METHODS, *METHOD_ALIASES)}, "standard_pbo": None}
 #: A ride closer than this (unit cube, Euclidean) to an earlier one repeats it.
 REPEAT_DISTANCE = 1e-3
 #: A coordinate within this share of the box width from a bound lies on a face.
@@ -94,7 +94,7 @@ def run_pbo(
         setup: The study setup.
         method: Name written into the rows.
         trial: Trial index (seeds the loop and the passenger's noise).
-        preset: A :data:`botorch_pkpbo.settings.METHODS` name, or ``None`` for standard
+        preset: A :data:`botorch_pkpbo.methods.METHODS` name, or ``None`` for standard
             PBO (no prior; the paper preset's EUBO pair).
         progress: Show a progress bar.
         **overrides: Further :class:`~botorch_pkpbo.settings.PBOSettings` fields.

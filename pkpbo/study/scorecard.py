@@ -8,7 +8,7 @@ Cases (each with ``noise`` ``none`` and ``noisy``, see
 * ``misleading``: the ``racing`` passenger with a virtual DM of the comfortable styles
   ``relaxed, smooth, brisk``.
 
-Methods: ``pk_pbo`` (the library's default, :data:`botorch_pkpbo.settings.METHODS`),
+Methods: ``pk_pbo`` (the library's default, :data:`botorch_pkpbo.methods.METHODS`),
 ``pk_pbo_paper`` (beta 10, largest-difference pairs, EUBO), ``standard_pbo`` and
 ``glisp``, every method meeting the same passenger (same answer-noise stream per
 trial). Jobs (case x method x trial) run in a process pool (``--workers``, both cores
@@ -44,31 +44,30 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from botorch_pkpbo.settings import METHODS as PBO_SETTINGS
+from botorch_pkpbo.methods import METHODS as PBO_SETTINGS
 from pkpbo.pipeline import grid_bank
 from pkpbo.study import report
 from pkpbo.study import scorecard_summary as summary
 from pkpbo.study.executor import StudyExecutor
 from pkpbo.study.experiment import QUICK, cached_setup, git_commit, run_named_job, write_atomically
-from pkpbo.study.options import SCORECARD_METHODS, scorecard_parser
+from pkpbo.study.options import KNOWN_METHODS, scorecard_parser
 from pkpbo.study.runs import PBO_METHODS
-from pkpbo.study.setup import StudyConfig, passenger_fingerprint
+from pkpbo.study.scorecard_report import BASELINES, REPORTED, figure, goals, markdown, track_name  # noqa: F401 (goals: part of this API)
+from pkpbo.study.setup import NOISE_LEVELS, StudyConfig, passenger_fingerprint
+from planner.drivers.demonstrations import STYLES as SYNTHETIC_STYLES
 
 if TYPE_CHECKING:
     from pkpbo.study.setup import StudySetup
 
-STYLES = ("relaxed", "smooth", "brisk", "sporty", "racing")
-METHODS = SCORECARD_METHODS
+#: The passengers, in the order the tables report them.
+STYLES = tuple(SYNTHETIC_STYLES)
+METHODS = KNOWN_METHODS
 #: The file of a case folder that names the passenger its runs met (:func:`check_passenger`).
 PASSENGER_FILE = "passenger.json"
-#: The baselines the goals compare against (the best of them, per budget).
-BASELINES = ("standard_pbo", "glisp", "pibo_pbo")
 #: Methods that ignore the virtual DM: their runs depend on the passenger, noise and
 #: trial only, so a case that shares those with another reuses its runs.
 PRIOR_FREE = ("standard_pbo", "glisp")
-#: Answers at which the summary reports intervals and win shares.
-REPORTED = (1, 5, 10, 20, 30, 50)
-NOISES = ("none", "noisy")
+NOISES = NOISE_LEVELS
 MISLEADING_DM = ("relaxed", "smooth", "brisk")
 
 
@@ -221,123 +220,6 @@ def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path, j
         "passenger_consistency": summary.one_passenger(runs[runs.kind == "query"], theta_columns),
         "methods": methods,
     }
-
-
-def track_name(track: str | None) -> str:
-    r"""The track as committed results name it: the built-in course, or the file's name."""
-    return "handling_course" if track is None else Path(track).name
-
-
-INTERIOR = ("smooth", "brisk", "sporty")
-
-
-def goals(case: dict, judged: str = "pk_pbo") -> list[tuple[str, bool, str]]:
-    r"""The keep-learning issue's goals of ``judged`` in one case (see :func:`scorecard_summary.goals`)."""
-    interior = case["study"] == "loo" and case["passenger"] in INTERIOR
-    return summary.goals(case, BASELINES, interior, judged)
-
-
-def markdown(scorecard: dict) -> str:
-    r"""``scorecard.md``: medians with 90% intervals, win shares, diagnostics and goals."""
-    its = [i for i in REPORTED if i <= scorecard["iterations"]]
-    judged = scorecard.get("judged_method", "pk_pbo")
-    commits = scorecard.get("runs_git_commits") or {"all methods": scorecard["git_commit"]}
-    runs_by = ", ".join(f"{method} {commit}" for method, commit in commits.items())
-    lines = [
-        f"# Scorecard\n\nCommand: `{scorecard['command']}` (runs by commit: {runs_by}; "
-        f"summary by {scorecard.get('summary_git_commit')}; wall time of this call "
-        f"{scorecard['wall_time_s']:.0f} s with {scorecard['workers']} worker(s)).\n",
-        "Simple regret (median over trials, [90% bootstrap interval of the median]) after n answers, "
-        "against one searched optimum per passenger and track; recommendation regret at 10 and 20 "
-        "answers and at the last; uncomfortable share of all queried rides; share of ride coordinates on a "
-        "face of the box after answer 5.\n",
-        "| case | method | trials | "
-        + " | ".join(f"@{i}" for i in its)
-        + " | rec. @10 | rec. @20 | rec. @last | uncomf. | on faces |",
-        "|---|---|---|" + "---|" * (len(its) + 5),
-    ]
-
-    def fmt(value):
-        return "-" if value is None else f"{value:.4g}"
-
-    def with_ci(m: dict, key: str, i: int) -> str:
-        values = m[key]
-        cell = fmt(values[i] if i < len(values) else None)
-        ci = m.get(key.replace("median", "ci90"), {}).get(str(i))
-        return cell if not ci else f"{cell} [{ci[0]:.3g}, {ci[1]:.3g}]"
-
-    for case in scorecard["cases"]:
-        for method, m in case["methods"].items():
-            cells = [with_ci(m, "simple_regret_median", i) for i in its]
-            recs = [
-                with_ci(m, "recommendation_regret_median", i) if i <= scorecard["iterations"] else "-" for i in (10, 20)
-            ]
-            face = (m.get("diagnostics") or {}).get("face_share_after_5")
-            lines.append(
-                f"| {case['study']} {case['passenger']} {case['noise']} | {method} | {m['trials']} | "
-                + " | ".join(cells + recs)
-                + f" | {fmt(m['recommendation_regret_median'][-1])} | "
-                f"{m['uncomfortable_share']:.2f} | {fmt(face)} |"
-            )
-    lines += [
-        f"\n## Share of trials won (lowest simple regret among {judged} and the baselines)\n",
-        "| case | answers | " + " | ".join((judged,) + BASELINES) + " |",
-        "|---|---|" + "---|" * (1 + len(BASELINES)),
-    ]
-    for case in scorecard["cases"]:
-        for i, shares in (case.get("win_share") or {}).items():
-            if shares:
-                lines.append(
-                    f"| {case['study']} {case['passenger']} {case['noise']} | {i} | "
-                    + " | ".join(fmt(shares.get(m)) for m in (judged,) + BASELINES)
-                    + " |"
-                )
-    lines += [f"\n## Goals of {judged}, per case\n", "| case | goal | met | numbers |", "|---|---|---|---|"]
-    shortfalls = 0
-    for case in scorecard["cases"]:
-        for goal, met, numbers in goals(case, judged):
-            shortfalls += not met
-            lines.append(
-                f"| {case['study']} {case['passenger']} {case['noise']} | {goal} | "
-                f"{'yes' if met else 'no'} | {numbers} |"
-            )
-    for goal, met, numbers in summary.one_optimum_per_passenger(scorecard["cases"]):
-        shortfalls += not met
-        lines.append(f"| all | {goal} | {'yes' if met else 'no'} | {numbers} |")
-    lines.append(f"\nShortfalls: {shortfalls}.")
-    lines.append(
-        "\nThe virtual DM's own best grid theta, regret for the passenger: "
-        + ", ".join(
-            f"{c['passenger']} ({c['study']}, {c['noise']}) {c['dm_best_grid_regret']:.4g}" for c in scorecard["cases"]
-        )
-        + "."
-    )
-    return "\n".join(lines) + "\n"
-
-
-def figure(scorecard: dict, columns: int = 6):
-    r"""Simple regret vs answers per case (median over trials), one panel per case, at
-    most ``columns`` panels a row."""
-    import matplotlib.pyplot as plt
-
-    n = len(scorecard["cases"])
-    cols = max(1, min(columns, n))
-    fig, axes = plt.subplots(
-        (n + cols - 1) // cols, cols, figsize=(3.2 * cols, 2.8 * ((n + cols - 1) // cols)), squeeze=False, sharex=True
-    )
-    for ax, case in zip(axes.ravel(), scorecard["cases"]):
-        for method, m in case["methods"].items():
-            y = np.array([np.nan if v is None else v for v in m["simple_regret_median"]], dtype=float)
-            ax.plot(np.arange(len(y)), y, color=report.COLORS.get(method), label=method, linewidth=1.2)
-        ax.set_yscale("symlog", linthresh=10)
-        ax.set_title(f"{case['passenger']} ({case['study']}, {case['noise']})", fontsize=9)
-    for ax in axes.ravel()[n:]:
-        ax.set_visible(False)
-    axes[0, 0].legend(fontsize=7)
-    fig.supxlabel("answers (PBO iterations)")
-    fig.supylabel("simple regret (median)")
-    fig.tight_layout()
-    return fig
 
 
 def main(

@@ -2,13 +2,13 @@ r"""The one owner of a session file while it is served: a worker thread that doe
 session call, plans the rides in the background, and publishes a snapshot to read.
 
 SQLite connections belong to the thread that opened them, and a fit must not run twice
-at once, so every call on the :class:`~botorch_pkpbo.session.PreferenceSession` runs on
+at once, so every call on the :class:`~botorch_pkpbo.session.session.PreferenceSession` runs on
 one worker thread, in the order it was submitted. Reading the state never waits for it:
 requests read the last published snapshot. An answer is committed to the file by the
 worker before the request that carried it is answered.
 
 While the passenger rides, the worker precomputes the next pair for either answer
-(:meth:`PreferenceSession.speculate <botorch_pkpbo.session.PreferenceSession.speculate>`)
+(:meth:`PreferenceSession.speculate <botorch_pkpbo.session.session.PreferenceSession.speculate>`)
 and plans its rides, a step at a time and only while no request waits: after the
 answer, the next pair is then presented without a fit or a solve. The pair is the one
 an ask after the answer computes (a deterministic function of the answers), so
@@ -28,8 +28,8 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from botorch_pkpbo.loop import WINNERS
-from botorch_pkpbo.session import AnswerError, AnswerRecorder, PreferenceSession, SessionError
+from botorch_pkpbo.names import WINNERS
+from botorch_pkpbo.session import AnswerError, AnswerRecorder, PreferenceSession, SessionError, check_winner
 from pkpbo.rides import export_files, ride_profile, ride_summary, session_planner, zip_files
 from planner import PlannerError
 from planner.ocp.limits import FEATURE_NAMES
@@ -162,8 +162,7 @@ class SessionOwner:
             ConflictError: ``pair_id`` is not the pending, presented pair (a second tap,
                 a stale page, another device or process answered first); nothing recorded.
         """
-        if winner not in WINNERS:
-            raise AnswerError(f"unknown winner {winner!r}; answer 'a', 'b' or 'none'.")
+        check_winner(winner)
         with self._guard:  # a stale page or a late second tap gets its 409 now, not behind planning
             self._check_presented(pair_id)
         recorded, answers, last = self._recorder_thread.submit(self._recorder.answer, pair_id, winner).result()

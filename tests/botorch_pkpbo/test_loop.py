@@ -168,7 +168,7 @@ def test_first_pair_contains_the_virtual_dms_best_grid_point(acquisition):
 
 
 def spy_on(monkeypatch, name):
-    import botorch_pkpbo.loop as loop_module
+    import botorch_pkpbo.policies as loop_module
 
     calls = []
     original = getattr(loop_module, name)
@@ -399,7 +399,7 @@ def test_prior_exponent_needs_a_single_challenger_and_recommendation_a_known_rul
         settings(recommendation="anywhere")
     with pytest.raises(SettingsError, match="prior_exponent"):
         settings(prior_exponent=-1.0, acquisition="eubo_incumbent")
-    assert PBOSettings.for_method("pk_pbo_r2", BOUNDS) == PBOSettings(bounds=BOUNDS)  # the previous default
+    assert PBOSettings.for_method("pk_pbo_incumbent_first", BOUNDS) == PBOSettings(bounds=BOUNDS)
 
 
 def test_eubo_refine_challenges_the_incumbent_nearby_every_second_pair():

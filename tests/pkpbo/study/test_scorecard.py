@@ -141,3 +141,13 @@ def test_check_passenger_writes_the_first_fingerprint_then_refuses_another(tmp_p
     with pytest.raises(SystemExit, match="another passenger.*grid_utilities_sha256"):
         scorecard.check_passenger(folder, other)
     assert json.loads((folder / scorecard.PASSENGER_FILE).read_text()) == first  # nothing overwritten
+
+
+def test_every_method_the_scorecard_reads_has_a_colour_and_a_summary_line():
+    from botorch_pkpbo.methods import METHOD_SUMMARIES
+    from pkpbo.study.options import KNOWN_METHODS, SCORECARD_METHODS
+    from pkpbo.study.report import COLORS
+
+    assert set(KNOWN_METHODS) <= set(COLORS)
+    assert set(SCORECARD_METHODS) <= set(METHOD_SUMMARIES)
+    assert len({COLORS[m] for m in SCORECARD_METHODS}) == len(SCORECARD_METHODS)  # one colour each

@@ -2,7 +2,7 @@ r"""Durable preference sessions: a passenger's answers are never lost.
 
 A :class:`PreferenceSession` is a :class:`~botorch_pkpbo.loop.PBOLoop` whose every asked
 pair and every answer is committed to an SQLite file
-(:class:`~botorch_pkpbo.session_store.SessionStore`) before the call returns. Reopening
+(:class:`~botorch_pkpbo.session.store.SessionStore`) before the call returns. Reopening
 the file replays the committed answers (:meth:`PBOLoop.restore`), which restores exactly
 the same model state: the next pair is the same as if the session had never been
 closed. A crash or a flat battery between ``ask`` and ``tell`` leaves the pair pending;
@@ -22,8 +22,9 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from botorch_pkpbo.answers import (  # noqa: F401 (the errors are part of this module's API)
-    WINNERS,
+from botorch_pkpbo.loop import LoopError, PBOLoop
+from botorch_pkpbo.prior_data import PriorData
+from botorch_pkpbo.session.recorder import (  # noqa: F401 (the errors are part of this module's API)
     AnswerError,
     AnswerRecorder,
     ConcurrentAnswerError,
@@ -34,9 +35,7 @@ from botorch_pkpbo.answers import (  # noqa: F401 (the errors are part of this m
     file_errors,
     open_session_store,
 )
-from botorch_pkpbo.loop import LoopError, PBOLoop
-from botorch_pkpbo.prior_data import PriorData
-from botorch_pkpbo.session_store import SessionStore, StoreError, now
+from botorch_pkpbo.session.store import SessionStore, StoreError, now
 from botorch_pkpbo.settings import PBOSettings, SettingsError
 from botorch_pkpbo.version import __version__
 

@@ -2,8 +2,8 @@ r"""Recording a passenger's answers without the model.
 
 An answer is the one thing a session must never lose, so recording it needs neither
 torch nor the prior: :class:`AnswerRecorder` commits it to the session file
-(:class:`~botorch_pkpbo.session_store.SessionStore`) through a connection of its own,
-and :class:`~botorch_pkpbo.session.PreferenceSession` takes it in on its next replay.
+(:class:`~botorch_pkpbo.session.store.SessionStore`) through a connection of its own,
+and :class:`~botorch_pkpbo.session.session.PreferenceSession` takes it in on its next replay.
 This module imports the standard library only (``pkpbo session answer`` and the
 tablet page's taps record through it). The errors of a session live here too, so
 that both sides raise the same ones.
@@ -16,11 +16,9 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from botorch_pkpbo.session_store import SessionStore, StoreBusyError, StoreError
+from botorch_pkpbo.names import WINNERS
+from botorch_pkpbo.session.store import SessionStore, StoreBusyError, StoreError
 from botorch_pkpbo.version import __version__
-
-#: The answers to a pair: ride ``a``, ride ``b``, or no preference.
-WINNERS = ("a", "b", "none")
 
 
 class SessionError(Exception):
@@ -94,7 +92,7 @@ class AnswerRecorder:
     connection of its own, without the model: ``pkpbo serve`` saves a tap this way
     while the session's thread is busy fitting, and ``pkpbo session answer`` before it
     imports torch; the session then takes the change in with
-    :meth:`PreferenceSession.refresh <botorch_pkpbo.session.PreferenceSession.refresh>`.
+    :meth:`PreferenceSession.refresh <botorch_pkpbo.session.session.PreferenceSession.refresh>`.
     Use it in one thread only (SQLite).
 
     Args:
@@ -109,7 +107,7 @@ class AnswerRecorder:
     @classmethod
     def open(cls, path: str | Path) -> AnswerRecorder:
         r"""A recorder of a session file no other object has opened: the file is checked
-        as :meth:`PreferenceSession.open <botorch_pkpbo.session.PreferenceSession.open>`
+        as :meth:`PreferenceSession.open <botorch_pkpbo.session.session.PreferenceSession.open>`
         checks it, except for the prior, which recording an answer does not need."""
         recorder = cls.__new__(cls)
         recorder._store, _ = open_session_store(Path(path))

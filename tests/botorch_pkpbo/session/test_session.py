@@ -20,6 +20,7 @@ from botorch_pkpbo.session import (
     SessionError,
     SessionFileError,
 )
+from botorch_pkpbo.session.store import SessionStore
 
 BOUNDS = np.array([[0.0, 0.0], [1.0, 1.0]])
 
@@ -398,34 +399,49 @@ def test_ask_racing_undo_never_commits_a_pair_of_a_withdrawn_answer(tmp_path, pr
     session.close()
 
 
-def read_only(session):
-    r"""Swap the session's connection for a read-only one (permissions do not stop root)."""
-    session._store.db.close()
-    session._store.db = sqlite3.connect(f"file:{session._store.path}?mode=ro", uri=True, isolation_level=None)
+def reopened_with(monkeypatch, path, pragma=None, read_only=False):
+    r"""The session at ``path`` reopened through a connection that is read-only, or that
+    runs ``pragma`` first (permissions do not stop root, so the file itself stays writable)."""
+    connect = SessionStore._connect
+
+    def patched(file):
+        if read_only:
+            return sqlite3.connect(f"file:{file}?mode=ro", uri=True, isolation_level=None)
+        db = connect(file)
+        db.execute(pragma)
+        return db
+
+    monkeypatch.setattr(SessionStore, "_connect", staticmethod(patched))
+    session = PreferenceSession.open(path)
+    monkeypatch.setattr(SessionStore, "_connect", staticmethod(connect))
+    return session
 
 
-def test_read_only_file_is_named_and_loses_nothing(tmp_path, prior_file):
+def test_read_only_file_is_named_and_loses_nothing(tmp_path, prior_file, monkeypatch):
     session = new_session(tmp_path, prior_file)
     session.tell(answer_for(session.ask()))
     session.ask()
-    read_only(session)
+    session.close()
+    session = reopened_with(monkeypatch, tmp_path / "s.pkpbo", read_only=True)
     for action in (lambda: session.tell("a"), session.undo):
         with pytest.raises(SessionFileError, match="read-only"):
             action()
-    session.close()
     reopened = PreferenceSession.open(tmp_path / "s.pkpbo")
     assert reopened.n_answers == 1 and reopened.pending is not None
     reopened.tell("a")  # and the session goes on once the file is writable
-    read_only(reopened)
+    reopened.close()
+    reopened = reopened_with(monkeypatch, tmp_path / "s.pkpbo", read_only=True)
     with pytest.raises(SessionFileError, match="read-only"):
         reopened.ask()
 
 
-def test_full_disk_is_named_and_loses_nothing(tmp_path, prior_file):
+def test_full_disk_is_named_and_loses_nothing(tmp_path, prior_file, monkeypatch):
     session = new_session(tmp_path, prior_file)
     session.tell(answer_for(session.ask()))
-    pages = session._store.db.execute("PRAGMA page_count").fetchone()[0]
-    session._store.db.execute(f"PRAGMA max_page_count = {pages}")  # what a full disk does to SQLite
+    session.close()
+    pages = sqlite3.connect(tmp_path / "s.pkpbo").execute("PRAGMA page_count").fetchone()[0]
+    # what a full disk does to SQLite
+    session = reopened_with(monkeypatch, tmp_path / "s.pkpbo", pragma=f"PRAGMA max_page_count = {pages}")
     with pytest.raises(SessionFileError, match="disk is full"):
         for _ in range(50):
             session.tell(answer_for(session.ask()))

@@ -1,0 +1,196 @@
+r"""Building and fitting a PBO loop's models, and choosing between them by evidence.
+
+:class:`ModelBuilder` turns a loop's settings, bounds and prior data into fitted
+models: BoTorch's plain :class:`~botorch.models.PairwiseGP` (standard PBO), the
+prior-informed :class:`~botorch_pkpbo.models.PriorInformedPairwiseGP`
+[Theiner2025prior]_ and the *answers model* (the same kernel on the passenger's
+comparisons alone). :meth:`ModelBuilder.select` returns the model a loop uses with
+the answers model it fitted on the way, as a value: nothing is set behind the caller.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import math
+import warnings
+from dataclasses import dataclass
+
+import torch
+from botorch.exceptions.errors import ModelFittingError
+from botorch.exceptions.warnings import OptimizationWarning
+from botorch.fit import fit_gpytorch_mll
+from botorch.models import PairwiseGP
+from botorch.models.likelihoods.pairwise import PairwiseLikelihood, PairwiseLogitLikelihood, PairwiseProbitLikelihood
+from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
+from botorch.models.transforms.input import Normalize
+from gpytorch.kernels import ScaleKernel
+from gpytorch.priors import LogNormalPrior
+
+from botorch_pkpbo.laplace import laplace_log_evidence
+from botorch_pkpbo.models import PriorInformedPairwiseGP, default_covar_module
+from botorch_pkpbo.prior_data import PriorData
+from botorch_pkpbo.settings import PBOSettings
+from botorch_pkpbo.utility_prior import UtilityPrior
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class FittedModels:
+    r"""The model a loop uses and what it was chosen from.
+
+    Attributes:
+        model: The selected model.
+        name: ``"prior"`` (prior-informed) or ``"plain"``.
+        answers_model: The answers model, if the selection fitted it (else ``None``).
+    """
+
+    model: PairwiseGP
+    name: str
+    answers_model: PairwiseGP | None = None
+
+
+def fit_model(model: PairwiseGP) -> PairwiseGP:
+    r"""Fit the hyperparameters; a failed fit keeps the restored ones, with a warning.
+
+    Args:
+        model: A ``PairwiseGP`` (or subclass).
+
+    Returns:
+        ``model``, fitted in place.
+    """
+    try:
+        fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
+    except ModelFittingError as exc:
+        # A passenger session must go on: keep the hyperparameters the fit restored
+        # and say so, rather than stop the loop.
+        logger.warning("hyperparameter fit failed (%s); using the model's current hyperparameters.", exc)
+        warnings.warn(
+            f"hyperparameter fit failed ({exc}); using the model's current hyperparameters for this iteration.",
+            OptimizationWarning,
+            stacklevel=3,
+        )
+    return model
+
+
+class ModelBuilder:
+    r"""The models of one loop's settings, bounds and prior data.
+
+    Args:
+        settings: The loop's settings.
+        prior: The virtual decision maker's data; ``None`` for standard PBO.
+    """
+
+    def __init__(self, settings: PBOSettings, prior: PriorData | None = None) -> None:
+        self.settings, self.prior = settings, prior
+        self.bounds = torch.as_tensor(settings.bounds_array)
+        self.d = settings.dim
+        self._utility_prior_template: UtilityPrior | None = None
+
+    def utility_prior_template(self) -> UtilityPrior:
+        r"""The virtual DM's interpolated utilities (solved once per builder)."""
+        prior = self._known_prior()
+        if self._utility_prior_template is None:
+            self._utility_prior_template = UtilityPrior.from_grid(
+                prior.grid, prior.utilities, self.settings.bounds_array
+            )
+        return self._utility_prior_template
+
+    def select(self, X: torch.Tensor, C: torch.Tensor, beta: float) -> FittedModels:
+        r"""The fitted model the settings call for, with evidence selection if asked.
+
+        Args:
+            X: ``n x d`` rides the passenger judged.
+            C: ``m x 2`` comparisons (winner first) into ``X``.
+            beta: The simulated comparisons' ``beta`` for ``m`` comparisons.
+
+        Returns:
+            The selected model, its name and the answers model if it was fitted.
+        """
+        if self.prior is None or not self.settings.model_uses_prior():
+            return FittedModels(
+                fit_model(PairwiseGP(X, C, likelihood=self.likelihood(), input_transform=self._transform())), "plain"
+            )
+        model = self.prior_model(X, C, beta)
+        if self.settings.model_selection != "evidence" or len(C) == 0:
+            return FittedModels(model, "prior")
+        plain = self.answers_model(X, C)
+        gain = self.evidence_given_prior(model) - float(laplace_log_evidence(plain))
+        logger.info("log p(D | prior) - log p(D) = %.3f after %d comparisons", gain, len(C))
+        return FittedModels(plain, "plain", plain) if gain < 0 else FittedModels(model, "prior", plain)
+
+    def answers_model(self, X: torch.Tensor, C: torch.Tensor) -> PriorInformedPairwiseGP:
+        r"""The passenger's comparisons alone, with the prior-informed model's kernel (fitted)."""
+        return fit_model(
+            PriorInformedPairwiseGP(
+                X, C, self.likelihood(), covar_module=self._covar_module(), input_transform=self._transform()
+            )
+        )
+
+    def prior_model(self, X: torch.Tensor, C: torch.Tensor, beta: float) -> PriorInformedPairwiseGP:
+        r"""The prior-informed model of the comparisons and the prior (fitted, unless
+        it holds the prior mean alone before the first answer)."""
+        s, prior = self.settings, self._known_prior()
+        kwargs = {
+            "likelihood": self.likelihood(),
+            "input_transform": self._transform(),
+            "utility_prior": self._utility_prior(),
+            "covar_module": self._covar_module(),
+        }
+        if s.simulated_comparisons:
+            beta_prior = LogNormalPrior(math.log(beta), s.beta_prior_scale) if s.learn_beta else None
+            model = PriorInformedPairwiseGP.from_comparison_sets(
+                X,
+                C,
+                prior.datapoints,
+                prior.comparisons,
+                beta=beta,
+                learn_beta=s.learn_beta,
+                beta_prior=beta_prior,
+                **kwargs,
+            )
+        elif len(C) > 0:
+            model = PriorInformedPairwiseGP(X, C, **kwargs)
+        else:  # the prior mean alone, before the first answer: nothing to fit
+            return PriorInformedPairwiseGP(None, None, **kwargs)
+        return fit_model(model)
+
+    def evidence_given_prior(self, model: PriorInformedPairwiseGP) -> float:
+        r"""``log p(D | prior)``: with simulated comparisons ``log p(D, D_sim) - log p(D_sim)``
+        at the joint fit's hyperparameters; with the prior mean alone ``log p(D)``."""
+        evidence = float(laplace_log_evidence(model))
+        if not self.settings.simulated_comparisons:
+            return evidence
+        prior = self._known_prior()
+        simulation_only = PriorInformedPairwiseGP(
+            prior.datapoints,
+            prior.comparisons,
+            likelihood=self.likelihood(),
+            simulated=prior.simulated,
+            beta=float(model.likelihood.beta),
+            covar_module=copy.deepcopy(model.covar_module),
+            input_transform=self._transform(),
+            utility_prior=copy.deepcopy(model.utility_prior),
+        )
+        return evidence - float(laplace_log_evidence(simulation_only))
+
+    def likelihood(self) -> PairwiseLikelihood:
+        r"""BoTorch's likelihood of the settings' link (the models make it split)."""
+        return PairwiseLogitLikelihood() if self.settings.link == "logit" else PairwiseProbitLikelihood()
+
+    def _transform(self) -> Normalize:
+        return Normalize(self.d, bounds=self.bounds)
+
+    def _covar_module(self) -> ScaleKernel:
+        return default_covar_module(self.d, outputscale_prior=self.settings.outputscale_prior)
+
+    def _utility_prior(self) -> UtilityPrior | None:
+        if not self.settings.prior_mean or self.prior is None:
+            return None
+        return copy.deepcopy(self.utility_prior_template())  # a fresh scale each fit: results depend on data only
+
+    def _known_prior(self) -> PriorData:
+        if self.prior is None:
+            raise ValueError("this step needs prior data; the loop has none.")
+        return self.prior

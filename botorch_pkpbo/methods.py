@@ -1,0 +1,73 @@
+r"""The named methods: :class:`~botorch_pkpbo.settings.PBOSettings` field values by name (stdlib only).
+
+``pk_pbo`` is the library's default (``docs/methods.rst`` says how it was measured);
+``pk_pbo_paper`` is the paper's method [Theiner2025prior]_ unchanged (243 simulated
+comparisons with fixed ``beta = 10``, both rides by EUBO, zero prior mean, a wide
+outputscale prior); ``pibo_pbo`` is standard PBO (BoTorch's ``PairwiseGP``, no
+simulated comparisons) whose challenger is chosen by piBO [Hvarfner2022pibo]_ with the
+virtual DM's belief, against the incumbent. Earlier names stay as
+:data:`METHOD_ALIASES`, so committed results that use them still read.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+#: The DM's best grid point against EUBO's challenger in the first pair, then both rides
+#: by EUBO, with evidence-based model selection.
+_INCUMBENT_FIRST: dict[str, Any] = {
+    "acquisition": "incumbent_first",
+    "model_selection": "evidence",
+    "prior_exponent": 0.0,
+    "recommendation": "box",
+}
+
+#: Named methods: field values over the settings' defaults.
+METHODS: dict[str, dict[str, Any]] = {
+    "pk_pbo": {**_INCUMBENT_FIRST, "acquisition": "eubo_hedge", "hedge_from": 10},
+    "pk_pbo_incumbent_first": dict(_INCUMBENT_FIRST),
+    "pk_pbo_refine": {**_INCUMBENT_FIRST, "acquisition": "eubo_refine", "recommendation": "asked"},
+    "pk_pbo_refine10": {**_INCUMBENT_FIRST, "acquisition": "eubo_refine", "recommendation": "asked", "refine_from": 10},
+    "pk_pbo_challenge": {**_INCUMBENT_FIRST, "acquisition": "answers_challenger"},
+    "pk_pbo_hedge": {**_INCUMBENT_FIRST, "acquisition": "eubo_hedge"},
+    "pk_pbo_paper": {
+        "beta": 10.0,
+        "learn_beta": False,
+        "acquisition": "eubo",
+        "prior_mean": False,
+        "simulated_comparisons": True,
+        "beta_doubling_answers": 0.0,
+        "model_selection": "none",
+        "outputscale_prior": "wide",
+    },
+    "pibo_pbo": {
+        "acquisition": "eubo_incumbent",
+        "prior_mean": False,
+        "simulated_comparisons": False,
+        "model_selection": "none",
+        "prior_exponent": 3.0,
+        "recommendation": "box",
+    },
+}
+
+#: Earlier names of methods in :data:`METHODS` (the same settings).
+METHOD_ALIASES: dict[str, str] = {"pk_pbo_r2": "pk_pbo_incumbent_first", "pk_pbo_hedge10": "pk_pbo"}
+
+#: One line per method, for help texts and tables.
+METHOD_SUMMARIES: dict[str, str] = {
+    "pk_pbo": "the default: DM's best ride first, evidence selection, every 2nd pair by the answers from answer 10",
+    "pk_pbo_incumbent_first": "DM's best ride against EUBO's challenger first, then EUBO pairs; evidence selection",
+    "pk_pbo_refine": "like incumbent_first, every 2nd pair a challenger near the incumbent; best asked ride",
+    "pk_pbo_refine10": "pk_pbo_refine with its refinement pairs from answer 10",
+    "pk_pbo_challenge": "the incumbent against the answers model's EUBO challenger after the first pair",
+    "pk_pbo_hedge": "like pk_pbo, but every 2nd pair by the answers from answer 1",
+    "pk_pbo_paper": "the paper's method unchanged: 243 simulated comparisons, beta 10, both rides by EUBO",
+    "pibo_pbo": "standard PBO whose challenger is weighted by the DM's belief (piBO), against the incumbent",
+    "standard_pbo": "BoTorch's PairwiseGP with EUBO pairs, no prior",
+    "glisp": "GLISp (the glis package), no prior",
+}
+
+
+def canonical_method(name: str) -> str:
+    r"""The name in :data:`METHODS` of ``name`` or of its alias (unknown names unchanged)."""
+    return METHOD_ALIASES.get(name, name)

@@ -1,0 +1,247 @@
+r"""How a PBO loop chooses its next pair: one class per way, found by name.
+
+Each policy is a :class:`PairPolicy` that holds its own options (read from
+:class:`~botorch_pkpbo.settings.PBOSettings` by :meth:`PairPolicy.from_settings`) and
+chooses a pair from a :class:`PairContext`: the loop's fitted models, its incumbent,
+its bounds and seeds, handed over as callables so that a policy fits only what it uses.
+:data:`PAIR_POLICIES` maps ``PBOSettings.acquisition`` to the class; a new way of
+choosing pairs is one class here, its name in :data:`botorch_pkpbo.names.Acquisition`,
+and its tests.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from contextlib import AbstractContextManager
+from dataclasses import dataclass
+from typing import ClassVar
+
+import torch
+from botorch.models import PairwiseGP
+from torch import Tensor
+
+from botorch_pkpbo.acquisition import (
+    ThetaPrior,
+    next_pair,
+    next_pair_against_incumbent,
+    prior_guided_exponent,
+    refine_half_width,
+    trust_region,
+)
+from botorch_pkpbo.settings import PBOSettings
+
+
+@dataclass
+class PairContext:
+    r"""What a policy may use to choose the pair after ``n_answers`` answers.
+
+    Attributes:
+        bounds: ``2 x d`` box of ``theta``.
+        n_comparisons: The passenger's comparisons so far (answers "none" add none).
+        n_answers: The answers so far.
+        has_prior: Whether the loop holds the virtual DM's data.
+        model: The selected model (fitted on first call, then cached by the loop).
+        answers_model: The model of the passenger's comparisons alone.
+        incumbent: The recommended ``theta`` (``d``), the DM's best grid point before
+            any answer.
+        theta_prior: piBO's belief over ``theta``.
+        seeded: A context manager that seeds the acquisition's optimization.
+        generator: Draws a replacement ride when EUBO's two rides collapse.
+        num_restarts: ``optimize_acqf`` restarts.
+        raw_samples: ``optimize_acqf`` raw samples.
+    """
+
+    bounds: Tensor
+    n_comparisons: int
+    n_answers: int
+    has_prior: bool
+    model: Callable[[], PairwiseGP]
+    answers_model: Callable[[], PairwiseGP]
+    incumbent: Callable[[], Tensor]
+    theta_prior: Callable[[], ThetaPrior]
+    seeded: Callable[[], AbstractContextManager[None]]
+    generator: torch.Generator
+    num_restarts: int = 8
+    raw_samples: int = 256
+
+    def eubo_pair(self, model: PairwiseGP) -> Tensor:
+        r"""Both rides by EUBO (``q = 2``) under ``model``: ``2 x d``."""
+        with self.seeded():
+            return next_pair(model, self.bounds, self.num_restarts, self.raw_samples, self.generator)
+
+    def incumbent_pair(
+        self,
+        model: PairwiseGP,
+        prior: ThetaPrior | None = None,
+        prior_exponent: float = 1.0,
+        region: Tensor | None = None,
+    ) -> Tensor:
+        r"""The incumbent against EUBO's best challenger under ``model``: ``2 x d``."""
+        incumbent = self.incumbent()
+        with self.seeded():
+            return next_pair_against_incumbent(
+                model,
+                self.bounds,
+                incumbent,
+                self.num_restarts,
+                self.raw_samples,
+                self.generator,
+                prior=prior,
+                prior_exponent=prior_exponent,
+                region=region,
+            )
+
+
+class PairPolicy(ABC):
+    r"""A way of choosing the next pair (after the first answer, or with prior data)."""
+
+    #: The ``PBOSettings.acquisition`` value of the policy.
+    name: ClassVar[str]
+
+    @classmethod
+    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
+        r"""The policy with its options read from ``settings``."""
+        return cls()
+
+    def uses_answers_model(self, context: PairContext) -> bool:
+        r"""Whether the pair is chosen with the answers model (the diagnostics' ``pair_model``)."""
+        return False
+
+    @abstractmethod
+    def next_pair(self, context: PairContext) -> Tensor:
+        r"""The next pair ``[theta_a, theta_b]``: ``2 x d``."""
+
+
+class EUBOPair(PairPolicy):
+    r"""Both rides by EUBO under the selected model, every pair (the paper's)."""
+
+    name = "eubo"
+
+    def next_pair(self, context: PairContext) -> Tensor:
+        return context.eubo_pair(context.model())
+
+
+class IncumbentFirst(PairPolicy):
+    r"""The incumbent (before any answer the virtual DM's best grid point) against EUBO's
+    best challenger in the first pair, so the first ride already uses what the prior
+    knows; later pairs as :meth:`later_pair` says (both rides by EUBO here)."""
+
+    name = "incumbent_first"
+
+    def next_pair(self, context: PairContext) -> Tensor:
+        if context.n_comparisons == 0:
+            return context.incumbent_pair(context.model())
+        return self.later_pair(context)
+
+    def later_pair(self, context: PairContext) -> Tensor:
+        r"""A pair after the first comparison."""
+        return context.eubo_pair(context.model())
+
+
+@dataclass
+class IncumbentPair(PairPolicy):
+    r"""Every pair is the incumbent against EUBO's best challenger; with
+    ``prior_exponent`` ``gamma > 0`` the challenger's EUBO is weighted by
+    ``pi(x)^(gamma / (n + 1))`` (piBO [Hvarfner2022pibo]_), ``pi`` the virtual DM's belief.
+
+    Args:
+        prior_exponent: piBO's ``gamma``; ``0``: off.
+    """
+
+    name: ClassVar[str] = "eubo_incumbent"
+    prior_exponent: float = 0.0
+
+    @classmethod
+    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
+        return cls(prior_exponent=settings.prior_exponent)
+
+    def next_pair(self, context: PairContext) -> Tensor:
+        prior = context.theta_prior() if self.prior_exponent > 0 else None
+        exponent = prior_guided_exponent(self.prior_exponent, context.n_comparisons)
+        return context.incumbent_pair(context.model(), prior=prior, prior_exponent=exponent)
+
+
+@dataclass
+class RefinePair(IncumbentFirst):
+    r"""Like :class:`IncumbentFirst`, but from ``refine_from`` answers on every second pair
+    is the incumbent against EUBO's best challenger in a region around it
+    (:func:`~botorch_pkpbo.acquisition.refine_half_width`), so the winner keeps being
+    challenged nearby while EUBO's pairs keep exploring.
+
+    Args:
+        refine_from: The number of answers from which on refinement pairs are asked.
+    """
+
+    name: ClassVar[str] = "eubo_refine"
+    refine_from: int = 2
+
+    @classmethod
+    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
+        return cls(refine_from=settings.refine_from)
+
+    def later_pair(self, context: PairContext) -> Tensor:
+        if context.n_answers >= self.refine_from and context.n_answers % 2 == 0:
+            incumbent = context.incumbent()
+            region = trust_region(incumbent, context.bounds, refine_half_width(context.n_comparisons))
+            return context.incumbent_pair(context.model(), prior_exponent=0.0, region=region)
+        return context.eubo_pair(context.model())
+
+
+class AnswersChallenger(IncumbentFirst):
+    r"""Like :class:`IncumbentFirst`, but every later pair is the incumbent against the
+    challenger that maximizes EUBO under the model of the passenger's answers alone, so
+    the prior picks the ride to beat and the answers pick where to look."""
+
+    name = "answers_challenger"
+
+    def uses_answers_model(self, context: PairContext) -> bool:
+        return context.has_prior and context.n_comparisons > 0
+
+    def later_pair(self, context: PairContext) -> Tensor:
+        if not self.uses_answers_model(context):
+            return context.eubo_pair(context.model())
+        return context.incumbent_pair(context.answers_model())
+
+
+@dataclass
+class HedgePair(IncumbentFirst):
+    r"""Like :class:`IncumbentFirst`, but from ``hedge_from`` answers on every second pair
+    is EUBO's pair under the answers model, so a prior that misleads cannot keep every
+    pair inside its own favourite region.
+
+    Args:
+        hedge_from: The number of answers from which on the answers model chooses every
+            second pair.
+    """
+
+    name: ClassVar[str] = "eubo_hedge"
+    hedge_from: int = 1
+
+    @classmethod
+    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
+        return cls(hedge_from=settings.hedge_from)
+
+    def uses_answers_model(self, context: PairContext) -> bool:
+        return (
+            context.has_prior
+            and context.n_comparisons > 0
+            and context.n_answers >= self.hedge_from
+            and context.n_answers % 2 == 1
+        )
+
+    def later_pair(self, context: PairContext) -> Tensor:
+        model = context.answers_model() if self.uses_answers_model(context) else context.model()
+        return context.eubo_pair(model)
+
+
+#: ``PBOSettings.acquisition`` -> its policy class.
+PAIR_POLICIES: dict[str, type[PairPolicy]] = {
+    policy.name: policy
+    for policy in (EUBOPair, IncumbentPair, IncumbentFirst, RefinePair, AnswersChallenger, HedgePair)
+}
+
+
+def pair_policy(settings: PBOSettings) -> PairPolicy:
+    r"""The policy ``settings.acquisition`` names, with its options from ``settings``."""
+    return PAIR_POLICIES[settings.acquisition].from_settings(settings)

@@ -1,0 +1,131 @@
+r"""The scorecard as a reader sees it: the Markdown summary, the goals table and the figure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from pkpbo.study import report
+from pkpbo.study import scorecard_summary as summary
+
+#: The baselines the goals compare against (the best of them, per budget).
+BASELINES = ("standard_pbo", "glisp", "pibo_pbo")
+#: Answers at which the summary reports intervals and win shares.
+REPORTED = (1, 5, 10, 20, 30, 50)
+#: The passengers whose goals are the interior ones.
+INTERIOR = ("smooth", "brisk", "sporty")
+
+
+def track_name(track: str | None) -> str:
+    r"""The track as committed results name it: the built-in course, or the file's name."""
+    return "handling_course" if track is None else Path(track).name
+
+
+def goals(case: dict, judged: str = "pk_pbo") -> list[tuple[str, bool, str]]:
+    r"""The keep-learning issue's goals of ``judged`` in one case (see :func:`scorecard_summary.goals`)."""
+    interior = case["study"] == "loo" and case["passenger"] in INTERIOR
+    return summary.goals(case, BASELINES, interior, judged)
+
+
+def markdown(scorecard: dict) -> str:
+    r"""``scorecard.md``: medians with 90% intervals, win shares, diagnostics and goals."""
+    its = [i for i in REPORTED if i <= scorecard["iterations"]]
+    judged = scorecard.get("judged_method", "pk_pbo")
+    commits = scorecard.get("runs_git_commits") or {"all methods": scorecard["git_commit"]}
+    runs_by = ", ".join(f"{method} {commit}" for method, commit in commits.items())
+    lines = [
+        f"# Scorecard\n\nCommand: `{scorecard['command']}` (runs by commit: {runs_by}; "
+        f"summary by {scorecard.get('summary_git_commit')}; wall time of this call "
+        f"{scorecard['wall_time_s']:.0f} s with {scorecard['workers']} worker(s)).\n",
+        "Simple regret (median over trials, [90% bootstrap interval of the median]) after n answers, "
+        "against one searched optimum per passenger and track; recommendation regret at 10 and 20 "
+        "answers and at the last; uncomfortable share of all queried rides; share of ride coordinates on a "
+        "face of the box after answer 5.\n",
+        "| case | method | trials | "
+        + " | ".join(f"@{i}" for i in its)
+        + " | rec. @10 | rec. @20 | rec. @last | uncomf. | on faces |",
+        "|---|---|---|" + "---|" * (len(its) + 5),
+    ]
+
+    def fmt(value):
+        return "-" if value is None else f"{value:.4g}"
+
+    def with_ci(m: dict, key: str, i: int) -> str:
+        values = m[key]
+        cell = fmt(values[i] if i < len(values) else None)
+        ci = m.get(key.replace("median", "ci90"), {}).get(str(i))
+        return cell if not ci else f"{cell} [{ci[0]:.3g}, {ci[1]:.3g}]"
+
+    for case in scorecard["cases"]:
+        for method, m in case["methods"].items():
+            cells = [with_ci(m, "simple_regret_median", i) for i in its]
+            recs = [
+                with_ci(m, "recommendation_regret_median", i) if i <= scorecard["iterations"] else "-" for i in (10, 20)
+            ]
+            face = (m.get("diagnostics") or {}).get("face_share_after_5")
+            lines.append(
+                f"| {case['study']} {case['passenger']} {case['noise']} | {method} | {m['trials']} | "
+                + " | ".join(cells + recs)
+                + f" | {fmt(m['recommendation_regret_median'][-1])} | "
+                f"{m['uncomfortable_share']:.2f} | {fmt(face)} |"
+            )
+    lines += [
+        f"\n## Share of trials won (lowest simple regret among {judged} and the baselines)\n",
+        "| case | answers | " + " | ".join((judged,) + BASELINES) + " |",
+        "|---|---|" + "---|" * (1 + len(BASELINES)),
+    ]
+    for case in scorecard["cases"]:
+        for i, shares in (case.get("win_share") or {}).items():
+            if shares:
+                lines.append(
+                    f"| {case['study']} {case['passenger']} {case['noise']} | {i} | "
+                    + " | ".join(fmt(shares.get(m)) for m in (judged,) + BASELINES)
+                    + " |"
+                )
+    lines += [f"\n## Goals of {judged}, per case\n", "| case | goal | met | numbers |", "|---|---|---|---|"]
+    shortfalls = 0
+    for case in scorecard["cases"]:
+        for goal, met, numbers in goals(case, judged):
+            shortfalls += not met
+            lines.append(
+                f"| {case['study']} {case['passenger']} {case['noise']} | {goal} | "
+                f"{'yes' if met else 'no'} | {numbers} |"
+            )
+    for goal, met, numbers in summary.one_optimum_per_passenger(scorecard["cases"]):
+        shortfalls += not met
+        lines.append(f"| all | {goal} | {'yes' if met else 'no'} | {numbers} |")
+    lines.append(f"\nShortfalls: {shortfalls}.")
+    lines.append(
+        "\nThe virtual DM's own best grid theta, regret for the passenger: "
+        + ", ".join(
+            f"{c['passenger']} ({c['study']}, {c['noise']}) {c['dm_best_grid_regret']:.4g}" for c in scorecard["cases"]
+        )
+        + "."
+    )
+    return "\n".join(lines) + "\n"
+
+
+def figure(scorecard: dict, columns: int = 6):
+    r"""Simple regret vs answers per case (median over trials), one panel per case, at
+    most ``columns`` panels a row."""
+    import matplotlib.pyplot as plt
+
+    n = len(scorecard["cases"])
+    cols = max(1, min(columns, n))
+    fig, axes = plt.subplots(
+        (n + cols - 1) // cols, cols, figsize=(3.2 * cols, 2.8 * ((n + cols - 1) // cols)), squeeze=False, sharex=True
+    )
+    for ax, case in zip(axes.ravel(), scorecard["cases"]):
+        for method, m in case["methods"].items():
+            y = np.array([np.nan if v is None else v for v in m["simple_regret_median"]], dtype=float)
+            ax.plot(np.arange(len(y)), y, color=report.COLORS.get(method), label=method, linewidth=1.2)
+        ax.set_yscale("symlog", linthresh=10)
+        ax.set_title(f"{case['passenger']} ({case['study']}, {case['noise']})", fontsize=9)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    axes[0, 0].legend(fontsize=7)
+    fig.supxlabel("answers (PBO iterations)")
+    fig.supylabel("simple regret (median)")
+    fig.tight_layout()
+    return fig

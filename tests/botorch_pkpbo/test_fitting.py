@@ -1,0 +1,91 @@
+import numpy as np
+import pytest
+import torch
+from botorch.models import PairwiseGP
+
+from botorch_pkpbo import PBOSettings, PriorData, PriorInformedPairwiseGP, grid, laplace_log_evidence, select_pairs
+from botorch_pkpbo.fitting import FittedModels, ModelBuilder
+
+BOUNDS = ((0.0, 0.0), (1.0, 1.0))
+
+
+def utility(theta):
+    return -float(((np.asarray(theta) - 0.3) ** 2).sum())
+
+
+def prior(sign: float = 1.0) -> PriorData:
+    points = grid(np.array(BOUNDS), 4)
+    u = np.array([sign * utility(p) for p in points])
+    return PriorData.from_pairs(points, u, select_pairs(u, 9))
+
+
+def answers(n: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    rng = np.random.default_rng(seed)
+    X, C = [], []
+    for i in range(n):
+        a, b = rng.random(2), rng.random(2)
+        X += [a, b]
+        C.append([2 * i, 2 * i + 1] if utility(a) >= utility(b) else [2 * i + 1, 2 * i])
+    return torch.tensor(np.array(X)), torch.tensor(C)
+
+
+def settings(**kwargs):
+    return PBOSettings(bounds=BOUNDS, num_restarts=2, raw_samples=32, **kwargs)
+
+
+def test_without_a_prior_it_is_botorchs_pairwise_gp():
+    X, C = answers(4)
+    fitted = ModelBuilder(settings(simulated_comparisons=False), None).select(X, C, beta=10.0)
+    assert type(fitted.model) is PairwiseGP and fitted.name == "plain" and fitted.answers_model is None
+
+
+def test_a_prior_gives_the_prior_model_and_selection_keeps_the_answers_model():
+    X, C = answers(4)
+    none = ModelBuilder(settings(model_selection="none"), prior()).select(X, C, beta=10.0)
+    assert isinstance(none.model, PriorInformedPairwiseGP) and none.name == "prior" and none.answers_model is None
+    assert int(none.model.simulated.sum()) == 9
+    chosen = ModelBuilder(settings(model_selection="evidence"), prior()).select(X, C, beta=10.0)
+    assert chosen.answers_model is not None and not bool(chosen.answers_model.simulated.any())
+    assert chosen.model is (chosen.answers_model if chosen.name == "plain" else chosen.model)
+
+
+def test_evidence_selection_follows_the_conditional_evidence():
+    X, C = answers(8)
+    for sign in (1.0, -1.0):  # a prior that agrees with the answers, and one that contradicts them
+        builder = ModelBuilder(settings(model_selection="evidence"), prior(sign))
+        fitted = builder.select(X, C, beta=1.5)
+        model = builder.prior_model(X, C, beta=1.5)
+        gain = builder.evidence_given_prior(model) - float(laplace_log_evidence(builder.answers_model(X, C)))
+        assert fitted.name == ("prior" if gain >= 0 else "plain")
+    assert ModelBuilder(settings(), prior(-1.0)).select(X, C, beta=1.5).name == "plain"
+
+
+def test_the_conditional_evidence_of_no_simulation_is_the_evidence():
+    X, C = answers(5)
+    builder = ModelBuilder(settings(simulated_comparisons=False, prior_mean=True), prior())
+    model = builder.prior_model(X, C, beta=10.0)
+    assert builder.evidence_given_prior(model) == pytest.approx(float(laplace_log_evidence(model)))
+
+
+def test_selection_is_a_value_with_no_state_behind_it():
+    X, C = answers(4)
+    builder = ModelBuilder(settings(), prior())
+    torch.manual_seed(0)
+    first = builder.select(X, C, beta=10.0)
+    torch.manual_seed(0)
+    second = builder.select(X, C, beta=10.0)
+    assert isinstance(first, FittedModels) and first.model is not second.model
+    torch.testing.assert_close(first.model.utility, second.model.utility)
+    assert vars(builder).keys() == {"settings", "prior", "bounds", "d", "_utility_prior_template"}
+
+
+def test_the_prior_mean_alone_needs_no_answer():
+    model = ModelBuilder(settings(prior_mean=True, simulated_comparisons=False), prior()).prior_model(
+        torch.empty(0, 2, dtype=torch.float64), torch.empty(0, 2, dtype=torch.long), beta=10.0
+    )
+    assert model.utility_prior is not None
+
+
+def test_prior_steps_need_prior_data():
+    with pytest.raises(ValueError, match="needs prior data"):
+        ModelBuilder(settings(), None).utility_prior_template()

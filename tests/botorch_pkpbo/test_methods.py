@@ -1,0 +1,31 @@
+import numpy as np
+import pytest
+
+from botorch_pkpbo import METHODS, PBOSettings, SettingsError
+from botorch_pkpbo.methods import METHOD_ALIASES, METHOD_SUMMARIES, canonical_method
+
+BOUNDS = np.array([[0.0, 0.0], [1.0, 1.0]])
+
+
+def test_every_method_builds_and_is_summarized():
+    for name in METHODS:
+        PBOSettings.for_method(name, BOUNDS)
+    assert set(METHOD_SUMMARIES) == {*METHODS, "standard_pbo", "glisp"}
+
+
+@pytest.mark.parametrize("alias, name", sorted(METHOD_ALIASES.items()))
+def test_earlier_names_give_the_same_settings(alias, name):
+    assert canonical_method(alias) == name and name in METHODS
+    assert PBOSettings.for_method(alias, BOUNDS) == PBOSettings.for_method(name, BOUNDS)
+
+
+def test_the_default_hedges_from_answer_ten():
+    assert PBOSettings.for_method("pk_pbo", BOUNDS) == PBOSettings(
+        bounds=BOUNDS.tolist(), acquisition="eubo_hedge", hedge_from=10
+    )
+    assert PBOSettings.for_method("pk_pbo_incumbent_first", BOUNDS) == PBOSettings(bounds=BOUNDS.tolist())
+
+
+def test_an_unknown_method_lists_the_known_ones():
+    with pytest.raises(SettingsError, match="pk_pbo_paper"):
+        PBOSettings.for_method("pk_pbo_r9", BOUNDS)

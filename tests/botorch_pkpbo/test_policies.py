@@ -1,0 +1,125 @@
+import contextlib
+from typing import get_args
+
+import pytest
+import torch
+
+import botorch_pkpbo.policies as policies
+from botorch_pkpbo import PBOSettings
+from botorch_pkpbo.acquisition import prior_guided_exponent, refine_half_width, trust_region
+from botorch_pkpbo.names import ACQUISITIONS, Acquisition
+from botorch_pkpbo.policies import (
+    PAIR_POLICIES,
+    AnswersChallenger,
+    EUBOPair,
+    HedgePair,
+    IncumbentFirst,
+    IncumbentPair,
+    PairContext,
+    RefinePair,
+    pair_policy,
+)
+
+BOUNDS = ((0.0, 0.0), (1.0, 1.0))
+SELECTED, ANSWERS, BELIEF = object(), object(), object()
+INCUMBENT = torch.tensor([0.4, 0.6], dtype=torch.float64)
+
+
+@pytest.fixture
+def calls(monkeypatch):
+    r"""Every pair the policies ask BoTorch for: ``(kind, model, keyword arguments)``."""
+    made = []
+
+    def eubo(model, bounds, num_restarts, raw_samples, generator):
+        made.append(("eubo", model, {}))
+        return torch.zeros(2, 2, dtype=torch.float64)
+
+    def incumbent(model, bounds, incumbent, num_restarts, raw_samples, generator, **kwargs):
+        made.append(("incumbent", model, kwargs))
+        return torch.stack([incumbent, torch.ones(2, dtype=torch.float64)])
+
+    monkeypatch.setattr(policies, "next_pair", eubo)
+    monkeypatch.setattr(policies, "next_pair_against_incumbent", incumbent)
+    return made
+
+
+def context(n_comparisons, n_answers=None, has_prior=True):
+    return PairContext(
+        bounds=torch.tensor(BOUNDS, dtype=torch.float64),
+        n_comparisons=n_comparisons,
+        n_answers=n_comparisons if n_answers is None else n_answers,
+        has_prior=has_prior,
+        model=lambda: SELECTED,
+        answers_model=lambda: ANSWERS,
+        incumbent=lambda: INCUMBENT,
+        theta_prior=lambda: BELIEF,
+        seeded=contextlib.nullcontext,
+        generator=torch.Generator().manual_seed(0),
+    )
+
+
+def test_the_registry_is_the_settings_vocabulary():
+    assert tuple(PAIR_POLICIES) == ACQUISITIONS == get_args(Acquisition)
+    for name, cls in PAIR_POLICIES.items():
+        assert cls.name == name
+        assert isinstance(pair_policy(PBOSettings(bounds=BOUNDS, acquisition=name)), cls)
+
+
+def test_policies_hold_their_own_options():
+    assert pair_policy(PBOSettings(bounds=BOUNDS, acquisition="eubo_hedge", hedge_from=7)) == HedgePair(7)
+    assert pair_policy(PBOSettings(bounds=BOUNDS, acquisition="eubo_refine", refine_from=4)) == RefinePair(4)
+    piBO = PBOSettings(bounds=BOUNDS, acquisition="eubo_incumbent", prior_exponent=3.0)
+    assert pair_policy(piBO) == IncumbentPair(3.0)
+
+
+def test_eubo_asks_both_rides_every_time(calls):
+    for n in (0, 1, 5):
+        EUBOPair().next_pair(context(n))
+    assert [(kind, model) for kind, model, _ in calls] == [("eubo", SELECTED)] * 3
+
+
+def test_incumbent_first_asks_the_incumbent_once(calls):
+    first = IncumbentFirst().next_pair(context(0))
+    IncumbentFirst().next_pair(context(1))
+    assert torch.equal(first[0], INCUMBENT)
+    assert [(kind, model) for kind, model, _ in calls] == [("incumbent", SELECTED), ("eubo", SELECTED)]
+
+
+def test_pibo_weights_the_challenger_with_a_fading_exponent(calls):
+    IncumbentPair(prior_exponent=3.0).next_pair(context(4))
+    IncumbentPair().next_pair(context(4))
+    (_, _, weighted), (_, _, plain) = calls
+    assert weighted["prior"] is BELIEF and weighted["prior_exponent"] == prior_guided_exponent(3.0, 4) == 0.6
+    assert plain["prior"] is None
+
+
+def test_refine_challenges_the_incumbent_nearby_on_even_answers(calls):
+    policy = RefinePair(refine_from=2)
+    for n in range(1, 6):
+        policy.next_pair(context(n))
+    kinds = [kind for kind, _, _ in calls]
+    assert kinds == ["eubo", "incumbent", "eubo", "incumbent", "eubo"]
+    region = calls[1][2]["region"]
+    assert torch.equal(region, trust_region(INCUMBENT, torch.tensor(BOUNDS, dtype=torch.float64), refine_half_width(2)))
+
+
+@pytest.mark.parametrize("hedge_from, hedged", [(1, [1, 3, 5]), (3, [3, 5]), (10, [])])
+def test_hedge_asks_every_second_pair_by_the_answers(calls, hedge_from, hedged):
+    policy = HedgePair(hedge_from)
+    for n in range(1, 7):
+        assert policy.uses_answers_model(context(n)) == (n in hedged)
+        policy.next_pair(context(n))
+    assert [model is ANSWERS for _, model, _ in calls] == [n in hedged for n in range(1, 7)]
+    assert not policy.uses_answers_model(context(3, has_prior=False))  # no prior: one model only
+
+
+def test_answers_challenger_beats_the_incumbent_with_the_answers(calls):
+    policy = AnswersChallenger()
+    policy.next_pair(context(0))
+    policy.next_pair(context(2))
+    policy.next_pair(context(2, has_prior=False))
+    assert [(kind, model) for kind, model, _ in calls] == [
+        ("incumbent", SELECTED),
+        ("incumbent", ANSWERS),
+        ("eubo", SELECTED),
+    ]
