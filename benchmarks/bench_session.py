@@ -34,7 +34,7 @@ from botorch_pkpbo.session import PreferenceSession
 from botorch_pkpbo.settings import PBOSettings
 from pkpbo.pipeline import PlannerSpec
 from pkpbo.rides import session_planner
-from planner import DEFAULT_THETA_BOUNDS
+from planner import DEFAULT_THETA_BOUNDS, PlannerSettings
 
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_session.json"
 
@@ -108,7 +108,10 @@ def main() -> None:
     path = work / "bench.pkpbo"
     settings = PBOSettings.for_method("pk_pbo", DEFAULT_THETA_BOUNDS, seed=0)
     PreferenceSession.create(
-        path, prior=args.prior, settings=settings, metadata={"planner": PlannerSpec(None, args.step).asdict()}
+        path,
+        prior=args.prior,
+        settings=settings,
+        metadata={"planner": PlannerSpec(None, PlannerSettings(step_m=args.step)).asdict()},
     ).close()
     results = {}
     try:

@@ -55,14 +55,14 @@ METHOD_ALIASES: dict[str, str] = {"pk_pbo_r2": "pk_pbo_incumbent_first", "pk_pbo
 
 #: One line per method, for help texts and tables.
 METHOD_SUMMARIES: dict[str, str] = {
-    "pk_pbo": "the default: DM's best ride first, evidence selection, every 2nd pair by the answers from answer 10",
-    "pk_pbo_incumbent_first": "DM's best ride against EUBO's challenger first, then EUBO pairs; evidence selection",
-    "pk_pbo_refine": "like incumbent_first, every 2nd pair a challenger near the incumbent; best asked ride",
+    "pk_pbo": "the default: the DM's best ride first; from answer 10 every 2nd pair by the answers alone",
+    "pk_pbo_incumbent_first": "the DM's best ride against EUBO's challenger first, then EUBO pairs",
+    "pk_pbo_refine": "every 2nd pair a challenger near the incumbent; recommends a ride asked",
     "pk_pbo_refine10": "pk_pbo_refine with its refinement pairs from answer 10",
-    "pk_pbo_challenge": "the incumbent against the answers model's EUBO challenger after the first pair",
+    "pk_pbo_challenge": "the incumbent against the answers model's EUBO challenger",
     "pk_pbo_hedge": "like pk_pbo, but every 2nd pair by the answers from answer 1",
-    "pk_pbo_paper": "the paper's method unchanged: 243 simulated comparisons, beta 10, both rides by EUBO",
-    "pibo_pbo": "standard PBO whose challenger is weighted by the DM's belief (piBO), against the incumbent",
+    "pk_pbo_paper": "the paper's method: 243 simulated comparisons, beta 10, both rides by EUBO",
+    "pibo_pbo": "standard PBO, its challenger weighted by the DM's belief (piBO)",
     "standard_pbo": "BoTorch's PairwiseGP with EUBO pairs, no prior",
     "glisp": "GLISp (the glis package), no prior",
 }

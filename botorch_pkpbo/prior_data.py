@@ -13,6 +13,7 @@ import itertools
 import json
 import os
 import uuid
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -221,6 +222,7 @@ def build_prior(
     strategy: str = "largest_difference",
     cache_dir: str | Path | None = None,
     cache_key: str | None = None,
+    progress: Callable[[Iterable[np.ndarray]], Iterable[np.ndarray]] | None = None,
 ) -> PriorData:
     r"""Grid, utilities and selected comparisons of a virtual decision maker.
 
@@ -234,6 +236,8 @@ def build_prior(
         cache_dir: If given, the result is cached there as ``.npz``.
         cache_key: Identifies the decision maker (its driver model and trajectory
             source) in the cache; required with ``cache_dir``.
+        progress: Wraps the grid points as they are scored one by one (e.g.
+            ``tqdm.tqdm``); ``None``: all at once.
 
     Returns:
         The prior data.
@@ -248,7 +252,10 @@ def build_prior(
         path = Path(cache_dir) / f"prior-{hashlib.sha256(spec.encode()).hexdigest()[:16]}.npz"
         if path.exists():
             return PriorData.load(path)
-    utilities = np.asarray(decision_maker.utility(points), dtype=np.float64)
+    if progress is None:
+        utilities = np.asarray(decision_maker.utility(points), dtype=np.float64)
+    else:
+        utilities = np.array([decision_maker.utility(point) for point in progress(points)], dtype=np.float64)
     data = PriorData.from_pairs(points, utilities, select_pairs(utilities, n_pairs, strategy))
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)

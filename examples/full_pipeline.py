@@ -27,7 +27,7 @@ import numpy as np
 
 from botorch_pkpbo import PBOLoop, PBOSettings
 from pkpbo import PlannerSpec, ThetaSpace, demonstration_laps, grid_bank, prior_from_laps
-from planner import DEFAULT_THETA_BOUNDS
+from planner import DEFAULT_THETA_BOUNDS, PlannerSettings
 from planner.drivers.decision_makers import SimulatedPassenger
 from planner.drivers.driver_model import DriverModel
 
@@ -39,7 +39,8 @@ def main() -> None:
     warnings.filterwarnings("ignore", module="linear_operator")
     points_per_dim, step_m, iterations = (2, 10.0, 3) if args.fast else (4, 5.0, 15)
 
-    spec, space = PlannerSpec(track=None, step_m=step_m), ThetaSpace(range(5), fixed_value=0.0)
+    spec = PlannerSpec(track=None, settings=PlannerSettings(step_m=step_m))
+    space = ThetaSpace(range(5), fixed_value=0.0)
     track = spec.load_track()
     laps = demonstration_laps(track, seed=0)  # 1. laps (synthetic!)
     passenger_model = DriverModel.fit(laps, styles=["brisk"])

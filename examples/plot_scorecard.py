@@ -29,7 +29,8 @@ REPOSITORY = Path(pkpbo.__file__).resolve().parents[1]
 SCORECARD = REPOSITORY / "benchmarks" / "results" / "scorecard" / "scorecard.json"
 
 scorecard = json.loads(SCORECARD.read_text())
-fig = figure(scorecard, columns=4)
+# the library's default against the three baselines; every method is in the JSON
+fig = figure(scorecard, columns=4, methods=("pk_pbo", "pibo_pbo", "standard_pbo", "glisp"))
 
 # %%
 # The medians behind the figure, at the budgets a session reaches: each case's

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from botorch_pkpbo.methods import METHODS  # stdlib only: the heavy imports wait for the command
 from botorch_pkpbo.names import LINKS, PAIR_STRATEGIES, WINNERS
-from pkpbo.defaults import DEFAULT_CACHE, MissingExtraError, require_extra
+from pkpbo.defaults import DEFAULT_CACHE, HelpFormatter, MissingExtraError, plain_text, require_extra
 
 
 def user_errors() -> tuple[type[BaseException], ...]:
@@ -110,7 +110,10 @@ def cmd_session_new(args) -> int:
     overrides = {"seed": args.seed, "link": args.link, **({} if args.beta is None else {"beta": args.beta})}
     settings = PBOSettings.for_method(args.method, DEFAULT_THETA_BOUNDS, **overrides)
     session = PreferenceSession.create(
-        args.file, prior=args.prior, settings=settings, metadata={"planner": spec.asdict()}
+        args.file,
+        prior=args.prior,
+        settings=settings,
+        metadata={"planner": spec.asdict(), "method": args.method if args.prior else "standard_pbo"},
     )
     kind = f"prior-informed, {args.method}" if args.prior else "standard"
     print(
@@ -200,18 +203,39 @@ def cmd_session_undo(args) -> int:
     return 0
 
 
+def _rounded(theta) -> list[float]:
+    return [round(float(v), 3) for v in theta]
+
+
 def cmd_session_status(args) -> int:
-    from botorch_pkpbo.session import PreferenceSession
+    from botorch_pkpbo.session import PreferenceSession, SessionError
 
     with PreferenceSession.open(args.file) as session:
         history, settings = session.history(), session.settings
+        method = session.config.get("metadata", {}).get("method")
         print(
             f"{args.file}: {session.n_answers} answer(s), {int(history.undone.sum())} undone, "
-            f"prior {session.config['prior_ref'] or 'none'}, beta {settings.beta}, seed {settings.seed}"
+            f"prior {session.config['prior_ref'] or 'none'}"
+            + (f", method {method}" if method else "")
+            + f", beta {settings.beta}, seed {settings.seed}"
         )
+        d = session.bounds.shape[1]
+        answered = history[history.answer.notna() & ~history.undone]
+        for number, (_, row) in enumerate(answered.iterrows(), start=1):
+            a = [row[f"theta_a_{i}"] for i in range(d)]
+            b = [row[f"theta_b_{i}"] for i in range(d)]
+            print(f"  answer {number}: a = {_rounded(a)}, b = {_rounded(b)} -> {row.answer}")
         if session.pending is not None:
             a, b = session.pending
-            print(f"pending pair: a = {[round(float(v), 3) for v in a]}, b = {[round(float(v), 3) for v in b]}")
+            print(f"pending pair: a = {_rounded(a)}, b = {_rounded(b)}")
+        else:
+            print(f"no pending pair: `pkpbo session ask {args.file}` asks the next one")
+        try:
+            theta, value = session.best()
+        except SessionError as exc:
+            print(f"no recommendation yet ({exc})")
+        else:
+            print(f"recommended theta: {_rounded(theta)} (posterior mean utility {value:.3g})")
     return 0
 
 
@@ -270,7 +294,8 @@ def cmd_scorecard(args) -> int:
 def cmd_demo(args) -> int:
     from pkpbo.study.experiment import main as experiment
 
-    experiment(["--quick", *(["--output", str(args.output)] if args.output else [])], prog="pkpbo demo")
+    output = ["--output", str(args.output)] if args.output else []
+    experiment(["--quick", *output], prog="pkpbo demo", command=" ".join(["pkpbo demo", *output]))
     return 0
 
 
@@ -290,20 +315,29 @@ def _bank_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _group(sub, name: str, help_: str) -> argparse._SubParsersAction:
+    r"""A command group such as ``pkpbo session``, its subcommands required."""
+    group = sub.add_parser(name, help=help_, description=help_, formatter_class=HelpFormatter)
+    return group.add_subparsers(dest=f"{name}_command", required=True)
+
+
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(
         prog="pkpbo",
-        description=__doc__.split("\n\n")[0],
+        description=plain_text(__doc__.split("\n\n")[0]),
         epilog="example: pkpbo session new alice.pkpbo --prior prior.npz",
+        formatter_class=HelpFormatter,
     )
     sub = top.add_subparsers(dest="command", required=True)
 
     def command(group, name, func, help_, example):
-        p = group.add_parser(name, help=help_, description=help_, epilog=f"example: {example}")
+        p = group.add_parser(
+            name, help=help_, description=help_, epilog=f"example: {example}", formatter_class=HelpFormatter
+        )
         p.set_defaults(func=func)
         return p
 
-    bank = sub.add_parser("bank", help="trajectory banks").add_subparsers(dest="bank_command", required=True)
+    bank = _group(sub, "bank", "trajectory banks")
     _bank_options(
         command(
             bank,
@@ -313,7 +347,7 @@ def parser() -> argparse.ArgumentParser:
             "pkpbo bank build --grid 5 --workers 2",
         )
     )
-    prior = sub.add_parser("prior", help="prior comparisons").add_subparsers(dest="prior_command", required=True)
+    prior = _group(sub, "prior", "prior comparisons")
     p = command(
         prior,
         "build",
@@ -326,10 +360,15 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--laps", type=Path, help="laps file (CSV/Parquet: lap,style,s,v); default: synthetic laps")
     p.add_argument("--styles", help="comma-separated styles for the driver model (default: all)")
     p.add_argument("--pairs", type=int, default=None, help="number of comparisons (default 3^5 = 243)")
-    p.add_argument("--strategy", default="largest_difference", choices=PAIR_STRATEGIES)
+    p.add_argument(
+        "--strategy",
+        default="largest_difference",
+        choices=PAIR_STRATEGIES,
+        help="how the compared grid pairs are chosen",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic laps")
 
-    session = sub.add_parser("session", help="passenger sessions").add_subparsers(dest="session_command", required=True)
+    session = _group(sub, "session", "passenger sessions")
     p = command(
         session, "new", cmd_session_new, "create a session file", "pkpbo session new alice.pkpbo --prior prior.npz"
     )
@@ -348,9 +387,9 @@ def parser() -> argparse.ArgumentParser:
         default="probit",
         help="likelihood link of the comparisons (default probit, the paper's; logit: Bradley-Terry)",
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the first pair, the fits and the acquisition")
     p.add_argument("--track", help="centreline CSV of the rides (default: built-in course)")
-    p.add_argument("--step", type=float, default=5.0)
+    p.add_argument("--step", type=float, default=5.0, help="planner step of the rides in m")
     p = command(
         session, "ask", cmd_session_ask, "next pair: numbers, PNG and trajectories", "pkpbo session ask alice.pkpbo"
     )
@@ -368,7 +407,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--simulate", metavar="STYLE", help="let a simulated passenger of a synthetic style answer")
     for name, func, help_ in (
         ("undo", cmd_session_undo, "withdraw the last answer"),
-        ("status", cmd_session_status, "answers so far and the pending pair"),
+        ("status", cmd_session_status, "answers so far, the pending pair and the recommended theta"),
         ("best", cmd_session_best, "theta maximizing the posterior mean"),
     ):
         command(session, name, func, help_, f"pkpbo session {name} alice.pkpbo").add_argument("file", type=Path)
@@ -380,7 +419,7 @@ def parser() -> argparse.ArgumentParser:
         "pkpbo session export alice.pkpbo --out alice-result",
     )
     p.add_argument("file", type=Path)
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True, help="folder to write learned_theta.json and history.csv into")
 
     p = command(
         sub,
@@ -395,7 +434,7 @@ def parser() -> argparse.ArgumentParser:
         default="127.0.0.1",
         help="interface to listen on (default 127.0.0.1; any other needs a token, generated if not given)",
     )
-    p.add_argument("--port", type=int, default=8000)
+    p.add_argument("--port", type=int, default=8000, help="port to listen on")
     p.add_argument("--token", help="required as Authorization: Bearer TOKEN on every request")
     p.add_argument(
         "--no-precompute",
@@ -417,7 +456,7 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("rest", nargs=argparse.REMAINDER)
     p = command(sub, "demo", cmd_demo, "the end-to-end demo (quick experiment)", "pkpbo demo")
-    p.add_argument("--output", type=Path)
+    p.add_argument("--output", type=Path, help="results folder (default results/paper_experiment-quick)")
     return top
 
 

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
+from tqdm.auto import tqdm
 
 from botorch_pkpbo.prior_data import PriorData, build_prior, grid
 from pkpbo.defaults import DEFAULT_CACHE, MissingExtraError, require_extra  # noqa: F401 (the first two re-exported)
@@ -174,15 +175,26 @@ def prior_from_laps(
     points_per_dim: int,
     n_pairs: int | None = None,
     strategy: str = "largest_difference",
+    progress: bool = True,
 ) -> tuple[PriorData, DriverModel]:
-    r"""Driver model of ``styles`` -> virtual DM over the bank -> prior comparisons.
+    r"""Driver model of ``styles`` -> virtual DM over the bank -> prior comparisons,
+    each stage with a progress bar unless ``progress`` is False.
 
     Returns:
         ``(prior, driver_model)``.
     """
-    model = DriverModel.fit(laps, styles=None if styles is None else list(styles))
+    with tqdm(total=1, desc="driver model", unit="fit", disable=not progress) as bar:
+        model = DriverModel.fit(laps, styles=None if styles is None else list(styles))
+        bar.update()
     dm = virtual_decision_maker(model, bank, space)
-    prior = build_prior(dm, space.bounds, points_per_dim, n_pairs, strategy)
+    prior = build_prior(
+        dm,
+        space.bounds,
+        points_per_dim,
+        n_pairs,
+        strategy,
+        progress=(lambda points: tqdm(points, desc="virtual DM utilities", unit="theta")) if progress else None,
+    )
     logger.info(
         "prior: %d comparisons among %d grid points (%s)", len(prior.comparisons), len(prior.datapoints), strategy
     )

@@ -80,7 +80,7 @@ class PlannerSettings:
     def __post_init__(self) -> None:
         step = self.step_m
         if isinstance(step, bool) or not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
-            raise PlannerSettingsError(f"step_m must be a positive number of metres, got {step!r}.")
+            raise PlannerSettingsError(f"the planner step must be a positive number of metres (step_m), got {step!r}.")
         object.__setattr__(self, "step_m", float(step))
         if not isinstance(self.limits, Limits):
             raise PlannerSettingsError(f"limits must be a planner Limits, got {type(self.limits).__name__}.")

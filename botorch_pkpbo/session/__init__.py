@@ -13,8 +13,7 @@ recording an answer (``pkpbo session answer``) never pays for torch.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from botorch_pkpbo.lazy_exports import lazy_exports
 
 #: name -> the module that defines it
 _EXPORTS = {
@@ -30,14 +29,4 @@ _EXPORTS = {
 }
 __all__ = sorted(_EXPORTS)
 
-
-def __getattr__(name: str) -> Any:
-    if name not in _EXPORTS:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(_EXPORTS[name]), name)
-    globals()[name] = value  # imported once
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
+__getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)

@@ -176,12 +176,30 @@ def write_figures(runs: pd.DataFrame, setup, config: StudyConfig, folder: Path) 
     )
 
 
-def main(argv: list[str] | None = None, results: Path = DEFAULT_RESULTS, prog: str = "pkpbo experiment") -> dict:
+def main(
+    argv: list[str] | None = None,
+    results: Path = DEFAULT_RESULTS,
+    prog: str = "pkpbo experiment",
+    command: str | None = None,
+) -> dict:
+    r"""``pkpbo experiment``: parse ``argv``, run the study, write its summary and figures.
+
+    Args:
+        argv: The options (default: ``sys.argv[1:]``).
+        results: The default parent of the results folders.
+        prog: The program name of the usage line.
+        command: The command the summary names to reproduce the study (default:
+            ``prog`` and ``argv``).
+
+    Returns:
+        The summary.
+    """
     parser = experiment_parser(prog, results)
     args = parser.parse_args(argv)
     args.workers = args.workers or os.cpu_count() or 1
     torch.set_num_threads(1)
-    command = f"{prog} " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    if command is None:
+        command = f"{prog} " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     config = StudyConfig(track=args.track)
     if args.quick:
         config = replace(config, **QUICK)

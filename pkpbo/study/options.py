@@ -10,14 +10,24 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from botorch_pkpbo.methods import METHOD_ALIASES, METHODS
-from pkpbo.defaults import DEFAULT_CACHE
+from botorch_pkpbo.methods import METHOD_ALIASES, METHOD_SUMMARIES, METHODS
+from pkpbo.defaults import DEFAULT_CACHE, HelpFormatter
 
 #: The scorecard's methods, in the order its tables report them: every named method of
 #: the library, then the two baselines without a prior.
 SCORECARD_METHODS = (*METHODS, "standard_pbo", "glisp")
 #: What ``--methods`` accepts: the methods and the earlier names of some of them.
 KNOWN_METHODS = (*SCORECARD_METHODS, *METHOD_ALIASES)
+
+
+def method_lines() -> str:
+    r"""One line per scorecard method, then the earlier names."""
+    width = max(map(len, SCORECARD_METHODS))
+    lines = [f"  {name:<{width}}  {METHOD_SUMMARIES[name]}" for name in SCORECARD_METHODS]
+    lines += [f"  {alias:<{width}}  earlier name of {name}" for alias, name in METHOD_ALIASES.items()]
+    return "\n".join(lines)
+
+
 #: The experiment's studies (``--study``).
 STUDIES = ("paper", "misleading", "loo", "ablation")
 _SCHEDULER_HELP = (
@@ -41,10 +51,11 @@ def scorecard_parser(
     parser = argparse.ArgumentParser(
         prog=prog,
         description="The scorecard: every leave-one-out passenger and the misleading prior, noise-free and noisy.",
-        epilog=f"example: {prog} --trials 5 --workers 2",
+        epilog=f"methods:\n{method_lines()}\n\nexample: {prog} --trials 5 --workers 2",
+        formatter_class=HelpFormatter,
     )
-    parser.add_argument("--trials", type=int, default=5)
-    parser.add_argument("--iterations", type=int, default=50)
+    parser.add_argument("--trials", type=int, default=5, help="trials per case and method (seeds 0..trials-1)")
+    parser.add_argument("--iterations", type=int, default=50, help="answers per trial")
     parser.add_argument("--track", type=str, help="TUMFTM-format centreline CSV (default: built-in course)")
     parser.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     parser.add_argument("--scheduler", help=_SCHEDULER_HELP)
@@ -63,7 +74,7 @@ def scorecard_parser(
     parser.add_argument(
         "--methods",
         default=",".join(SCORECARD_METHODS),
-        help="comma-separated subset of " + ", ".join(SCORECARD_METHODS),
+        help="comma-separated subset of the methods below (default: all of them but their earlier names)",
     )
     parser.add_argument("--output", type=Path, default=output, help=f"results folder (default {output})")
     parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"cache folder (default {DEFAULT_CACHE})")
@@ -91,11 +102,12 @@ def experiment_parser(prog: str = "pkpbo experiment", results: Path = Path("resu
         prog=prog,
         description="The paper's simulation study: PK-PBO vs standard PBO vs GLISp, and beyond.",
         epilog=f"example: {prog} --quick",
+        formatter_class=HelpFormatter,
     )
-    parser.add_argument("--study", choices=STUDIES, default="paper")
+    parser.add_argument("--study", choices=STUDIES, default="paper", help="which study")
     parser.add_argument("--quick", action="store_true", help="5 trials, 15 iterations, 10 m steps, 3^5 grid")
-    parser.add_argument("--trials", type=int)
-    parser.add_argument("--iterations", type=int)
+    parser.add_argument("--trials", type=int, help="trials per method (default: 5; 5 with --quick)")
+    parser.add_argument("--iterations", type=int, help="answers per trial (default: 50; 15 with --quick)")
     parser.add_argument("--track", type=str, help="centreline CSV (x_m,y_m,w_tr_right_m,w_tr_left_m)")
     parser.add_argument("--passenger", type=str, help="passenger style (paper study)")
     parser.add_argument(
@@ -110,5 +122,5 @@ def experiment_parser(prog: str = "pkpbo experiment", results: Path = Path("resu
         "--results", type=Path, default=results, help=f"parent of the results folders (default {results})"
     )
     parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help=f"cache folder (default {DEFAULT_CACHE})")
-    parser.add_argument("--no-figures", action="store_true")
+    parser.add_argument("--no-figures", action="store_true", help="write the data only")
     return parser

@@ -23,6 +23,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from botorch_pkpbo.methods import METHOD_SUMMARIES  # noqa: E402
+
 #: A colour per method: every scorecard method, the earlier names and the ablation's variants.
 COLORS = {
     "pk_pbo": "tab:red",
@@ -177,15 +179,60 @@ def _regret_cell(method_summary: dict, i: int) -> str:
     return f"{method_summary['simple_regret_median'][i]:.4g}" + ("" if ci is None else f" [{ci[0]:.4g}, {ci[1]:.4g}]")
 
 
+def method_sentence(summary: dict, method: str, budgets: tuple[int, ...] = (5, 10)) -> str:
+    r"""One sentence on ``method``: its median simple regret with the 90% interval at
+    ``budgets`` and at the last answer."""
+    s = summary[method]
+    its = sorted({i for i in (*budgets, summary["iterations"]) if i <= summary["iterations"]})
+    parts = []
+    for i in its:
+        value = s["simple_regret_median"][i]
+        ci = s.get("simple_regret_ci90", {}).get(str(i))
+        if value is None:
+            continue
+        parts.append(f"{value:.4g}" + ("" if ci is None else f" [{ci[0]:.4g}, {ci[1]:.4g}]") + f" after {i}")
+    return f"- **{method}** ({METHOD_SUMMARIES.get(method, 'a variant')}): " + "; ".join(parts) + "."
+
+
+def preamble(summary: dict, methods: list[str]) -> list[str]:
+    r"""What a newcomer needs before the numbers: title, passenger, prior, trials, what
+    regret means, what the quick mode leaves out, and each method in one sentence."""
+    config = summary["config"]
+    quick = config.get("trials", 0) <= 5 and config.get("points_per_dim", 5) <= 3
+    lines = [
+        "# " + ("Quick demo: " if quick else "") + "PK-PBO against standard PBO and GLISp",
+        "",
+        f"A simulated passenger with the **{config['passenger_style']}** driving style answers which of two rides "
+        f"they prefer; the virtual decision maker was built from demonstration laps of the "
+        f"{', '.join(config['dm_styles'])} styles (synthetic laps). "
+        f"{summary[methods[0]]['trials']} trials of {summary['iterations']} answers per method.",
+        "",
+        "**Regret** is the passenger's utility (the log-likelihood of a ride under their driver model) of the best "
+        "ride they could get, found by a search over the whole box, minus that of a ride; lower is better, 0 is the "
+        "best ride. *Simple regret* after n answers is the regret of the best ride asked so far.",
+    ]
+    if quick:
+        lines += [
+            "",
+            "This is the **quick mode**, a smoke test rather than the measurement: a 3^5 grid for the prior, 10 m "
+            "planner steps, few trials and answers, and without the paper's method (`pk_pbo_paper`). Its intervals "
+            "are wide; the measurement that counts is the scorecard (`docs/experiment.rst`, `pkpbo scorecard`).",
+        ]
+    lines += ["", "Median simple regret [90% interval of the median] by answers:", ""]
+    lines += [method_sentence(summary, m) for m in methods if m in summary]
+    return lines + [""]
+
+
 def markdown_table(summary: dict, methods: list[str]) -> str:
     r"""Simple regret per budget (median [90% interval of the median]), standing and the rest."""
     its = _budgets(summary["iterations"])
+    lines = preamble(summary, methods) if "config" in summary else []
     head = (
         "| method | trials | "
         + " | ".join(f"simple regret @ {i}" for i in its)
         + " | uncomfortable share | wall time (s) |"
     )
-    lines = [head, "|" + "---|" * (len(its) + 4)]
+    lines += [head, "|" + "---|" * (len(its) + 4)]
     for m in methods:
         s = summary[m]
         lines.append(
@@ -204,14 +251,14 @@ def markdown_table(summary: dict, methods: list[str]) -> str:
         )
     lines.append(
         f"\nUncomfortable: regret above {summary['uncomfortable_regret_threshold']:.4g} "
-        "(the regret of the median grid theta). Command: `" + summary["command"] + "`"
+        "(the regret of the median grid theta). Reproduce: `" + summary["command"] + "`"
     )
     return "\n".join(lines) + "\n"
 
 
 def fig3_regret_one_run(runs: pd.DataFrame, trial: int = 0):
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    for method in ("pk_pbo", "standard_pbo"):
+    for method in runs.method.unique():
         q = runs[(runs.method == method) & (runs.trial == trial) & (runs.kind == "query")]
         if q.empty:
             continue
@@ -229,7 +276,7 @@ def fig3_regret_one_run(runs: pd.DataFrame, trial: int = 0):
         )
         ax.plot(q.groupby("iteration").regret.min().cummin(), color=color, label=f"{method}: simple regret")
     ax.set_yscale("symlog")
-    ax.set_xlabel("PBO iteration")
+    ax.set_xlabel("answers")
     ax.set_ylabel("regret")
     ax.legend(fontsize="small")
     ax.set_title(f"Regret of every query, trial {trial}")
@@ -241,7 +288,7 @@ def fig4_simple_regret(curves: pd.DataFrame):
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for method, group in curves.groupby("method"):
         stats = group[group.iteration > 0].groupby("iteration").simple_regret.agg(["mean", "min", "max"])
-        x = 2 * stats.index.to_numpy()
+        x = stats.index.to_numpy()
         ax.errorbar(
             x,
             stats["mean"],
@@ -253,7 +300,7 @@ def fig4_simple_regret(curves: pd.DataFrame):
             elinewidth=0.6,
         )
     ax.set_yscale("symlog")
-    ax.set_xlabel("planner evaluations (PBO: 2 per iteration; GLISp: 1 per comparison)")
+    ax.set_xlabel("answers (GLISp: the same number of planner evaluations, two per answer)")
     ax.set_ylabel("simple regret (mean, min-max over trials)")
     ax.legend()
     fig.tight_layout()
@@ -262,7 +309,7 @@ def fig4_simple_regret(curves: pd.DataFrame):
 
 def fig5_queried_styles(runs: pd.DataFrame, trajectory, limits):
     fig, (left, right) = plt.subplots(1, 2, figsize=(13, 4.5), gridspec_kw={"width_ratios": [2, 1]})
-    for method in ("standard_pbo", "pk_pbo"):
+    for method in runs.method.unique():
         q = runs[(runs.method == method) & (runs.kind == "query")]
         for theta in q[THETA_COLUMNS].to_numpy():
             lap = trajectory(theta)
@@ -279,7 +326,7 @@ def fig5_queried_styles(runs: pd.DataFrame, trajectory, limits):
     right.set_xlabel(r"$a_y/a_{y,\max}$")
     right.set_ylabel(r"$a_x/a_{x,\max}$")
     right.set_aspect("equal")
-    fig.suptitle("Queried driving styles, all trials (PK-PBO red, standard black)")
+    fig.suptitle("Queried driving styles, all trials, by method")
     fig.tight_layout()
     return fig
 
@@ -291,8 +338,8 @@ def fig6_final_laps(runs: pd.DataFrame, trajectory, passenger_model, dm_model, t
     lap = None
     for _, row in final.iterrows():
         lap = trajectory(row[THETA_COLUMNS].to_numpy(dtype=float))
-        if lap is not None and row.method in ("pk_pbo", "standard_pbo"):
-            ax.plot(lap.df.s, lap.df.v * 3.6, color=COLORS[row.method], label=f"{row.method} (final)")
+        if lap is not None:
+            ax.plot(lap.df.s, lap.df.v * 3.6, color=COLORS.get(row.method), label=f"{row.method} (recommended last)")
     if lap is not None:
         s = lap.df.s.to_numpy()
         for model, color, label in (

@@ -106,26 +106,28 @@ def markdown(scorecard: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def figure(scorecard: dict, columns: int = 6):
+def figure(scorecard: dict, columns: int = 6, methods: tuple[str, ...] | None = None):
     r"""Simple regret vs answers per case (median over trials), one panel per case, at
-    most ``columns`` panels a row."""
+    most ``columns`` panels a row; only ``methods`` if given, one legend for all panels."""
     import matplotlib.pyplot as plt
 
     n = len(scorecard["cases"])
     cols = max(1, min(columns, n))
-    fig, axes = plt.subplots(
-        (n + cols - 1) // cols, cols, figsize=(3.2 * cols, 2.8 * ((n + cols - 1) // cols)), squeeze=False, sharex=True
-    )
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.8 * rows + 0.6), squeeze=False, sharex=True)
     for ax, case in zip(axes.ravel(), scorecard["cases"]):
         for method, m in case["methods"].items():
+            if methods is not None and method not in methods:
+                continue
             y = np.array([np.nan if v is None else v for v in m["simple_regret_median"]], dtype=float)
-            ax.plot(np.arange(len(y)), y, color=report.COLORS.get(method), label=method, linewidth=1.2)
+            ax.plot(np.arange(len(y)), y, color=report.COLORS.get(method), label=method, linewidth=1.4)
         ax.set_yscale("symlog", linthresh=10)
         ax.set_title(f"{case['passenger']} ({case['study']}, {case['noise']})", fontsize=9)
     for ax in axes.ravel()[n:]:
         ax.set_visible(False)
-    axes[0, 0].legend(fontsize=7)
-    fig.supxlabel("answers (PBO iterations)")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), fontsize=10, frameon=False)
+    fig.supxlabel("answers (PBO iterations)", y=0.06)
     fig.supylabel("simple regret (median)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
     return fig

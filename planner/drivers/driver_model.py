@@ -57,6 +57,7 @@ from planner.drivers.laps import LapDataError, resample_laps, validate_laps
 Array = npt.NDArray[np.float64]
 #: Relative jitter schedule of the Cholesky factorizations: ``jitter * mean(diag)``.
 JITTER_SCHEDULE = (0.0, 1e-10, 1e-8, 1e-6, 1e-4)
+_FACTORS_KEPT = 4  # tracks and steps whose predictive factors a model keeps
 _LENGTHSCALE_M = 30.0  # initial correlation length of the speed GP
 
 
@@ -140,6 +141,8 @@ class DriverModel:
             self._speed_chol, self._speed_alpha = _conditioning(
                 speed_gp, self._noise_covariance(self._grid, r) / n_laps
             )
+        # every lap of one track and step has the same positions: factorize once per s
+        self._factors: dict[bytes, tuple[Array, Tensor]] = {}
 
     @property
     def correlated(self) -> bool:
@@ -275,6 +278,17 @@ class DriverModel:
         cov = (cov_f.numpy() + noise) * scale.std**2
         return mean.numpy() * scale.std + scale.mean, 0.5 * (cov + cov.T)
 
+    def _factor(self, s: Array) -> tuple[Array, Tensor]:
+        r"""The predictive mean at ``s`` and the Cholesky factor of its covariance (cached per ``s``)."""
+        factors = self.__dict__.setdefault("_factors", {})  # a model pickled before the cache has none
+        key = s.tobytes()
+        if key not in factors:
+            if len(factors) >= _FACTORS_KEPT:
+                factors.pop(next(iter(factors)))
+            mean, cov = self.predictive_distribution(s)
+            factors[key] = (mean, _cholesky(torch.as_tensor(cov)))
+        return factors[key]
+
     def log_likelihood(self, s: npt.ArrayLike, v: npt.ArrayLike) -> float:
         r"""``log N(v; mu(s), Sigma(s))`` with the full covariance along ``s``.
 
@@ -292,8 +306,7 @@ class DriverModel:
         v = np.asarray(v, dtype=np.float64)
         if v.shape != s.shape or not np.all(np.isfinite(v)):
             raise ValueError(f"v must be {s.shape[0]} finite speeds matching s, got shape {v.shape}.")
-        mean, cov = self.predictive_distribution(s)
-        chol = _cholesky(torch.as_tensor(cov))
+        mean, chol = self._factor(s)
         residual = torch.as_tensor(v - mean).unsqueeze(-1)
         white = torch.linalg.solve_triangular(chol, residual, upper=False)
         value = -0.5 * (white.square().sum() + s.size * math.log(2 * math.pi)) - chol.diagonal().log().sum()

@@ -41,6 +41,24 @@ def prior(workdir):
     return out
 
 
+def test_help_is_plain_text_with_defaults(capsys):
+    for path in (["--help"], ["prior", "build", "--help"], ["scorecard", "--help"]):
+        with pytest.raises(SystemExit):
+            main(path)
+        text = capsys.readouterr().out
+        assert "``" not in text
+    with pytest.raises(SystemExit):
+        main(["session", "new", "--help"])
+    new = capsys.readouterr().out
+    assert "(default: 0)" in new and "(default: 5.0)" in new  # --seed and --step, said by the formatter
+    from pkpbo.study.options import SCORECARD_METHODS, scorecard_parser
+
+    card = scorecard_parser().format_help()
+    assert "(default: 5)" in card and "(default: 50)" in card  # --trials, --iterations
+    for method in SCORECARD_METHODS:  # one line per method
+        assert sum(line.split()[:1] == [method] for line in card.splitlines()) == 1
+
+
 def test_session_walkthrough(workdir, prior, capsys):
     file = workdir / "alice.pkpbo"
     assert main(["session", "new", str(file), "--prior", str(prior), "--step", "10"]) == 0
@@ -53,15 +71,22 @@ def test_session_walkthrough(workdir, prior, capsys):
     assert main(["session", "answer", str(file), "--simulate", "brisk"]) == 0
     assert "simulated passenger" in capsys.readouterr().out
     assert main(["session", "status", str(file)]) == 0
-    assert "1 answer(s)" in capsys.readouterr().out
+    status = capsys.readouterr().out
+    assert "1 answer(s)" in status and "method pk_pbo" in status and "no pending pair" in status
+    assert "answer 1: a = [" in status and "recommended theta: [" in status
     assert main(["session", "best", str(file)]) == 0
     best = json.loads(capsys.readouterr().out)
+    assert f"recommended theta: {[round(v, 3) for v in best['theta']]}" in status
+    main(["session", "ask", str(file)])
+    capsys.readouterr()
+    assert main(["session", "status", str(file)]) == 0
+    assert "pending pair: a = [" in capsys.readouterr().out
     assert len(best["theta"]) == 5 and best["answers"] == 1
     assert main(["session", "undo", str(file)]) == 0
     assert main(["session", "export", str(file), "--out", str(workdir / "result")]) == 0
     exported = json.loads((workdir / "result" / "learned_theta.json").read_text())
     assert exported["answers"] == 0
-    assert len(pd.read_csv(workdir / "result" / "history.csv")) == 1
+    assert len(pd.read_csv(workdir / "result" / "history.csv")) == 2
 
 
 @pytest.mark.parametrize(

@@ -3,6 +3,7 @@ import pytest
 
 from pkpbo.pipeline import PlannerSpec
 from pkpbo.rides import COMFORT_BANDS_G, G, comfort_hint, ride_profile, ride_summary
+from planner import PlannerSettings
 
 
 @pytest.mark.parametrize(
@@ -20,7 +21,7 @@ def test_comfort_bands(typical, word):
 
 
 def test_ride_summary_in_g_of_a_planned_lap():
-    lap = PlannerSpec(None, 10.0).planner().solve(np.full(5, -1.0))
+    lap = PlannerSpec(None, PlannerSettings(step_m=10.0)).planner().solve(np.full(5, -1.0))
     ride, s = ride_summary(np.full(5, -1.0), lap), lap.summary()
     assert ride["lap_time_s"] == pytest.approx(lap.lap_time_s, abs=0.01)
     assert ride["peak_cornering_g"] == pytest.approx(s["peak_abs_a_y"] / G, abs=1e-3)

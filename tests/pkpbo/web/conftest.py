@@ -4,7 +4,7 @@ import pytest
 
 from botorch_pkpbo.session import PreferenceSession
 from pkpbo.pipeline import PlannerSpec
-from planner import DEFAULT_THETA_BOUNDS
+from planner import DEFAULT_THETA_BOUNDS, PlannerSettings
 
 LOCAL = "http://127.0.0.1:8000"
 
@@ -17,7 +17,7 @@ def make_session(path, step_m: float = 10.0) -> None:
         seed=0,
         num_restarts=2,
         raw_samples=32,
-        metadata={"planner": PlannerSpec(None, step_m).asdict()},
+        metadata={"planner": PlannerSpec(None, PlannerSettings(step_m=step_m)).asdict()},
     ).close()
 
 
