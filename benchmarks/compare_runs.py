@@ -24,15 +24,17 @@ THETAS = [f"theta_{i}" for i in range(5)]
 RIDE_COLUMNS = ["iteration", "evaluation", "kind", "side", "won", *THETAS]
 
 
-def compare(before: Path, after: Path) -> list[dict]:
-    r"""One record per run file of ``before`` (a file missing in ``after`` is reported)."""
+def compare(before: Path, after: Path, kinds: tuple[str, ...] = ("query", "recommendation")) -> list[dict]:
+    r"""One record per run file of ``before`` (a file missing in ``after`` is reported),
+    on the rows of ``kinds`` (rows a newer version logs besides, such as the
+    recommendation rules' ``recommendation:<rule>``, are left out)."""
     records = []
     for path in sorted(before.glob("*-trial*.csv")):
         other = after / path.name
         if not other.exists():
             records.append({"run": path.name, "missing_after": True})
             continue
-        x, y = pd.read_csv(path), pd.read_csv(other)
+        x, y = (frame[frame.kind.isin(kinds)].reset_index(drop=True) for frame in map(pd.read_csv, (path, other)))
         same_shape = x.shape == y.shape
         records.append(
             {

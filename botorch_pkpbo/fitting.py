@@ -44,11 +44,15 @@ class FittedModels:
         model: The selected model.
         name: ``"prior"`` (prior-informed) or ``"plain"``.
         answers_model: The answers model, if the selection fitted it (else ``None``).
+        prior_model: The prior-informed model, if one was fitted (else ``None``).
+        log_evidence_gain: ``log p(D | prior) - log p(D)``, if the selection computed it.
     """
 
     model: PairwiseGP
     name: str
     answers_model: PairwiseGP | None = None
+    prior_model: PriorInformedPairwiseGP | None = None
+    log_evidence_gain: float | None = None
 
 
 def fit_model(model: PairwiseGP) -> PairwiseGP:
@@ -114,11 +118,16 @@ class ModelBuilder:
             )
         model = self.prior_model(X, C, beta)
         if self.settings.model_selection != "evidence" or len(C) == 0:
-            return FittedModels(model, "prior")
+            return FittedModels(model, "prior", prior_model=model)
         plain = self.answers_model(X, C)
-        gain = self.evidence_given_prior(model) - float(laplace_log_evidence(plain))
+        gain = self.log_evidence_gain(model, plain)
         logger.info("log p(D | prior) - log p(D) = %.3f after %d comparisons", gain, len(C))
-        return FittedModels(plain, "plain", plain) if gain < 0 else FittedModels(model, "prior", plain)
+        selected, name = (plain, "plain") if gain < 0 else (model, "prior")
+        return FittedModels(selected, name, plain, prior_model=model, log_evidence_gain=gain)
+
+    def log_evidence_gain(self, prior_model: PriorInformedPairwiseGP, answers_model: PairwiseGP) -> float:
+        r"""``log p(D | prior) - log p(D)``: how much the prior explains the passenger's answers."""
+        return self.evidence_given_prior(prior_model) - float(laplace_log_evidence(answers_model))
 
     def answers_model(self, X: torch.Tensor, C: torch.Tensor) -> PriorInformedPairwiseGP:
         r"""The passenger's comparisons alone, with the prior-informed model's kernel (fitted)."""

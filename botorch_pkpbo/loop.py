@@ -113,7 +113,9 @@ class PBOLoop:
         r"""Forget everything fitted to the data: the one place the caches are reset."""
         self._model: PairwiseGP | None = None
         self._answers_model: PairwiseGP | None = None
-        self._best: tuple[Array, float] | None = None
+        self._prior_model: PairwiseGP | None = None
+        self._log_evidence_gain: float | None = None
+        self._recommended: dict[str, tuple[Array, float]] = {}  # rule -> (theta, value)
 
     def _step_seed(self, offset: int) -> int:
         return self.settings.seed * _SEED_STRIDE + offset + self.n_answers
@@ -159,7 +161,7 @@ class PBOLoop:
         # refit as a loop restored from these answers would (after "none" too: the fit's
         # seed depends on the answer count), so the pair is exactly the one it asks
         clone._speculated = {}
-        clone._invalidate()
+        clone._invalidate()  # a fresh cache: the clone's dicts must not be this loop's
         clone.tell(winner)
         key = clone.state_key()
         if key not in self._speculated:  # asked again (e.g. after an interruption): the memo answers
@@ -296,9 +298,27 @@ class PBOLoop:
             with isolated_rng(self._step_seed(_FIT)):
                 fitted = self._builder.select(self.X, self.C, self.beta)
             self._model, self.selected_model = fitted.model, fitted.name
+            self._prior_model, self._log_evidence_gain = fitted.prior_model, fitted.log_evidence_gain
             if fitted.answers_model is not None:
                 self._answers_model = fitted.answers_model
         return self._model
+
+    def prior_weight(self) -> float:
+        r"""The posterior probability of the prior-informed model against the answers model,
+        ``sigmoid(log p(D | prior) - log p(D))`` (0 without a prior model; cached)."""
+        if self.prior is None or not self.settings.model_uses_prior() or len(self.C) == 0:
+            return 0.0
+        self.model()
+        if self._log_evidence_gain is None:
+            assert self._prior_model is not None  # a prior-informed loop fits one
+            self._log_evidence_gain = self._builder.log_evidence_gain(self._prior_model, self.answers_model())
+        return 1.0 / (1.0 + math.exp(-self._log_evidence_gain))
+
+    def _prior_informed_model(self) -> PairwiseGP:
+        self.model()
+        if self._prior_model is None:
+            raise LoopError("this loop has no prior-informed model.")
+        return self._prior_model
 
     @property
     def beta(self) -> float:
@@ -327,15 +347,29 @@ class PBOLoop:
         return self._answers_model
 
     def best(self) -> tuple[Array, float]:
-        r"""The recommended ``theta`` and its posterior mean utility (cached).
+        r"""The recommended ``theta`` and its posterior mean utility by the settings' rule
+        (``settings.recommendation``, see :meth:`recommend`; cached)."""
+        return self.recommend(self.settings.recommendation)
+
+    def recommend(self, rule: str) -> tuple[Array, float]:
+        r"""The ``theta`` a recommendation rule gives now, and its posterior mean utility.
 
         Before the passenger's first comparison, a prior-informed loop recommends the
-        virtual DM's best grid point: a utility the DM computed, not an interpolation
-        of it (its value is NaN where the model holds no prior). Afterwards: the
-        ``theta`` maximizing the posterior mean, over the box or among the rides judged
-        (``settings.recommendation``).
+        virtual DM's best grid point under every rule: a utility the DM computed, not an
+        interpolation of it (its value is NaN where the model holds no prior).
+        Afterwards the rule of :data:`~botorch_pkpbo.recommendation.RECOMMENDATION_RULES`
+        decides. A rule never changes which pairs are asked, so several can be logged
+        side by side.
+
+        Args:
+            rule: A key of :data:`~botorch_pkpbo.recommendation.RECOMMENDATION_RULES`.
+
+        Returns:
+            ``(theta, value)``: ``d`` and a float (cached per rule until the next answer).
         """
-        if self._best is None:
+        if rule not in RECOMMENDATION_RULES:
+            raise LoopError(f"unknown recommendation rule {rule!r}; choose one of {sorted(RECOMMENDATION_RULES)}.")
+        if rule not in self._recommended:
             if len(self.C) == 0 and self.prior is not None:
                 theta = torch.as_tensor(self.prior.grid[int(np.argmax(self.prior.utilities))]).reshape(1, -1)
                 value = float("nan")
@@ -343,19 +377,21 @@ class PBOLoop:
                     model = self.model()  # fitted outside no_grad: the fit needs gradients
                     with torch.no_grad():
                         value = float(PosteriorMean(model)(theta.unsqueeze(0)))
-                self._best = (theta[0].numpy().copy(), value)
+                self._recommended[rule] = (theta[0].numpy().copy(), value)
             else:
-                rule = RECOMMENDATION_RULES[self.settings.recommendation]
-                self._best = rule(self._recommendation_context())
-        best, value = self._best
+                self._recommended[rule] = RECOMMENDATION_RULES[rule](self._recommendation_context())
+        best, value = self._recommended[rule]
         return best.copy(), value
 
     def _recommendation_context(self) -> RecommendationContext:
         return RecommendationContext(
             rides=self.X,
+            comparisons=self.C,
             bounds=self.bounds,
             model=self.model,
             answers_model=self.answers_model,
+            prior_weight=self.prior_weight,
+            prior_model=self._prior_informed_model,
             seeded=lambda: isolated_rng(self._step_seed(_BEST)),
             num_restarts=self.settings.num_restarts,
             raw_samples=self.settings.raw_samples,

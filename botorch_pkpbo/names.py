@@ -32,5 +32,5 @@ ModelSelection = Literal["none", "evidence"]
 MODEL_SELECTIONS: tuple[str, ...] = get_args(ModelSelection)
 
 #: How the recommended ``theta`` is chosen (``PBOSettings.recommendation``).
-Recommendation = Literal["box", "asked", "answers"]
+Recommendation = Literal["box", "asked", "answers", "average", "latest_winner", "hysteresis"]
 RECOMMENDATIONS: tuple[str, ...] = get_args(Recommendation)

@@ -1,7 +1,9 @@
 r"""Recommendation rules: the ``theta`` a PBO loop recommends after its answers, by name.
 
 A rule maps a :class:`RecommendationContext` (the loop's models, judged rides, bounds
-and seeds) to ``(theta, posterior mean utility)``. :data:`RECOMMENDATION_RULES` maps
+and seeds) to ``(theta, posterior mean utility)``. The recommendation never changes
+which rides are asked, so one run can log every rule at no extra ride
+(:meth:`~botorch_pkpbo.loop.PBOLoop.recommend`). :data:`RECOMMENDATION_RULES` maps
 ``PBOSettings.recommendation`` to the rule; a new rule is one function here, its name
 in :data:`botorch_pkpbo.names.Recommendation`, and its tests.
 """
@@ -30,19 +32,27 @@ class RecommendationContext:
     r"""What a rule may use to recommend after at least one comparison.
 
     Attributes:
-        rides: ``n x d`` rides the passenger judged (with repeats).
+        rides: ``n x d`` rides the passenger judged (with repeats), in the order asked.
+        comparisons: ``m x 2`` comparisons into ``rides`` (winner first), in order.
         bounds: ``2 x d`` box of ``theta``.
         model: The selected model.
         answers_model: The model of the passenger's comparisons alone.
+        prior_weight: The posterior probability of the prior-informed model against
+            the answers model (``sigmoid`` of the conditional log evidence gain); 0
+            without a prior.
+        prior_model: The prior-informed model (the selected one if the prior is used).
         seeded: A context manager that seeds the rule's optimization.
         num_restarts: ``optimize_acqf`` restarts.
         raw_samples: ``optimize_acqf`` raw samples.
     """
 
     rides: Tensor
+    comparisons: Tensor
     bounds: Tensor
     model: Callable[[], PairwiseGP]
     answers_model: Callable[[], PairwiseGP]
+    prior_weight: Callable[[], float]
+    prior_model: Callable[[], PairwiseGP]
     seeded: Callable[[], AbstractContextManager[None]]
     num_restarts: int = 8
     raw_samples: int = 256
@@ -89,9 +99,74 @@ def best_asked_by_answers(context: RecommendationContext) -> tuple[Array, float]
     return best_asked_ride(context.answers_model(), context.rides)
 
 
+def _unique_in_order(rides: Tensor) -> Tensor:
+    r"""The distinct rides in the order first asked: ``k x d``."""
+    unique, inverse = torch.unique(rides, dim=0, return_inverse=True)
+    first = torch.full((len(unique),), len(rides), dtype=torch.long).scatter_reduce(
+        0, inverse, torch.arange(len(rides)), reduce="amin"
+    )
+    return unique[torch.argsort(first)]
+
+
+def best_asked_by_average(context: RecommendationContext) -> tuple[Array, float]:
+    r"""The judged ride of largest model-averaged posterior mean: the prior-informed and
+    the answers model weighted by their posterior probabilities (Bayesian model averaging
+    of the two, from the evidence of the passenger's answers given each)."""
+    weight = context.prior_weight()
+    unique = torch.unique(context.rides, dim=0)
+    answers_model = context.answers_model()  # fitted outside no_grad: a fit needs gradients
+    prior_model = context.prior_model() if weight > 0 else None
+    with torch.no_grad():
+        answers = cast(GPyTorchPosterior, answers_model.posterior(unique)).mean.reshape(-1)
+        if prior_model is not None:
+            prior = cast(GPyTorchPosterior, prior_model.posterior(unique)).mean.reshape(-1)
+            answers = weight * prior + (1 - weight) * answers
+    index = int(torch.argmax(answers))
+    return unique[index].numpy().copy(), float(answers[index])
+
+
+def latest_winner(context: RecommendationContext) -> tuple[Array, float]:
+    r"""The winner of the latest comparison (GLISp's incumbent)."""
+    winner = context.rides[context.comparisons[-1, 0]]
+    model = context.model()  # fitted outside no_grad: a fit needs gradients
+    with torch.no_grad():
+        value = cast(GPyTorchPosterior, model.posterior(winner.unsqueeze(0))).mean.reshape(-1)
+    return winner.numpy().copy(), float(value[0])
+
+
+#: How sure the answers model must be that a later ride is better before the
+#: :func:`hysteresis` recommendation moves to it.
+HYSTERESIS_PROBABILITY = 0.75
+
+
+def hysteresis(context: RecommendationContext) -> tuple[Array, float]:
+    r"""A recommendation that moves only when the passenger's answers give evidence.
+
+    Walking through the judged rides in the order asked, from the first, it moves to a
+    ride only if the answers model holds it better than the current one with
+    probability at least :data:`HYSTERESIS_PROBABILITY`; a function of the data, so a
+    restored session recommends the same ride.
+    """
+    model = context.answers_model()
+    rides = _unique_in_order(context.rides)
+    with torch.no_grad():
+        posterior = cast(GPyTorchPosterior, model.posterior(rides))
+        mean, covariance = posterior.mean.reshape(-1), posterior.covariance_matrix.reshape(len(rides), len(rides))
+    current = 0
+    for candidate in range(1, len(rides)):
+        variance = covariance[candidate, candidate] + covariance[current, current] - 2 * covariance[candidate, current]
+        z = (mean[candidate] - mean[current]) / variance.clamp_min(1e-12).sqrt()
+        if float(torch.special.ndtr(z)) >= HYSTERESIS_PROBABILITY:
+            current = candidate
+    return rides[current].numpy().copy(), float(mean[current])
+
+
 #: ``PBOSettings.recommendation`` -> its rule.
 RECOMMENDATION_RULES: dict[str, Callable[[RecommendationContext], tuple[Array, float]]] = {
     "box": box_maximizer,
     "asked": best_asked,
     "answers": best_asked_by_answers,
+    "average": best_asked_by_average,
+    "latest_winner": latest_winner,
+    "hysteresis": hysteresis,
 }

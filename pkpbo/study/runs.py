@@ -1,8 +1,11 @@
 r"""One trial of one method: PK-PBO, standard PBO or GLISp, logged as tidy rows.
 
 Every row is one planner evaluation (a queried ride) or one recommendation:
-``method, trial, iteration, evaluation, kind (query | recommendation), side (a | b),
-won, utility, theta_0..theta_4``. Regret is derived later from the utilities
+``method, trial, iteration, evaluation, kind (query | recommendation |
+recommendation:<rule>), side (a | b), won, utility, theta_0..theta_4``. The
+``recommendation`` rows are the method's own rule; a PBO run logs every rule of
+:data:`~botorch_pkpbo.recommendation.RECOMMENDATION_RULES` beside it at the same
+answers (the rides asked do not depend on the rule). Regret is derived later from the utilities
 (:mod:`pkpbo.study.report`) against the passenger's searched optimum.
 
 Diagnostics on every query row (NaN where a method has no such thing, e.g. GLISp's
@@ -25,11 +28,14 @@ from tqdm.auto import tqdm
 
 from botorch_pkpbo.loop import PBOLoop
 from botorch_pkpbo.methods import METHOD_ALIASES, METHODS
+from botorch_pkpbo.recommendation import RECOMMENDATION_RULES
 from pkpbo.pipeline import require_extra
 
 #: Study methods that run through :class:`~botorch_pkpbo.loop.PBOLoop`: name -> settings preset
 #: (``None``: standard PBO, no prior).
 PBO_METHODS: dict[str, str | None] = {**{name: name for name in (*METHODS, *METHOD_ALIASES)}, "standard_pbo": None}
+#: The ``kind`` of a row that logs a recommendation rule, before the rule's name.
+RULE_KIND = "recommendation:"
 #: A ride closer than this (unit cube, Euclidean) to an earlier one repeats it.
 REPEAT_DISTANCE = 1e-3
 #: A coordinate within this share of the box width from a bound lies on a face.
@@ -80,6 +86,15 @@ def _row(setup, method, trial, iteration, evaluation, kind, side, won, theta):
     return row
 
 
+def _rule_rows(setup, method, trial, iteration, evaluation, loop: PBOLoop) -> list[dict[str, Any]]:
+    r"""One row per recommendation rule, ``kind = "recommendation:<rule>"`` (the rides
+    asked do not depend on them)."""
+    return [
+        _row(setup, method, trial, iteration, evaluation, f"{RULE_KIND}{rule}", "", False, loop.recommend(rule)[0])
+        for rule in RECOMMENDATION_RULES
+    ]
+
+
 def reset_passenger(setup, trial: int) -> None:
     r"""Every method's trial ``k`` meets the same passenger: the answer noise restarts from one seed."""
     setup.passenger.rng = np.random.default_rng([setup.config.seed, trial])
@@ -113,6 +128,7 @@ def run_pbo(
         warnings.filterwarnings("ignore", module="linear_operator")
         if preset is not None:  # what a session would hand over before any answer
             rows.append(_row(setup, method, trial, 0, 0, "recommendation", "", False, loop.best()[0]))
+            rows += _rule_rows(setup, method, trial, 0, 0, loop)
         for it in tqdm(
             range(1, setup.config.iterations + 1), desc=f"{method} trial {trial}", leave=False, disable=not progress
         ):
@@ -124,6 +140,7 @@ def run_pbo(
             rows.append({**_row(setup, method, trial, it, 2 * it, "query", "b", not a_wins, b), **chosen_with})
             recommendation, _ = loop.best()
             rows.append(_row(setup, method, trial, it, 2 * it, "recommendation", "", False, recommendation))
+            rows += _rule_rows(setup, method, trial, it, 2 * it, loop)
     table = add_ride_diagnostics(pd.DataFrame(rows), *setup.space.bounds)
     table["wall_time_s"] = time.perf_counter() - start
     return table

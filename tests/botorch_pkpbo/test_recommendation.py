@@ -27,9 +27,12 @@ def fitted_problem():
 def context(X, model, answers_model=None):
     return RecommendationContext(
         rides=torch.cat([X, X[:3]]),  # a ride asked twice counts once
+        comparisons=model.comparisons,
         bounds=torch.tensor([[0.0, 0.0], [1.0, 1.0]], dtype=torch.float64),
         model=lambda: model,
         answers_model=lambda: answers_model or model,
+        prior_weight=lambda: 0.0,
+        prior_model=lambda: model,
         seeded=contextlib.nullcontext,
         num_restarts=4,
         raw_samples=64,
