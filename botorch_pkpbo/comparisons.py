@@ -13,22 +13,35 @@ def merge_comparison_sets(
     comparisons: Tensor,
     simulated_datapoints: Tensor,
     simulated_comparisons: Tensor,
-) -> tuple[Tensor, Tensor, Tensor]:
+    return_index: bool = False,
+) -> tuple[Tensor, ...]:
     r"""One data set from a primary and a simulated one, identical points merged.
+
+    The merged datapoints are the distinct points in sorted order (``torch.unique``),
+    not the inputs' order; ``return_index`` gives where each input point went. The
+    comparisons keep their order, the primary ones first: so a new answer goes
+    before the simulated comparisons, and a model updated with such data needs the
+    new mask (``set_train_data(..., simulated=mask)``).
 
     Args:
         datapoints: ``n x d`` primary datapoints (may have ``n = 0``).
         comparisons: ``m x 2`` primary comparisons into ``datapoints``.
         simulated_datapoints: ``n_sim x d`` datapoints of the virtual DM.
         simulated_comparisons: ``m_sim x 2`` comparisons into those.
+        return_index: Also return the ``n + n_sim`` row of the merged datapoints of
+            each input point (primary ones first).
 
     Returns:
         ``(datapoints, comparisons, simulated)``: the unique points, the primary
-        comparisons first and then the simulated ones, and the ``m + m_sim`` mask.
+        comparisons first and then the simulated ones, and the ``m + m_sim`` mask;
+        with ``return_index`` the index as a fourth tensor.
     """
-    for X, C in ((datapoints, comparisons), (simulated_datapoints, simulated_comparisons)):
-        check_datapoints(X)
-        check_comparisons(C, X.shape[-2], torch.Size())
+    for X, C, names in (
+        (datapoints, comparisons, ("datapoints", "comparisons")),
+        (simulated_datapoints, simulated_comparisons, ("simulated_datapoints", "simulated_comparisons")),
+    ):
+        check_datapoints(X, names[0])
+        check_comparisons(C, X.shape[-2], torch.Size(), names[1])
     if datapoints.shape[-1] != simulated_datapoints.shape[-1]:
         raise ValueError(
             f"primary datapoints have d={datapoints.shape[-1]} but simulated ones "
@@ -41,4 +54,73 @@ def merge_comparison_sets(
     mask = torch.cat(
         [torch.zeros(len(comparisons), dtype=torch.bool), torch.ones(len(simulated_comparisons), dtype=torch.bool)]
     )
-    return unique, all_comparisons, mask
+    return (unique, all_comparisons, mask, inverse) if return_index else (unique, all_comparisons, mask)
+
+
+def extends_comparisons(
+    old_datapoints: Tensor | None, old_comparisons: Tensor | None, datapoints: Tensor, comparisons: Tensor
+) -> bool:
+    r"""Whether ``comparisons`` begin with the old ones, comparing the same points in order
+    (new comparisons appended, as ``condition_on_observations`` does).
+
+    Args:
+        old_datapoints: ``n_old x d`` datapoints of the old data (``None``: no old data).
+        old_comparisons: ``m_old x 2`` comparisons into them.
+        datapoints: ``n x d`` new datapoints.
+        comparisons: ``m x 2`` new comparisons into them.
+
+    Returns:
+        True also where nothing can be compared (no old data, batched data).
+    """
+    if old_datapoints is None or old_comparisons is None or datapoints.ndim > 2 or old_datapoints.ndim > 2:
+        return True
+    old = old_datapoints[old_comparisons.long()]
+    new = datapoints[comparisons[: len(old_comparisons)].long()].to(old)
+    return old.shape == new.shape and torch.equal(old, new)
+
+
+def check_same_space(datapoints: Tensor, simulated_datapoints: Tensor) -> None:
+    r"""Raise if the dataset lies in the unit cube (Ax's ``UnitX``) but the simulated
+    points do not: they would be compared in another space than the passenger's."""
+    if not (torch.is_tensor(datapoints) and torch.is_tensor(simulated_datapoints)) or datapoints.numel() == 0:
+        return
+    in_cube = bool(((datapoints >= 0) & (datapoints <= 1)).all())
+    outside = ~((simulated_datapoints >= 0) & (simulated_datapoints <= 1)).all(dim=-1)
+    if in_cube and bool(outside.any()):
+        raise ValueError(
+            f"the dataset's datapoints lie in the unit cube, as after Ax's UnitX transform, but {int(outside.sum())} "
+            "of the simulated_datapoints do not: give them in the space the model sees the data in. With Ax, "
+            "build the adapter with transforms=[] and let the model's Normalize scale both "
+            "(examples/ax_preference.py), or map the simulated points to the unit cube with the search space's bounds."
+        )
+
+
+def with_simulated(
+    inputs: dict[str, Tensor],
+    simulated: Tensor | None,
+    simulated_datapoints: Tensor | None,
+    simulated_comparisons: Tensor | None,
+) -> dict[str, Tensor | None]:
+    r"""A model's ``datapoints`` / ``comparisons`` inputs with the simulated ones merged in.
+
+    Args:
+        inputs: ``datapoints`` and ``comparisons`` of the passenger (e.g. from
+            ``PairwiseGP.construct_inputs``).
+        simulated: A mask over ``inputs``' comparisons, or ``None``.
+        simulated_datapoints: The virtual DM's datapoints, in the space of ``inputs``.
+        simulated_comparisons: Its comparisons into those.
+
+    Returns:
+        ``inputs`` with the merged data and their ``simulated`` mask.
+    """
+    if (simulated_datapoints is None) != (simulated_comparisons is None):
+        raise ValueError("give simulated_datapoints and simulated_comparisons together.")
+    if simulated_datapoints is None or simulated_comparisons is None:
+        return {**inputs, "simulated": simulated}
+    if simulated is not None:
+        raise ValueError("give either a mask over the dataset or simulated comparisons to merge, not both.")
+    check_same_space(inputs["datapoints"], simulated_datapoints)
+    datapoints, comparisons, mask = merge_comparison_sets(
+        inputs["datapoints"], inputs["comparisons"], simulated_datapoints, simulated_comparisons
+    )
+    return {**inputs, "datapoints": datapoints, "comparisons": comparisons, "simulated": mask}

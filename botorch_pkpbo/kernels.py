@@ -13,7 +13,9 @@ import math
 import torch
 from gpytorch.constraints import GreaterThan, Interval
 from gpytorch.kernels import RBFKernel, ScaleKernel
-from gpytorch.priors import GammaPrior, LogNormalPrior
+from gpytorch.priors import GammaPrior, LogNormalPrior, SmoothedBoxPrior
+from torch import Tensor
+from torch.nn import Module
 
 #: Named outputscale priors of :func:`default_covar_module`: ``(median, log-space
 #: standard deviation, upper bound)`` of a log-normal prior on the outputscale.
@@ -97,4 +99,62 @@ def _bounded_log_constraint(lower: float, upper: float, initial_value: float) ->
         transform=torch.exp,
         inv_transform=torch.log,
         initial_value=initial_value,
+    )
+
+
+def pairwise_gp_covar_module(dim: int | None, batch_shape: torch.Size = torch.Size()) -> ScaleKernel:
+    r"""BoTorch's ``PairwiseGP`` default kernel, for a model that should be ``PairwiseGP``'s.
+
+    The RBF kernel with the ``Gamma(2.4, 2.7)`` lengthscale prior, a
+    ``SmoothedBoxPrior(0.01, 100)`` on the outputscale, bounded in ``[0.005, 200]``
+    (``botorch.models.pairwise_gp.PairwiseGP.__init__``). With it and no simulated
+    comparisons, :class:`~botorch_pkpbo.models.PriorInformedPairwiseGP` has
+    ``PairwiseGP``'s posterior wherever BoTorch's probit clamp is inactive, and loads
+    a ``PairwiseGP``'s ``state_dict`` exactly.
+
+    Args:
+        dim: Input dimension ``d`` (one lengthscale per dimension), or ``None``.
+        batch_shape: Batch shape of the kernel.
+
+    Returns:
+        A float64 ``ScaleKernel(RBFKernel)``.
+    """
+    lengthscale_prior = GammaPrior(concentration=2.4, rate=2.7)
+    lengthscale_mode = (lengthscale_prior.concentration - 1) / lengthscale_prior.rate
+    return ScaleKernel(
+        RBFKernel(
+            batch_shape=batch_shape,
+            ard_num_dims=dim,
+            lengthscale_prior=lengthscale_prior,
+            lengthscale_constraint=GreaterThan(lower_bound=1e-4, transform=None, initial_value=lengthscale_mode),
+            dtype=torch.float64,
+        ),
+        outputscale_prior=SmoothedBoxPrior(a=0.01, b=100.0),
+        outputscale_constraint=Interval(lower_bound=0.005, upper_bound=200.0, initial_value=1.0),
+        dtype=torch.float64,
+    )
+
+
+def outputscale_bounds_error(state_dict: dict[str, Tensor], prefix: str, covar_module: Module) -> str | None:
+    r"""Why a kernel's saved raw outputscale cannot be loaded into ``covar_module``, if it cannot.
+
+    The raw value means an outputscale only under its constraint's bounds, which a
+    ``state_dict`` records; under other bounds it would mean another outputscale.
+
+    Args:
+        state_dict: The state being loaded.
+        prefix: The kernel's prefix in it, e.g. ``"covar_module."``.
+        covar_module: The kernel the state is loaded into.
+
+    Returns:
+        A message naming both bounds and the fix, or ``None`` if the bounds agree.
+    """
+    key = prefix + "raw_outputscale_constraint.upper_bound"
+    bound = getattr(getattr(covar_module, "raw_outputscale_constraint", None), "upper_bound", None)
+    if key not in state_dict or bound is None or torch.equal(state_dict[key].cpu(), bound.cpu()):
+        return None
+    return (
+        f"the state_dict's outputscale is bounded above by {float(state_dict[key]):g}, this model's by "
+        f"{float(bound):g}: its raw values would mean another outputscale. A PairwiseGP's state_dict "
+        "loads into a model built with covar_module=botorch_pkpbo.kernels.pairwise_gp_covar_module(d)."
     )

@@ -283,3 +283,9 @@ def laplace_log_evidence(model: PairwiseGP) -> Tensor:
         logdet = torch.linalg.slogdet(eye + curvature).logabsdet  # = log det(I + K W)
         log_lik = model.likelihood.log_p(utility=f, D=model.D).sum(-1)
         return log_lik - 0.5 * whitened.square().sum((-1, -2)) - 0.5 * logdet
+
+
+def default_xtol(dtype: torch.dtype) -> float:
+    r"""MAP-search tolerance: ``1e-9`` in float64, a few float32 ulps in float32 (1e-9
+    lies below float32's resolution, so the search could never stop)."""
+    return max(1e-9, 100 * torch.finfo(dtype).eps)

@@ -150,10 +150,35 @@ class SplitPairwiseLikelihood(PairwiseLikelihood):
             prior = LogNormalPrior(math.log(10.0), 1.0) if beta_prior is None else beta_prior
             self.register_prior("beta_prior", prior, _beta_param, _beta_closure)
         self.beta = beta_value
-        self.simulated: Tensor | None = None
+        # the mask is part of the model's data: a buffer, so it is in the state_dict
+        self.simulated: Tensor | None
+        self.register_buffer("simulated", None)
         #: ``(batch_shape x) n`` prior-mean utilities ``m`` added to the (residual) utilities
         #: in every comparison, set by the model; ``None`` means zero.
         self.utility_offset: Tensor | None = None
+
+    def _load_from_state_dict(
+        self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs
+    ):
+        key = prefix + "simulated"
+        saved = state_dict.get(key)
+        if saved is not None and not (self.simulated is not None and torch.equal(self.simulated.cpu(), saved.cpu())):
+            here = "no simulated comparisons" if self.simulated is None else _mask_text(self.simulated)
+            error_msgs.append(
+                f"the saved model's simulated mask ({_mask_text(saved)}) is not this model's ({here}): build the "
+                "model from the same comparisons with simulated=<the saved model's .simulated> before loading."
+            )
+            state_dict = {k: v for k, v in state_dict.items() if k != key}
+        elif saved is None and self.simulated is not None and bool(self.simulated.any()):
+            error_msgs.append(
+                f"the state_dict holds no simulated mask but this model has {_mask_text(self.simulated)}: it was "
+                "saved from a model without simulated comparisons (a PairwiseGP?); load it into one built the same way."
+            )
+        if saved is None and self.simulated is not None:
+            state_dict = {**state_dict, key: self.simulated}  # a mask of primaries only was not saved by PairwiseGP
+        super()._load_from_state_dict(
+            state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs
+        )
 
     @property
     def beta(self) -> Tensor:
@@ -403,7 +428,8 @@ def split_likelihood(
 
     Args:
         likelihood: ``None`` (probit), BoTorch's ``PairwiseProbitLikelihood`` or
-            ``PairwiseLogitLikelihood``, or a :class:`SplitPairwiseLikelihood`.
+            ``PairwiseLogitLikelihood`` (or a subclass that keeps their link), or a
+            :class:`SplitPairwiseLikelihood`.
         beta: Ratio ``sigma_sim / sigma`` for a likelihood built here.
         learn_beta: Fit ``beta`` with the kernel, for a likelihood built here.
         beta_prior: Prior on a learned ``beta``, for a likelihood built here.
@@ -418,11 +444,35 @@ def split_likelihood(
                 "when passing a split likelihood."
             )
         return likelihood
-    if likelihood is None or type(likelihood) is PairwiseProbitLikelihood:
+    if likelihood is None:
         return SplitProbitLikelihood(beta=beta, learn_beta=learn_beta, beta_prior=beta_prior)
-    if type(likelihood) is PairwiseLogitLikelihood:
-        return SplitLogitLikelihood(beta=beta, learn_beta=learn_beta, beta_prior=beta_prior)
+    for botorch_link, split in (
+        (PairwiseProbitLikelihood, SplitProbitLikelihood),
+        (PairwiseLogitLikelihood, SplitLogitLikelihood),
+    ):
+        if isinstance(likelihood, botorch_link):
+            overridden = _overridden_link_methods(type(likelihood), botorch_link)
+            if overridden:
+                raise TypeError(
+                    f"{type(likelihood).__name__} overrides {', '.join(overridden)} of BoTorch's "
+                    f"{botorch_link.__name__}: the split likelihood would not use them. Subclass "
+                    f"{split.__name__} instead, or pass the BoTorch likelihood itself."
+                )
+            return split(beta=beta, learn_beta=learn_beta, beta_prior=beta_prior)
     raise TypeError(
         f"likelihood must be BoTorch's PairwiseProbitLikelihood or PairwiseLogitLikelihood, a "
         f"SplitProbitLikelihood or SplitLogitLikelihood, or None; got {type(likelihood).__name__}."
     )
+
+
+#: The methods that define a pairwise likelihood's link.
+_LINK_METHODS = ("p", "log_p", "negative_log_gradient_sum", "negative_log_hessian_sum")
+
+
+def _overridden_link_methods(cls: type, base: type) -> list[str]:
+    r"""The link methods ``cls`` (a subclass of BoTorch's ``base``) defines anew."""
+    return [name for name in _LINK_METHODS if getattr(cls, name, None) is not getattr(base, name, None)]
+
+
+def _mask_text(mask: Tensor) -> str:
+    return f"{int(mask.sum())} of {mask.shape[-1]} comparisons simulated"

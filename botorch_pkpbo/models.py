@@ -37,9 +37,18 @@ from gpytorch.priors import Prior
 from linear_operator.operators import RootLinearOperator
 from torch import Tensor
 
-from botorch_pkpbo.comparisons import merge_comparison_sets  # noqa: F401 (part of this API)
-from botorch_pkpbo.kernels import OUTPUTSCALE_PRIORS, default_covar_module  # noqa: F401 (part of this API)
-from botorch_pkpbo.laplace import LaplaceCovarianceLinearOperator, attach_implicit_gradient, find_map_utility
+from botorch_pkpbo.comparisons import (  # noqa: F401 (merge_comparison_sets: part of this API)
+    extends_comparisons,
+    merge_comparison_sets,
+    with_simulated,
+)
+from botorch_pkpbo.kernels import OUTPUTSCALE_PRIORS, default_covar_module, outputscale_bounds_error  # noqa: F401 (part of this API)
+from botorch_pkpbo.laplace import (
+    LaplaceCovarianceLinearOperator,
+    attach_implicit_gradient,
+    default_xtol,
+    find_map_utility,
+)
 from botorch_pkpbo.likelihoods import (
     SplitPairwiseLikelihood,
     split_likelihood,
@@ -116,7 +125,13 @@ class PriorInformedPairwiseGP(PairwiseGP):
             beta_prior: Prior on ``beta`` when learned (see
                 :class:`~botorch_pkpbo.likelihoods.SplitProbitLikelihood`).
             covar_module: A ``ScaleKernel``; defaults to
-                :func:`default_covar_module`.
+                :func:`~botorch_pkpbo.kernels.default_covar_module` (a log-normal
+                outputscale prior: without BoTorch's probit clamp, consistent
+                comparisons drive the outputscale to the wall of ``PairwiseGP``'s box
+                prior). ``PairwiseGP``'s own kernel is
+                :func:`~botorch_pkpbo.kernels.pairwise_gp_covar_module`; with it and no
+                simulated comparisons the posterior is ``PairwiseGP``'s wherever its
+                probit clamp is inactive.
             input_transform: An input transform, e.g. ``Normalize(d, bounds=...)``.
             utility_prior: A numeric prior mean ``m(x)`` of the utility (on
                 transformed inputs), e.g. the virtual DM's utilities
@@ -126,6 +141,11 @@ class PriorInformedPairwiseGP(PairwiseGP):
                 ``consolidate_rtol``, ``consolidate_atol``, ``maxfev``; ``maxfev``
                 caps the Newton steps of the MAP search).
         """
+        if torch.is_tensor(datapoints):
+            check_datapoints(datapoints.unsqueeze(-1) if datapoints.ndim == 1 else datapoints)
+        # Our kernel even without prior knowledge: with PairwiseGP's box prior and no probit
+        # clamp, consistent answers drive the outputscale to the box's wall and the fit fails
+        # (tests/botorch_pkpbo/test_kernels.py); PairwiseGP's kernel is pairwise_gp_covar_module.
         if covar_module is None and torch.is_tensor(datapoints):
             covar_module = default_covar_module(
                 dim=1 if datapoints.ndim == 1 else datapoints.shape[-1],
@@ -156,6 +176,13 @@ class PriorInformedPairwiseGP(PairwiseGP):
                 # acquisition functions, which take dtype and device from datapoints.
                 self.consolidated_datapoints = torch.empty(0, utility_prior.points.shape[-1], dtype=torch.float64)
                 self.to(torch.float64)  # PairwiseGP moves its modules to the data's dtype, here there is none
+
+    def _load_from_state_dict(self, state_dict, prefix, *args: Any) -> None:
+        error = outputscale_bounds_error(state_dict, prefix + "covar_module.", self.covar_module)
+        if error is not None:  # the raw outputscale would mean another outputscale: refuse, never reinterpret
+            args[-1].append(error)  # error_msgs
+            return
+        super()._load_from_state_dict(state_dict, prefix, *args)
 
     # ------------------------------------------------------------------ data
     @property
@@ -192,6 +219,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
             _check_strict_input([datapoints], self.train_inputs, "inputs")
             _check_strict_input([comparisons], [self.train_targets], "targets")
         if self._has_no_data() and torch.is_tensor(datapoints):
+            check_datapoints(datapoints)  # before .to(): an integer dtype is named, not PyTorch's error
             # a prior-only model takes the dtype and device of its first data
             self.to(dtype=datapoints.dtype, device=datapoints.device)
         is_new_data = (
@@ -200,13 +228,13 @@ class PriorInformedPairwiseGP(PairwiseGP):
         if is_new_data:
             check_datapoints(datapoints)
             comparisons = check_comparisons(comparisons, datapoints.shape[-2], datapoints.shape[:-2])
-            self.likelihood.simulated = self._resolve_mask(simulated, comparisons)
+            self.likelihood.simulated = self._resolve_mask(simulated, comparisons, datapoints)
             self._check_consolidation(datapoints, comparisons)
         elif simulated is not None:
             self.likelihood.simulated = check_simulated_mask(simulated, comparisons.shape[-2])
         super().set_train_data(datapoints, comparisons, strict=strict, update_model=update_model)
 
-    def _resolve_mask(self, simulated: Tensor | None, comparisons: Tensor) -> Tensor:
+    def _resolve_mask(self, simulated: Tensor | None, comparisons: Tensor, datapoints: Tensor) -> Tensor:
         m = comparisons.shape[-2]
         if simulated is not None:
             return torch.as_tensor(check_simulated_mask(simulated, m)).to(comparisons.device)
@@ -217,6 +245,13 @@ class PriorInformedPairwiseGP(PairwiseGP):
             raise ValueError(
                 f"{m} comparisons given but the model's simulated mask has "
                 f"{current.shape[-1]} entries; pass `simulated` explicitly."
+            )
+        old = (self.unconsolidated_datapoints, self.unconsolidated_comparisons)
+        if bool(current.any()) and not extends_comparisons(*old, datapoints, comparisons):
+            raise ValueError(
+                f"this model holds {int(current.sum())} simulated comparisons and the new comparisons are not "
+                "its old ones with new ones appended (merge_comparison_sets puts new answers before the "
+                "simulated comparisons): pass simulated=<a bool mask over all the new comparisons>."
             )
         pad = torch.zeros(*current.shape[:-1], m - current.shape[-1], dtype=torch.bool, device=current.device)
         return torch.cat([current, pad], dim=-1)
@@ -256,7 +291,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
             covar_chol=self.covar_chol.detach(),
             D=self.D,
             likelihood=self.likelihood,
-            xtol=_default_xtol(datapoints.dtype) if self._xtol is None else self._xtol,
+            xtol=default_xtol(datapoints.dtype) if self._xtol is None else self._xtol,
             max_iter=100 if self._maxfev is None else self._maxfev,
             return_factor=True,
         )
@@ -435,16 +470,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
             A dict with ``datapoints``, ``comparisons``, ``simulated`` and the options.
         """
         inputs = super().construct_inputs(training_data)
-        if (simulated_datapoints is None) != (simulated_comparisons is None):
-            raise ValueError("give simulated_datapoints and simulated_comparisons together.")
-        if simulated_datapoints is not None and simulated_comparisons is not None:
-            if simulated is not None:
-                raise ValueError("give either a mask over the dataset or simulated comparisons to merge, not both.")
-            datapoints, comparisons, simulated = merge_comparison_sets(
-                inputs["datapoints"], inputs["comparisons"], simulated_datapoints, simulated_comparisons
-            )
-            inputs.update(datapoints=datapoints, comparisons=comparisons)
-        return {**inputs, "simulated": simulated, **model_options}
+        return {**with_simulated(inputs, simulated, simulated_datapoints, simulated_comparisons), **model_options}
 
     @classmethod
     def from_comparison_sets(
@@ -469,9 +495,3 @@ class PriorInformedPairwiseGP(PairwiseGP):
         """
         X, C, mask = merge_comparison_sets(datapoints, comparisons, simulated_datapoints, simulated_comparisons)
         return cls(X, C, simulated=mask, **kwargs)
-
-
-def _default_xtol(dtype: torch.dtype) -> float:
-    r"""MAP-search tolerance: ``1e-9`` in float64, a few float32 ulps in float32 (1e-9
-    lies below float32's resolution, so the search could never stop)."""
-    return max(1e-9, 100 * torch.finfo(dtype).eps)

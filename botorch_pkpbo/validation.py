@@ -11,64 +11,69 @@ import torch
 from torch import Tensor
 
 
-def check_datapoints(datapoints: Tensor) -> None:
+def check_datapoints(datapoints: Tensor, name: str = "datapoints") -> None:
     r"""Raise if ``datapoints`` is not a finite floating ``batch_shape x n x d`` tensor.
 
     Args:
         datapoints: The candidate tensor of training inputs.
+        name: The argument's name, for the message.
     """
     if not torch.is_tensor(datapoints):
         raise TypeError(
-            f"datapoints must be a torch.Tensor, got {type(datapoints).__name__}; "
+            f"{name} must be a torch.Tensor, got {type(datapoints).__name__}; "
             "convert with torch.as_tensor(x, dtype=torch.float64)."
         )
     if datapoints.ndim < 2:
-        raise ValueError(f"datapoints must be `batch_shape x n x d`, got shape {tuple(datapoints.shape)}.")
+        raise ValueError(f"{name} must be `batch_shape x n x d`, got shape {tuple(datapoints.shape)}.")
     if not datapoints.is_floating_point():
-        raise TypeError(f"datapoints must be a floating tensor, got {datapoints.dtype}.")
+        raise TypeError(
+            f"{name} must be a floating-point tensor, got {datapoints.dtype}; convert with {name}.double() "
+            "(BoTorch works in float64)."
+        )
     bad = ~torch.isfinite(datapoints).all(dim=-1)
     if bad.any():
         rows = bad.nonzero()[:, -1].unique().tolist()
-        raise ValueError(f"datapoints contain NaN or inf in row(s) {rows[:10]}.")
+        raise ValueError(f"{name} contain NaN or inf in row(s) {rows[:10]}.")
 
 
-def check_comparisons(comparisons: Tensor, n: int, batch_shape: torch.Size) -> Tensor:
+def check_comparisons(comparisons: Tensor, n: int, batch_shape: torch.Size, name: str = "comparisons") -> Tensor:
     r"""Raise if ``comparisons`` is not a valid ``batch_shape x m x 2`` index tensor.
 
     Args:
         comparisons: Winner-first index pairs into the ``n`` datapoints.
         n: Number of datapoints.
         batch_shape: Batch shape of the datapoints.
+        name: The argument's name, for the message.
 
     Returns:
         The comparisons as a ``long`` tensor.
     """
     if not torch.is_tensor(comparisons):
         raise TypeError(
-            f"comparisons must be a torch.Tensor, got {type(comparisons).__name__}; "
+            f"{name} must be a torch.Tensor, got {type(comparisons).__name__}; "
             "convert with torch.as_tensor(c, dtype=torch.long)."
         )
     if comparisons.ndim < 2 or comparisons.shape[-1] != 2:
-        raise ValueError(f"comparisons must be `batch_shape x m x 2`, got shape {tuple(comparisons.shape)}.")
+        raise ValueError(f"{name} must be `batch_shape x m x 2`, got shape {tuple(comparisons.shape)}.")
     if comparisons.shape[:-2] != batch_shape:
         raise ValueError(
-            f"comparisons have batch shape {tuple(comparisons.shape[:-2])} but datapoints "
+            f"{name} have batch shape {tuple(comparisons.shape[:-2])} but datapoints "
             f"have batch shape {tuple(batch_shape)}."
         )
     if comparisons.is_floating_point():
         if not torch.isfinite(comparisons).all() or (comparisons != comparisons.round()).any():
-            raise ValueError("comparisons must hold integer indices.")
+            raise ValueError(f"{name} must hold integer indices.")
     long = comparisons.long()
     if long.numel() and (long.min() < 0 or long.max() >= n):
         raise IndexError(
-            f"comparison indices must lie in [0, {n - 1}] for {n} datapoints; "
+            f"{name}' indices must lie in [0, {n - 1}] for {n} datapoints; "
             f"got range [{long.min().item()}, {long.max().item()}]."
         )
     self_rows = (long[..., 0] == long[..., 1]).nonzero()
     if len(self_rows):
         row = int(self_rows[0, -1])
         raise ValueError(
-            f"comparison {row} compares datapoint {long[..., row, 0].flatten()[0].item()} "
+            f"{name} row {row} compares datapoint {long[..., row, 0].flatten()[0].item()} "
             f"with itself ({len(self_rows)} self-comparison(s) in total); a point cannot be "
             "preferred over itself."
         )

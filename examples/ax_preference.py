@@ -23,7 +23,9 @@ model's own ``Normalize``), as in Ax's ``get_preference_adapter``.
 
 The same loop runs with BoTorch's ``PairwiseGP`` (no prior) for comparison, on a
 synthetic 3-D quadratic utility whose virtual DM believes the optimum is shifted.
-Prints the simple regret per answer of both and writes it as CSV.
+Prints the simple regret per answer of both, and the regret of the arm each model
+recommends (read from the model's predictions, not from Ax's trace), and writes them as
+CSV.
 
 Run: ``pip install 'botorch-pkpbo[ax]'`` then ``python examples/ax_preference.py --answers 8``
 """
@@ -54,6 +56,7 @@ from botorch.models.transforms.input import Normalize
 
 from botorch_pkpbo import PriorInformedPairwiseGP
 from botorch_pkpbo.prior_data import PriorData, grid, select_pairs
+from botorch_pkpbo.recommendation import best_asked_ride
 
 NAMES = ("theta0", "theta1", "theta2")
 LOWER, UPPER = -3.0, 1.0
@@ -77,9 +80,14 @@ def virtual_dm_prior(points_per_dim: int = 5) -> PriorData:
 def preference_experiment() -> Experiment:
     r"""An Ax experiment over theta whose only metric is the pairwise preference."""
     space = SearchSpace([RangeParameter(n, ParameterType.FLOAT, LOWER, UPPER) for n in NAMES])
-    objective = Objective(metric=Metric(name=PREFERENCE), minimize=False)
+    metric = Metric(name=PREFERENCE)
+    objective = Objective(expression=PREFERENCE, metric_name_to_signature={PREFERENCE: metric.signature})
     return Experiment(
-        search_space=space, optimization_config=OptimizationConfig(objective=objective), name="passenger", is_test=True
+        search_space=space,
+        optimization_config=OptimizationConfig(objective=objective),
+        tracking_metrics=[metric],
+        name="passenger",
+        is_test=True,
     )
 
 
@@ -129,8 +137,21 @@ def next_thetas(model_adapter: TorchAdapter) -> np.ndarray:
     return np.array([[arm.parameters[n] for n in NAMES] for arm in run.arms])
 
 
+def recommended_theta(model_adapter: TorchAdapter, asked: np.ndarray) -> np.ndarray:
+    r"""The asked arm the model ranks highest (its posterior mean): the style to keep.
+
+    Ax's trace and raw best point read the preference metric (1 for every pair's
+    preferred arm), not the passenger's utility, so the recommendation comes from the
+    model Ax fitted (raw parameters in: the model normalizes them itself).
+    """
+    model = model_adapter.generator.surrogate.model.models[0]
+    theta, _ = best_asked_ride(model, torch.as_tensor(asked, dtype=torch.float64))
+    return theta
+
+
 def run(prior: PriorData | None, answers: int, seed: int) -> list[dict]:
-    r"""One session of ``answers`` answers; a row per answer with the simple regret."""
+    r"""One session of ``answers`` answers; a row per answer with the simple regret and
+    the regret of the recommended arm."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     experiment = preference_experiment()
@@ -138,14 +159,15 @@ def run(prior: PriorData | None, answers: int, seed: int) -> list[dict]:
     rows = []
     for answer in range(1, answers + 1):
         if answer > 1:
-            model_adapter = adapter(experiment, prior)
-            ask_passenger(experiment, next_thetas(model_adapter))
+            ask_passenger(experiment, next_thetas(adapter(experiment, prior)))
         asked = np.array([[arm.parameters[n] for n in NAMES] for arm in experiment.arms_by_name.values()])
+        recommended = recommended_theta(adapter(experiment, prior), asked)
         rows.append(
             {
                 "method": "pk_pbo" if prior is not None else "standard_pbo",
                 "answer": answer,
                 "simple_regret": float(-utility(asked).max()),
+                "recommendation_regret": float(-utility(recommended)),
             }
         )
     return rows
@@ -165,9 +187,10 @@ def main() -> None:
     table = pd.DataFrame(rows)
     table.to_csv(args.output, index=False)
     print(f"prior: {len(prior.comparisons)} simulated comparisons on {len(prior.datapoints)} grid points")
-    print("simple regret per answer (Ax + qEUBO):")
+    print("simple regret and the recommended arm's regret per answer (Ax + qEUBO):")
     curves = table.pivot(index="answer", columns="method", values="simple_regret")
-    print(curves.round(3).to_string())
+    recommended = table.pivot(index="answer", columns="method", values="recommendation_regret")
+    print(pd.concat([curves, recommended.add_suffix(" (recommended)")], axis=1).round(3).to_string())
     regret_figure(curves).savefig(args.output.with_suffix(".png"), dpi=110)
 
 

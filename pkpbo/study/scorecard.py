@@ -51,7 +51,7 @@ from pkpbo.study import scorecard_summary as summary
 from pkpbo.study.executor import StudyExecutor
 from pkpbo.study.experiment import QUICK, cached_setup, git_commit, run_named_job, write_atomically
 from pkpbo.study.options import KNOWN_METHODS, scorecard_parser
-from pkpbo.study.runs import PBO_METHODS
+from pkpbo.study.runs import PBO_METHODS, RULE_KIND
 from pkpbo.study.scorecard_report import BASELINES, REPORTED, figure, goals, markdown, track_name  # noqa: F401 (goals: part of this API)
 from pkpbo.study.setup import NOISE_LEVELS, StudyConfig, passenger_fingerprint
 from planner.drivers.demonstrations import STYLES as SYNTHETIC_STYLES
@@ -169,6 +169,20 @@ def _intervals(per_trial: pd.DataFrame, column: str, iterations: int) -> dict[st
     }
 
 
+def _rule_medians(runs: pd.DataFrame, iterations: int) -> dict[str, dict[str, object]]:
+    r"""Per recommendation rule logged in ``runs`` (one method's): the median regret per
+    answer and its 90% intervals."""
+    out: dict[str, dict[str, object]] = {}
+    for kind in sorted(k for k in runs.kind.unique() if k.startswith(RULE_KIND)):
+        rows = runs[runs.kind == kind]
+        per_trial = rows.groupby(["trial", "iteration"]).regret.first().reset_index()
+        out[kind.removeprefix(RULE_KIND)] = {
+            "regret_median": _median_list(rows.groupby("iteration").regret.median(), iterations),
+            "regret_ci90": _intervals(per_trial, "regret", iterations),
+        }
+    return out
+
+
 def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path, judged: str = "pk_pbo") -> dict | None:
     r"""The case's entry of ``scorecard.json`` from its runs (``None`` without runs)."""
     paths = sorted((folder / "runs" / case.name).glob("*.csv"))
@@ -199,6 +213,7 @@ def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path, j
             "uncomfortable_share": float((queries.regret > setup.uncomfortable_threshold).mean()),
             "wall_time_per_trial_median_s": float(mine.groupby("trial").wall_time_s.first().median()),
             "diagnostics": summary.diagnostics_summary(queries),
+            "recommendation_rules": _rule_medians(mine, config.iterations),
         }
     compared = curves[curves.method.isin([m for m in methods if m in (judged, *BASELINES)])]
     wins = {str(i): summary.win_shares(compared, i) for i in (10, 20) if i <= config.iterations}

@@ -70,6 +70,7 @@ def markdown(scorecard: dict) -> str:
                 + f" | {fmt(m['recommendation_regret_median'][-1])} | "
                 f"{m['uncomfortable_share']:.2f} | {fmt(face)} |"
             )
+    lines += rules_table(scorecard)
     lines += [
         f"\n## Share of trials won (lowest simple regret among {judged} and the baselines)\n",
         "| case | answers | " + " | ".join((judged,) + BASELINES) + " |",
@@ -104,6 +105,54 @@ def markdown(scorecard: dict) -> str:
         + "."
     )
     return "\n".join(lines) + "\n"
+
+
+#: Answers at which the recommendation rules are compared.
+RULE_BUDGETS = (5, 10, 20, 30)
+
+
+def best_baseline_recommendation(case: dict, i: int) -> float | None:
+    r"""The lowest median recommendation regret of the baselines after ``i`` answers."""
+    values = [
+        case["methods"][m]["recommendation_regret_median"][i]
+        for m in BASELINES
+        if m in case["methods"] and i < len(case["methods"][m]["recommendation_regret_median"])
+    ]
+    values = [v for v in values if v is not None]
+    return min(values) if values else None
+
+
+def rules_table(scorecard: dict) -> list[str]:
+    r"""Median recommendation regret of every logged rule, per case and method, beside the
+    method's simple regret and the best baseline's recommendation (empty without rules)."""
+    its = [i for i in RULE_BUDGETS if i <= scorecard["iterations"]]
+    rows = []
+    for case in scorecard["cases"]:
+        name = f"{case['study']} {case['passenger']} {case['noise']}"
+        for method, m in case["methods"].items():
+            rules = m.get("recommendation_rules") or {}
+            if not rules:
+                continue
+            simple = m["simple_regret_median"]
+            rows.append(f"| {name} | {method} | (simple regret) | " + " | ".join(_fmt(simple[i]) for i in its) + " |")
+            for rule, r in rules.items():
+                rows.append(
+                    f"| {name} | {method} | {rule} | " + " | ".join(_fmt(r["regret_median"][i]) for i in its) + " |"
+                )
+        best = [best_baseline_recommendation(case, i) for i in its]
+        rows.append(f"| {name} | best baseline | (its recommendation) | " + " | ".join(map(_fmt, best)) + " |")
+    if not rows:
+        return []
+    return [
+        "\n## Recommendation rules (median regret of the recommended ride; the rides asked are the same)\n",
+        "| case | method | rule | " + " | ".join(f"@{i}" for i in its) + " |",
+        "|---|---|---|" + "---|" * len(its),
+        *rows,
+    ]
+
+
+def _fmt(value: float | None) -> str:
+    return "-" if value is None else f"{value:.4g}"
 
 
 def figure(scorecard: dict, columns: int = 6, methods: tuple[str, ...] | None = None):

@@ -80,11 +80,14 @@ def test_ax_builds_our_model_with_the_simulated_comparisons_and_generates_a_pair
 def test_ax_example_runs_and_the_prior_helps(tmp_path):
     output = tmp_path / "ax.csv"
     out = run_example("ax_preference.py", "--answers", "4", "--output", str(output))
-    assert "simple regret per answer (Ax + qEUBO)" in out
+    assert "simple regret and the recommended arm's regret per answer (Ax + qEUBO)" in out
     rows = pd.read_csv(output)
     assert set(rows.method) == {"pk_pbo", "standard_pbo"} and len(rows) == 8
-    at_last = rows[rows.answer == 4].set_index("method").simple_regret
-    assert at_last["pk_pbo"] < at_last["standard_pbo"]  # the virtual DM's optimum lies near the passenger's
+    at_last = rows[rows.answer == 4].set_index("method")
+    assert at_last.simple_regret["pk_pbo"] < at_last.simple_regret["standard_pbo"]  # the DM's optimum is near
+    # the recommendation is an asked arm, read from the model: never better than the best asked
+    assert (rows.recommendation_regret >= rows.simple_regret - 1e-12).all()
+    assert at_last.recommendation_regret["pk_pbo"] < at_last.recommendation_regret["standard_pbo"]
 
 
 def test_front_page_example_runs():

@@ -1,0 +1,111 @@
+r"""Issue-style checks of the class swap: the mask travels with the data, errors name the argument."""
+
+import numpy as np
+import pytest
+import torch
+from botorch.models.likelihoods.pairwise import PairwiseLogitLikelihood, PairwiseProbitLikelihood
+
+from botorch_pkpbo import PriorInformedPairwiseGP, SplitLogitLikelihood, SplitProbitLikelihood
+from botorch_pkpbo.comparisons import merge_comparison_sets
+from tests.botorch_pkpbo.helpers import random_problem
+
+
+def prior_and_answers():
+    X_sim, C_sim, _ = random_problem(n=8, d=2, m=10, seed=5)
+    X, C, _ = random_problem(n=6, d=2, m=4, seed=6)
+    return X, C, X_sim, C_sim
+
+
+def test_a_new_answer_merged_before_the_simulation_needs_the_new_mask():
+    X, C, X_sim, C_sim = prior_and_answers()
+    model = PriorInformedPairwiseGP.from_comparison_sets(X, C, X_sim, C_sim)
+    more = torch.cat([C, torch.tensor([[1, 0]])])
+    X2, C2, mask = merge_comparison_sets(X, more, X_sim, C_sim)
+    with pytest.raises(ValueError, match="pass simulated="):
+        model.set_train_data(X2, C2)  # the user's rebuild, as the issue hit it
+    model.set_train_data(X2, C2, simulated=mask)
+    assert model.simulated.tolist() == mask.tolist() and int(model.simulated.sum()) == 10
+
+
+def test_appended_comparisons_are_primary_without_a_mask():
+    X, C, X_sim, C_sim = prior_and_answers()
+    model = PriorInformedPairwiseGP.from_comparison_sets(X, C, X_sim, C_sim)
+    old = model.simulated.clone()
+    points, comparisons = model.unconsolidated_datapoints, model.unconsolidated_comparisons
+    model.set_train_data(points, torch.cat([comparisons, torch.tensor([[0, 1]])]))
+    assert model.simulated.tolist() == [*old.tolist(), False]
+
+
+def test_the_merge_says_where_each_point_went():
+    X, C, X_sim, C_sim = prior_and_answers()
+    merged, _, _, index = merge_comparison_sets(X, C, X_sim, C_sim, return_index=True)
+    torch.testing.assert_close(merged[index], torch.cat([X, X_sim]), rtol=0, atol=0)
+
+
+def test_the_mask_is_in_the_state_dict_and_a_model_without_it_refuses_it():
+    X, C, X_sim, C_sim = prior_and_answers()
+    model = PriorInformedPairwiseGP.from_comparison_sets(X, C, X_sim, C_sim, beta=3.0)
+    state = model.state_dict()
+    assert torch.equal(state["likelihood.simulated"], model.simulated)
+    again = PriorInformedPairwiseGP(
+        model.unconsolidated_datapoints, model.unconsolidated_comparisons, simulated=model.simulated
+    )
+    again.load_state_dict(state)
+    assert again.likelihood.beta.item() == pytest.approx(3.0) and torch.equal(again.simulated, model.simulated)
+    forgot = PriorInformedPairwiseGP(model.unconsolidated_datapoints, model.unconsolidated_comparisons)
+    with pytest.raises(RuntimeError, match="simulated mask"):
+        forgot.load_state_dict(state)
+
+
+def test_integer_and_numpy_inputs_name_the_argument_and_the_fix():
+    with pytest.raises(TypeError, match=r"datapoints must be a floating-point tensor.*\.double\(\)"):
+        PriorInformedPairwiseGP(torch.tensor([[0, 1], [1, 0]]), torch.tensor([[0, 1]]))
+    X = torch.rand(2, 2, dtype=torch.float64)
+    with pytest.raises(TypeError, match="simulated_datapoints must be a torch.Tensor"):
+        PriorInformedPairwiseGP.from_comparison_sets(
+            X, torch.tensor([[0, 1]]), np.random.rand(3, 2), torch.tensor([[0, 1]])
+        )
+    with pytest.raises(IndexError, match="simulated_comparisons"):
+        PriorInformedPairwiseGP.from_comparison_sets(X, torch.tensor([[0, 1]]), X, torch.tensor([[0, 5]]))
+
+
+@pytest.mark.parametrize(
+    "botorch_link, split",
+    [(PairwiseProbitLikelihood, SplitProbitLikelihood), (PairwiseLogitLikelihood, SplitLogitLikelihood)],
+)
+def test_subclasses_of_botorchs_likelihoods_are_accepted_unless_they_change_the_link(botorch_link, split):
+    X, C, _ = random_problem(n=6, d=2, m=5, seed=3)
+
+    class Tagged(botorch_link):
+        tag = "mine"
+
+    assert isinstance(PriorInformedPairwiseGP(X, C, likelihood=Tagged()).likelihood, split)
+
+    class OwnLink(botorch_link):
+        def p(self, utility, D, log=False):
+            return super().p(utility, D, log)
+
+    with pytest.raises(TypeError, match=f"overrides p of BoTorch's {botorch_link.__name__}"):
+        PriorInformedPairwiseGP(X, C, likelihood=OwnLink())
+
+
+def test_simulated_points_outside_the_unit_cube_of_ax_data_are_refused():
+    from botorch.utils.containers import DenseContainer, SliceContainer
+    from botorch.utils.datasets import RankingDataset
+
+    values = torch.rand(4, 2, dtype=torch.float64)  # Ax's data after UnitX
+    dataset = RankingDataset(
+        X=SliceContainer(values=values, indices=torch.tensor([[0, 1], [2, 3]]), event_shape=torch.Size([4])),
+        Y=DenseContainer(values=torch.tensor([[0, 1], [1, 0]]), event_shape=torch.Size([2])),
+        feature_names=["a", "b"],
+        outcome_names=["rank"],
+    )
+    raw = torch.tensor([[-3.0, 1.0], [0.5, -2.0]], dtype=torch.float64)  # the DM's grid in raw units
+    with pytest.raises(ValueError, match=r"transforms=\[\]"):
+        PriorInformedPairwiseGP.construct_inputs(
+            dataset, simulated_datapoints=raw, simulated_comparisons=torch.tensor([[0, 1]])
+        )
+    inside = PriorInformedPairwiseGP.construct_inputs(
+        dataset, simulated_datapoints=raw.sigmoid(), simulated_comparisons=torch.tensor([[0, 1]])
+    )
+    assert inside["simulated"].tolist() == [False, False, True]

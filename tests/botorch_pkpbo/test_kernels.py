@@ -1,0 +1,56 @@
+import pytest
+import torch
+from botorch.exceptions.errors import ModelFittingError
+from botorch.fit import fit_gpytorch_mll
+from botorch.models import PairwiseGP
+from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
+
+from botorch_pkpbo import PriorInformedPairwiseGP
+from botorch_pkpbo.kernels import default_covar_module, pairwise_gp_covar_module
+from tests.botorch_pkpbo.helpers import random_problem
+
+
+def consistent_six_points():
+    torch.manual_seed(0)
+    return torch.rand(6, 2, dtype=torch.float64), torch.tensor([[0, 1], [2, 3], [4, 5], [0, 5]])
+
+
+def test_pairwise_gp_covar_module_is_botorchs_default_kernel():
+    X, C, _ = random_problem(n=10, d=3, m=12, seed=4)
+    theirs = PairwiseGP(X, C).covar_module.state_dict()
+    ours = pairwise_gp_covar_module(3).state_dict()
+    assert theirs.keys() == ours.keys()
+    for key in theirs:
+        assert torch.equal(theirs[key], ours[key]), key
+
+
+def test_a_pairwise_gp_state_dict_loads_exactly_with_its_kernel():
+    X, C, _ = random_problem(n=12, d=2, m=20, seed=1, noise=1.0)
+    fitted = PairwiseGP(X, C)
+    fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(fitted.likelihood, fitted))
+    ours = PriorInformedPairwiseGP(X, C, covar_module=pairwise_gp_covar_module(2))
+    ours.load_state_dict(fitted.state_dict(), strict=False)
+    assert ours.covar_module.outputscale.item() == fitted.covar_module.outputscale.item()
+    torch.testing.assert_close(ours.covar_module.base_kernel.lengthscale, fitted.covar_module.base_kernel.lengthscale)
+
+
+def test_a_pairwise_gp_state_dict_is_refused_by_our_kernel():
+    X, C, _ = random_problem(n=12, d=2, m=20, seed=1, noise=1.0)
+    fitted = PairwiseGP(X, C)
+    with pytest.raises(RuntimeError, match="pairwise_gp_covar_module"):  # PairwiseGP allows strict=False only
+        PriorInformedPairwiseGP(X, C).load_state_dict(fitted.state_dict(), strict=False)
+
+
+def test_why_our_kernel_is_the_default():
+    r"""Without BoTorch's probit clamp, consistent answers push the outputscale to the wall
+    of PairwiseGP's box prior and the fit fails; our log-normal prior fits them."""
+    X, C = consistent_six_points()
+    boxed = PriorInformedPairwiseGP(X, C, covar_module=pairwise_gp_covar_module(2))
+    with pytest.raises(ModelFittingError):
+        fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(boxed.likelihood, boxed))
+    ours = PriorInformedPairwiseGP(X, C)
+    fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(ours.likelihood, ours))
+    assert 0.005 < ours.covar_module.outputscale.item() < 50.0
+    clamped = PairwiseGP(X, C)  # BoTorch's own: its clamp bounds the evidence
+    fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(clamped.likelihood, clamped))
+    assert default_covar_module(2).outputscale_prior.__class__.__name__ == "LogNormalPrior"
