@@ -203,39 +203,12 @@ def cmd_session_undo(args) -> int:
     return 0
 
 
-def _rounded(theta) -> list[float]:
-    return [round(float(v), 3) for v in theta]
-
-
 def cmd_session_status(args) -> int:
-    from botorch_pkpbo.session import PreferenceSession, SessionError
+    from botorch_pkpbo.session import PreferenceSession
+    from pkpbo.rides import status_lines
 
     with PreferenceSession.open(args.file) as session:
-        history, settings = session.history(), session.settings
-        method = session.config.get("metadata", {}).get("method")
-        print(
-            f"{args.file}: {session.n_answers} answer(s), {int(history.undone.sum())} undone, "
-            f"prior {session.config['prior_ref'] or 'none'}"
-            + (f", method {method}" if method else "")
-            + f", beta {settings.beta}, seed {settings.seed}"
-        )
-        d = session.bounds.shape[1]
-        answered = history[history.answer.notna() & ~history.undone]
-        for number, (_, row) in enumerate(answered.iterrows(), start=1):
-            a = [row[f"theta_a_{i}"] for i in range(d)]
-            b = [row[f"theta_b_{i}"] for i in range(d)]
-            print(f"  answer {number}: a = {_rounded(a)}, b = {_rounded(b)} -> {row.answer}")
-        if session.pending is not None:
-            a, b = session.pending
-            print(f"pending pair: a = {_rounded(a)}, b = {_rounded(b)}")
-        else:
-            print(f"no pending pair: `pkpbo session ask {args.file}` asks the next one")
-        try:
-            theta, value = session.best()
-        except SessionError as exc:
-            print(f"no recommendation yet ({exc})")
-        else:
-            print(f"recommended theta: {_rounded(theta)} (posterior mean utility {value:.3g})")
+        print("\n".join(status_lines(session, args.file)))
     return 0
 
 
