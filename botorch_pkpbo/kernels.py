@@ -30,6 +30,27 @@ OUTPUTSCALE_PRIORS: dict[str, tuple[float, float, float]] = {
 _SIGMOID_BOUNDED_PRIORS = frozenset({"wide"})
 
 
+def botorch_rbf_kernel(dim: int | None, batch_shape: torch.Size = torch.Size()) -> RBFKernel:
+    r"""``PairwiseGP``'s RBF kernel: ``Gamma(2.4, 2.7)`` lengthscale prior, started at its mode.
+
+    Args:
+        dim: Input dimension ``d`` (one lengthscale per dimension), or ``None``.
+        batch_shape: Batch shape of the kernel.
+
+    Returns:
+        A float64 ``RBFKernel``.
+    """
+    lengthscale_prior = GammaPrior(concentration=2.4, rate=2.7)
+    lengthscale_mode = (lengthscale_prior.concentration - 1) / lengthscale_prior.rate
+    return RBFKernel(
+        batch_shape=batch_shape,
+        ard_num_dims=dim,
+        lengthscale_prior=lengthscale_prior,
+        lengthscale_constraint=GreaterThan(lower_bound=1e-4, transform=None, initial_value=lengthscale_mode),
+        dtype=torch.float64,
+    )
+
+
 def default_covar_module(
     dim: int | None, batch_shape: torch.Size = torch.Size(), outputscale_prior: str = "moderate"
 ) -> ScaleKernel:
@@ -64,16 +85,8 @@ def default_covar_module(
     if outputscale_prior not in OUTPUTSCALE_PRIORS:
         raise ValueError(f"outputscale_prior must be one of {sorted(OUTPUTSCALE_PRIORS)}, got {outputscale_prior!r}.")
     median, log_sd, upper = OUTPUTSCALE_PRIORS[outputscale_prior]
-    lengthscale_prior = GammaPrior(concentration=2.4, rate=2.7)
-    lengthscale_mode = (lengthscale_prior.concentration - 1) / lengthscale_prior.rate
     return ScaleKernel(
-        RBFKernel(
-            batch_shape=batch_shape,
-            ard_num_dims=dim,
-            lengthscale_prior=lengthscale_prior,
-            lengthscale_constraint=GreaterThan(lower_bound=1e-4, transform=None, initial_value=lengthscale_mode),
-            dtype=torch.float64,
-        ),
+        botorch_rbf_kernel(dim, batch_shape),
         outputscale_prior=LogNormalPrior(loc=math.log(median), scale=log_sd),
         outputscale_constraint=(
             Interval(lower_bound=0.005, upper_bound=upper, initial_value=1.0)
@@ -119,16 +132,8 @@ def pairwise_gp_covar_module(dim: int | None, batch_shape: torch.Size = torch.Si
     Returns:
         A float64 ``ScaleKernel(RBFKernel)``.
     """
-    lengthscale_prior = GammaPrior(concentration=2.4, rate=2.7)
-    lengthscale_mode = (lengthscale_prior.concentration - 1) / lengthscale_prior.rate
     return ScaleKernel(
-        RBFKernel(
-            batch_shape=batch_shape,
-            ard_num_dims=dim,
-            lengthscale_prior=lengthscale_prior,
-            lengthscale_constraint=GreaterThan(lower_bound=1e-4, transform=None, initial_value=lengthscale_mode),
-            dtype=torch.float64,
-        ),
+        botorch_rbf_kernel(dim, batch_shape),
         outputscale_prior=SmoothedBoxPrior(a=0.01, b=100.0),
         outputscale_constraint=Interval(lower_bound=0.005, upper_bound=200.0, initial_value=1.0),
         dtype=torch.float64,
