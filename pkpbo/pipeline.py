@@ -183,9 +183,11 @@ def prior_from_laps(
     Returns:
         ``(prior, driver_model)``.
     """
-    with tqdm(total=1, desc="driver model", unit="fit", disable=not progress) as bar:
-        model = DriverModel.fit(laps, styles=None if styles is None else list(styles))
-        bar.update()
+    rounds = 3  # DriverModel.fit's default
+    with tqdm(total=rounds + 1, desc="driver model", unit="fit", disable=not progress) as bar:
+        model = DriverModel.fit(
+            laps, styles=None if styles is None else list(styles), iterations=rounds, on_round=bar.update
+        )
     dm = virtual_decision_maker(model, bank, space)
     prior = build_prior(
         dm,

@@ -38,6 +38,7 @@ utility of ``-1e9``. ``correlated_noise=False`` gives the plain diagonal model.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import gpytorch
@@ -175,6 +176,7 @@ class DriverModel:
         length_m: float | None = None,
         iterations: int = 3,
         correlated_noise: bool = True,
+        on_round: Callable[[], None] | None = None,
     ) -> DriverModel:
         r"""Fit the model to demonstration laps.
 
@@ -187,6 +189,8 @@ class DriverModel:
             iterations: Rounds of the most-likely heteroscedastic alternation.
             correlated_noise: Estimate the correlation of the lap-to-lap variation
                 along ``s`` (needs at least two laps); else the noise is diagonal.
+            on_round: Called after the first fit and after each round (a progress
+                bar's update: ``iterations + 1`` calls).
 
         Returns:
             The fitted model.
@@ -216,6 +220,8 @@ class DriverModel:
         if iterations < 1:
             raise ValueError(f"iterations must be at least 1 (the noise model is fitted in them), got {iterations}.")
         noise_gp = None
+        if on_round is not None:
+            on_round()
         for _ in range(iterations):
             with torch.no_grad(), gpytorch.settings.debug(False):  # predicting at the training grid on purpose
                 posterior = speed_gp(x)
@@ -224,6 +230,8 @@ class DriverModel:
             with torch.no_grad(), gpytorch.settings.debug(False):
                 noise = noise_gp(x).mean.exp()
             speed_gp = _refit_with_noise(speed_gp, x, y_mean, noise / n_laps, length_m)
+            if on_round is not None:
+                on_round()
         correlation_length = None
         if correlated_noise and n_laps > 1:
             with torch.no_grad(), gpytorch.settings.debug(False):

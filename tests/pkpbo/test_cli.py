@@ -41,6 +41,17 @@ def prior(workdir):
     return out
 
 
+def test_prior_build_shows_every_stage(workdir, prior, capsys):
+    argv = ["prior", "build", "--out", str(workdir / "again.npz"), "--grid", "2", "--step", "10", "--workers", "1"]
+    assert (
+        main([*argv, "--styles", "relaxed,smooth,sporty,racing", "--pairs", "20", "--cache", str(workdir / "cache")])
+        == 0
+    )
+    shown = capsys.readouterr().err
+    for stage in ("driver model", "virtual DM utilities"):  # the bank is cached by the fixture: no bar
+        assert stage in shown
+
+
 def test_help_is_plain_text_with_defaults(capsys):
     for path in (["--help"], ["prior", "build", "--help"], ["scorecard", "--help"]):
         with pytest.raises(SystemExit):

@@ -110,3 +110,26 @@ def test_laps_on_different_grids_are_interpolated():
     shifted.loc[shifted.lap == 3, "s"] += 1.0
     model = DriverModel.fit(shifted)
     assert np.isfinite(model.log_likelihood(s, np.full(s.size, 15.0)))
+
+
+def test_the_factor_cache_gives_the_uncached_log_likelihood_bitwise():
+    laps, s, _, _ = synthetic(n_laps=6, n=40, seed=1)
+    model = DriverModel.fit(laps)
+    rng = np.random.default_rng(3)
+    speeds = [15 + rng.normal(size=s.size) for _ in range(3)]
+    cached = [model.log_likelihood(s, v) for v in speeds]  # one factorization for the three
+    uncached = []
+    for v in speeds:
+        model._factors.clear()
+        uncached.append(model.log_likelihood(s, v))
+    assert cached == uncached
+
+
+def test_fit_reports_each_round():
+    laps, _, _, _ = synthetic(n_laps=6, n=40, seed=1)
+    rounds = []
+    with_calls = DriverModel.fit(laps, iterations=2, on_round=lambda: rounds.append(1))
+    plain = DriverModel.fit(laps, iterations=2)
+    assert len(rounds) == 3  # the first fit and two rounds
+    s = np.linspace(0, LENGTH, 30, endpoint=False)
+    np.testing.assert_array_equal(with_calls.predict(s)[0], plain.predict(s)[0])
