@@ -116,7 +116,8 @@ class UtilityPrior(Module):
         if lengthscale is None:
             errors = {ls: _loo_error(_rbf(points, points, ls) + _NUGGET * eye, scores) for ls in LENGTHSCALE_CANDIDATES}
             lengthscale = min(errors, key=lambda ls: errors[ls])
-        self.lengthscale = float(lengthscale)
+        # a buffer, so that a state_dict carries the whole interpolation
+        self.register_buffer("interpolation_lengthscale", torch.tensor(float(lengthscale), dtype=torch.float64))
         K = _rbf(points, points, self.lengthscale) + _NUGGET * eye
         weights = torch.cholesky_solve(scores.unsqueeze(-1), torch.linalg.cholesky(K)).squeeze(-1)
         self.register_buffer("points", points)
@@ -163,6 +164,11 @@ class UtilityPrior(Module):
     def standardized(self, X: Tensor) -> Tensor:
         r"""``g(X)`` for ``batch_shape x q x d`` normalized inputs (``batch_shape x q``)."""
         return _rbf(X.to(self.points), self.points, self.lengthscale) @ self.weights
+
+    @property
+    def lengthscale(self) -> float:
+        r"""The interpolation lengthscale (unit cube)."""
+        return float(self.interpolation_lengthscale)
 
     def forward(self, X: Tensor) -> Tensor:
         r"""``m(X) = a g(X)`` for ``batch_shape x q x d`` normalized inputs (``batch_shape x q``)."""

@@ -109,3 +109,22 @@ def test_simulated_points_outside_the_unit_cube_of_ax_data_are_refused():
         dataset, simulated_datapoints=raw.sigmoid(), simulated_comparisons=torch.tensor([[0, 1]])
     )
     assert inside["simulated"].tolist() == [False, False, True]
+
+
+def test_the_utility_prior_round_trips_with_the_state_dict():
+    from botorch_pkpbo import UtilityPrior, grid
+
+    bounds = np.array([[0.0, 0.0], [1.0, 1.0]])
+    points = grid(bounds, 3)
+    prior = UtilityPrior.from_grid(points, -((points - 0.3) ** 2).sum(-1), bounds)
+    X, C, _ = random_problem(n=6, d=2, m=5, seed=3)
+    model = PriorInformedPairwiseGP(X, C, utility_prior=prior)
+    state = model.state_dict()
+    assert "utility_prior_module.interpolation_lengthscale" in state
+    other = UtilityPrior.from_grid(points, ((points - 0.8) ** 2).sum(-1), bounds, lengthscale=0.05)
+    again = PriorInformedPairwiseGP(X, C, utility_prior=other)
+    assert again.utility_prior.lengthscale != model.utility_prior.lengthscale
+    again.load_state_dict(state)
+    assert again.utility_prior.lengthscale == model.utility_prior.lengthscale
+    test_X = torch.rand(4, 2, dtype=torch.float64)
+    torch.testing.assert_close(again.posterior(test_X).mean, model.posterior(test_X).mean)

@@ -163,3 +163,37 @@ def test_noisy_study_passenger_is_calibrated(tiny_study):
     assert quiet.passenger.noise_std == 0.0
     assert noisy.passenger.noise_std == pytest.approx(calibrated_noise_std(noisy.grid_utilities, TINY.points_per_dim))
     assert noisy.passenger.noise_std > 0
+
+
+def test_the_summary_reads_alone(tiny_study):
+    folder, _, _ = tiny_study
+    text = (folder / "summary.md").read_text()
+    assert text.startswith("# Quick demo: PK-PBO against standard PBO and GLISp")  # 3^d grid, 1 trial: quick
+    assert f"**{TINY.passenger_style}** driving style" in text and ", ".join(TINY.dm_styles) in text
+    assert "1 trials of 3 answers per method" in text
+    assert "**Regret** is the passenger's utility" in text and "quick mode" in text
+    for method in ("pk_pbo", "standard_pbo", "glisp"):
+        assert f"- **{method}** (" in text  # one sentence each, with its median
+    assert "Reproduce: `test`" in text
+
+
+def test_every_method_is_in_every_figure(tiny_study, monkeypatch):
+    folder, _, _ = tiny_study
+    queries = pd.read_csv(folder / "queries.csv")
+    fig = report.fig3_regret_one_run(queries)
+    labels = {text.get_text().split(":")[0] for text in fig.axes[0].get_legend().get_texts()}
+    assert labels == {"pk_pbo", "standard_pbo", "glisp"}
+    curves = report.simple_regret(queries, TINY.iterations)
+    fig4 = report.fig4_simple_regret(curves)
+    assert {t.get_text() for t in fig4.axes[0].get_legend().get_texts()} == {"pk_pbo", "standard_pbo", "glisp"}
+    assert fig4.axes[0].get_xlabel().startswith("answers")
+
+
+def test_the_demo_command_the_summary_names_runs():
+    import shlex
+
+    from pkpbo.cli import parser
+
+    for command in ("pkpbo demo", "pkpbo demo --output results/demo"):
+        args = parser().parse_args(shlex.split(command)[1:])
+        assert args.func.__name__ == "cmd_demo"
