@@ -5,8 +5,12 @@ r"""The named methods: :class:`~botorch_pkpbo.settings.PBOSettings` field values
 comparisons with fixed ``beta = 10``, both rides by EUBO, zero prior mean, a wide
 outputscale prior); ``pibo_pbo`` is standard PBO (BoTorch's ``PairwiseGP``, no
 simulated comparisons) whose challenger is chosen by piBO [Hvarfner2022pibo]_ with the
-virtual DM's belief, against the incumbent. Earlier names stay as
-:data:`METHOD_ALIASES`, so committed results that use them still read.
+virtual DM's belief, against the incumbent. Every method recommends by
+``recommendation="box"`` (the posterior-mean argmax over the box) except
+``pk_pbo_refine*`` (``"asked"``) and ``pk_pbo_average`` (``"average"``: the screening's
+best rule, ``docs/experiment.rst``); standard PBO recommends by ``"box"``, GLISp its
+latest winner. Earlier names stay as :data:`METHOD_ALIASES`, so committed results that
+use them still read.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ _INCUMBENT_FIRST: dict[str, Any] = {
 #: Named methods: field values over the settings' defaults.
 METHODS: dict[str, dict[str, Any]] = {
     "pk_pbo": {**_INCUMBENT_FIRST, "acquisition": "eubo_hedge", "hedge_from": 10},
+    "pk_pbo_average": {**_INCUMBENT_FIRST, "acquisition": "eubo_hedge", "hedge_from": 10, "recommendation": "average"},
     "pk_pbo_incumbent_first": dict(_INCUMBENT_FIRST),
     "pk_pbo_refine": {**_INCUMBENT_FIRST, "acquisition": "eubo_refine", "recommendation": "asked"},
     "pk_pbo_refine10": {**_INCUMBENT_FIRST, "acquisition": "eubo_refine", "recommendation": "asked", "refine_from": 10},
@@ -56,6 +61,7 @@ METHOD_ALIASES: dict[str, str] = {"pk_pbo_r2": "pk_pbo_incumbent_first", "pk_pbo
 #: One line per method, for help texts and tables.
 METHOD_SUMMARIES: dict[str, str] = {
     "pk_pbo": "the default: the DM's best ride first; from answer 10 every 2nd pair by the answers alone",
+    "pk_pbo_average": "pk_pbo's rides, recommending the asked ride the model average ranks highest",
     "pk_pbo_incumbent_first": "the DM's best ride against EUBO's challenger first, then EUBO pairs",
     "pk_pbo_refine": "every 2nd pair a challenger near the incumbent; recommends a ride asked",
     "pk_pbo_refine10": "pk_pbo_refine with its refinement pairs from answer 10",

@@ -28,6 +28,7 @@ from botorch_pkpbo.methods import METHOD_SUMMARIES  # noqa: E402
 #: A colour per method: every scorecard method, the earlier names and the ablation's variants.
 COLORS = {
     "pk_pbo": "tab:red",
+    "pk_pbo_average": "darkred",
     "pk_pbo_incumbent_first": "tab:pink",
     "pk_pbo_refine": "gold",
     "pk_pbo_refine10": "goldenrod",
