@@ -273,3 +273,15 @@ def test_on_a_phone_the_answer_buttons_are_in_view_in_every_state(browser, plann
     screenshot(page, tmp_path, f"serve_phone_{viewport['width']}_error.png")
     body_font = page.evaluate("() => parseFloat(getComputedStyle(document.body).fontSize)")
     assert body_font >= 16
+
+
+def test_the_engineer_page_fits_1280_px(browser, planning_server):
+    port, _ = planning_server
+    tablet(browser).goto(f"http://127.0.0.1:{port}/")  # the passenger's page asks the first pair
+    engineer = browser.new_page(viewport={"width": 1280, "height": 900})
+    engineer.goto(f"http://127.0.0.1:{port}/engineer")
+    engineer.wait_for_selector("text=theta a_x_pos")
+    engineer.wait_for_selector("#pair td")
+    box = "document.getElementById('pair').parentElement"
+    assert engineer.evaluate(f"() => {box}.scrollWidth - {box}.clientWidth") <= 0  # the pair needs no sideways scroll
+    assert engineer.evaluate("() => document.documentElement.scrollWidth") <= 1280
