@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 import torch
 from botorch.exceptions.errors import ModelFittingError
@@ -54,3 +55,37 @@ def test_why_our_kernel_is_the_default():
     clamped = PairwiseGP(X, C)  # BoTorch's own: its clamp bounds the evidence
     fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(clamped.likelihood, clamped))
     assert default_covar_module(2).outputscale_prior.__class__.__name__ == "LogNormalPrior"
+
+
+def eubo_loop(cls, iterations: int = 6, noise: float = 0.5) -> torch.Tensor:
+    r"""A seeded BoTorch EUBO loop with a noisy passenger, as a BoTorch user writes it:
+    ``iterations x 2 x 2`` pairs asked."""
+    from botorch.acquisition.preference import AnalyticExpectedUtilityOfBestOption
+    from botorch.optim import optimize_acqf
+
+    rng = np.random.default_rng(0)
+    X = torch.rand(2, 2, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+    comparisons, pairs = [], []
+    for iteration in range(iterations):
+        a, b = (-((X[i] - 0.3) ** 2).sum() + noise * rng.standard_normal() for i in (-2, -1))
+        comparisons.append([len(X) - 2, len(X) - 1] if a > b else [len(X) - 1, len(X) - 2])
+        kernel = {"covar_module": pairwise_gp_covar_module(2)} if cls is PriorInformedPairwiseGP else {}
+        torch.manual_seed(iteration)
+        model = cls(X, torch.tensor(comparisons), **kernel)
+        fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
+        torch.manual_seed(100 + iteration)
+        pair, _ = optimize_acqf(
+            AnalyticExpectedUtilityOfBestOption(pref_model=model),
+            bounds=torch.tensor([[0.0, 0.0], [1.0, 1.0]], dtype=torch.float64),
+            q=2,
+            num_restarts=4,
+            raw_samples=64,
+        )
+        X = torch.cat([X, pair])
+        pairs.append(pair)
+    return torch.stack(pairs)
+
+
+def test_a_class_swap_with_pairwise_gps_kernel_reproduces_its_eubo_loop_pair_for_pair():
+    theirs, ours = eubo_loop(PairwiseGP), eubo_loop(PriorInformedPairwiseGP)
+    torch.testing.assert_close(ours, theirs, rtol=0, atol=1e-6)  # measured: within 2e-10 over 6 pairs
