@@ -141,8 +141,6 @@ class PriorInformedPairwiseGP(PairwiseGP):
                 ``consolidate_rtol``, ``consolidate_atol``, ``maxfev``; ``maxfev``
                 caps the Newton steps of the MAP search).
         """
-        if torch.is_tensor(datapoints):
-            check_datapoints(datapoints.unsqueeze(-1) if datapoints.ndim == 1 else datapoints)
         # Our kernel even without prior knowledge: with PairwiseGP's box prior and no probit
         # clamp, consistent answers drive the outputscale to the box's wall and the fit fails
         # (tests/botorch_pkpbo/test_kernels.py); PairwiseGP's kernel is pairwise_gp_covar_module.

@@ -24,7 +24,7 @@ import pickle
 import sys
 import uuid
 from concurrent.futures import BrokenExecutor, CancelledError, Executor, Future, ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +78,11 @@ class LapSpec:
 
     track: Track
     settings: PlannerSettings
+    #: :meth:`PlannerSettings.lap_key` of the two, computed once here rather than per lap
+    key: str = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "key", self.settings.lap_key(self.track))
 
     def planner(self) -> LapPlanner:
         return LapPlanner(self.track, self.settings)
@@ -109,10 +114,9 @@ def worker_context() -> multiprocessing.context.BaseContext:
 
 
 def _worker_planner(spec: LapSpec) -> LapPlanner:
-    key = spec.settings.lap_key(spec.track)
-    if key not in _PLANNERS:
-        _PLANNERS[key] = spec.planner()
-    return _PLANNERS[key]
+    if spec.key not in _PLANNERS:
+        _PLANNERS[spec.key] = spec.planner()
+    return _PLANNERS[spec.key]
 
 
 def solve_in_worker(spec: LapSpec, theta: Array) -> Trajectory:
@@ -179,7 +183,7 @@ class TrajectoryBank:
     def __init__(self, track: Track, settings: PlannerSettings, cache_dir: str | Path) -> None:
         self.track, self.settings = track, settings.resolved(track)
         self.spec = LapSpec(track, self.settings)
-        self.key = self.settings.lap_key(track)
+        self.key = self.spec.key
         self.folder = Path(cache_dir) / self.key
         self.folder.mkdir(parents=True, exist_ok=True)
 
