@@ -27,7 +27,7 @@ import torch
 from botorch.acquisition import AcquisitionFunction
 from botorch.acquisition.preference import AnalyticExpectedUtilityOfBestOption
 from botorch.acquisition.prior_guided import PriorGuidedAcquisitionFunction
-from botorch.models import PairwiseGP
+from botorch.models.model import Model
 from botorch.optim import optimize_acqf
 from torch import Tensor
 from torch.nn import Module
@@ -40,7 +40,7 @@ DISTINCT_ATOL = 1e-3
 
 
 def next_pair(
-    model: PairwiseGP,
+    model: Model,
     bounds: Tensor,
     num_restarts: int = 8,
     raw_samples: int = 256,
@@ -54,7 +54,8 @@ def next_pair(
     uniform draw from ``bounds`` (with ``generator``), an explicit exploration step.
 
     Args:
-        model: A fitted ``PairwiseGP`` (or subclass).
+        model: A fitted preference model (``PairwiseGP``, a subclass, or a
+            :class:`~botorch_pkpbo.model_average.PairwiseModelAverage`).
         bounds: A ``2 x d`` tensor of box bounds.
         num_restarts: Restarts of ``optimize_acqf``.
         raw_samples: Raw samples of ``optimize_acqf``.
@@ -134,7 +135,7 @@ def prior_guided_exponent(gamma: float, n_comparisons: int) -> float:
 
 
 def next_pair_against_incumbent(
-    model: PairwiseGP,
+    model: Model,
     bounds: Tensor,
     incumbent: Tensor,
     num_restarts: int = 8,
@@ -147,7 +148,8 @@ def next_pair_against_incumbent(
     r"""The incumbent and the challenger maximizing EUBO against it.
 
     Args:
-        model: A fitted ``PairwiseGP`` (or subclass).
+        model: A fitted preference model (``PairwiseGP``, a subclass, or a
+            :class:`~botorch_pkpbo.model_average.PairwiseModelAverage`).
         bounds: A ``2 x d`` tensor of box bounds.
         incumbent: A ``d`` tensor, e.g. the posterior-mean argmax.
         num_restarts: Restarts of ``optimize_acqf``.
@@ -182,7 +184,7 @@ def _distinct(first: Tensor, second: Tensor, bounds: Tensor, generator: torch.Ge
     return torch.stack([first, second]).detach()
 
 
-def pair_eubo(model: PairwiseGP, pair: Tensor) -> float:
+def pair_eubo(model: Model, pair: Tensor) -> float:
     r"""Analytic EUBO ``E[max(f(a), f(b))]`` of a ``2 x d`` pair under ``model`` (a diagnostic)."""
     with torch.no_grad():
         return float(AnalyticExpectedUtilityOfBestOption(pref_model=model)(pair.reshape(1, 2, -1)))

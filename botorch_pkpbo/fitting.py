@@ -28,6 +28,7 @@ from gpytorch.kernels import ScaleKernel
 from gpytorch.priors import LogNormalPrior
 
 from botorch_pkpbo.laplace import laplace_log_evidence
+from botorch_pkpbo.model_average import BETA_GRID, PairwiseModelAverage, beta_weights
 from botorch_pkpbo.models import PriorInformedPairwiseGP, default_covar_module
 from botorch_pkpbo.prior_data import PriorData
 from botorch_pkpbo.settings import PBOSettings
@@ -42,13 +43,14 @@ class FittedModels:
 
     Attributes:
         model: The selected model.
-        name: ``"prior"`` (prior-informed) or ``"plain"``.
+        name: ``"prior"`` (prior-informed), ``"plain"`` or ``"average"`` (a
+            :class:`~botorch_pkpbo.model_average.PairwiseModelAverage` over ``beta``).
         answers_model: The answers model, if the selection fitted it (else ``None``).
         prior_model: The prior-informed model, if one was fitted (else ``None``).
         log_evidence_gain: ``log p(D | prior) - log p(D)``, if the selection computed it.
     """
 
-    model: PairwiseGP
+    model: PairwiseGP | PairwiseModelAverage
     name: str
     answers_model: PairwiseGP | None = None
     prior_model: PriorInformedPairwiseGP | None = None
@@ -117,13 +119,68 @@ class ModelBuilder:
                 fit_model(PairwiseGP(X, C, likelihood=self.likelihood(), input_transform=self._transform())), "plain"
             )
         model = self.prior_model(X, C, beta)
-        if self.settings.model_selection != "evidence" or len(C) == 0:
+        if self.settings.model_selection == "none" or len(C) == 0:
             return FittedModels(model, "prior", prior_model=model)
+        if self.settings.model_selection == "average":
+            return self.beta_average(X, C, model)
         plain = self.answers_model(X, C)
         gain = self.log_evidence_gain(model, plain)
         logger.info("log p(D | prior) - log p(D) = %.3f after %d comparisons", gain, len(C))
         selected, name = (plain, "plain") if gain < 0 else (model, "prior")
         return FittedModels(selected, name, plain, prior_model=model, log_evidence_gain=gain)
+
+    def beta_average(self, X: torch.Tensor, C: torch.Tensor, prior_model: PriorInformedPairwiseGP) -> FittedModels:
+        r"""The models of :data:`~botorch_pkpbo.model_average.BETA_GRID` with ``prior_model``'s
+        kernel, averaged by the passenger's answers (:mod:`botorch_pkpbo.model_average`).
+
+        Args:
+            X: ``n x d`` rides the passenger judged.
+            C: ``m x 2`` comparisons (winner first) into ``X``, ``m >= 1``.
+            prior_model: The fitted prior-informed model; its kernel is every model's.
+
+        Returns:
+            The average (``name="average"``), ``prior_model``, and the log odds of the
+            prior against no prior as ``log_evidence_gain``.
+        """
+        betas = [b for b in BETA_GRID if math.isfinite(b)]
+        models: list[PairwiseGP] = []
+        log_evidences: list[float] = []
+        own_beta = float(prior_model.likelihood.beta)
+        for b in betas:
+            model = prior_model if math.isclose(b, own_beta) else self._at_kernel(prior_model, X, C, beta=b)
+            models.append(model)
+            log_evidences.append(self.evidence_given_prior(model))
+        no_prior = self._at_kernel(prior_model, X, C, beta=None)
+        models.append(no_prior)
+        log_evidences.append(float(laplace_log_evidence(no_prior)))
+        weights = beta_weights(torch.tensor(log_evidences, dtype=torch.float64))
+        kept = [i for i in range(len(models)) if weights[i] > 0]
+        labels = [*betas, math.inf]
+        average = PairwiseModelAverage(
+            [models[i] for i in kept], weights[kept] / weights[kept].sum(), [labels[i] for i in kept]
+        )
+        w_none = min(max(float(weights[-1]), 1e-12), 1 - 1e-12)
+        gain = math.log((1 - w_none) / w_none)
+        logger.info("beta weights %s after %d comparisons", dict(zip(labels, weights.tolist(), strict=True)), len(C))
+        return FittedModels(average, "average", prior_model=prior_model, log_evidence_gain=gain)
+
+    def _at_kernel(
+        self, template: PriorInformedPairwiseGP, X: torch.Tensor, C: torch.Tensor, beta: float | None
+    ) -> PriorInformedPairwiseGP:
+        r"""A model with ``template``'s kernel and prior mean (not fitted): with the simulated
+        comparisons at ``beta``, or the passenger's comparisons alone (``beta=None``)."""
+        kwargs = {
+            "likelihood": self.likelihood(),
+            "input_transform": self._transform(),
+            "covar_module": copy.deepcopy(template.covar_module),
+        }
+        if beta is None:
+            return PriorInformedPairwiseGP(X, C, **kwargs)
+        kwargs["utility_prior"] = copy.deepcopy(template.utility_prior)
+        prior = self._known_prior()
+        return PriorInformedPairwiseGP.from_comparison_sets(
+            X, C, prior.datapoints, prior.comparisons, beta=beta, **kwargs
+        )
 
     def log_evidence_gain(self, prior_model: PriorInformedPairwiseGP, answers_model: PairwiseGP) -> float:
         r"""``log p(D | prior) - log p(D)``: how much the prior explains the passenger's answers."""

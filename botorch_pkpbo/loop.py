@@ -23,15 +23,18 @@ import copy
 import logging
 import math
 from collections.abc import Iterator, Sequence
+from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
 import torch
 from botorch.acquisition import PosteriorMean
 from botorch.models import PairwiseGP
+from botorch.models.model import Model
 
 from botorch_pkpbo.acquisition import ThetaPrior, pair_eubo
 from botorch_pkpbo.fitting import ModelBuilder
+from botorch_pkpbo.model_average import PairwiseModelAverage
 from botorch_pkpbo.names import WINNERS
 from botorch_pkpbo.policies import PairContext, pair_policy
 from botorch_pkpbo.prior_data import PriorData
@@ -111,7 +114,7 @@ class PBOLoop:
 
     def _invalidate(self) -> None:
         r"""Forget everything fitted to the data: the one place the caches are reset."""
-        self._model: PairwiseGP | None = None
+        self._model: Model | None = None
         self._answers_model: PairwiseGP | None = None
         self._prior_model: PairwiseGP | None = None
         self._log_evidence_gain: float | None = None
@@ -290,8 +293,11 @@ class PBOLoop:
             self.pending = (np.asarray(pending[0], dtype=np.float64), np.asarray(pending[1], dtype=np.float64))
 
     # ------------------------------------------------------------------ model
-    def model(self) -> PairwiseGP:
-        r"""The model fitted to the prior and all comparisons so far (cached)."""
+    def model(self) -> Model:
+        r"""The model fitted to the prior and all comparisons so far (cached): a
+        ``PairwiseGP`` (or subclass), or a
+        :class:`~botorch_pkpbo.model_average.PairwiseModelAverage` with
+        ``model_selection="average"``."""
         if self._model is None:
             if self.prior is None and len(self.C) == 0:
                 raise LoopError("standard PBO has no model before the first answer.")
@@ -338,7 +344,7 @@ class PBOLoop:
             raise LoopError("no comparisons yet: the answers model needs at least one answer.")
         if self._answers_model is None:
             if self.prior is None or not self.settings.model_uses_prior():
-                self._answers_model = self.model()
+                self._answers_model = cast(PairwiseGP, self.model())  # BoTorch's, without a prior
             else:
                 self.model()  # with evidence selection, its fit makes the answers model too
                 if self._answers_model is None:
@@ -402,7 +408,8 @@ class PBOLoop:
 
         Returns:
             ``outputscale``, ``lengthscale_0..d-1`` (unit cube), ``beta`` (NaN for a
-            plain model), ``selected_model``, ``acquisition_value`` (analytic EUBO
+            plain model; for a ``beta`` average its most probable ``beta``, ``inf``
+            for no prior), ``selected_model``, ``acquisition_value`` (analytic EUBO
             of the pending pair under the selected model) and ``pair_model``
             (``"answers"`` if the answers model chose the pair, else ``"selected"``);
             NaN / ``None`` where no model chose the pair (the random or belief-drawn
@@ -419,14 +426,17 @@ class PBOLoop:
         model = self._model
         if model is None or self.pending is None:
             return out
-        covar = model.covar_module
+        covar = cast(Any, model).covar_module
         out["outputscale"] = float(covar.outputscale.detach()) if hasattr(covar, "outputscale") else math.nan
         base = covar.base_kernel if hasattr(covar, "base_kernel") else covar
         out.update({f"lengthscale_{i}": float(v) for i, v in enumerate(base.lengthscale.detach().reshape(-1))})
-        beta = getattr(model.likelihood, "beta", None)
-        out["beta"] = (
-            math.nan if beta is None or self.selected_model == "plain" else float(torch.as_tensor(beta).detach())
-        )
+        if isinstance(model, PairwiseModelAverage):
+            out["beta"] = model.most_probable_label
+        else:
+            beta = getattr(model.likelihood, "beta", None)
+            out["beta"] = (
+                math.nan if beta is None or self.selected_model == "plain" else float(torch.as_tensor(beta).detach())
+            )
         out["selected_model"] = self.selected_model
         out["pair_model"] = "answers" if self._policy.uses_answers_model(self._pair_context()) else "selected"
         out["acquisition_value"] = pair_eubo(model, torch.as_tensor(np.stack(self.pending)))

@@ -30,6 +30,7 @@ _INCUMBENT_FIRST: dict[str, Any] = {
 METHODS: dict[str, dict[str, Any]] = {
     "pk_pbo": {**_INCUMBENT_FIRST, "acquisition": "eubo_hedge", "hedge_from": 10},
     "pk_pbo_average": {**_INCUMBENT_FIRST, "acquisition": "eubo_hedge", "hedge_from": 10, "recommendation": "average"},
+    "pk_pbo_bma": {**_INCUMBENT_FIRST, "acquisition": "eubo_hedge", "hedge_from": 10, "model_selection": "average"},
     "pk_pbo_fade": {**_INCUMBENT_FIRST, "acquisition": "eubo_hedge", "hedge_from": 10, "beta_doubling_answers": 5.0},
     "pk_pbo_incumbent_first": dict(_INCUMBENT_FIRST),
     "pk_pbo_refine": {**_INCUMBENT_FIRST, "acquisition": "eubo_refine", "recommendation": "asked"},
@@ -63,6 +64,7 @@ METHOD_ALIASES: dict[str, str] = {"pk_pbo_r2": "pk_pbo_incumbent_first", "pk_pbo
 METHOD_SUMMARIES: dict[str, str] = {
     "pk_pbo": "the default: the DM's best ride first; from answer 10 every 2nd pair by the answers alone",
     "pk_pbo_average": "pk_pbo's rides, recommending the asked ride the model average ranks highest",
+    "pk_pbo_bma": "pk_pbo's pairs under a model average over beta (3 to 100, and no prior), weighted by the answers",
     "pk_pbo_fade": "pk_pbo with the simulated comparisons' beta growing as 10 (1 + n / 5)",
     "pk_pbo_incumbent_first": "the DM's best ride against EUBO's challenger first, then EUBO pairs",
     "pk_pbo_refine": "every 2nd pair a challenger near the incumbent; recommends a ride asked",

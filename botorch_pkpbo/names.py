@@ -28,7 +28,7 @@ Acquisition = Literal["eubo", "eubo_incumbent", "incumbent_first", "eubo_refine"
 ACQUISITIONS: tuple[str, ...] = get_args(Acquisition)
 
 #: Whether the prior-informed model is checked against the plain one after each answer.
-ModelSelection = Literal["none", "evidence"]
+ModelSelection = Literal["none", "evidence", "average"]
 MODEL_SELECTIONS: tuple[str, ...] = get_args(ModelSelection)
 
 #: How the recommended ``theta`` is chosen (``PBOSettings.recommendation``).

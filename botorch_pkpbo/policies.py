@@ -19,6 +19,7 @@ from typing import ClassVar
 
 import torch
 from botorch.models import PairwiseGP
+from botorch.models.model import Model
 from torch import Tensor
 
 from botorch_pkpbo.acquisition import (
@@ -56,7 +57,7 @@ class PairContext:
     n_comparisons: int
     n_answers: int
     has_prior: bool
-    model: Callable[[], PairwiseGP]
+    model: Callable[[], Model]
     answers_model: Callable[[], PairwiseGP]
     incumbent: Callable[[], Tensor]
     theta_prior: Callable[[], ThetaPrior]
@@ -65,14 +66,14 @@ class PairContext:
     num_restarts: int = 8
     raw_samples: int = 256
 
-    def eubo_pair(self, model: PairwiseGP) -> Tensor:
+    def eubo_pair(self, model: Model) -> Tensor:
         r"""Both rides by EUBO (``q = 2``) under ``model``: ``2 x d``."""
         with self.seeded():
             return next_pair(model, self.bounds, self.num_restarts, self.raw_samples, self.generator)
 
     def incumbent_pair(
         self,
-        model: PairwiseGP,
+        model: Model,
         prior: ThetaPrior | None = None,
         prior_exponent: float = 1.0,
         region: Tensor | None = None,

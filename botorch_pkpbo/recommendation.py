@@ -20,6 +20,7 @@ import numpy.typing as npt
 import torch
 from botorch.acquisition import PosteriorMean
 from botorch.models import PairwiseGP
+from botorch.models.model import Model
 from botorch.optim import optimize_acqf
 from botorch.posteriors import GPyTorchPosterior
 from torch import Tensor
@@ -49,7 +50,7 @@ class RecommendationContext:
     rides: Tensor
     comparisons: Tensor
     bounds: Tensor
-    model: Callable[[], PairwiseGP]
+    model: Callable[[], Model]
     answers_model: Callable[[], PairwiseGP]
     prior_weight: Callable[[], float]
     prior_model: Callable[[], PairwiseGP]
@@ -72,7 +73,7 @@ def box_maximizer(context: RecommendationContext) -> tuple[Array, float]:
     return candidate[0].detach().numpy().copy(), float(cast(Tensor, value))
 
 
-def best_asked_ride(model: PairwiseGP, rides: Tensor) -> tuple[Array, float]:
+def best_asked_ride(model: Model, rides: Tensor) -> tuple[Array, float]:
     r"""The judged ride of largest posterior mean under ``model`` (the first of equals: stable order).
 
     Args:

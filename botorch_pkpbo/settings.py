@@ -80,7 +80,10 @@ class PBOSettings:
         model_selection: ``"evidence"``: after each answer, use the prior-informed
             model only while the Laplace evidence of the passenger's answers given
             the prior, ``log p(D | prior)``, beats that of the plain model,
-            ``log p(D)``; ``"none"``: always the prior-informed model.
+            ``log p(D)``; ``"average"``: the Bayesian model average over the
+            simulated comparisons' ``beta`` (:mod:`botorch_pkpbo.model_average`), each
+            ``beta`` and "no prior" weighted by the passenger's answers;
+            ``"none"``: always the prior-informed model.
         outputscale_prior: The kernel's outputscale prior, a key of
             :data:`~botorch_pkpbo.kernels.OUTPUTSCALE_PRIORS` (``"moderate"``, the
             default, or ``"wide"``, ``pk_pbo_paper``'s).
@@ -170,6 +173,10 @@ class PBOSettings:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise SettingsError(f"{name} must be a finite number >= 0, got {value!r}.")
+        if self.model_selection == "average" and not self.simulated_comparisons:
+            raise SettingsError(
+                "model_selection='average' weighs the simulated comparisons: it needs simulated_comparisons=True."
+            )
         if self.beta_prior_scale == 0:
             raise SettingsError("beta_prior_scale must be positive.")
         if self.learn_beta and self.beta <= 1.0:
