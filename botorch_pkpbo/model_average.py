@@ -33,6 +33,7 @@ from botorch.models.model import Model
 from botorch.posteriors import GPyTorchPosterior
 from botorch.posteriors.transformed import TransformedPosterior
 from gpytorch.distributions import MultivariateNormal
+from linear_operator.operators import DenseLinearOperator
 from torch import Tensor
 from torch.nn import ModuleList
 
@@ -166,5 +167,7 @@ class PairwiseModelAverage(Model):
             second = second + weight * (distribution.covariance_matrix + outer)
         covariance = second - mean.unsqueeze(-1) * mean.unsqueeze(-2)
         covariance = 0.5 * (covariance + covariance.transpose(-1, -2))
-        posterior = GPyTorchPosterior(MultivariateNormal(mean, covariance))
+        # lazy, as PairwiseGP's: a covariance of many points is near singular, and a dense
+        # MultivariateNormal would factorize it at construction
+        posterior = GPyTorchPosterior(MultivariateNormal(mean, DenseLinearOperator(covariance)))
         return posterior_transform(posterior) if posterior_transform is not None else posterior

@@ -12,6 +12,7 @@ Differences from ``PairwiseGP`` beyond the likelihood:
 * bad data raise (shapes, out-of-range or self comparisons, NaN/inf points, a mask of
   the wrong length or dtype, and comparisons that duplicate consolidation would turn
   into ``(i, i)``); merging points that are close but not identical warns;
+* a learned ``beta`` is fitted by the passenger's answers (:mod:`botorch_pkpbo.beta_fit`);
 * the MAP utilities come from a deterministic damped Newton search
   (:func:`~botorch_pkpbo.laplace.find_map_utility`), warm-started from the previous
   MAP (also across ``condition_on_observations``), instead of ``fsolve`` seeded by
@@ -49,10 +50,7 @@ from botorch_pkpbo.laplace import (
     default_xtol,
     find_map_utility,
 )
-from botorch_pkpbo.likelihoods import (
-    SplitPairwiseLikelihood,
-    split_likelihood,
-)
+from botorch_pkpbo.likelihoods import SplitPairwiseLikelihood, split_likelihood
 from botorch_pkpbo.utility_prior import UtilityPrior
 from botorch_pkpbo.validation import (
     check_comparisons,
@@ -121,7 +119,9 @@ class PriorInformedPairwiseGP(PairwiseGP):
                 True where a comparison comes from the virtual decision maker.
                 ``None`` means every comparison is primary.
             beta: Ratio ``sigma_sim / sigma`` (> 0). The initial value if learned.
-            learn_beta: Fit ``beta`` by evidence maximization with the kernel.
+            learn_beta: Fit ``beta``: ``fit_gpytorch_mll`` fits the kernel, then
+                ``beta`` by the answers' conditional evidence
+                (:mod:`botorch_pkpbo.beta_fit`).
             beta_prior: Prior on ``beta`` when learned (see
                 :class:`~botorch_pkpbo.likelihoods.SplitProbitLikelihood`).
             covar_module: A ``ScaleKernel``; defaults to
@@ -141,9 +141,8 @@ class PriorInformedPairwiseGP(PairwiseGP):
                 ``consolidate_rtol``, ``consolidate_atol``, ``maxfev``; ``maxfev``
                 caps the Newton steps of the MAP search).
         """
-        # Our kernel even without prior knowledge: with PairwiseGP's box prior and no probit
-        # clamp, consistent answers drive the outputscale to the box's wall and the fit fails
-        # (tests/botorch_pkpbo/test_kernels.py); PairwiseGP's kernel is pairwise_gp_covar_module.
+        # Our kernel even without a prior: PairwiseGP's box prior without its probit clamp runs
+        # consistent answers to the box's wall (tests/botorch_pkpbo/test_kernels.py).
         if covar_module is None and torch.is_tensor(datapoints):
             covar_module = default_covar_module(
                 dim=1 if datapoints.ndim == 1 else datapoints.shape[-1],
@@ -170,8 +169,7 @@ class PriorInformedPairwiseGP(PairwiseGP):
         if datapoints is None:
             self._num_outputs = 1  # PairwiseGP sets it with the first data; BoTorch reads it earlier
             if utility_prior is not None:
-                # A prior-only model (the prior mean before any comparison) is used by
-                # acquisition functions, which take dtype and device from datapoints.
+                # acquisition functions take dtype and device from a prior-only model's datapoints
                 self.consolidated_datapoints = torch.empty(0, utility_prior.points.shape[-1], dtype=torch.float64)
                 self.to(torch.float64)  # PairwiseGP moves its modules to the data's dtype, here there is none
 
@@ -412,6 +410,13 @@ class PriorInformedPairwiseGP(PairwiseGP):
         return x0
 
     # ------------------------------------------------------- BoTorch interface
+    def custom_fit(self, mll: Any, **kwargs: Any) -> Any:
+        r"""``fit_gpytorch_mll``'s hook: BoTorch's fit; a learned ``beta`` by the answers
+        (:func:`~botorch_pkpbo.beta_fit.custom_fit`)."""
+        from botorch_pkpbo.beta_fit import custom_fit
+
+        return custom_fit(self, mll, **kwargs)
+
     def condition_on_observations(
         self, X: Tensor, Y: Tensor, simulated: Tensor | None = None, **kwargs: Any
     ) -> PriorInformedPairwiseGP:

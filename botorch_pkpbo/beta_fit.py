@@ -1,0 +1,131 @@
+r"""Fitting the simulated comparisons' ``beta`` by the passenger's answers.
+
+A learned ``beta`` (``learn_beta=True``) fitted with the kernel on the joint evidence
+``log p(D, D_sim)`` runs to its lower bound 1 whether the simulated answers are
+slightly or badly wrong: ``p(D_sim)`` rewards a simulation that agrees with itself, and
+243 simulated comparisons outweigh 10 answers. :func:`fit_beta_by_answers` chooses
+``beta`` by the conditional evidence of the answers given the simulation,
+
+.. math::
+
+    \hat\beta = \arg\max_\beta \; \log p(D \mid D_{sim}, \beta) + \log p(\beta),
+
+at the fitted kernel (``log p(beta)`` the likelihood's ``beta`` prior): how well the
+simulation at that weight predicts what the passenger said. ``fit_gpytorch_mll`` on a
+:class:`~botorch_pkpbo.models.PriorInformedPairwiseGP` with a learned ``beta`` does
+both steps (the model's ``custom_fit``): the kernel on the joint evidence with ``beta``
+held, then ``beta`` by the answers.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import TYPE_CHECKING, Any, cast
+
+import torch
+from botorch.fit import _fit_fallback
+from gpytorch.mlls import MarginalLogLikelihood
+from scipy.optimize import minimize_scalar
+from torch import Tensor
+
+from botorch_pkpbo.laplace import laplace_log_evidence
+
+if TYPE_CHECKING:
+    from botorch_pkpbo.models import PriorInformedPairwiseGP
+
+#: The largest ``beta`` searched: at 1000 the simulation no longer moves the posterior.
+BETA_UPPER = 1000.0
+
+
+def has_learned_beta(model: PriorInformedPairwiseGP) -> bool:
+    r"""Whether ``model`` learns ``beta`` and holds both kinds of comparisons."""
+    simulated = model.likelihood.simulated
+    return bool(model.likelihood.learn_beta and simulated is not None and simulated.any() and not simulated.all())
+
+
+def conditional_log_evidence(model: PriorInformedPairwiseGP, beta: float) -> float:
+    r"""``log p(D | D_sim, beta)`` at ``model``'s kernel (Laplace), ``D`` the primary comparisons.
+
+    Args:
+        model: A prior-informed model with primary and simulated comparisons.
+        beta: The simulated comparisons' ``beta``.
+
+    Returns:
+        ``log p(D, D_sim | beta) - log p(D_sim | beta)``.
+    """
+    return _log_evidence(model, beta, simulated_only=False) - _log_evidence(model, beta, simulated_only=True)
+
+
+def fit_beta_by_answers(model: PriorInformedPairwiseGP, upper: float = BETA_UPPER) -> float:
+    r"""Set ``model``'s ``beta`` to the maximizer of the answers' conditional evidence (plus its prior).
+
+    A bounded scalar search over ``log beta`` between the likelihood's lower bound and
+    ``upper``; the model's MAP utilities are recomputed at the result.
+
+    Args:
+        model: A prior-informed model with primary and simulated comparisons.
+        upper: The largest ``beta`` searched.
+
+    Returns:
+        The fitted ``beta``.
+    """
+    likelihood = model.likelihood
+    if not has_learned_beta(model):
+        raise ValueError("fit_beta_by_answers needs learn_beta=True and both primary and simulated comparisons.")
+    lower = max(float(likelihood.raw_beta_constraint.lower_bound), 0.0) + 1e-6
+    prior = getattr(likelihood, "beta_prior", None)
+
+    def negative_objective(log_beta: float) -> float:
+        beta = math.exp(log_beta)
+        log_prior = 0.0 if prior is None else float(prior.log_prob(torch.tensor(beta, dtype=torch.float64)))
+        return -(conditional_log_evidence(model, beta) + log_prior)
+
+    result = minimize_scalar(
+        negative_objective, bounds=(math.log(lower), math.log(upper)), method="bounded", options={"xatol": 1e-2}
+    )
+    beta = math.exp(float(result.x))
+    likelihood.beta = beta
+    _refresh(model)
+    return beta
+
+
+def custom_fit(model: PriorInformedPairwiseGP, mll: MarginalLogLikelihood, **kwargs: Any) -> MarginalLogLikelihood:
+    r"""``fit_gpytorch_mll`` for a prior-informed model: BoTorch's fit, and with a learned
+    ``beta`` the kernel first (``beta`` held) and then :func:`fit_beta_by_answers`."""
+    if not has_learned_beta(model):
+        return _fit_fallback(mll, **kwargs)
+    raw_beta = model.likelihood.raw_beta
+    raw_beta.requires_grad_(False)
+    try:
+        mll = _fit_fallback(mll, **kwargs)
+    finally:
+        raw_beta.requires_grad_(True)
+    fit_beta_by_answers(model)
+    return mll
+
+
+def _log_evidence(model: PriorInformedPairwiseGP, beta: float, simulated_only: bool) -> float:
+    from botorch_pkpbo.models import PriorInformedPairwiseGP
+
+    likelihood = copy.deepcopy(model.likelihood)
+    likelihood.beta = beta
+    comparisons, mask = cast(Tensor, model.unconsolidated_comparisons), cast(Tensor, likelihood.simulated)
+    if simulated_only:
+        comparisons = comparisons[..., mask, :]
+    used, local = torch.unique(comparisons, return_inverse=True)
+    other = PriorInformedPairwiseGP(
+        cast(Tensor, model.unconsolidated_datapoints)[..., used, :],
+        local,
+        likelihood,
+        simulated=mask[mask] if simulated_only else mask,
+        covar_module=copy.deepcopy(model.covar_module),
+        input_transform=copy.deepcopy(getattr(model, "input_transform", None)),
+        utility_prior=copy.deepcopy(model.utility_prior),
+    )
+    return float(laplace_log_evidence(other))
+
+
+def _refresh(model: PriorInformedPairwiseGP) -> None:
+    with torch.no_grad():
+        model._update(model.transform_inputs(model.datapoints))
