@@ -1,14 +1,17 @@
 r"""Kernel defaults of the prior-informed preference GP [Theiner2025prior]_.
 
-BoTorch's ``PairwiseGP`` kernel (RBF with its lengthscale prior) with a log-normal
-prior on the outputscale instead of BoTorch's box prior: without the clamp of
-BoTorch's probit, consistent comparisons keep rewarding a larger outputscale, so the
-prior needs a tail rather than a wall (:func:`default_covar_module`).
+Without prior knowledge the model's kernel is ``PairwiseGP``'s
+(:func:`pairwise_gp_covar_module`). With prior knowledge it is BoTorch's ``PairwiseGP``
+kernel (RBF with its lengthscale prior) with a log-normal prior on the outputscale
+instead of BoTorch's box prior: without the clamp of BoTorch's probit, consistent
+comparisons keep rewarding a larger outputscale, so the prior needs a tail rather than
+a wall (:func:`default_covar_module`); :func:`default_kernel` chooses.
 """
 
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import torch
 from gpytorch.constraints import GreaterThan, Interval
@@ -138,6 +141,31 @@ def pairwise_gp_covar_module(dim: int | None, batch_shape: torch.Size = torch.Si
         outputscale_constraint=Interval(lower_bound=0.005, upper_bound=200.0, initial_value=1.0),
         dtype=torch.float64,
     )
+
+
+def default_kernel(datapoints: Tensor | None, simulated: Tensor | None, utility_prior: Module | None) -> ScaleKernel:
+    r"""A prior-informed model's default kernel: ``PairwiseGP``'s without prior knowledge
+    (:func:`pairwise_gp_covar_module`, so a class swap changes nothing), ours with
+    simulated comparisons or a utility prior (:func:`default_covar_module`).
+
+    Args:
+        datapoints: The model's ``batch_shape x n x d`` datapoints, or ``None``.
+        simulated: The model's simulated mask, or ``None``.
+        utility_prior: The model's utility prior (its ``points`` give ``d`` without
+            datapoints), or ``None``.
+
+    Returns:
+        A float64 ``ScaleKernel(RBFKernel)`` of the data's ``d`` and batch shape.
+    """
+    dim: int | None = None
+    batch_shape = torch.Size()
+    if torch.is_tensor(datapoints):
+        dim, batch_shape = (1 if datapoints.ndim == 1 else datapoints.shape[-1]), datapoints.shape[:-2]
+    elif utility_prior is not None:
+        dim = int(cast(Tensor, utility_prior.points).shape[-1])
+    if utility_prior is not None or (simulated is not None and bool(simulated.any())):
+        return default_covar_module(dim, batch_shape)
+    return pairwise_gp_covar_module(dim, batch_shape)
 
 
 def outputscale_bounds_error(state_dict: dict[str, Tensor], prefix: str, covar_module: Module) -> str | None:

@@ -12,7 +12,7 @@ Differences from ``PairwiseGP`` beyond the likelihood:
 * bad data raise (shapes, out-of-range or self comparisons, NaN/inf points, a mask of
   the wrong length or dtype, and comparisons that duplicate consolidation would turn
   into ``(i, i)``); merging points that are close but not identical warns;
-* a learned ``beta`` is fitted by the passenger's answers (:mod:`botorch_pkpbo.beta_fit`);
+* a learned ``beta`` is fitted by the passenger's answers (:mod:`botorch_pkpbo.model_fit`);
 * the MAP utilities come from a deterministic damped Newton search
   (:func:`~botorch_pkpbo.laplace.find_map_utility`), warm-started from the previous
   MAP (also across ``condition_on_observations``), instead of ``fsolve`` seeded by
@@ -43,7 +43,12 @@ from botorch_pkpbo.comparisons import (  # noqa: F401 (merge_comparison_sets: pa
     merge_comparison_sets,
     with_simulated,
 )
-from botorch_pkpbo.kernels import OUTPUTSCALE_PRIORS, default_covar_module, outputscale_bounds_error  # noqa: F401 (part of this API)
+from botorch_pkpbo.kernels import (  # noqa: F401 (OUTPUTSCALE_PRIORS, default_covar_module: part of this API)
+    OUTPUTSCALE_PRIORS,
+    default_covar_module,
+    default_kernel,
+    outputscale_bounds_error,
+)
 from botorch_pkpbo.laplace import (
     LaplaceCovarianceLinearOperator,
     attach_implicit_gradient,
@@ -121,17 +126,16 @@ class PriorInformedPairwiseGP(PairwiseGP):
             beta: Ratio ``sigma_sim / sigma`` (> 0). The initial value if learned.
             learn_beta: Fit ``beta``: ``fit_gpytorch_mll`` fits the kernel, then
                 ``beta`` by the answers' conditional evidence
-                (:mod:`botorch_pkpbo.beta_fit`).
+                (:mod:`botorch_pkpbo.model_fit`).
             beta_prior: Prior on ``beta`` when learned (see
                 :class:`~botorch_pkpbo.likelihoods.SplitProbitLikelihood`).
             covar_module: A ``ScaleKernel``; defaults to
+                :func:`~botorch_pkpbo.kernels.default_kernel`: ``PairwiseGP``'s kernel
+                and priors without prior knowledge (no simulated comparisons, no
+                ``utility_prior``), so the posterior is ``PairwiseGP``'s wherever its
+                probit clamp is inactive; with prior knowledge
                 :func:`~botorch_pkpbo.kernels.default_covar_module` (a log-normal
-                outputscale prior: without BoTorch's probit clamp, consistent
-                comparisons drive the outputscale to the wall of ``PairwiseGP``'s box
-                prior). ``PairwiseGP``'s own kernel is
-                :func:`~botorch_pkpbo.kernels.pairwise_gp_covar_module`; with it and no
-                simulated comparisons the posterior is ``PairwiseGP``'s wherever its
-                probit clamp is inactive.
+                outputscale prior, measured in ``docs/experiment.rst``).
             input_transform: An input transform, e.g. ``Normalize(d, bounds=...)``.
             utility_prior: A numeric prior mean ``m(x)`` of the utility (on
                 transformed inputs), e.g. the virtual DM's utilities
@@ -141,15 +145,6 @@ class PriorInformedPairwiseGP(PairwiseGP):
                 ``consolidate_rtol``, ``consolidate_atol``, ``maxfev``; ``maxfev``
                 caps the Newton steps of the MAP search).
         """
-        # Our kernel even without a prior: PairwiseGP's box prior without its probit clamp runs
-        # consistent answers to the box's wall (tests/botorch_pkpbo/test_kernels.py).
-        if covar_module is None and torch.is_tensor(datapoints):
-            covar_module = default_covar_module(
-                dim=1 if datapoints.ndim == 1 else datapoints.shape[-1],
-                batch_shape=datapoints.shape[:-2],
-            )
-        elif covar_module is None:  # a prior-only model gets our kernel prior too
-            covar_module = default_covar_module(dim=None if utility_prior is None else utility_prior.points.shape[-1])
         # Held outside the module tree until Module.__init__ has run; installed before
         # the first MAP search (PairwiseGP's __init__ ends with one).
         object.__setattr__(self, "_pending_utility_prior", (utility_prior,))
@@ -158,6 +153,8 @@ class PriorInformedPairwiseGP(PairwiseGP):
             likelihood.simulated = check_simulated_mask(simulated, comparisons.shape[-2])
         elif simulated is not None:
             raise ValueError("simulated was given without comparisons.")
+        if covar_module is None:
+            covar_module = default_kernel(datapoints, likelihood.simulated, utility_prior)
         super().__init__(
             datapoints,
             comparisons,
@@ -412,8 +409,8 @@ class PriorInformedPairwiseGP(PairwiseGP):
     # ------------------------------------------------------- BoTorch interface
     def custom_fit(self, mll: Any, **kwargs: Any) -> Any:
         r"""``fit_gpytorch_mll``'s hook: BoTorch's fit; a learned ``beta`` by the answers
-        (:func:`~botorch_pkpbo.beta_fit.custom_fit`)."""
-        from botorch_pkpbo.beta_fit import custom_fit
+        (:func:`~botorch_pkpbo.model_fit.custom_fit`)."""
+        from botorch_pkpbo.model_fit import custom_fit
 
         return custom_fit(self, mll, **kwargs)
 

@@ -41,7 +41,7 @@ from gpytorch.means import ConstantMean
 from gpytorch.priors import GammaPrior, LogNormalPrior, SmoothedBoxPrior
 from torch.distributions import Bernoulli
 
-from botorch_pkpbo import PriorInformedPairwiseGP, SplitLogitLikelihood, SplitProbitLikelihood
+from botorch_pkpbo import PriorInformedPairwiseGP, SplitLogitLikelihood, SplitProbitLikelihood, UtilityPrior
 
 CLASSES = (PairwiseGP, PriorInformedPairwiseGP)
 BATCH_SHAPES = (torch.Size(), torch.Size([2]))
@@ -155,8 +155,7 @@ def test_init_defaults(case):
     assert isinstance(model.covar_module, ScaleKernel)
     assert isinstance(model.covar_module.base_kernel, RBFKernel)
     assert isinstance(model.covar_module.base_kernel.lengthscale_prior, GammaPrior)
-    expected_prior = LogNormalPrior if cls is PriorInformedPairwiseGP else SmoothedBoxPrior
-    assert isinstance(model.covar_module.outputscale_prior, expected_prior)
+    assert isinstance(model.covar_module.outputscale_prior, SmoothedBoxPrior)  # PairwiseGP's without a prior
     assert model.num_outputs == 1
     assert model.batch_shape == batch_shape
     custom = cls(X, C, covar_module=ScaleKernel(LinearKernel(batch_shape=batch_shape), batch_shape=batch_shape))
@@ -311,8 +310,12 @@ def test_prior_only_model_conditions_on_data_of_any_dtype(cls, dtype):
         assert fresh.posterior(X).mean.dtype == dtype
 
 
-def test_prior_only_model_gets_our_kernel_prior():
-    assert isinstance(PriorInformedPairwiseGP(None, None).covar_module.outputscale_prior, LogNormalPrior)
+def test_a_prior_only_model_gets_our_kernel_prior_with_a_utility_prior():
+    points = torch.rand(9, 2, dtype=torch.float64)
+    utility_prior = UtilityPrior(points, -(points**2).sum(-1))
+    with_prior = PriorInformedPairwiseGP(None, None, utility_prior=utility_prior)
+    assert isinstance(with_prior.covar_module.outputscale_prior, LogNormalPrior)
+    assert isinstance(PriorInformedPairwiseGP(None, None).covar_module.outputscale_prior, SmoothedBoxPrior)
 
 
 @pytest.mark.parametrize("cls", CLASSES)

@@ -6,7 +6,7 @@ from botorch.fit import fit_gpytorch_mll
 from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
 
 from botorch_pkpbo import PriorInformedPairwiseGP, laplace_log_evidence
-from botorch_pkpbo.beta_fit import conditional_log_evidence, fit_beta_by_answers
+from botorch_pkpbo.model_fit import conditional_log_evidence, fit_beta_by_answers
 
 
 def utility(x: torch.Tensor) -> torch.Tensor:

@@ -1,4 +1,12 @@
-r"""Fitting the simulated comparisons' ``beta`` by the passenger's answers.
+r"""How ``fit_gpytorch_mll`` fits a prior-informed preference GP (the model's ``custom_fit``).
+
+BoTorch's fit, with two changes where BoTorch's would mislead or fail:
+
+* a learned ``beta`` is fitted by the passenger's answers, not by the joint evidence;
+* with ``PairwiseGP``'s kernel, a fit that ends on the wall of its outputscale box prior
+  is accepted (:func:`wall_tolerant_warning_handler`).
+
+**Fitting the simulated comparisons' ``beta`` by the passenger's answers.**
 
 A learned ``beta`` (``learn_beta=True``) fitted with the kernel on the joint evidence
 ``log p(D, D_sim)`` runs to its lower bound 1 whether the simulated answers are
@@ -13,19 +21,31 @@ slightly or badly wrong: ``p(D_sim)`` rewards a simulation that agrees with itse
 at the fitted kernel (``log p(beta)`` the likelihood's ``beta`` prior): how well the
 simulation at that weight predicts what the passenger said. ``fit_gpytorch_mll`` on a
 :class:`~botorch_pkpbo.models.PriorInformedPairwiseGP` with a learned ``beta`` does
-both steps (the model's ``custom_fit``): the kernel on the joint evidence with ``beta``
-held, then ``beta`` by the answers.
+both steps: the kernel on the joint evidence with ``beta`` held, then ``beta`` by the
+answers.
+
+**The outputscale wall.** Without BoTorch's probit clamp, consistent answers keep
+rewarding a larger outputscale, so under ``PairwiseGP``'s ``SmoothedBoxPrior(0.01,
+100)`` the evidence's maximum lies on the prior's steep wall at 100, where L-BFGS-B
+ends ``ABNORMAL``; BoTorch's fit counts that as a failure, retries from prior samples
+and raises ``ModelFittingError``. Measured on 30 random noise-free comparison sets
+(4-11 rides, 2-11 comparisons): ``PairwiseGP`` 0 errors (its outputscale above 90 in
+6), this model with ``PairwiseGP``'s kernel 3 errors before, none with the wall
+accepted. A maximum on the wall is a maximum: the fit keeps it.
 """
 
 from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, cast
+from warnings import WarningMessage
 
 import torch
-from botorch.fit import _fit_fallback
+from botorch.fit import DEFAULT_WARNING_HANDLER, _fit_fallback
 from gpytorch.mlls import MarginalLogLikelihood
+from gpytorch.priors import SmoothedBoxPrior
 from scipy.optimize import minimize_scalar
 from torch import Tensor
 
@@ -90,18 +110,60 @@ def fit_beta_by_answers(model: PriorInformedPairwiseGP, upper: float = BETA_UPPE
     return beta
 
 
+def at_outputscale_wall(covar_module: Any, tolerance: float = 0.01) -> bool:
+    r"""Whether a kernel's outputscale lies at the upper end ``b`` of its ``SmoothedBoxPrior``.
+
+    Args:
+        covar_module: A kernel (``ScaleKernel`` or not).
+        tolerance: Relative distance below ``b`` that counts as the wall.
+
+    Returns:
+        ``False`` for kernels without a box prior on the outputscale.
+    """
+    prior = getattr(covar_module, "outputscale_prior", None)
+    if not isinstance(prior, SmoothedBoxPrior):
+        return False
+    return bool((covar_module.outputscale.detach() >= (1 - tolerance) * prior.b).all())
+
+
+def wall_tolerant_warning_handler(covar_module: Any) -> Callable[[WarningMessage], bool]:
+    r"""BoTorch's fit warning handler that also resolves an ``ABNORMAL`` line search ending
+    on the outputscale's box-prior wall (:func:`at_outputscale_wall`).
+
+    Args:
+        covar_module: The kernel being fitted.
+
+    Returns:
+        A ``warning_handler`` for ``fit_gpytorch_mll``.
+    """
+
+    def handler(warning: WarningMessage) -> bool:
+        if DEFAULT_WARNING_HANDLER(warning):
+            return True
+        return "ABNORMAL" in str(warning.message) and at_outputscale_wall(covar_module)
+
+    return handler
+
+
 def custom_fit(model: PriorInformedPairwiseGP, mll: MarginalLogLikelihood, **kwargs: Any) -> MarginalLogLikelihood:
-    r"""``fit_gpytorch_mll`` for a prior-informed model: BoTorch's fit, and with a learned
-    ``beta`` the kernel first (``beta`` held) and then :func:`fit_beta_by_answers`."""
-    if not has_learned_beta(model):
-        return _fit_fallback(mll, **kwargs)
-    raw_beta = model.likelihood.raw_beta
-    raw_beta.requires_grad_(False)
+    r"""``fit_gpytorch_mll`` for a prior-informed model: BoTorch's fit, the outputscale wall
+    accepted under a box prior, and with a learned ``beta`` the kernel first (``beta``
+    held) and then :func:`fit_beta_by_answers`."""
+    boxed = isinstance(getattr(model.covar_module, "outputscale_prior", None), SmoothedBoxPrior)
+    if boxed:
+        kwargs.setdefault("warning_handler", wall_tolerant_warning_handler(model.covar_module))
+    learned = has_learned_beta(model)
+    if learned:
+        model.likelihood.raw_beta.requires_grad_(False)
     try:
         mll = _fit_fallback(mll, **kwargs)
     finally:
-        raw_beta.requires_grad_(True)
-    fit_beta_by_answers(model)
+        if learned:
+            model.likelihood.raw_beta.requires_grad_(True)
+    if learned:
+        fit_beta_by_answers(model)
+    elif boxed:  # a line search stopped at the wall last evaluated another point: the MAP of the result
+        _refresh(model)
     return mll
 
 
