@@ -41,7 +41,9 @@ class PBOSettings:
         bounds: ``2 x d`` box of ``theta`` (lower row, upper row), as nested tuples.
         beta: ``sigma_sim / sigma`` of the prior comparisons (the initial value if
             learned).
-        learn_beta: Fit ``beta`` with the kernel hyperparameters.
+        learn_beta: Fit ``beta`` by the conditional evidence of the passenger's
+            answers given the simulated comparisons, after the kernel
+            (:func:`~botorch_pkpbo.model_fit.fit_beta_by_answers`).
         seed: Seeds the random first pair, the model fit and the acquisition
             optimization; the pair after ``n`` answers depends only on the answers
             and the seed.
