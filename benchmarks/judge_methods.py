@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -53,69 +54,45 @@ def case_goals(case: dict, method: str) -> list[tuple[str, float | None, float |
     r"""``(goal, value, reference, limit)`` of ``method`` in ``case``: met if ``value <= limit * reference``."""
     interior = case["study"] == "loo" and case["passenger"] in INTERIOR
     noisy = case["noise"] != "none"
-    out = []
-    rec = [(5, 1.0), (10, 1.0), (20, 1.0)] if interior else [(10, 1.25), (20, 1.25), (30, 1.25)]
-    for i, limit in rec:
-        out.append(
-            (
-                f"rec <= {limit}x best baseline @{i}",
-                value(case, method, RECOMMENDED, i),
-                best_baseline(case, RECOMMENDED, i),
-                limit,
-            )
-        )
+
+    def of(other: str) -> Callable[[str, int], float | None]:
+        return lambda key, i: value(case, other, key, i)
+
+    def best(key: str, i: int) -> float | None:
+        return best_baseline(case, key, i)
+
     near = 1.5 if noisy else 1.2
-    for i in (10, 20, 30):
-        out.append(
-            (
-                f"rec <= {near}x own simple @{i}",
-                value(case, method, RECOMMENDED, i),
-                value(case, method, SIMPLE, i),
-                near,
-            )
-        )
+    rec = [(5, 1.0), (10, 1.0), (20, 1.0)] if interior else [(10, 1.25), (20, 1.25), (30, 1.25)]
     simple = [(1, 1.0), (5, 1.0), (10, 1.0), (20, 1.0), (30, 1.1)] if interior else [(10, 1.25), (20, 1.25), (30, 1.25)]
-    for i, limit in simple:
-        out.append(
-            (
-                f"simple <= {limit}x best baseline @{i}",
-                value(case, method, SIMPLE, i),
-                best_baseline(case, SIMPLE, i),
-                limit,
-            )
-        )
+    # (label, (budget, limit) pairs, the method's curve, the reference, the reference's curve)
+    specs = [
+        ("rec <= {}x best baseline", rec, RECOMMENDED, best, RECOMMENDED),
+        ("rec <= {}x own simple", [(i, near) for i in (10, 20, 30)], RECOMMENDED, of(method), SIMPLE),
+        ("simple <= {}x best baseline", simple, SIMPLE, best, SIMPLE),
+    ]
     if case["study"] == "misleading" and noisy:
-        for i, limit in ((10, 1.5), (20, 1.25), (30, 1.25)):
-            out.append(
-                (
-                    f"rec <= {limit}x standard PBO @{i}",
-                    value(case, method, RECOMMENDED, i),
-                    value(case, "standard_pbo", RECOMMENDED, i),
-                    limit,
-                )
-            )
+        wrong = [(10, 1.5), (20, 1.25), (30, 1.25)]
+        specs.append(("rec <= {}x standard PBO", wrong, RECOMMENDED, of("standard_pbo"), RECOMMENDED))
     if method != "pk_pbo_paper":
-        for i in (5, 10, 20, 30):
-            out.append(
-                (
-                    f"rec <= paper @{i}",
-                    value(case, method, RECOMMENDED, i),
-                    value(case, "pk_pbo_paper", RECOMMENDED, i),
-                    1.0,
-                )
-            )
-    if interior:
-        out.append(
-            (
-                "headline: rec @10 <= standard PBO rec @30",
-                value(case, method, RECOMMENDED, 10),
-                value(case, "standard_pbo", RECOMMENDED, 30),
-                1.0,
-            )
+        specs.append(
+            ("rec <= {}x paper", [(i, 1.0) for i in (5, 10, 20, 30)], RECOMMENDED, of("pk_pbo_paper"), RECOMMENDED)
         )
-    s5, s20, b20 = value(case, method, SIMPLE, 5), value(case, method, SIMPLE, 20), best_baseline(case, SIMPLE, 20)
-    if None not in (s5, s20, b20):
-        stalled = s20 > b20 and not s20 < s5  # type: ignore[operator]
+    mine = of(method)
+    out = [
+        (f"{label.format(limit)} @{i}", mine(key, i), reference(reference_key, i), limit)
+        for label, limits, key, reference, reference_key in specs
+        for i, limit in limits
+    ]
+    if interior:
+        headline = (
+            "headline: rec @10 <= standard PBO rec @30",
+            mine(RECOMMENDED, 10),
+            of("standard_pbo")(RECOMMENDED, 30),
+        )
+        out.append((*headline, 1.0))
+    s5, s20, b20 = mine(SIMPLE, 5), mine(SIMPLE, 20), best(SIMPLE, 20)
+    if s5 is not None and s20 is not None and b20 is not None:
+        stalled = s20 > b20 and not s20 < s5
         out.append(("no stall @20", 1.0 if stalled else 0.0, 0.0, 1.0))
     return [g for g in out if g[1] is not None and g[2] is not None]
 
