@@ -112,7 +112,7 @@ def goal_rows(folder: Path, methods: list[str]) -> list[dict]:
                         "goal": name,
                         "value": mine,
                         "reference": reference,
-                        "met": bool(mine <= limit * reference),
+                        "met": mine is not None and reference is not None and mine <= limit * reference,
                     }
                 )
     return rows
