@@ -145,7 +145,7 @@ class ModelBuilder:
         betas = [b for b in BETA_GRID if math.isfinite(b)]
         models: list[PairwiseGP] = []
         log_evidences: list[float] = []
-        own_beta = float(prior_model.likelihood.beta)
+        own_beta = prior_model.likelihood.beta.item()
         for b in betas:
             model = prior_model if math.isclose(b, own_beta) else self._at_kernel(prior_model, X, C, beta=b)
             models.append(model)
@@ -234,7 +234,7 @@ class ModelBuilder:
             prior.comparisons,
             likelihood=self.likelihood(),
             simulated=prior.simulated,
-            beta=float(model.likelihood.beta),
+            beta=model.likelihood.beta.item(),
             covar_module=copy.deepcopy(model.covar_module),
             input_transform=self._transform(),
             utility_prior=copy.deepcopy(model.utility_prior),

@@ -30,7 +30,7 @@ COLORS = {
     "pk_pbo": "tab:red",
     "pk_pbo_average": "darkred",
     "pk_pbo_fade": "salmon",
-    "pk_pbo_bma": "tab:orange",
+    "pk_pbo_bma": "navy",
     "pk_pbo_incumbent_first": "tab:pink",
     "pk_pbo_refine": "gold",
     "pk_pbo_refine10": "goldenrod",
