@@ -25,12 +25,11 @@ Writes one row per course, case, method and goal (CSV) and prints the misses per
 
 from __future__ import annotations
 
-import argparse
 import json
 from collections.abc import Callable
 from pathlib import Path
 
-import pandas as pd
+from judge_rules import judged_goals
 
 from pkpbo.study.scorecard_report import INTERIOR
 
@@ -119,15 +118,8 @@ def goal_rows(folder: Path, methods: list[str]) -> list[dict]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("folders", nargs="+", type=Path)
-    parser.add_argument("--methods", default="pk_pbo,pk_pbo_paper")
-    parser.add_argument("--out", type=Path)
-    args = parser.parse_args()
-    rows = pd.DataFrame([row for folder in args.folders for row in goal_rows(folder, args.methods.split(","))])
-    if args.out:
-        rows.to_csv(args.out, index=False)
-    misses = rows.assign(missed=~rows.met).groupby(["method", "course"]).missed.agg(["sum", "count"]).unstack()
+    rows = judged_goals(__doc__.split("\n\n")[0], goal_rows)
+    misses = rows.groupby(["method", "course"]).missed.agg(["sum", "count"]).unstack()
     print(misses.to_string())
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -77,16 +78,23 @@ def goal(course: str, case: dict, method: str, rule: str, name: str, value, refe
     }
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def judged_goals(description: str, rows_of: Callable[[Path, list[str]], list[dict]]) -> pd.DataFrame:
+    r"""The command line of a judge: the goal rows of the scorecard folders and methods
+    given (``rows_of(folder, methods)``), written to ``--out`` if asked, with a ``missed`` column."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("folders", nargs="+", type=Path)
     parser.add_argument("--methods", default="pk_pbo,pk_pbo_paper")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
-    rows = pd.DataFrame([row for folder in args.folders for row in goal_rows(folder, args.methods.split(","))])
+    rows = pd.DataFrame([row for folder in args.folders for row in rows_of(folder, args.methods.split(","))])
     if args.out:
         rows.to_csv(args.out, index=False)
-    misses = rows.assign(missed=~rows.met).groupby(["method", "rule"]).missed.agg(["sum", "count"])
+    return rows.assign(missed=~rows.met)
+
+
+def main() -> None:
+    rows = judged_goals(__doc__.split("\n\n")[0], goal_rows)
+    misses = rows.groupby(["method", "rule"]).missed.agg(["sum", "count"])
     print(misses.rename(columns={"sum": "missed", "count": "goals"}).sort_values("missed").to_string())
 
 
