@@ -32,7 +32,6 @@ COLORS = {
     "pk_pbo_fade": "salmon",
     "pk_pbo_bma": "navy",
     "pk_pbo_keep": "darkgreen",
-    "pk_pbo_keep_asked": "olive",
     "pk_pbo_incumbent_first": "tab:pink",
     "pk_pbo_refine": "gold",
     "pk_pbo_refine10": "goldenrod",

@@ -458,3 +458,29 @@ def test_old_settings_without_a_link_read_as_probit():
     values = settings().asdict()
     del values["link"]
     assert PBOSettings.from_dict(values).link == "probit"
+
+
+def test_keep_asks_the_recommended_ride_against_a_challenger_every_time():
+    loop = PBOLoop(
+        PBOSettings.for_method("pk_pbo_keep", BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior(optimum=0.6)
+    )
+    for _ in range(5):
+        recommended = loop.best()[0]
+        pair = loop.ask()
+        np.testing.assert_array_equal(pair[0], recommended)
+        assert not np.allclose(pair[1], recommended)
+        loop.tell(answer(pair))
+    rides = np.unique(loop.X.numpy(), axis=0)
+    recommended = loop.best()[0]
+    assert any(np.array_equal(recommended, ride) for ride in rides)
+
+
+def test_keep_recommends_the_best_ride_asked_when_the_answers_are_noise_free():
+    loop = PBOLoop(
+        PBOSettings.for_method("pk_pbo_keep", BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior(optimum=0.6)
+    )
+    for _ in range(6):
+        loop.tell(answer(loop.ask()))
+    rides = np.unique(loop.X.numpy(), axis=0)
+    best_asked = rides[np.argmax([utility(ride) for ride in rides])]
+    np.testing.assert_array_equal(loop.best()[0], best_asked)
