@@ -460,10 +460,9 @@ def test_old_settings_without_a_link_read_as_probit():
     assert PBOSettings.from_dict(values).link == "probit"
 
 
-def test_keep_asks_the_recommended_ride_against_a_challenger_every_time():
-    loop = PBOLoop(
-        PBOSettings.for_method("pk_pbo_keep", BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior(optimum=0.6)
-    )
+@pytest.mark.parametrize("method", ["pk_pbo_keep", "pk_pbo_keep_latest"])
+def test_keep_asks_the_recommended_ride_against_a_challenger_every_time(method):
+    loop = PBOLoop(PBOSettings.for_method(method, BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior(optimum=0.6))
     for _ in range(5):
         recommended = loop.best()[0]
         pair = loop.ask()
@@ -475,10 +474,9 @@ def test_keep_asks_the_recommended_ride_against_a_challenger_every_time():
     assert any(np.array_equal(recommended, ride) for ride in rides)
 
 
-def test_keep_recommends_the_best_ride_asked_when_the_answers_are_noise_free():
-    loop = PBOLoop(
-        PBOSettings.for_method("pk_pbo_keep", BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior(optimum=0.6)
-    )
+@pytest.mark.parametrize("method", ["pk_pbo_keep", "pk_pbo_keep_latest"])
+def test_keep_recommends_the_best_ride_asked_when_the_answers_are_noise_free(method):
+    loop = PBOLoop(PBOSettings.for_method(method, BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior(optimum=0.6))
     for _ in range(6):
         loop.tell(answer(loop.ask()))
     rides = np.unique(loop.X.numpy(), axis=0)
