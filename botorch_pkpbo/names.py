@@ -24,7 +24,9 @@ PairStrategy = Literal["largest_difference", "spread"]
 PAIR_STRATEGIES: tuple[str, ...] = get_args(PairStrategy)
 
 #: How the next pair is chosen (``PBOSettings.acquisition``).
-Acquisition = Literal["eubo", "eubo_incumbent", "incumbent_first", "eubo_refine", "answers_challenger", "eubo_hedge"]
+Acquisition = Literal[
+    "eubo", "eubo_incumbent", "incumbent_first", "eubo_refine", "answers_challenger", "eubo_hedge", "eubo_keep"
+]
 ACQUISITIONS: tuple[str, ...] = get_args(Acquisition)
 
 #: Whether the prior-informed model is checked against the plain one after each answer.

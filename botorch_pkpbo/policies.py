@@ -236,10 +236,34 @@ class HedgePair(IncumbentFirst):
         return context.eubo_pair(model)
 
 
+@dataclass
+class KeepPair(IncumbentFirst):
+    r"""Like :class:`IncumbentFirst` for the first ``keep_from`` answers (both rides by
+    EUBO explore); from then on every pair is the incumbent against EUBO's challenger, so
+    a ride that wins meets the recommended one and the recommendation is a ride the
+    passenger has preferred (with ``recommendation="answers"``: ranked by the answers).
+
+    Args:
+        keep_from: The number of answers from which on every pair holds the incumbent.
+    """
+
+    name: ClassVar[str] = "eubo_keep"
+    keep_from: int = 5
+
+    @classmethod
+    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
+        return cls(keep_from=settings.keep_from)
+
+    def later_pair(self, context: PairContext) -> Tensor:
+        if context.n_answers >= self.keep_from:
+            return context.incumbent_pair(context.model())
+        return context.eubo_pair(context.model())
+
+
 #: ``PBOSettings.acquisition`` -> its policy class.
 PAIR_POLICIES: dict[str, type[PairPolicy]] = {
     policy.name: policy
-    for policy in (EUBOPair, IncumbentPair, IncumbentFirst, RefinePair, AnswersChallenger, HedgePair)
+    for policy in (EUBOPair, IncumbentPair, IncumbentFirst, RefinePair, AnswersChallenger, HedgePair, KeepPair)
 }
 
 

@@ -100,6 +100,9 @@ class PBOSettings:
         hedge_from: With ``"eubo_hedge"``, the number of answers from which on every
             second pair comes from the answers model (before it, every pair is the
             model's own, as with ``"incumbent_first"``).
+        keep_from: With ``"eubo_keep"``, the number of answers from which on every pair
+            is the incumbent (the recommended ride) against EUBO's challenger (before
+            it, both rides by EUBO, as with ``"incumbent_first"``).
         recommendation: ``"box"``: the posterior-mean argmax over the box (the
             paper's); ``"asked"``: the posterior-mean argmax among the rides the
             passenger has judged, so the recommendation is a ride they know and moves
@@ -131,6 +134,7 @@ class PBOSettings:
     recommendation: Recommendation = "box"
     refine_from: int = 2
     hedge_from: int = 1
+    keep_from: int = 5
     link: Link = "probit"
 
     def __post_init__(self) -> None:
@@ -142,7 +146,7 @@ class PBOSettings:
         object.__setattr__(self, "bounds", tuple(tuple(float(v) for v in row) for row in bounds))
         if not (isinstance(self.beta, (int, float)) and math.isfinite(self.beta) and self.beta > 0):
             raise SettingsError(f"beta must be a positive finite number, got {self.beta!r}.")
-        for name in ("refine_from", "hedge_from"):
+        for name in ("refine_from", "hedge_from", "keep_from"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise SettingsError(f"{name} must be a positive integer, got {value!r}.")

@@ -33,6 +33,7 @@ COLORS = {
     "pk_pbo_bma": "navy",
     "pk_pbo_keep": "darkgreen",
     "pk_pbo_keep_latest": "olive",
+    "pk_pbo_keep5": "lime",
     "pk_pbo_incumbent_first": "tab:pink",
     "pk_pbo_refine": "gold",
     "pk_pbo_refine10": "goldenrod",

@@ -52,6 +52,7 @@ def answer(pair):
         ({"outputscale_prior": "narrow"}, "outputscale_prior"),
         ({"link": "cauchit"}, "link"),
         ({"hedge_from": 0}, "hedge_from"),
+        ({"keep_from": 0}, "keep_from"),
     ],
 )
 def test_settings_reject_bad_values(bad, match):
@@ -477,7 +478,7 @@ def test_keep_asks_the_recommended_ride_against_a_challenger_every_time(method):
 @pytest.mark.parametrize("method", ["pk_pbo_keep", "pk_pbo_keep_latest"])
 def test_keep_recommends_the_best_ride_asked_when_the_answers_are_noise_free(method):
     loop = PBOLoop(PBOSettings.for_method(method, BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior(optimum=0.6))
-    for _ in range(6):
+    for _ in range(8):
         loop.tell(answer(loop.ask()))
     rides = np.unique(loop.X.numpy(), axis=0)
     best_asked = rides[np.argmax([utility(ride) for ride in rides])]

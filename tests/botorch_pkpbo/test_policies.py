@@ -15,6 +15,7 @@ from botorch_pkpbo.policies import (
     HedgePair,
     IncumbentFirst,
     IncumbentPair,
+    KeepPair,
     PairContext,
     RefinePair,
     pair_policy,
@@ -123,3 +124,19 @@ def test_answers_challenger_beats_the_incumbent_with_the_answers(calls):
         ("incumbent", ANSWERS),
         ("eubo", SELECTED),
     ]
+
+
+@pytest.mark.parametrize(
+    "keep_from, kinds",
+    [
+        (1, ["incumbent", "incumbent", "incumbent", "incumbent", "incumbent"]),
+        (3, ["incumbent", "eubo", "eubo", "incumbent", "incumbent"]),
+    ],
+)
+def test_keep_holds_the_incumbent_in_every_pair_from_keep_from(calls, keep_from, kinds):
+    policy = KeepPair(keep_from)
+    pairs = [policy.next_pair(context(n)) for n in range(5)]
+    assert [kind for kind, _, _ in calls] == kinds
+    assert all(torch.equal(pair[0], INCUMBENT) for pair, kind in zip(pairs, kinds) if kind == "incumbent")
+    assert all(model is SELECTED for _, model, _ in calls)
+    assert pair_policy(PBOSettings(bounds=BOUNDS, acquisition="eubo_keep", keep_from=7)) == KeepPair(7)
