@@ -25,7 +25,14 @@ PAIR_STRATEGIES: tuple[str, ...] = get_args(PairStrategy)
 
 #: How the next pair is chosen (``PBOSettings.acquisition``).
 Acquisition = Literal[
-    "eubo", "eubo_incumbent", "incumbent_first", "eubo_refine", "answers_challenger", "eubo_hedge", "eubo_keep"
+    "eubo",
+    "eubo_incumbent",
+    "incumbent_first",
+    "eubo_refine",
+    "answers_challenger",
+    "eubo_hedge",
+    "eubo_keep",
+    "eubo_keep_hedge",
 ]
 ACQUISITIONS: tuple[str, ...] = get_args(Acquisition)
 

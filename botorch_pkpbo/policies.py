@@ -260,10 +260,39 @@ class KeepPair(IncumbentFirst):
         return context.eubo_pair(context.model())
 
 
+@dataclass
+class KeepHedgePair(HedgePair):
+    r"""Like :class:`HedgePair`, but every pair the selected model chooses is the incumbent
+    against EUBO's challenger (as in :class:`KeepPair`), so the recommended ride meets
+    every ride that may beat it, while from ``hedge_from`` answers on every second pair is
+    still EUBO's pair under the answers model, so a prior that misleads is left.
+
+    Args:
+        hedge_from: The number of answers from which on the answers model chooses every
+            second pair.
+    """
+
+    name: ClassVar[str] = "eubo_keep_hedge"
+
+    def later_pair(self, context: PairContext) -> Tensor:
+        if self.uses_answers_model(context):
+            return context.eubo_pair(context.answers_model())
+        return context.incumbent_pair(context.model())
+
+
 #: ``PBOSettings.acquisition`` -> its policy class.
 PAIR_POLICIES: dict[str, type[PairPolicy]] = {
     policy.name: policy
-    for policy in (EUBOPair, IncumbentPair, IncumbentFirst, RefinePair, AnswersChallenger, HedgePair, KeepPair)
+    for policy in (
+        EUBOPair,
+        IncumbentPair,
+        IncumbentFirst,
+        RefinePair,
+        AnswersChallenger,
+        HedgePair,
+        KeepPair,
+        KeepHedgePair,
+    )
 }
 
 

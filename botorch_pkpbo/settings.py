@@ -64,7 +64,11 @@ class PBOSettings:
             the ride to beat and the answers pick where to look;
             ``"eubo_hedge"``: like ``"incumbent_first"``, but every second pair is
             EUBO's pair under the answers model, so a prior that misleads cannot keep
-            every pair inside its own favourite region. The
+            every pair inside its own favourite region; ``"eubo_keep"``: like
+            ``"incumbent_first"`` until ``keep_from`` answers, then every pair is the
+            incumbent against EUBO's challenger; ``"eubo_keep_hedge"``: like
+            ``"eubo_hedge"``, but every pair that is not hedged is the incumbent against
+            EUBO's challenger. The
             incumbent is the recommendation (:meth:`~botorch_pkpbo.loop.PBOLoop.best`),
             and before any answer the virtual DM's best grid point, so the first
             ride already uses what the prior knows.
@@ -97,7 +101,7 @@ class PBOSettings:
             construction. ``0``: off.
         refine_from: With ``"eubo_refine"``, the number of answers from which on every
             second pair is a refinement pair (before it, EUBO's pairs explore).
-        hedge_from: With ``"eubo_hedge"``, the number of answers from which on every
+        hedge_from: With ``"eubo_hedge"`` or ``"eubo_keep_hedge"``, the number of answers from which on every
             second pair comes from the answers model (before it, every pair is the
             model's own, as with ``"incumbent_first"``).
         keep_from: With ``"eubo_keep"``, the number of answers from which on every pair

@@ -483,3 +483,18 @@ def test_keep_recommends_the_best_ride_asked_when_the_answers_are_noise_free(met
     rides = np.unique(loop.X.numpy(), axis=0)
     best_asked = rides[np.argmax([utility(ride) for ride in rides])]
     np.testing.assert_array_equal(loop.best()[0], best_asked)
+
+
+def test_keep_hedge_holds_the_recommended_ride_except_in_the_answers_pairs():
+    loop = PBOLoop(
+        PBOSettings.for_method("pk_pbo_keep_hedge", BOUNDS, num_restarts=2, raw_samples=32, hedge_from=3),
+        quadratic_prior(optimum=0.6),
+    )
+    for n in range(6):
+        recommended = loop.best()[0]
+        pair = loop.ask()
+        hedged = n >= 3 and n % 2 == 1
+        assert loop.diagnostics()["pair_model"] == ("answers" if hedged else "selected")
+        if not hedged:
+            np.testing.assert_array_equal(pair[0], recommended)
+        loop.tell(answer(pair))

@@ -15,6 +15,7 @@ from botorch_pkpbo.policies import (
     HedgePair,
     IncumbentFirst,
     IncumbentPair,
+    KeepHedgePair,
     KeepPair,
     PairContext,
     RefinePair,
@@ -140,3 +141,20 @@ def test_keep_holds_the_incumbent_in_every_pair_from_keep_from(calls, keep_from,
     assert all(torch.equal(pair[0], INCUMBENT) for pair, kind in zip(pairs, kinds) if kind == "incumbent")
     assert all(model is SELECTED for _, model, _ in calls)
     assert pair_policy(PBOSettings(bounds=BOUNDS, acquisition="eubo_keep", keep_from=7)) == KeepPair(7)
+
+
+def test_keep_hedge_holds_the_incumbent_except_in_the_hedged_pairs(calls):
+    policy = KeepHedgePair(hedge_from=3)
+    pairs = [policy.next_pair(context(n)) for n in range(7)]
+    assert [(kind, model) for kind, model, _ in calls] == [
+        ("incumbent", SELECTED),  # the first pair, as every incumbent-first policy's
+        ("incumbent", SELECTED),
+        ("incumbent", SELECTED),
+        ("eubo", ANSWERS),
+        ("incumbent", SELECTED),
+        ("eubo", ANSWERS),
+        ("incumbent", SELECTED),
+    ]
+    assert all(torch.equal(pairs[n][0], INCUMBENT) for n in (0, 1, 2, 4, 6))
+    assert not policy.uses_answers_model(context(3, has_prior=False))
+    assert pair_policy(PBOSettings(bounds=BOUNDS, acquisition="eubo_keep_hedge", hedge_from=7)) == KeepHedgePair(7)
