@@ -42,6 +42,11 @@ METHODS: dict[str, dict[str, Any]] = {
     "pk_pbo_keep": {**_INCUMBENT_FIRST, "acquisition": "eubo_incumbent", "recommendation": "answers"},
     "pk_pbo_keep5": {**_INCUMBENT_FIRST, "acquisition": "eubo_keep", "keep_from": 5, "recommendation": "answers"},
     "pk_pbo_keep_latest": {**_INCUMBENT_FIRST, "acquisition": "eubo_incumbent", "recommendation": "latest_winner"},
+    "pk_pbo_challenge_latest": {
+        **_INCUMBENT_FIRST,
+        "acquisition": "answers_challenger",
+        "recommendation": "latest_winner",
+    },
     "pk_pbo_keep_hedge": {
         **_INCUMBENT_FIRST,
         "acquisition": "eubo_keep_hedge",
@@ -86,6 +91,7 @@ METHOD_SUMMARIES: dict[str, str] = {
     "pk_pbo_keep": "every pair the asked ride the answers rank best against EUBO's challenger; recommends it",
     "pk_pbo_keep5": "EUBO's pairs for 5 answers, then pk_pbo_keep's (the incumbent against EUBO's challenger)",
     "pk_pbo_keep_latest": "every pair the latest winner against EUBO's challenger (GLISp's incumbent); recommends it",
+    "pk_pbo_challenge_latest": "the latest winner against the answers model's EUBO challenger; recommends it",
     "pk_pbo_keep_hedge": "pk_pbo_keep's pairs, but from answer 10 every 2nd pair by the answers alone (pk_pbo's hedge)",
     "pk_pbo_incumbent_first": "the DM's best ride against EUBO's challenger first, then EUBO pairs",
     "pk_pbo_refine": "every 2nd pair a challenger near the incumbent; recommends a ride asked",

@@ -461,7 +461,7 @@ def test_old_settings_without_a_link_read_as_probit():
     assert PBOSettings.from_dict(values).link == "probit"
 
 
-@pytest.mark.parametrize("method", ["pk_pbo_keep", "pk_pbo_keep_latest"])
+@pytest.mark.parametrize("method", ["pk_pbo_keep", "pk_pbo_keep_latest", "pk_pbo_challenge_latest"])
 def test_keep_asks_the_recommended_ride_against_a_challenger_every_time(method):
     loop = PBOLoop(PBOSettings.for_method(method, BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior(optimum=0.6))
     for _ in range(5):
@@ -475,7 +475,7 @@ def test_keep_asks_the_recommended_ride_against_a_challenger_every_time(method):
     assert any(np.array_equal(recommended, ride) for ride in rides)
 
 
-@pytest.mark.parametrize("method", ["pk_pbo_keep", "pk_pbo_keep_latest"])
+@pytest.mark.parametrize("method", ["pk_pbo_keep", "pk_pbo_keep_latest", "pk_pbo_challenge_latest"])
 def test_keep_recommends_the_best_ride_asked_when_the_answers_are_noise_free(method):
     loop = PBOLoop(PBOSettings.for_method(method, BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior(optimum=0.6))
     for _ in range(8):
