@@ -34,6 +34,8 @@ COLORS = {
     "pk_pbo_keep": "darkgreen",
     "pk_pbo_keep_latest": "olive",
     "pk_pbo_keep5": "lime",
+    "pk_pbo_keep_hedge": "teal",
+    "pk_pbo_challenge_latest": "slategray",
     "pk_pbo_incumbent_first": "tab:pink",
     "pk_pbo_refine": "gold",
     "pk_pbo_refine10": "goldenrod",
