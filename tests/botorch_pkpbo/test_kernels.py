@@ -74,12 +74,11 @@ def noise_free_sets(seeds=range(30)):
 
 def test_why_our_kernel_is_the_default_with_a_prior():
     r"""Without BoTorch's probit clamp, consistent answers push the outputscale to the wall
-    of PairwiseGP's box prior (BoTorch's fit fails there; ours keeps the wall); our
-    log-normal prior fits them inside its bounds."""
+    of PairwiseGP's box prior (whether BoTorch's own fit then raises depends on the
+    machine's arithmetic; ours keeps the wall); our log-normal prior fits them inside
+    its bounds."""
     X, C = consistent_six_points()
     boxed = PriorInformedPairwiseGP(X, C, covar_module=pairwise_gp_covar_module(2))
-    with pytest.raises(ModelFittingError):
-        _fit_fallback(PairwiseLaplaceMarginalLogLikelihood(boxed.likelihood, boxed))
     fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(boxed.likelihood, boxed))
     assert boxed.covar_module.outputscale.item() > 99.0
     ours = PriorInformedPairwiseGP(X, C, covar_module=default_covar_module(2))
