@@ -257,7 +257,7 @@ class KeepPair(IncumbentFirst):
     def later_pair(self, context: PairContext) -> Tensor:
         if context.n_answers >= self.keep_from:
             return context.incumbent_pair(context.model())
-        return context.eubo_pair(context.model())
+        return super().later_pair(context)
 
 
 @dataclass

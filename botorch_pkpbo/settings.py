@@ -101,9 +101,9 @@ class PBOSettings:
             construction. ``0``: off.
         refine_from: With ``"eubo_refine"``, the number of answers from which on every
             second pair is a refinement pair (before it, EUBO's pairs explore).
-        hedge_from: With ``"eubo_hedge"`` or ``"eubo_keep_hedge"``, the number of answers from which on every
-            second pair comes from the answers model (before it, every pair is the
-            model's own, as with ``"incumbent_first"``).
+        hedge_from: With ``"eubo_hedge"`` or ``"eubo_keep_hedge"``, the number of
+            answers from which on every second pair comes from the answers model
+            (before it, every pair is the model's own, as with ``"incumbent_first"``).
         keep_from: With ``"eubo_keep"``, the number of answers from which on every pair
             is the incumbent (the recommended ride) against EUBO's challenger (before
             it, both rides by EUBO, as with ``"incumbent_first"``).
