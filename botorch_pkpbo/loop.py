@@ -37,6 +37,7 @@ from botorch_pkpbo.fitting import ModelBuilder
 from botorch_pkpbo.model_average import PairwiseModelAverage
 from botorch_pkpbo.names import WINNERS
 from botorch_pkpbo.policies import PairContext, pair_policy
+from botorch_pkpbo.prior_agreement import prior_agrees
 from botorch_pkpbo.prior_data import PriorData
 from botorch_pkpbo.recommendation import RECOMMENDATION_RULES, RecommendationContext
 from botorch_pkpbo.settings import PBOSettings
@@ -234,6 +235,7 @@ class PBOLoop:
             generator=torch.Generator().manual_seed(s.seed * 100_003 + self.n_answers),
             num_restarts=s.num_restarts,
             raw_samples=s.raw_samples,
+            prior_agrees=self.prior_agrees,
         )
 
     def _acquire(self) -> torch.Tensor:
@@ -320,6 +322,14 @@ class PBOLoop:
             self._log_evidence_gain = self._builder.log_evidence_gain(self._prior_model, self.answers_model())
         return 1.0 / (1.0 + math.exp(-self._log_evidence_gain))
 
+    def prior_agrees(self) -> bool:
+        r"""Whether the passenger's answers so far agree with the virtual DM
+        (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`; ``g`` is the log of piBO's
+        belief at temperature 1); ``False`` without a prior, ``True`` before any comparison."""
+        if self.prior is None:
+            return False
+        return len(self.C) == 0 or prior_agrees(self.theta_prior().log_prob, self.X, self.C)
+
     def _prior_informed_model(self) -> PairwiseGP:
         self.model()
         if self._prior_model is None:
@@ -401,6 +411,7 @@ class PBOLoop:
             seeded=lambda: isolated_rng(self._step_seed(_BEST)),
             num_restarts=self.settings.num_restarts,
             raw_samples=self.settings.raw_samples,
+            prior_agrees=self.prior_agrees,
         )
 
     def diagnostics(self) -> dict[str, float | str | None]:

@@ -33,6 +33,7 @@ Acquisition = Literal[
     "eubo_hedge",
     "eubo_keep",
     "eubo_keep_hedge",
+    "eubo_keep_agree",
 ]
 ACQUISITIONS: tuple[str, ...] = get_args(Acquisition)
 
@@ -41,5 +42,5 @@ ModelSelection = Literal["none", "evidence", "average"]
 MODEL_SELECTIONS: tuple[str, ...] = get_args(ModelSelection)
 
 #: How the recommended ``theta`` is chosen (``PBOSettings.recommendation``).
-Recommendation = Literal["box", "asked", "answers", "average", "latest_winner", "hysteresis"]
+Recommendation = Literal["box", "asked", "answers", "average", "latest_winner", "hysteresis", "agreement"]
 RECOMMENDATIONS: tuple[str, ...] = get_args(Recommendation)

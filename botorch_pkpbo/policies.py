@@ -51,6 +51,8 @@ class PairContext:
         generator: Draws a replacement ride when EUBO's two rides collapse.
         num_restarts: ``optimize_acqf`` restarts.
         raw_samples: ``optimize_acqf`` raw samples.
+        prior_agrees: Whether the passenger's answers agree with the virtual DM
+            (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`; ``False`` without a prior).
     """
 
     bounds: Tensor
@@ -65,6 +67,7 @@ class PairContext:
     generator: torch.Generator
     num_restarts: int = 8
     raw_samples: int = 256
+    prior_agrees: Callable[[], bool] = lambda: False
 
     def eubo_pair(self, model: Model) -> Tensor:
         r"""Both rides by EUBO (``q = 2``) under ``model``: ``2 x d``."""
@@ -280,6 +283,30 @@ class KeepHedgePair(HedgePair):
         return context.incumbent_pair(context.model())
 
 
+@dataclass
+class AgreementKeepPair(HedgePair):
+    r""":class:`HedgePair`'s pairs while the passenger's answers speak against the virtual
+    DM, the incumbent against EUBO's challenger (as in :class:`KeepPair`) while they
+    agree with it (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`): where the prior
+    holds, the recommended ride meets every ride that may beat it; where it fails, both
+    rides explore, every second pair by the answers model from ``hedge_from`` answers.
+
+    Args:
+        hedge_from: The number of answers from which on the answers model chooses every
+            second exploring pair.
+    """
+
+    name: ClassVar[str] = "eubo_keep_agree"
+
+    def uses_answers_model(self, context: PairContext) -> bool:
+        return super().uses_answers_model(context) and not context.prior_agrees()
+
+    def later_pair(self, context: PairContext) -> Tensor:
+        if context.has_prior and context.prior_agrees():
+            return context.incumbent_pair(context.model())
+        return super().later_pair(context)
+
+
 #: ``PBOSettings.acquisition`` -> its policy class.
 PAIR_POLICIES: dict[str, type[PairPolicy]] = {
     policy.name: policy
@@ -292,6 +319,7 @@ PAIR_POLICIES: dict[str, type[PairPolicy]] = {
         HedgePair,
         KeepPair,
         KeepHedgePair,
+        AgreementKeepPair,
     )
 }
 

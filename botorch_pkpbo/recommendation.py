@@ -45,6 +45,8 @@ class RecommendationContext:
         seeded: A context manager that seeds the rule's optimization.
         num_restarts: ``optimize_acqf`` restarts.
         raw_samples: ``optimize_acqf`` raw samples.
+        prior_agrees: Whether the passenger's answers agree with the virtual DM
+            (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`; ``False`` without a prior).
     """
 
     rides: Tensor
@@ -57,6 +59,7 @@ class RecommendationContext:
     seeded: Callable[[], AbstractContextManager[None]]
     num_restarts: int = 8
     raw_samples: int = 256
+    prior_agrees: Callable[[], bool] = lambda: False
 
 
 def box_maximizer(context: RecommendationContext) -> tuple[Array, float]:
@@ -162,6 +165,13 @@ def hysteresis(context: RecommendationContext) -> tuple[Array, float]:
     return rides[current].numpy().copy(), float(mean[current])
 
 
+def agreement(context: RecommendationContext) -> tuple[Array, float]:
+    r"""The latest winner while the passenger's answers agree with the virtual DM (the
+    ride :class:`~botorch_pkpbo.policies.AgreementKeepPair` keeps), the box maximizer
+    once they speak against it (where both rides explore)."""
+    return latest_winner(context) if context.prior_agrees() else box_maximizer(context)
+
+
 #: ``PBOSettings.recommendation`` -> its rule.
 RECOMMENDATION_RULES: dict[str, Callable[[RecommendationContext], tuple[Array, float]]] = {
     "box": box_maximizer,
@@ -170,4 +180,5 @@ RECOMMENDATION_RULES: dict[str, Callable[[RecommendationContext], tuple[Array, f
     "average": best_asked_by_average,
     "latest_winner": latest_winner,
     "hysteresis": hysteresis,
+    "agreement": agreement,
 }

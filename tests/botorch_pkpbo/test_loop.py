@@ -498,3 +498,37 @@ def test_keep_hedge_holds_the_recommended_ride_except_in_the_answers_pairs():
         if not hedged:
             np.testing.assert_array_equal(pair[0], recommended)
         loop.tell(answer(pair))
+
+
+def agree_loop(prior):
+    return PBOLoop(PBOSettings.for_method("pk_pbo_agree", BOUNDS, num_restarts=2, raw_samples=32), prior)
+
+
+def test_agreement_keeps_the_recommended_ride_while_a_right_prior_agrees():
+    loop = agree_loop(quadratic_prior())
+    for _ in range(6):
+        assert loop.prior_agrees()
+        recommended = loop.best()[0]
+        pair = loop.ask()
+        np.testing.assert_array_equal(pair[0], recommended)
+        loop.tell(answer(pair))
+        winner = loop.X[loop.C[-1, 0]].numpy()
+        np.testing.assert_array_equal(loop.best()[0], winner)
+        np.testing.assert_array_equal(loop.best()[0], loop.recommend("latest_winner")[0])
+
+
+def test_agreement_explores_and_recommends_by_the_box_once_a_reversed_prior_disagrees():
+    loop = agree_loop(quadratic_prior(sign=-1.0))
+    for _ in range(8):
+        loop.tell(answer(loop.ask()))
+    assert not loop.prior_agrees()
+    np.testing.assert_array_equal(loop.best()[0], loop.recommend("box")[0])
+    recommended, pair = loop.best()[0], loop.ask()
+    assert not any(np.array_equal(ride, recommended) for ride in pair)  # EUBO's two rides, not the incumbent's
+
+
+def test_a_loop_without_prior_never_agrees():
+    loop = PBOLoop(settings())
+    assert not loop.prior_agrees()
+    loop.tell(answer(loop.ask()))
+    assert not loop.prior_agrees()

@@ -10,6 +10,7 @@ from botorch_pkpbo.acquisition import prior_guided_exponent, refine_half_width, 
 from botorch_pkpbo.names import ACQUISITIONS, Acquisition
 from botorch_pkpbo.policies import (
     PAIR_POLICIES,
+    AgreementKeepPair,
     AnswersChallenger,
     EUBOPair,
     HedgePair,
@@ -158,3 +159,34 @@ def test_keep_hedge_holds_the_incumbent_except_in_the_hedged_pairs(calls):
     assert all(torch.equal(pairs[n][0], INCUMBENT) for n in (0, 1, 2, 4, 6))
     assert not policy.uses_answers_model(context(3, has_prior=False))
     assert pair_policy(PBOSettings(bounds=BOUNDS, acquisition="eubo_keep_hedge", hedge_from=7)) == KeepHedgePair(7)
+
+
+def agreeing_context(n_comparisons, agrees):
+    made = context(n_comparisons)
+    made.prior_agrees = lambda: agrees
+    return made
+
+
+def test_agreement_keep_holds_the_incumbent_while_the_answers_agree_with_the_dm(calls):
+    policy = AgreementKeepPair(hedge_from=3)
+    for n in range(6):
+        pair = policy.next_pair(agreeing_context(n, True))
+        assert torch.equal(pair[0], INCUMBENT)
+        assert not policy.uses_answers_model(agreeing_context(n, True))
+    assert [(kind, model) for kind, model, _ in calls] == [("incumbent", SELECTED)] * 6
+
+
+def test_agreement_keep_explores_as_hedge_pair_once_the_answers_disagree(calls):
+    policy, hedge = AgreementKeepPair(hedge_from=3), HedgePair(hedge_from=3)
+    for n in range(1, 7):
+        policy.next_pair(agreeing_context(n, False))
+        assert policy.uses_answers_model(agreeing_context(n, False)) == hedge.uses_answers_model(context(n))
+    assert [(kind, model) for kind, model, _ in calls] == [
+        ("eubo", SELECTED),
+        ("eubo", SELECTED),
+        ("eubo", ANSWERS),
+        ("eubo", SELECTED),
+        ("eubo", ANSWERS),
+        ("eubo", SELECTED),
+    ]
+    assert pair_policy(PBOSettings(bounds=BOUNDS, acquisition="eubo_keep_agree", hedge_from=7)) == AgreementKeepPair(7)
