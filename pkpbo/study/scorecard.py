@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import shlex
 import sys
 import time
@@ -129,13 +130,24 @@ def check_passenger(folder: Path, fingerprint: dict[str, object]) -> None:
         path.write_text(json.dumps(fingerprint, indent=2) + "\n")
         return
     stored = json.loads(path.read_text())
-    differs = sorted(k for k in set(stored) | set(fingerprint) if stored.get(k) != fingerprint.get(k))
+    differs = sorted(k for k in set(stored) | set(fingerprint) if not _same_field(stored.get(k), fingerprint.get(k)))
     if differs:
         detail = "; ".join(f"{k}: runs {stored.get(k)!r}, this cache {fingerprint.get(k)!r}" for k in differs)
         raise SystemExit(
             f"the runs in {folder} met another passenger than this cache's ({detail}); their regrets would not "
             "be comparable. Run with the cache those runs were made with, or move the runs away."
         )
+
+
+#: The relative tolerance of a fingerprint's searched best utility: two searches of
+#: one passenger on one machine ended 4e-16 apart, where another machine's was 5 off.
+BEST_UTILITY_RTOL = 1e-9
+
+
+def _same_field(stored: object, current: object) -> bool:
+    if isinstance(stored, float) and isinstance(current, float):
+        return math.isclose(stored, current, rel_tol=BEST_UTILITY_RTOL)
+    return stored == current
 
 
 def run_job(config: StudyConfig, method: str, trial: int, path: Path, cache: Path) -> Path:

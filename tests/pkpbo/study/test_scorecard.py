@@ -143,6 +143,18 @@ def test_check_passenger_writes_the_first_fingerprint_then_refuses_another(tmp_p
     assert json.loads((folder / scorecard.PASSENGER_FILE).read_text()) == first  # nothing overwritten
 
 
+def test_check_passenger_accepts_a_search_that_ends_in_the_last_bits_only(tmp_path):
+    folder = tmp_path / "runs" / "misleading-racing-noisy"
+
+    def passenger(best_utility):
+        return passenger_fingerprint(_setup_with([-3.0, -2.0], best_utility=best_utility))
+
+    scorecard.check_passenger(folder, passenger(-298.6227943781714))
+    scorecard.check_passenger(folder, passenger(-298.62279437817097))  # the same search, other last bits
+    with pytest.raises(SystemExit, match="best_utility"):
+        scorecard.check_passenger(folder, passenger(-298.6225))
+
+
 def test_every_method_the_scorecard_reads_has_a_colour_and_a_summary_line():
     from botorch_pkpbo.methods import METHOD_SUMMARIES
     from pkpbo.study.options import KNOWN_METHODS, SCORECARD_METHODS
