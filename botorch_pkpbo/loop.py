@@ -328,7 +328,8 @@ class PBOLoop:
         belief at temperature 1); ``False`` without a prior, ``True`` before any comparison."""
         if self.prior is None:
             return False
-        return len(self.C) == 0 or prior_agrees(self.theta_prior().log_prob, self.X, self.C)
+        lapse = self.settings.agreement_lapse
+        return len(self.C) == 0 or prior_agrees(self.theta_prior().log_prob, self.X, self.C, lapse=lapse)
 
     def _prior_informed_model(self) -> PairwiseGP:
         self.model()

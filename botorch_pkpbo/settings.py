@@ -68,7 +68,10 @@ class PBOSettings:
             ``"incumbent_first"`` until ``keep_from`` answers, then every pair is the
             incumbent against EUBO's challenger; ``"eubo_keep_hedge"``: like
             ``"eubo_hedge"``, but every pair that is not hedged is the incumbent against
-            EUBO's challenger. The
+            EUBO's challenger; ``"eubo_keep_agree"``: like ``"eubo_incumbent"`` while the
+            answers agree with the virtual DM
+            (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`), like ``"eubo_hedge"``
+            once they do not. The
             incumbent is the recommendation (:meth:`~botorch_pkpbo.loop.PBOLoop.best`),
             and before any answer the virtual DM's best grid point, so the first
             ride already uses what the prior knows.
@@ -101,7 +104,7 @@ class PBOSettings:
             construction. ``0``: off.
         refine_from: With ``"eubo_refine"``, the number of answers from which on every
             second pair is a refinement pair (before it, EUBO's pairs explore).
-        hedge_from: With ``"eubo_hedge"`` or ``"eubo_keep_hedge"``, the number of
+        hedge_from: With ``"eubo_hedge"``, ``"eubo_keep_hedge"`` or ``"eubo_keep_agree"``, the number of
             answers from which on every second pair comes from the answers model
             (before it, every pair is the model's own, as with ``"incumbent_first"``).
         keep_from: With ``"eubo_keep"``, the number of answers from which on every pair
@@ -114,6 +117,10 @@ class PBOSettings:
             model of the passenger's comparisons alone
             (:meth:`~botorch_pkpbo.loop.PBOLoop.answers_model`), so the prior chooses
             rides to ask but never outvotes what the passenger said.
+        agreement_lapse: With ``"eubo_keep_agree"`` or ``recommendation="agreement"``,
+            the share ``epsilon`` of answers that may go against the virtual DM whatever
+            it says (:func:`~botorch_pkpbo.prior_agreement.agreement_log_ratios`), so
+            a noisy passenger's wrong answers cannot outvote a prior that holds.
         link: The link of every comparison's likelihood: ``"probit"`` (the paper's,
             :class:`~botorch_pkpbo.likelihoods.SplitProbitLikelihood`) or ``"logit"``
             (Bradley-Terry, :class:`~botorch_pkpbo.likelihoods.SplitLogitLikelihood`;
@@ -140,6 +147,7 @@ class PBOSettings:
     hedge_from: int = 1
     keep_from: int = 5
     link: Link = "probit"
+    agreement_lapse: float = 0.0
 
     def __post_init__(self) -> None:
         bounds = np.asarray(self.bounds, dtype=np.float64)
@@ -158,6 +166,8 @@ class PBOSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise SettingsError(f"{name} must be a positive integer, got {value!r}.")
+        if not (isinstance(self.agreement_lapse, (int, float)) and 0.0 <= self.agreement_lapse < 1.0):
+            raise SettingsError(f"agreement_lapse must be in [0, 1), got {self.agreement_lapse!r}.")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SettingsError(f"seed must be a non-negative integer, got {self.seed!r}.")
         if self.acquisition not in ACQUISITIONS:

@@ -53,6 +53,8 @@ def answer(pair):
         ({"link": "cauchit"}, "link"),
         ({"hedge_from": 0}, "hedge_from"),
         ({"keep_from": 0}, "keep_from"),
+        ({"agreement_lapse": 1.0}, "agreement_lapse"),
+        ({"agreement_lapse": float("nan")}, "agreement_lapse"),
     ],
 )
 def test_settings_reject_bad_values(bad, match):
@@ -525,6 +527,23 @@ def test_agreement_explores_and_recommends_by_the_box_once_a_reversed_prior_disa
     np.testing.assert_array_equal(loop.best()[0], loop.recommend("box")[0])
     recommended, pair = loop.best()[0], loop.ask()
     assert not any(np.array_equal(ride, recommended) for ride in pair)  # EUBO's two rides, not the incumbent's
+
+
+def test_a_lapse_lets_a_right_prior_hold_through_a_wrong_answer():
+    def with_wrong_answers(lapse):
+        loop = PBOLoop(
+            PBOSettings.for_method("pk_pbo_agree", BOUNDS, num_restarts=2, raw_samples=32, agreement_lapse=lapse),
+            quadratic_prior(),
+        )
+        for n in range(6):
+            pair = loop.ask()
+            right = answer(pair)
+            loop.tell(right if n % 3 else ("b" if right == "a" else "a"))  # every third answer wrong
+        return loop
+
+    strict, lapsed = with_wrong_answers(0.0), with_wrong_answers(0.2)
+    assert not strict.prior_agrees()
+    assert lapsed.prior_agrees()
 
 
 def test_a_loop_without_prior_never_agrees():

@@ -133,3 +133,14 @@ def test_hysteresis_moves_only_on_evidence(wins):
     if wins == 4:
         assert not np.array_equal(theta, X[0].numpy())  # repeated wins moved it off the first ride
     np.testing.assert_array_equal(latest_winner(context_of(X, C, model))[0], X[3].numpy())
+
+
+@pytest.mark.parametrize("agrees, rule", [(True, "latest_winner"), (False, "box")])
+def test_the_agreement_rule_keeps_the_latest_winner_only_while_the_answers_agree(agrees, rule):
+    loop = answered_loop()
+    context = loop._recommendation_context()
+    context.prior_agrees = lambda: agrees
+    expected = loop.recommend(rule)
+    theta, value = RECOMMENDATION_RULES["agreement"](context)
+    np.testing.assert_array_equal(theta, expected[0])
+    assert value == pytest.approx(expected[1])
