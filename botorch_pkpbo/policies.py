@@ -302,7 +302,7 @@ class AgreementKeepPair(HedgePair):
         return super().uses_answers_model(context) and not context.prior_agrees()
 
     def later_pair(self, context: PairContext) -> Tensor:
-        if context.has_prior and context.prior_agrees():
+        if context.prior_agrees():  # never without a prior
             return context.incumbent_pair(context.model())
         return super().later_pair(context)
 
