@@ -103,13 +103,15 @@ class ModelBuilder:
             )
         return self._utility_prior_template
 
-    def select(self, X: torch.Tensor, C: torch.Tensor, beta: float) -> FittedModels:
-        r"""The fitted model the settings call for, with evidence selection if asked.
+    def select(self, X: torch.Tensor, C: torch.Tensor, beta: float, prior_agrees: bool = True) -> FittedModels:
+        r"""The fitted model the settings call for, with evidence or agreement selection if asked.
 
         Args:
             X: ``n x d`` rides the passenger judged.
             C: ``m x 2`` comparisons (winner first) into ``X``.
             beta: The simulated comparisons' ``beta`` for ``m`` comparisons.
+            prior_agrees: Whether the answers agree with the virtual DM (read only by
+                ``model_selection="agreement"``).
 
         Returns:
             The selected model, its name and the answers model if it was fitted.
@@ -124,6 +126,9 @@ class ModelBuilder:
         if self.settings.model_selection == "average":
             return self.beta_average(X, C, model)
         plain = self.answers_model(X, C)
+        if self.settings.model_selection == "agreement":
+            selected, name = (model, "prior") if prior_agrees else (plain, "plain")
+            return FittedModels(selected, name, plain, prior_model=model)
         gain = self.log_evidence_gain(model, plain)
         logger.info("log p(D | prior) - log p(D) = %.3f after %d comparisons", gain, len(C))
         selected, name = (plain, "plain") if gain < 0 else (model, "prior")

@@ -108,7 +108,7 @@ class PBOLoop:
         self.pending: tuple[Array, Array] | None = None
         self.n_answers = 0
         self._ties: list[tuple[Array, Array]] = []  # pairs answered "none"
-        #: Which model the last fit used: ``"prior"`` or ``"plain"`` (evidence selection).
+        #: Which model the last fit used: ``"prior"`` or ``"plain"`` (evidence or agreement selection).
         self.selected_model: str | None = None
         self._speculated: dict[bytes, tuple[Array, Array]] = {}  # state_key -> next pair
         self._invalidate()
@@ -304,7 +304,7 @@ class PBOLoop:
             if self.prior is None and len(self.C) == 0:
                 raise LoopError("standard PBO has no model before the first answer.")
             with isolated_rng(self._step_seed(_FIT)):
-                fitted = self._builder.select(self.X, self.C, self.beta)
+                fitted = self._builder.select(self.X, self.C, self.beta, self._agreement_for_selection())
             self._model, self.selected_model = fitted.model, fitted.name
             self._prior_model, self._log_evidence_gain = fitted.prior_model, fitted.log_evidence_gain
             if fitted.answers_model is not None:
@@ -330,6 +330,10 @@ class PBOLoop:
             return False
         lapse = self.settings.agreement_lapse
         return len(self.C) == 0 or prior_agrees(self.theta_prior().log_prob, self.X, self.C, lapse=lapse)
+
+    def _agreement_for_selection(self) -> bool:
+        r"""The check ``model_selection="agreement"`` selects by (not computed for another selection)."""
+        return self.settings.model_selection != "agreement" or self.prior_agrees()
 
     def _prior_informed_model(self) -> PairwiseGP:
         self.model()

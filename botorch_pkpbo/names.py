@@ -38,7 +38,7 @@ Acquisition = Literal[
 ACQUISITIONS: tuple[str, ...] = get_args(Acquisition)
 
 #: Whether the prior-informed model is checked against the plain one after each answer.
-ModelSelection = Literal["none", "evidence", "average"]
+ModelSelection = Literal["none", "evidence", "average", "agreement"]
 MODEL_SELECTIONS: tuple[str, ...] = get_args(ModelSelection)
 
 #: How the recommended ``theta`` is chosen (``PBOSettings.recommendation``).

@@ -92,6 +92,9 @@ class PBOSettings:
             ``log p(D)``; ``"average"``: the Bayesian model average over the
             simulated comparisons' ``beta`` (:mod:`botorch_pkpbo.model_average`), each
             ``beta`` and "no prior" weighted by the passenger's answers;
+            ``"agreement"``: the prior-informed model while the passenger's answers
+            agree with the virtual DM (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`,
+            with ``agreement_lapse``), the plain model once they speak against it;
             ``"none"``: always the prior-informed model.
         outputscale_prior: The kernel's outputscale prior, a key of
             :data:`~botorch_pkpbo.kernels.OUTPUTSCALE_PRIORS` (``"moderate"``, the
@@ -117,7 +120,8 @@ class PBOSettings:
             model of the passenger's comparisons alone
             (:meth:`~botorch_pkpbo.loop.PBOLoop.answers_model`), so the prior chooses
             rides to ask but never outvotes what the passenger said.
-        agreement_lapse: With ``"eubo_keep_agree"`` or ``recommendation="agreement"``,
+        agreement_lapse: With ``"eubo_keep_agree"``, ``recommendation="agreement"`` or
+            ``model_selection="agreement"``,
             the share ``epsilon`` of answers that may go against the virtual DM whatever
             it says (:func:`~botorch_pkpbo.prior_agreement.agreement_log_ratios`), so
             a noisy passenger's wrong answers cannot outvote a prior that holds.

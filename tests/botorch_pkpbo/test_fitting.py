@@ -89,3 +89,26 @@ def test_the_prior_mean_alone_needs_no_answer():
 def test_prior_steps_need_prior_data():
     with pytest.raises(ValueError, match="needs prior data"):
         ModelBuilder(settings(), None).utility_prior_template()
+
+
+def test_agreement_selection_takes_the_model_the_check_names():
+    X, C = answers(4)
+    builder = ModelBuilder(settings(model_selection="agreement"), prior())
+    agreeing = builder.select(X, C, beta=10.0, prior_agrees=True)
+    assert agreeing.name == "prior" and agreeing.model is agreeing.prior_model
+    assert agreeing.answers_model is not None and not bool(agreeing.answers_model.simulated.any())
+    disagreeing = builder.select(X, C, beta=10.0, prior_agrees=False)
+    assert disagreeing.name == "plain" and disagreeing.model is disagreeing.answers_model
+    assert isinstance(disagreeing.prior_model, PriorInformedPairwiseGP)
+
+
+def test_other_selections_ignore_the_agreement():
+    X, C = answers(4)
+    for selection in ("none", "evidence"):
+        builder = ModelBuilder(settings(model_selection=selection), prior())
+        torch.manual_seed(0)
+        agreeing = builder.select(X, C, beta=10.0, prior_agrees=True)
+        torch.manual_seed(0)
+        disagreeing = builder.select(X, C, beta=10.0, prior_agrees=False)
+        assert agreeing.name == disagreeing.name
+        torch.testing.assert_close(agreeing.model.utility, disagreeing.model.utility)

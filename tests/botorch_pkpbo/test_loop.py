@@ -546,6 +546,22 @@ def test_a_lapse_lets_a_right_prior_hold_through_a_wrong_answer():
     assert lapsed.prior_agrees()
 
 
+def test_agreement_selection_drops_a_reversed_prior_for_the_answers_model():
+    settings_ = PBOSettings.for_method("pk_pbo_agree_drop", BOUNDS, num_restarts=2, raw_samples=32)
+    right, reversed_ = PBOLoop(settings_, quadratic_prior()), PBOLoop(settings_, quadratic_prior(sign=-1.0))
+    for loop in (right, reversed_):
+        for _ in range(8):
+            loop.tell(answer(loop.ask()))
+    assert right.prior_agrees() and right.selected_model == "prior"
+    assert right.model() is not right.answers_model()
+    assert not reversed_.prior_agrees() and reversed_.selected_model == "plain"
+    assert reversed_.model() is reversed_.answers_model()
+    np.testing.assert_array_equal(reversed_.best()[0], reversed_.recommend("box")[0])
+    recommended, pair = reversed_.best()[0], reversed_.ask()
+    assert reversed_.diagnostics()["selected_model"] == "plain"
+    assert not any(np.array_equal(ride, recommended) for ride in pair)  # EUBO's two rides under the answers
+
+
 def test_a_loop_without_prior_never_agrees():
     loop = PBOLoop(settings())
     assert not loop.prior_agrees()
