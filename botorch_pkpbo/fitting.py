@@ -126,9 +126,8 @@ class ModelBuilder:
         if self.settings.model_selection == "average":
             return self.beta_average(X, C, model)
         plain = self.answers_model(X, C)
-        if self.settings.model_selection == "agreement":
-            selected, name = (model, "prior") if prior_agrees else (plain, "plain")
-            return FittedModels(selected, name, plain, prior_model=model)
+        if self.settings.model_selection == "agreement" and not prior_agrees:
+            return FittedModels(plain, "plain", plain, prior_model=model)
         gain = self.log_evidence_gain(model, plain)
         logger.info("log p(D | prior) - log p(D) = %.3f after %d comparisons", gain, len(C))
         selected, name = (plain, "plain") if gain < 0 else (model, "prior")

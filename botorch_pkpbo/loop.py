@@ -332,7 +332,7 @@ class PBOLoop:
         return len(self.C) == 0 or prior_agrees(self.theta_prior().log_prob, self.X, self.C, lapse=lapse)
 
     def _agreement_for_selection(self) -> bool:
-        r"""The check ``model_selection="agreement"`` selects by (not computed for another selection)."""
+        r"""The check ``model_selection="agreement"`` gates the evidence selection by (not computed otherwise)."""
         return self.settings.model_selection != "agreement" or self.prior_agrees()
 
     def _prior_informed_model(self) -> PairwiseGP:

@@ -92,9 +92,9 @@ class PBOSettings:
             ``log p(D)``; ``"average"``: the Bayesian model average over the
             simulated comparisons' ``beta`` (:mod:`botorch_pkpbo.model_average`), each
             ``beta`` and "no prior" weighted by the passenger's answers;
-            ``"agreement"``: the prior-informed model while the passenger's answers
-            agree with the virtual DM (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`,
-            with ``agreement_lapse``), the plain model once they speak against it;
+            ``"agreement"``: ``"evidence"`` while the passenger's answers agree with
+            the virtual DM (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`, with
+            ``agreement_lapse``), the plain model once they speak against it;
             ``"none"``: always the prior-informed model.
         outputscale_prior: The kernel's outputscale prior, a key of
             :data:`~botorch_pkpbo.kernels.OUTPUTSCALE_PRIORS` (``"moderate"``, the

@@ -91,13 +91,17 @@ def test_prior_steps_need_prior_data():
         ModelBuilder(settings(), None).utility_prior_template()
 
 
-def test_agreement_selection_takes_the_model_the_check_names():
-    X, C = answers(4)
-    builder = ModelBuilder(settings(model_selection="agreement"), prior())
-    agreeing = builder.select(X, C, beta=10.0, prior_agrees=True)
-    assert agreeing.name == "prior" and agreeing.model is agreeing.prior_model
-    assert agreeing.answers_model is not None and not bool(agreeing.answers_model.simulated.any())
-    disagreeing = builder.select(X, C, beta=10.0, prior_agrees=False)
+def test_agreement_selection_is_the_evidence_selection_until_the_answers_disagree():
+    X, C = answers(8)
+    evidence, agreement = (ModelBuilder(settings(model_selection=s), prior()) for s in ("evidence", "agreement"))
+    torch.manual_seed(0)
+    by_evidence = evidence.select(X, C, beta=1.5)
+    assert by_evidence.name == "prior"  # a prior that agrees with the answers: the evidence keeps it
+    torch.manual_seed(0)
+    agreeing = agreement.select(X, C, beta=1.5, prior_agrees=True)
+    assert agreeing.name == "prior" and agreeing.log_evidence_gain == pytest.approx(by_evidence.log_evidence_gain)
+    torch.testing.assert_close(agreeing.model.utility, by_evidence.model.utility)
+    disagreeing = agreement.select(X, C, beta=1.5, prior_agrees=False)
     assert disagreeing.name == "plain" and disagreeing.model is disagreeing.answers_model
     assert isinstance(disagreeing.prior_model, PriorInformedPairwiseGP)
 
