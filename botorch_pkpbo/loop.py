@@ -119,6 +119,7 @@ class PBOLoop:
         self._answers_model: PairwiseGP | None = None
         self._prior_model: PairwiseGP | None = None
         self._log_evidence_gain: float | None = None
+        self._agrees: bool | None = None
         self._recommended: dict[str, tuple[Array, float]] = {}  # rule -> (theta, value)
 
     def _step_seed(self, offset: int) -> int:
@@ -325,11 +326,13 @@ class PBOLoop:
     def prior_agrees(self) -> bool:
         r"""Whether the passenger's answers so far agree with the virtual DM
         (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`; ``g`` is the log of piBO's
-        belief at temperature 1); ``False`` without a prior, ``True`` before any comparison."""
+        belief at temperature 1); ``False`` without a prior, ``True`` before any comparison (cached)."""
         if self.prior is None:
             return False
-        lapse = self.settings.agreement_lapse
-        return len(self.C) == 0 or prior_agrees(self.theta_prior().log_prob, self.X, self.C, lapse=lapse)
+        if self._agrees is None:
+            lapse = self.settings.agreement_lapse
+            self._agrees = len(self.C) == 0 or prior_agrees(self.theta_prior().log_prob, self.X, self.C, lapse=lapse)
+        return self._agrees
 
     def _agreement_for_selection(self) -> bool:
         r"""The check ``model_selection="agreement"`` gates the evidence selection by (not computed otherwise)."""
