@@ -420,6 +420,7 @@ class PBOLoop:
             num_restarts=self.settings.num_restarts,
             raw_samples=self.settings.raw_samples,
             prior_agrees=self.prior_agrees,
+            recommend=self.recommend,
         )
 
     def diagnostics(self) -> dict[str, float | str | None]:

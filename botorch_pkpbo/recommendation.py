@@ -47,6 +47,9 @@ class RecommendationContext:
         raw_samples: ``optimize_acqf`` raw samples.
         prior_agrees: Whether the passenger's answers agree with the virtual DM
             (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`; ``False`` without a prior).
+        recommend: Another rule's result by name, for a rule that hands over to one
+            (a loop passes its cached :meth:`~botorch_pkpbo.loop.PBOLoop.recommend`, so
+            logging both optimizes once); ``None`` calls the rule on this context.
     """
 
     rides: Tensor
@@ -60,6 +63,11 @@ class RecommendationContext:
     num_restarts: int = 8
     raw_samples: int = 256
     prior_agrees: Callable[[], bool] = lambda: False
+    recommend: Callable[[str], tuple[Array, float]] | None = None
+
+    def by_rule(self, rule: str) -> tuple[Array, float]:
+        r"""The result of the rule named ``rule`` (a key of :data:`RECOMMENDATION_RULES`)."""
+        return RECOMMENDATION_RULES[rule](self) if self.recommend is None else self.recommend(rule)
 
 
 def box_maximizer(context: RecommendationContext) -> tuple[Array, float]:
@@ -169,7 +177,7 @@ def agreement(context: RecommendationContext) -> tuple[Array, float]:
     r"""The latest winner while the passenger's answers agree with the virtual DM (the
     ride :class:`~botorch_pkpbo.policies.AgreementKeepPair` keeps), the box maximizer
     once they speak against it (where both rides explore)."""
-    return latest_winner(context) if context.prior_agrees() else box_maximizer(context)
+    return context.by_rule("latest_winner" if context.prior_agrees() else "box")
 
 
 #: ``PBOSettings.recommendation`` -> its rule.

@@ -141,6 +141,21 @@ def test_the_agreement_rule_keeps_the_latest_winner_only_while_the_answers_agree
     context = loop._recommendation_context()
     context.prior_agrees = lambda: agrees
     expected = loop.recommend(rule)
-    theta, value = RECOMMENDATION_RULES["agreement"](context)
-    np.testing.assert_array_equal(theta, expected[0])
-    assert value == pytest.approx(expected[1])
+    for recommend in (loop.recommend, None):  # the loop's cache, or the rule called on the context
+        context.recommend = recommend
+        theta, value = RECOMMENDATION_RULES["agreement"](context)
+        np.testing.assert_array_equal(theta, expected[0])
+        assert value == pytest.approx(expected[1])
+
+
+def test_a_loop_logging_box_and_agreement_optimizes_the_box_once(monkeypatch):
+    import botorch_pkpbo.recommendation as recommendation
+
+    loop = answered_loop(answers=3, model_selection="agreement", recommendation="agreement")
+    loop.prior_agrees = lambda: False
+    calls = []
+    original = recommendation.optimize_acqf
+    monkeypatch.setattr(recommendation, "optimize_acqf", lambda *a, **k: calls.append(1) or original(*a, **k))
+    box, agreement = loop.recommend("box"), loop.recommend("agreement")
+    assert len(calls) == 1
+    np.testing.assert_array_equal(box[0], agreement[0])
