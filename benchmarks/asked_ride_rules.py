@@ -36,29 +36,34 @@ BUDGETS = (5, 10, 20, 30)
 LAPSE = 0.2
 
 
-def asked_comparisons(run: pd.DataFrame, answers: int) -> tuple[np.ndarray, np.ndarray]:
-    r"""The distinct rides asked in the first ``answers`` pairs and their decided comparisons.
+def asked_comparisons(run: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    r"""The distinct rides a run asked and its decided comparisons, with the answer each came at.
 
     Returns:
-        ``k`` utilities (in the order first asked) and ``m x 2`` (winner, loser) indices; ties are left out.
+        ``k`` utilities and ``k`` first-asked answers of the rides (in the order first
+        asked, so the rides of the first ``n`` answers are a prefix), ``m x 2`` (winner,
+        loser) indices and ``m`` answers of the comparisons; ties are left out.
     """
     thetas = [c for c in run.columns if c.startswith("theta_")]
-    queries = run[(run.kind == "query") & (run.iteration <= answers)]
     index: dict[tuple[float, ...], int] = {}
     utilities: list[float] = []
+    first_asked: list[int] = []
     pairs: list[tuple[int, int]] = []
-    for _, pair in queries.groupby("iteration"):
+    answered: list[int] = []
+    for iteration, pair in run[run.kind == "query"].groupby("iteration"):
         sides = []
         for _, ride in pair.iterrows():
             key = tuple(np.round(ride[thetas].to_numpy(float), 9))
             if key not in index:
                 index[key] = len(index)
                 utilities.append(float(ride.utility))
+                first_asked.append(int(iteration))
             sides.append((index[key], bool(ride.won)))
         if len(sides) == 2 and sides[0][1] != sides[1][1]:
             winner, loser = sides if sides[0][1] else sides[::-1]
             pairs.append((winner[0], loser[0]))
-    return np.array(utilities), np.array(pairs, dtype=int).reshape(-1, 2)
+            answered.append(int(iteration))
+    return np.array(utilities), np.array(first_asked), np.array(pairs, dtype=int).reshape(-1, 2), np.array(answered)
 
 
 def copeland(k: int, comparisons: np.ndarray) -> int:
@@ -82,12 +87,14 @@ def bradley_terry(k: int, comparisons: np.ndarray, lapse: float = 0.0, ridge: fl
 
 def rule_regrets(run: pd.DataFrame, best_utility: float) -> list[dict]:
     r"""One row per budget: the regret of each counting rule, each logged rule and the simple regret."""
+    all_utilities, first_asked, all_comparisons, answered = asked_comparisons(run)
     rows = []
     for answers in BUDGETS:
-        utilities, comparisons = asked_comparisons(run, answers)
+        comparisons = all_comparisons[answered <= answers]
         if len(comparisons) == 0:
             continue
-        k = len(utilities)
+        k = int((first_asked <= answers).sum())
+        utilities = all_utilities[:k]
         picks = {
             "copeland": copeland(k, comparisons),
             "most_wins": most_wins(k, comparisons),

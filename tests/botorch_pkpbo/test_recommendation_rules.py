@@ -7,7 +7,7 @@ from botorch.fit import fit_gpytorch_mll
 from botorch.models import PairwiseGP
 from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
 
-from botorch_pkpbo import PBOLoop, PBOSettings, PriorData, grid, select_pairs
+from botorch_pkpbo import PBOLoop, PBOSettings, PriorData, grid, recommendation, select_pairs
 from botorch_pkpbo.loop import LoopError
 from botorch_pkpbo.recommendation import (
     HYSTERESIS_PROBABILITY,
@@ -149,8 +149,6 @@ def test_the_agreement_rule_keeps_the_latest_winner_only_while_the_answers_agree
 
 
 def test_a_loop_logging_box_and_agreement_optimizes_the_box_once(monkeypatch):
-    import botorch_pkpbo.recommendation as recommendation
-
     loop = answered_loop(answers=3, model_selection="agreement", recommendation="agreement")
     loop.prior_agrees = lambda: False
     calls = []
