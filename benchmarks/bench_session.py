@@ -30,6 +30,7 @@ from pathlib import Path
 
 import torch
 
+from botorch_pkpbo.methods import DEFAULT_METHOD
 from botorch_pkpbo.session import PreferenceSession
 from botorch_pkpbo.settings import PBOSettings
 from pkpbo.pipeline import PlannerSpec
@@ -106,7 +107,7 @@ def main() -> None:
     torch.set_num_threads(1)
     work = Path(tempfile.mkdtemp())
     path = work / "bench.pkpbo"
-    settings = PBOSettings.for_method("pk_pbo", DEFAULT_THETA_BOUNDS, seed=0)
+    settings = PBOSettings.for_method(DEFAULT_METHOD, DEFAULT_THETA_BOUNDS, seed=0)
     PreferenceSession.create(
         path,
         prior=args.prior,
@@ -139,7 +140,7 @@ def main() -> None:
     out = {
         "prior": None if args.prior is None else args.prior.name,
         "step_m": args.step,
-        "method": "pk_pbo" if args.prior else "standard PBO",
+        "method": DEFAULT_METHOD if args.prior else "standard PBO",
         "ask_median_by_answers": results,
         "cli": startup,
         "repeats": args.repeats,

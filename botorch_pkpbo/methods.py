@@ -26,6 +26,9 @@ _INCUMBENT_FIRST: dict[str, Any] = {
     "recommendation": "box",
 }
 
+#: The method the library, the CLI and the scorecard's goals use when none is named.
+DEFAULT_METHOD = "pk_pbo"
+
 #: Named methods: field values over the settings' defaults.
 METHODS: dict[str, dict[str, Any]] = {
     "pk_pbo": {**_INCUMBENT_FIRST, "acquisition": "eubo_hedge", "hedge_from": 10},

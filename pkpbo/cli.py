@@ -13,7 +13,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from botorch_pkpbo.methods import METHODS  # stdlib only: the heavy imports wait for the command
+from botorch_pkpbo.methods import DEFAULT_METHOD, METHODS  # stdlib only: the heavy imports wait for the command
 from botorch_pkpbo.names import LINKS, PAIR_STRATEGIES, WINNERS
 from pkpbo.defaults import DEFAULT_CACHE, HelpFormatter, MissingExtraError, plain_text, require_extra
 
@@ -350,8 +350,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--method",
         choices=sorted(METHODS),
-        default="pk_pbo",
-        help="prior-informed method (default pk_pbo; pk_pbo_paper is the paper's)",
+        default=DEFAULT_METHOD,
+        help=f"prior-informed method (default {DEFAULT_METHOD}; pk_pbo_paper is the paper's)",
     )
     p.add_argument("--beta", type=float, default=None, help="sigma_sim / sigma (default: the method's, 10)")
     p.add_argument(

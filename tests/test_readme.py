@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from botorch_pkpbo.methods import DEFAULT_METHOD
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -20,3 +22,8 @@ def test_the_readmes_commands_write_only_where_git_ignores():
     for path in sorted(outputs):
         ignored = subprocess.run(["git", "check-ignore", "-q", path], cwd=ROOT).returncode == 0
         assert ignored, f"the README's command writes {path}, which git does not ignore"
+
+
+def test_the_readme_names_the_librarys_default_method():
+    named = re.findall(r"The default method `(\w+)`", (ROOT / "README.md").read_text())
+    assert named == [DEFAULT_METHOD]

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from botorch_pkpbo.methods import METHOD_ALIASES, METHOD_SUMMARIES, METHODS
+from botorch_pkpbo.methods import DEFAULT_METHOD, METHOD_ALIASES, METHOD_SUMMARIES, METHODS
 from pkpbo.defaults import DEFAULT_CACHE, HelpFormatter
 
 #: The scorecard's methods, in the order its tables report them: every named method of
@@ -83,7 +83,9 @@ def scorecard_parser(
         "--cases", default="", help="comma-separated case names to run, e.g. loo-brisk-none (default: all 12)"
     )
     parser.add_argument("--rerun", default="", help="comma-separated methods whose runs are deleted and run again")
-    parser.add_argument("--judge", default="pk_pbo", help="the method the goals table judges (default pk_pbo)")
+    parser.add_argument(
+        "--judge", default=DEFAULT_METHOD, help=f"the method the goals table judges (default {DEFAULT_METHOD})"
+    )
     parser.add_argument("--quick", action="store_true", help="3^5 grid, 10 m steps, fewer restarts (a smoke test)")
     return parser
 

@@ -45,6 +45,7 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
+from botorch_pkpbo.methods import DEFAULT_METHOD
 from botorch_pkpbo.methods import METHODS as PBO_SETTINGS
 from pkpbo.pipeline import grid_bank
 from pkpbo.study import report
@@ -195,7 +196,9 @@ def _rule_medians(runs: pd.DataFrame, iterations: int) -> dict[str, dict[str, ob
     return out
 
 
-def summarize_case(case: Case, config: StudyConfig, folder: Path, cache: Path, judged: str = "pk_pbo") -> dict | None:
+def summarize_case(
+    case: Case, config: StudyConfig, folder: Path, cache: Path, judged: str = DEFAULT_METHOD
+) -> dict | None:
     r"""The case's entry of ``scorecard.json`` from its runs (``None`` without runs)."""
     paths = sorted((folder / "runs" / case.name).glob("*.csv"))
     if not paths:

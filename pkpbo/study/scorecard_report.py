@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from botorch_pkpbo.methods import DEFAULT_METHOD
 from pkpbo.study import report
 from pkpbo.study import scorecard_summary as summary
 
@@ -22,7 +23,7 @@ def track_name(track: str | None) -> str:
     return "handling_course" if track is None else Path(track).name
 
 
-def goals(case: dict, judged: str = "pk_pbo") -> list[tuple[str, bool, str]]:
+def goals(case: dict, judged: str = DEFAULT_METHOD) -> list[tuple[str, bool, str]]:
     r"""The keep-learning issue's goals of ``judged`` in one case (see :func:`scorecard_summary.goals`)."""
     interior = case["study"] == "loo" and case["passenger"] in INTERIOR
     return summary.goals(case, BASELINES, interior, judged)
@@ -31,7 +32,7 @@ def goals(case: dict, judged: str = "pk_pbo") -> list[tuple[str, bool, str]]:
 def markdown(scorecard: dict) -> str:
     r"""``scorecard.md``: medians with 90% intervals, win shares, diagnostics and goals."""
     its = [i for i in REPORTED if i <= scorecard["iterations"]]
-    judged = scorecard.get("judged_method", "pk_pbo")
+    judged = scorecard.get("judged_method", DEFAULT_METHOD)
     commits = scorecard.get("runs_git_commits") or {"all methods": scorecard["git_commit"]}
     runs_by = ", ".join(f"{method} {commit}" for method, commit in commits.items())
     lines = [

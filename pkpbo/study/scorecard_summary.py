@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from botorch_pkpbo.methods import DEFAULT_METHOD
+
 #: Bootstrap resamples of the median's interval, and its seed.
 BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED = 2000, 0
 #: Regret ratios may exceed a goal by this much (rounding of medians).
@@ -104,7 +106,7 @@ def best_baseline(methods: dict, key: str, i: int, baselines: tuple[str, ...]) -
 
 
 def goals(
-    case: dict, baselines: tuple[str, ...], interior: bool, method: str = "pk_pbo"
+    case: dict, baselines: tuple[str, ...], interior: bool, method: str = DEFAULT_METHOD
 ) -> list[tuple[str, bool, str]]:
     r"""The keep-learning issue's goals for one case: ``(goal, met, numbers)``.
 

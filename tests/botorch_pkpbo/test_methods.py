@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from botorch_pkpbo import METHODS, PBOSettings, SettingsError
-from botorch_pkpbo.methods import METHOD_ALIASES, METHOD_SUMMARIES, canonical_method
+from botorch_pkpbo.methods import DEFAULT_METHOD, METHOD_ALIASES, METHOD_SUMMARIES, canonical_method
 
 BOUNDS = np.array([[0.0, 0.0], [1.0, 1.0]])
 
@@ -17,6 +17,11 @@ def test_every_method_builds_and_is_summarized():
 def test_earlier_names_give_the_same_settings(alias, name):
     assert canonical_method(alias) == name and name in METHODS
     assert PBOSettings.for_method(alias, BOUNDS) == PBOSettings.for_method(name, BOUNDS)
+
+
+def test_only_the_default_method_is_summarized_as_the_default():
+    said_default = [name for name, line in METHOD_SUMMARIES.items() if line.startswith("the default")]
+    assert said_default == [DEFAULT_METHOD] and DEFAULT_METHOD in METHODS
 
 
 def test_the_default_hedges_from_answer_ten():

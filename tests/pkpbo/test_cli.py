@@ -5,7 +5,9 @@ import sys
 import pandas as pd
 import pytest
 
+from botorch_pkpbo.methods import DEFAULT_METHOD
 from pkpbo.cli import command_paths, main
+from pkpbo.study.options import SCORECARD_METHODS, scorecard_parser
 from planner import PlannerSettings, Track
 
 
@@ -62,12 +64,17 @@ def test_help_is_plain_text_with_defaults(capsys):
         main(["session", "new", "--help"])
     new = capsys.readouterr().out
     assert "(default: 0)" in new and "(default: 5.0)" in new  # --seed and --step, said by the formatter
-    from pkpbo.study.options import SCORECARD_METHODS, scorecard_parser
-
     card = scorecard_parser().format_help()
     assert "(default: 5)" in card and "(default: 50)" in card  # --trials, --iterations
     for method in SCORECARD_METHODS:  # one line per method
         assert sum(line.split()[:1] == [method] for line in card.splitlines()) == 1
+
+
+def test_the_default_method_is_the_librarys(capsys):
+    with pytest.raises(SystemExit):
+        main(["session", "new", "--help"])
+    assert f"(default {DEFAULT_METHOD};" in capsys.readouterr().out
+    assert scorecard_parser().parse_args([]).judge == DEFAULT_METHOD
 
 
 def test_session_walkthrough(workdir, prior, capsys):
