@@ -1,16 +1,19 @@
 r"""The named methods: :class:`~botorch_pkpbo.settings.PBOSettings` field values by name (stdlib only).
 
-``pk_pbo`` is the library's default (``docs/methods.rst`` says how it was measured);
-``pk_pbo_paper`` is the paper's method [Theiner2025prior]_ unchanged (243 simulated
-comparisons with fixed ``beta = 10``, both rides by EUBO, zero prior mean, a wide
-outputscale prior); ``pibo_pbo`` is standard PBO (BoTorch's ``PairwiseGP``, no
-simulated comparisons) whose challenger is chosen by piBO [Hvarfner2022pibo]_ with the
-virtual DM's belief, against the incumbent. Every method recommends by
-``recommendation="box"`` (the posterior-mean argmax over the box) except
-``pk_pbo_refine*`` (``"asked"``) and ``pk_pbo_average`` (``"average"``: the screening's
-best rule, ``docs/experiment.rst``); standard PBO recommends by ``"box"``, GLISp its
-latest winner. Earlier names stay as :data:`METHOD_ALIASES`, so committed results that
-use them still read.
+``pk_pbo`` is the library's default, :data:`DEFAULT_METHOD` (``docs/methods.rst`` says
+how it was measured); ``pk_pbo_paper`` is the paper's method [Theiner2025prior]_
+unchanged (243 simulated comparisons with fixed ``beta = 10``, both rides by EUBO, zero
+prior mean, a wide outputscale prior); ``pibo_pbo`` is standard PBO (BoTorch's
+``PairwiseGP``, no simulated comparisons) whose challenger is chosen by piBO
+[Hvarfner2022pibo]_ with the virtual DM's belief, against the incumbent. A method
+recommends by ``recommendation="box"`` (the posterior-mean argmax over the box) unless
+its entry names another rule: ``pk_pbo_keep``, ``pk_pbo_keep5`` and ``pk_pbo_keep_hedge``
+the asked ride the answers rank best (``"answers"``), ``pk_pbo_keep_latest`` and
+``pk_pbo_challenge_latest`` the latest winner, ``pk_pbo_agree``, ``pk_pbo_agree_lapse``,
+``pk_pbo_agree_drop`` and ``pk_pbo_agree_drop_lapse`` ``"agreement"``, ``pk_pbo_refine``
+and ``pk_pbo_refine10`` ``"asked"``, ``pk_pbo_average`` ``"average"``; standard PBO
+recommends by ``"box"``, GLISp its latest winner. Earlier names stay as
+:data:`METHOD_ALIASES`, so committed results that use them still read.
 """
 
 from __future__ import annotations

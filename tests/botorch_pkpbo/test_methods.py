@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from botorch_pkpbo import METHODS, PBOSettings, SettingsError
+from botorch_pkpbo import METHODS, PBOSettings, SettingsError, methods
 from botorch_pkpbo.methods import DEFAULT_METHOD, METHOD_ALIASES, METHOD_SUMMARIES, canonical_method
 
 BOUNDS = np.array([[0.0, 0.0], [1.0, 1.0]])
@@ -22,6 +22,12 @@ def test_earlier_names_give_the_same_settings(alias, name):
 def test_only_the_default_method_is_summarized_as_the_default():
     said_default = [name for name, line in METHOD_SUMMARIES.items() if line.startswith("the default")]
     assert said_default == [DEFAULT_METHOD] and DEFAULT_METHOD in METHODS
+
+
+def test_the_module_names_every_method_that_does_not_recommend_by_the_box():
+    for name, values in METHODS.items():
+        if values.get("recommendation", "box") != "box":
+            assert f"``{name}``" in methods.__doc__, name
 
 
 def test_the_default_hedges_from_answer_ten():
