@@ -1,7 +1,8 @@
 r"""The named methods: :class:`~botorch_pkpbo.settings.PBOSettings` field values by name (stdlib only).
 
-``pk_pbo`` is the library's default, :data:`DEFAULT_METHOD` (``docs/methods.rst`` says
-how it was measured); ``pk_pbo_paper`` is the paper's method [Theiner2025prior]_
+``pk_pbo_agree_drop_lapse`` is the library's default, :data:`DEFAULT_METHOD`
+(``docs/methods.rst`` says how it was measured; ``pk_pbo`` was it until round 4);
+``pk_pbo_paper`` is the paper's method [Theiner2025prior]_
 unchanged (243 simulated comparisons with fixed ``beta = 10``, both rides by EUBO, zero
 prior mean, a wide outputscale prior); ``pibo_pbo`` is standard PBO (BoTorch's
 ``PairwiseGP``, no simulated comparisons) whose challenger is chosen by piBO
@@ -30,7 +31,7 @@ _INCUMBENT_FIRST: dict[str, Any] = {
 }
 
 #: The method the library, the CLI and the scorecard's goals use when none is named.
-DEFAULT_METHOD = "pk_pbo"
+DEFAULT_METHOD = "pk_pbo_agree_drop_lapse"
 
 #: Named methods: field values over the settings' defaults.
 METHODS: dict[str, dict[str, Any]] = {
@@ -117,7 +118,7 @@ METHOD_ALIASES: dict[str, str] = {"pk_pbo_r2": "pk_pbo_incumbent_first", "pk_pbo
 
 #: One line per method, for help texts and tables.
 METHOD_SUMMARIES: dict[str, str] = {
-    "pk_pbo": "the default: the DM's best ride first; from answer 10 every 2nd pair by the answers alone",
+    "pk_pbo": "round 3's default: the DM's best ride first; from answer 10 every 2nd pair by the answers alone",
     "pk_pbo_average": "pk_pbo's rides, recommending the asked ride the model average ranks highest",
     "pk_pbo_bma": "pk_pbo's pairs under a model average over beta (3 to 100, and no prior), weighted by the answers",
     "pk_pbo_fade": "pk_pbo with the simulated comparisons' beta growing as 10 (1 + n / 5)",
@@ -130,7 +131,7 @@ METHOD_SUMMARIES: dict[str, str] = {
     "pk_pbo_agree": "pk_pbo_keep_latest's pairs while the answers agree with the DM, else pk_pbo's pairs and rule",
     "pk_pbo_agree_lapse": "pk_pbo_agree, 20% of the answers allowed against the DM (a noisy passenger's)",
     "pk_pbo_agree_drop": "pk_pbo_keep_latest's pairs while the answers agree with the DM, else standard PBO's",
-    "pk_pbo_agree_drop_lapse": "pk_pbo_agree_drop, 20% of the answers allowed against the DM (a noisy passenger's)",
+    "pk_pbo_agree_drop_lapse": "the default: pk_pbo_agree_drop, 20% of the answers allowed against the DM",
     "pk_pbo_incumbent_first": "the DM's best ride against EUBO's challenger first, then EUBO pairs",
     "pk_pbo_refine": "every 2nd pair a challenger near the incumbent; recommends a ride asked",
     "pk_pbo_refine10": "pk_pbo_refine with its refinement pairs from answer 10",

@@ -25,5 +25,5 @@ def test_the_readmes_commands_write_only_where_git_ignores():
 
 
 def test_the_readme_names_the_librarys_default_method():
-    named = re.findall(r"The default method `(\w+)`", (ROOT / "README.md").read_text())
+    named = re.findall(r"The default method\s+`(\w+)`", (ROOT / "README.md").read_text())
     assert named == [DEFAULT_METHOD]

@@ -32,7 +32,7 @@ def goals(case: dict, judged: str = DEFAULT_METHOD) -> list[tuple[str, bool, str
 def markdown(scorecard: dict) -> str:
     r"""``scorecard.md``: medians with 90% intervals, win shares, diagnostics and goals."""
     its = [i for i in REPORTED if i <= scorecard["iterations"]]
-    judged = scorecard.get("judged_method", DEFAULT_METHOD)
+    judged = scorecard.get("judged_method", "pk_pbo")  # written before the key: pk_pbo was judged
     commits = scorecard.get("runs_git_commits") or {"all methods": scorecard["git_commit"]}
     runs_by = ", ".join(f"{method} {commit}" for method, commit in commits.items())
     lines = [

@@ -30,7 +30,7 @@ def test_the_module_names_every_method_that_does_not_recommend_by_the_box():
             assert f"``{name}``" in methods.__doc__, name
 
 
-def test_the_default_hedges_from_answer_ten():
+def test_pk_pbo_hedges_from_answer_ten():
     assert PBOSettings.for_method("pk_pbo", BOUNDS) == PBOSettings(
         bounds=BOUNDS.tolist(), acquisition="eubo_hedge", hedge_from=10
     )

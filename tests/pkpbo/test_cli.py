@@ -90,7 +90,7 @@ def test_session_walkthrough(workdir, prior, capsys):
     assert "simulated passenger" in capsys.readouterr().out
     assert main(["session", "status", str(file)]) == 0
     status = capsys.readouterr().out
-    assert "1 answer(s)" in status and "method pk_pbo" in status and "no pending pair" in status
+    assert "1 answer(s)" in status and f"method {DEFAULT_METHOD}" in status and "no pending pair" in status
     assert "answer 1: a = [" in status and "recommended theta: [" in status
     assert main(["session", "best", str(file)]) == 0
     best = json.loads(capsys.readouterr().out)

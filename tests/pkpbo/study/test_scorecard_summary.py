@@ -42,12 +42,14 @@ def test_goals_compare_with_the_best_baseline_per_budget_and_flag_a_stall():
     case = {
         "methods": {"pk_pbo": method(flat), "glisp": method(learning), "standard_pbo": method([None] + [50.0] * 30)}
     }
-    result = {g: (met, numbers) for g, met, numbers in goals(case, ("standard_pbo", "glisp"), interior=True)}
+    result = {
+        g: (met, numbers) for g, met, numbers in goals(case, ("standard_pbo", "glisp"), interior=True, method="pk_pbo")
+    }
     assert result["simple regret @5 <= 1x best baseline"][0] is True
     assert result["simple regret @10 <= 1x best baseline"] == (False, "10 vs 5 (glisp, 2.00x)")
     assert result["no stall: behind the best baseline @20 => regret @20 < @5"][0] is False
     assert result["headline: @10 <= standard PBO @last"][0] is True
-    extreme = {g: met for g, met, _ in goals(case, ("standard_pbo", "glisp"), interior=False)}
+    extreme = {g: met for g, met, _ in goals(case, ("standard_pbo", "glisp"), interior=False, method="pk_pbo")}
     assert "simple regret @1 <= 1x best baseline" not in extreme
     assert extreme["simple regret @30 <= 1.25x best baseline"] is False
 
@@ -88,5 +90,5 @@ def test_one_passenger_flags_a_ride_with_two_utilities():
         "methods": {"pk_pbo": {"simple_regret_median": [1.0], "recommendation_regret_median": [1.0]}},
         "passenger_consistency": mixed,
     }
-    (goal,) = [g for g in goals(case, ("glisp",), interior=False) if g[0].startswith("one passenger")]
+    (goal,) = [g for g in goals(case, ("glisp",), interior=False, method="pk_pbo") if g[0].startswith("one passenger")]
     assert goal[1] is False and "1 of 3 rides" in goal[2]
