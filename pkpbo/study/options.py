@@ -84,7 +84,9 @@ def scorecard_parser(
     )
     parser.add_argument("--rerun", default="", help="comma-separated methods whose runs are deleted and run again")
     parser.add_argument(
-        "--judge", default=DEFAULT_METHOD, help=f"the method the goals table judges (default {DEFAULT_METHOD})"
+        "--judge",
+        default=None,
+        help=f"the method the goals table judges (default: the folder's scorecard's, else {DEFAULT_METHOD})",
     )
     parser.add_argument("--quick", action="store_true", help="3^5 grid, 10 m steps, fewer restarts (a smoke test)")
     return parser

@@ -283,6 +283,7 @@ def main(
     if stored.exists() and json.loads(stored.read_text()) != asdict(base):
         raise SystemExit(f"{folder} holds a scorecard of another configuration; delete it or choose --output.")
     stored.write_text(json.dumps(asdict(base), indent=2))
+    judged = judged_method(folder, args.judge)
     start = time.perf_counter()
     if not args.summarize_only:
         delete_runs(folder, rerun)
@@ -291,15 +292,14 @@ def main(
             _run_all(base, methods, [c for c in cases() if c.name in chosen], folder, args.cache, study)
     commits = runs_commits(folder)
     entries = [
-        summarize_case(case, case.config(base), folder, args.cache, args.judge)
-        for case in tqdm(cases(), desc="summary")
+        summarize_case(case, case.config(base), folder, args.cache, judged) for case in tqdm(cases(), desc="summary")
     ]
     scorecard = {
         "command": command,
         "git_commit": commits.get(METHODS[0]),
         "runs_git_commits": commits,
         "summary_git_commit": git_commit(),
-        "judged_method": args.judge,
+        "judged_method": judged,
         "iterations": args.iterations,
         "workers": args.workers,
         "cluster": args.scheduler is not None,
@@ -311,6 +311,18 @@ def main(
     figure(scorecard).savefig(folder / "scorecard.png", dpi=100)
     print(f"wrote {folder / 'scorecard.json'}, scorecard.md and scorecard.png")
     return scorecard
+
+
+def judged_method(folder: Path, requested: str | None) -> str:
+    r"""The method the goals table judges: ``requested``, else the one the scorecard in
+    ``folder`` judged (so a rewritten summary judges as before), else :data:`DEFAULT_METHOD`.
+
+    A ``scorecard.json`` written before it named the judged method judged ``pk_pbo``.
+    """
+    if requested is not None:
+        return requested
+    path = folder / "scorecard.json"
+    return json.loads(path.read_text()).get("judged_method", "pk_pbo") if path.exists() else DEFAULT_METHOD
 
 
 def runs_commits(folder: Path) -> dict[str, str | None]:

@@ -73,8 +73,8 @@ def test_help_is_plain_text_with_defaults(capsys):
 def test_the_default_method_is_the_librarys(capsys):
     with pytest.raises(SystemExit):
         main(["session", "new", "--help"])
-    assert f"(default {DEFAULT_METHOD};" in capsys.readouterr().out
-    assert scorecard_parser().parse_args([]).judge == DEFAULT_METHOD
+    assert f"(default {DEFAULT_METHOD};" in " ".join(capsys.readouterr().out.split())
+    assert f"else {DEFAULT_METHOD})" in " ".join(scorecard_parser().format_help().split())
 
 
 def test_session_walkthrough(workdir, prior, capsys):

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from botorch_pkpbo.methods import DEFAULT_METHOD
 from pkpbo.study import scorecard
 from pkpbo.study.scorecard import MISLEADING_DM, STYLES, cases, final_recommendation_metrics, markdown
 from pkpbo.study.setup import StudyConfig, passenger_fingerprint
@@ -163,3 +164,12 @@ def test_every_method_the_scorecard_reads_has_a_colour_and_a_summary_line():
     assert set(KNOWN_METHODS) <= set(COLORS)
     assert set(SCORECARD_METHODS) <= set(METHOD_SUMMARIES)
     assert len({COLORS[m] for m in SCORECARD_METHODS}) == len(SCORECARD_METHODS)  # one colour each
+
+
+def test_a_rewritten_summary_judges_the_method_its_scorecard_judged(tmp_path):
+    assert scorecard.judged_method(tmp_path, None) == DEFAULT_METHOD  # a new folder
+    (tmp_path / "scorecard.json").write_text(json.dumps({"judged_method": "pk_pbo_paper"}))
+    assert scorecard.judged_method(tmp_path, None) == "pk_pbo_paper"
+    assert scorecard.judged_method(tmp_path, "glisp") == "glisp"  # --judge wins
+    (tmp_path / "scorecard.json").write_text(json.dumps({"cases": []}))  # written before the key
+    assert scorecard.judged_method(tmp_path, None) == "pk_pbo"
