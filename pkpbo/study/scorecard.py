@@ -8,11 +8,12 @@ Cases (each with ``noise`` ``none`` and ``noisy``, see
 * ``misleading``: the ``racing`` passenger with a virtual DM of the comfortable styles
   ``relaxed, smooth, brisk``.
 
-Methods: ``pk_pbo`` (the library's default, :data:`botorch_pkpbo.methods.METHODS`),
-``pk_pbo_paper`` (beta 10, largest-difference pairs, EUBO), ``standard_pbo`` and
-``glisp``, every method meeting the same passenger (same answer-noise stream per
-trial). Jobs (case x method x trial) run in a process pool (``--workers``, both cores
-by default) or on a ``dask.distributed`` cluster (``--scheduler``), through
+Methods: the library's named methods (:data:`botorch_pkpbo.methods.METHODS`; the default
+:data:`~botorch_pkpbo.methods.DEFAULT_METHOD`; ``pk_pbo_paper``: beta 10,
+largest-difference pairs, EUBO), ``standard_pbo`` and ``glisp``, every method meeting
+the same passenger (same answer-noise stream per trial). Jobs (case x method x trial)
+run in a process pool (``--workers``, both cores by default) or on a
+``dask.distributed`` cluster (``--scheduler``), through
 :class:`~pkpbo.study.executor.StudyExecutor` (a job whose worker is lost runs again),
 each written as it finishes to ``runs/<case>/<method>-trial<k>.csv``, so an
 interrupted scorecard resumes where it stopped; trial 0 of every case runs first.
@@ -54,7 +55,15 @@ from pkpbo.study.executor import StudyExecutor
 from pkpbo.study.experiment import QUICK, cached_setup, git_commit, run_named_job, write_atomically
 from pkpbo.study.options import KNOWN_METHODS, scorecard_parser
 from pkpbo.study.runs import PBO_METHODS, RULE_KIND
-from pkpbo.study.scorecard_report import BASELINES, REPORTED, figure, goals, markdown, track_name  # noqa: F401 (goals: part of this API)
+from pkpbo.study.scorecard_report import (  # noqa: F401 (goals: part of this API)
+    BASELINES,
+    JUDGED_BEFORE_THE_KEY,
+    REPORTED,
+    figure,
+    goals,
+    markdown,
+    track_name,
+)
 from pkpbo.study.setup import NOISE_LEVELS, StudyConfig, passenger_fingerprint
 from planner.drivers.demonstrations import STYLES as SYNTHETIC_STYLES
 
@@ -317,12 +326,13 @@ def judged_method(folder: Path, requested: str | None) -> str:
     r"""The method the goals table judges: ``requested``, else the one the scorecard in
     ``folder`` judged (so a rewritten summary judges as before), else :data:`DEFAULT_METHOD`.
 
-    A ``scorecard.json`` written before it named the judged method judged ``pk_pbo``.
+    A ``scorecard.json`` written before it named the judged method judged
+    :data:`~pkpbo.study.scorecard_report.JUDGED_BEFORE_THE_KEY`.
     """
     if requested is not None:
         return requested
     path = folder / "scorecard.json"
-    return json.loads(path.read_text()).get("judged_method", "pk_pbo") if path.exists() else DEFAULT_METHOD
+    return json.loads(path.read_text()).get("judged_method", JUDGED_BEFORE_THE_KEY) if path.exists() else DEFAULT_METHOD
 
 
 def runs_commits(folder: Path) -> dict[str, str | None]:

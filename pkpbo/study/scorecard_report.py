@@ -16,6 +16,8 @@ BASELINES = ("standard_pbo", "glisp", "pibo_pbo")
 REPORTED = (1, 5, 10, 20, 30, 50)
 #: The passengers whose goals are the interior ones.
 INTERIOR = ("smooth", "brisk", "sporty")
+#: The method a ``scorecard.json`` judged before it named its ``judged_method``.
+JUDGED_BEFORE_THE_KEY = "pk_pbo"
 
 
 def track_name(track: str | None) -> str:
@@ -32,7 +34,7 @@ def goals(case: dict, judged: str = DEFAULT_METHOD) -> list[tuple[str, bool, str
 def markdown(scorecard: dict) -> str:
     r"""``scorecard.md``: medians with 90% intervals, win shares, diagnostics and goals."""
     its = [i for i in REPORTED if i <= scorecard["iterations"]]
-    judged = scorecard.get("judged_method", "pk_pbo")  # written before the key: pk_pbo was judged
+    judged = scorecard.get("judged_method", JUDGED_BEFORE_THE_KEY)
     commits = scorecard.get("runs_git_commits") or {"all methods": scorecard["git_commit"]}
     runs_by = ", ".join(f"{method} {commit}" for method, commit in commits.items())
     lines = [
