@@ -237,6 +237,7 @@ class PBOLoop:
             num_restarts=s.num_restarts,
             raw_samples=s.raw_samples,
             prior_agrees=self.prior_agrees,
+            recommended=lambda rule: torch.as_tensor(self.recommend(rule)[0]),
         )
 
     def _acquire(self) -> torch.Tensor:

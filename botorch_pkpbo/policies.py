@@ -53,6 +53,9 @@ class PairContext:
         raw_samples: ``optimize_acqf`` raw samples.
         prior_agrees: Whether the passenger's answers agree with the virtual DM
             (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`; ``False`` without a prior).
+        recommended: The ``theta`` (``d``) a recommendation rule gives now, by the rule's
+            name (the loop's cached :meth:`~botorch_pkpbo.loop.PBOLoop.recommend`), for a
+            policy that asks a recommendation; ``None``: no policy may.
     """
 
     bounds: Tensor
@@ -68,6 +71,7 @@ class PairContext:
     num_restarts: int = 8
     raw_samples: int = 256
     prior_agrees: Callable[[], bool] = lambda: False
+    recommended: Callable[[str], Tensor] | None = None
 
     def eubo_pair(self, model: Model) -> Tensor:
         r"""Both rides by EUBO (``q = 2``) under ``model``: ``2 x d``."""
@@ -95,6 +99,19 @@ class PairContext:
                 prior_exponent=prior_exponent,
                 region=region,
             )
+
+
+    def recommended_pair(self, rule: str, min_distance: float) -> Tensor | None:
+        r"""The incumbent against the ride the rule ``rule`` recommends: ``2 x d``, or
+        ``None`` where that ride is within ``min_distance`` of the incumbent in every
+        coordinate (as a share of the box's width), a pair the passenger could not tell apart."""
+        if self.recommended is None:
+            raise ValueError(f"this context cannot give the {rule!r} recommendation a policy asks for.")
+        incumbent, challenger = self.incumbent(), self.recommended(rule).to(self.bounds)
+        width = self.bounds[1] - self.bounds[0]
+        if bool((((challenger - incumbent) / width).abs() < min_distance).all()):
+            return None
+        return torch.stack([incumbent, challenger])
 
 
 class PairPolicy(ABC):
@@ -307,6 +324,73 @@ class AgreementKeepPair(HedgePair):
         return super().later_pair(context)
 
 
+@dataclass
+class AgreementPiBOPair(AgreementKeepPair):
+    r""":class:`AgreementKeepPair`, but while the passenger's answers agree with the
+    virtual DM the kept ride's challenger is piBO's [Hvarfner2022pibo]_: it maximizes
+    EUBO under the answers model times ``pi(x)^(gamma / (n + 1))``, ``pi`` the DM's
+    belief, as ``pibo_pbo``'s does. The prior says where to look, and the passenger's
+    answers, not the simulated comparisons, say how good a challenger is, so a prior
+    that is close but not exact does not hold every challenger far from the kept ride.
+    Once the answers speak against the DM its pairs are :class:`AgreementKeepPair`'s.
+
+    Args:
+        hedge_from: The number of answers from which on the answers model chooses every
+            second exploring pair.
+        prior_exponent: piBO's ``gamma``; ``0``: the answers model's EUBO challenger, unweighted.
+    """
+
+    name: ClassVar[str] = "eubo_keep_agree_pibo"
+    prior_exponent: float = 3.0
+
+    @classmethod
+    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
+        return cls(hedge_from=settings.hedge_from, prior_exponent=settings.prior_exponent)
+
+    def uses_answers_model(self, context: PairContext) -> bool:
+        if context.has_prior and context.n_comparisons > 0 and context.prior_agrees():
+            return True
+        return super().uses_answers_model(context)
+
+    def later_pair(self, context: PairContext) -> Tensor:
+        if context.prior_agrees():
+            prior = context.theta_prior() if self.prior_exponent > 0 else None
+            exponent = prior_guided_exponent(self.prior_exponent, context.n_comparisons)
+            return context.incumbent_pair(context.answers_model(), prior=prior, prior_exponent=exponent)
+        return super().later_pair(context)
+
+
+#: The smallest distance (a share of the box's width, in some coordinate) between the
+#: kept ride and the model's best guess for :class:`AgreementExploitPair` to ask it.
+EXPLOIT_MIN_DISTANCE = 0.05
+
+
+@dataclass
+class AgreementExploitPair(AgreementKeepPair):
+    r""":class:`AgreementKeepPair`, but while the passenger's answers agree with the
+    virtual DM every second pair (odd answer counts) is the kept ride against the
+    selected model's best guess, its posterior-mean maximizer over the box (the
+    ``"box"`` recommendation), so a ride the prior and the answers together rate best is
+    tried at once rather than only once EUBO's challenger reaches it; the other pairs,
+    and every pair once the answers speak against the DM, are :class:`AgreementKeepPair`'s.
+    Where the best guess is the kept ride itself (within :data:`EXPLOIT_MIN_DISTANCE`)
+    the pair is EUBO's challenger's.
+
+    Args:
+        hedge_from: The number of answers from which on the answers model chooses every
+            second exploring pair.
+    """
+
+    name: ClassVar[str] = "eubo_keep_agree_exploit"
+
+    def later_pair(self, context: PairContext) -> Tensor:
+        if context.prior_agrees() and context.n_answers % 2 == 1:
+            pair = context.recommended_pair("box", EXPLOIT_MIN_DISTANCE)
+            if pair is not None:
+                return pair
+        return super().later_pair(context)
+
+
 #: ``PBOSettings.acquisition`` -> its policy class.
 PAIR_POLICIES: dict[str, type[PairPolicy]] = {
     policy.name: policy
@@ -320,6 +404,8 @@ PAIR_POLICIES: dict[str, type[PairPolicy]] = {
         KeepPair,
         KeepHedgePair,
         AgreementKeepPair,
+        AgreementPiBOPair,
+        AgreementExploitPair,
     )
 }
 

@@ -19,6 +19,7 @@ from botorch_pkpbo.names import (
     ACQUISITIONS,
     LINKS,
     MODEL_SELECTIONS,
+    PIBO_ACQUISITIONS,
     RECOMMENDATIONS,
     Acquisition,
     Link,
@@ -71,7 +72,9 @@ class PBOSettings:
             EUBO's challenger; ``"eubo_keep_agree"``: like ``"eubo_incumbent"`` while the
             answers agree with the virtual DM
             (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`), like ``"eubo_hedge"``
-            once they do not. The
+            once they do not; ``"eubo_keep_agree_pibo"``: like ``"eubo_keep_agree"``, but
+            while the answers agree the challenger is piBO's (EUBO under the answers
+            model weighted by the belief, ``prior_exponent``). The
             incumbent is the recommendation (:meth:`~botorch_pkpbo.loop.PBOLoop.best`),
             and before any answer the virtual DM's best grid point, so the first
             ride already uses what the prior knows.
@@ -100,14 +103,16 @@ class PBOSettings:
             :data:`~botorch_pkpbo.kernels.OUTPUTSCALE_PRIORS` (``"moderate"``, the
             default, or ``"wide"``, ``pk_pbo_paper``'s).
         prior_exponent: piBO's ``gamma`` [Hvarfner2022pibo]_: if positive, the
-            challenger of ``"eubo_incumbent"`` maximizes its expected improvement
+            challenger of ``"eubo_incumbent"`` (and of ``"eubo_keep_agree_pibo"``
+            while the answers agree) maximizes its expected improvement
             over the incumbent times ``pi(x)^(gamma / (n + 1))``, ``pi`` the virtual
             DM's belief (:class:`~botorch_pkpbo.acquisition.ThetaPrior`), ``n`` the
             passenger's comparisons: the prior steers early and fades by
             construction. ``0``: off.
         refine_from: With ``"eubo_refine"``, the number of answers from which on every
             second pair is a refinement pair (before it, EUBO's pairs explore).
-        hedge_from: With ``"eubo_hedge"``, ``"eubo_keep_hedge"`` or ``"eubo_keep_agree"``, the number of
+        hedge_from: With ``"eubo_hedge"``, ``"eubo_keep_hedge"``, ``"eubo_keep_agree"`` or
+            ``"eubo_keep_agree_pibo"``, the number of
             answers from which on every second pair comes from the answers model
             (before it, every pair is the model's own, as with ``"incumbent_first"``).
         keep_from: With ``"eubo_keep"``, the number of answers from which on every pair
@@ -120,7 +125,8 @@ class PBOSettings:
             model of the passenger's comparisons alone
             (:meth:`~botorch_pkpbo.loop.PBOLoop.answers_model`), so the prior chooses
             rides to ask but never outvotes what the passenger said.
-        agreement_lapse: With ``"eubo_keep_agree"``, ``recommendation="agreement"`` or
+        agreement_lapse: With ``"eubo_keep_agree"``, ``"eubo_keep_agree_pibo"``,
+            ``recommendation="agreement"`` or
             ``model_selection="agreement"``,
             the share ``epsilon`` of answers that may go against the virtual DM whatever
             it says (:func:`~botorch_pkpbo.prior_agreement.agreement_log_ratios`), so
@@ -188,10 +194,10 @@ class PBOSettings:
             raise SettingsError(f"link must be one of {LINKS}, got {self.link!r}.")
         if self.recommendation not in RECOMMENDATIONS:
             raise SettingsError(f"recommendation must be one of {RECOMMENDATIONS}, got {self.recommendation!r}.")
-        if self.prior_exponent and self.acquisition != "eubo_incumbent":
+        if self.prior_exponent and self.acquisition not in PIBO_ACQUISITIONS:
             raise SettingsError(
                 "prior_exponent (piBO) weights a single challenger: it needs "
-                f"acquisition='eubo_incumbent', got {self.acquisition!r}."
+                f"acquisition in {PIBO_ACQUISITIONS}, got {self.acquisition!r}."
             )
         for name in ("beta_doubling_answers", "beta_prior_scale", "prior_exponent"):
             value = getattr(self, name)

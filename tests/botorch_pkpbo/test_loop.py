@@ -567,3 +567,32 @@ def test_a_loop_without_prior_never_agrees():
     assert not loop.prior_agrees()
     loop.tell(answer(loop.ask()))
     assert not loop.prior_agrees()
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_agree_pibo_is_agree_drop_lapse_until_its_first_challenger(sign):
+    def loop_of(method):
+        return PBOLoop(PBOSettings.for_method(method, BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior(sign))
+
+    pibo, drop = loop_of("pk_pbo_agree_pibo"), loop_of("pk_pbo_agree_drop_lapse")
+    first = pibo.ask()
+    np.testing.assert_array_equal(first, drop.ask())  # the same opening: DM's best against EUBO's challenger
+    for loop in (pibo, drop):
+        loop.tell(answer(first))
+    if sign > 0:
+        assert pibo.prior_agrees()
+        np.testing.assert_array_equal(pibo.ask()[0], pibo.X[pibo.C[-1, 0]].numpy())  # it keeps the latest winner
+        assert pibo.diagnostics()["pair_model"] == "answers"  # piBO's challenger: the answers, steered by the belief
+
+
+def test_agree_exploit_asks_the_box_maximizer_against_the_latest_winner_after_an_odd_answer():
+    loop = PBOLoop(
+        PBOSettings.for_method("pk_pbo_agree_exploit", BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior()
+    )
+    loop.tell(answer(loop.ask()))
+    assert loop.prior_agrees()
+    box = loop.recommend("box")[0]
+    pair = loop.ask()
+    np.testing.assert_array_equal(pair[0], loop.X[loop.C[-1, 0]].numpy())
+    assert np.abs(box - pair[0]).max() >= 0.05  # the best guess is not the kept ride (a box of width 1) ...
+    np.testing.assert_array_equal(pair[1], box)  # ... so it is the challenger

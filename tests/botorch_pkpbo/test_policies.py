@@ -10,7 +10,9 @@ from botorch_pkpbo.acquisition import prior_guided_exponent, refine_half_width, 
 from botorch_pkpbo.names import ACQUISITIONS, Acquisition
 from botorch_pkpbo.policies import (
     PAIR_POLICIES,
+    AgreementExploitPair,
     AgreementKeepPair,
+    AgreementPiBOPair,
     AnswersChallenger,
     EUBOPair,
     HedgePair,
@@ -190,3 +192,70 @@ def test_agreement_keep_explores_as_hedge_pair_once_the_answers_disagree(calls):
         ("eubo", SELECTED),
     ]
     assert pair_policy(PBOSettings(bounds=BOUNDS, acquisition="eubo_keep_agree", hedge_from=7)) == AgreementKeepPair(7)
+
+
+def test_agreement_pibo_keeps_the_incumbent_against_pibos_challenger_while_the_answers_agree(calls):
+    policy = AgreementPiBOPair(hedge_from=3, prior_exponent=3.0)
+    for n in range(5):
+        pair = policy.next_pair(agreeing_context(n, True))
+        assert torch.equal(pair[0], INCUMBENT)
+        assert policy.uses_answers_model(agreeing_context(n, True)) == (n > 0)
+    first, *later = calls
+    assert first[:2] == ("incumbent", SELECTED)  # no answers model before the first answer
+    assert [(kind, model) for kind, model, _ in later] == [("incumbent", ANSWERS)] * 4
+    for n, (_, _, weights) in enumerate(later, start=1):
+        assert weights["prior"] is BELIEF and weights["prior_exponent"] == prior_guided_exponent(3.0, n)
+
+
+def test_agreement_pibo_explores_as_agreement_keep_once_the_answers_disagree(calls):
+    policy, keep = AgreementPiBOPair(hedge_from=3, prior_exponent=3.0), AgreementKeepPair(hedge_from=3)
+    for n in range(1, 7):
+        disagreeing = agreeing_context(n, False)
+        policy.next_pair(disagreeing)
+        keep.next_pair(disagreeing)
+        assert policy.uses_answers_model(disagreeing) == keep.uses_answers_model(disagreeing)
+    assert [call[:2] for call in calls[0::2]] == [call[:2] for call in calls[1::2]]
+    assert all(kind == "eubo" for kind, _, _ in calls)
+
+
+def test_agreement_pibo_reads_gamma_and_hedge_from_the_settings():
+    settings = PBOSettings(bounds=BOUNDS, acquisition="eubo_keep_agree_pibo", hedge_from=7, prior_exponent=2.0)
+    assert pair_policy(settings) == AgreementPiBOPair(hedge_from=7, prior_exponent=2.0)
+    assert pair_policy(PBOSettings.for_method("pk_pbo_agree_pibo", BOUNDS)) == AgreementPiBOPair(10, 3.0)
+
+
+def guessing_context(n_answers, agrees, guess):
+    made = agreeing_context(n_answers, agrees)
+    made.recommended = lambda rule: {"box": guess}[rule]
+    return made
+
+
+GUESS = torch.tensor([0.9, 0.1], dtype=torch.float64)
+
+
+def test_agreement_exploit_asks_the_best_guess_against_the_kept_ride_on_odd_answers(calls):
+    policy = AgreementExploitPair(hedge_from=3)
+    pairs = [policy.next_pair(guessing_context(n, True, GUESS)) for n in range(5)]
+    assert all(torch.equal(pair[0], INCUMBENT) for pair in pairs)
+    assert [torch.equal(pair[1], GUESS) for pair in pairs] == [False, True, False, True, False]
+    assert [(kind, model) for kind, model, _ in calls] == [("incumbent", SELECTED)] * 3  # answers 0, 2 and 4
+
+
+def test_agreement_exploit_asks_eubos_challenger_where_the_guess_is_the_kept_ride(calls):
+    near = INCUMBENT + 0.01  # 1% of the box's width away in each coordinate
+    pair = AgreementExploitPair().next_pair(guessing_context(1, True, near))
+    assert not torch.equal(pair[1], near)
+    assert [(kind, model) for kind, model, _ in calls] == [("incumbent", SELECTED)]
+
+
+def test_agreement_exploit_explores_as_agreement_keep_once_the_answers_disagree(calls):
+    policy, keep = AgreementExploitPair(hedge_from=3), AgreementKeepPair(hedge_from=3)
+    for n in range(1, 7):
+        policy.next_pair(guessing_context(n, False, GUESS))
+        keep.next_pair(agreeing_context(n, False))
+    assert [call[:2] for call in calls[0::2]] == [call[:2] for call in calls[1::2]]
+
+
+def test_a_context_without_recommendations_refuses_the_exploit_pair():
+    with pytest.raises(ValueError, match="'box' recommendation"):
+        AgreementExploitPair().next_pair(agreeing_context(1, True))
