@@ -153,11 +153,21 @@ def run_named_job(config: StudyConfig, method: str, trial: int, path: Path, cach
 
 
 def git_commit() -> str | None:
+    r"""The checkout's ``HEAD`` commit, with ``-dirty`` where tracked files differ from it
+    (the code that ran is then not that commit's); ``None`` outside a git checkout."""
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent)
+        head = _git("rev-parse", "HEAD")
+        changed = _git("status", "--porcelain", "--untracked-files=no")
     except OSError:
         return None
-    return out.stdout.strip() or None
+    if not head:
+        return None
+    return f"{head}-dirty" if changed else head
+
+
+def _git(*args: str) -> str:
+    out = subprocess.run(["git", *args], capture_output=True, text=True, cwd=Path(__file__).parent)
+    return out.stdout.strip()
 
 
 def write_figures(runs: pd.DataFrame, setup, config: StudyConfig, folder: Path) -> None:

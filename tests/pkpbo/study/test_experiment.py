@@ -1,8 +1,10 @@
+import subprocess
+
 import numpy as np
 import pandas as pd
 import pytest
 
-from pkpbo.study import report
+from pkpbo.study import experiment, report
 from pkpbo.study.experiment import method_runner, run_study
 from pkpbo.study.setup import StudyConfig
 
@@ -197,3 +199,18 @@ def test_the_demo_command_the_summary_names_runs():
     for command in ("pkpbo demo", "pkpbo demo --output results/demo"):
         args = parser().parse_args(shlex.split(command)[1:])
         assert args.func.__name__ == "cmd_demo"
+
+
+@pytest.mark.parametrize(
+    "status, commit",
+    [("", "abc123"), (" M botorch_pkpbo/policies.py", "abc123-dirty"), (None, None)],
+)
+def test_git_commit_says_when_the_code_that_ran_is_not_the_commit(monkeypatch, status, commit):
+    def git(args, **kwargs):
+        if status is None:
+            raise OSError("no git")
+        out = "abc123\n" if args[1] == "rev-parse" else status
+        return subprocess.CompletedProcess(args, 0, stdout=out, stderr="")
+
+    monkeypatch.setattr(experiment.subprocess, "run", git)
+    assert experiment.git_commit() == commit
