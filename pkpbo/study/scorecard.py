@@ -288,10 +288,7 @@ def main(
         base = replace(base, **{k: v for k, v in QUICK.items() if k not in ("trials", "iterations")})
     folder = args.output
     folder.mkdir(parents=True, exist_ok=True)
-    stored = folder / "base_config.json"
-    if stored.exists() and json.loads(stored.read_text()) != asdict(base):
-        raise SystemExit(f"{folder} holds a scorecard of another configuration; delete it or choose --output.")
-    stored.write_text(json.dumps(asdict(base), indent=2))
+    check_base_config(folder, base)
     judged = judged_method(folder, args.judge)
     start = time.perf_counter()
     if not args.summarize_only:
@@ -320,6 +317,30 @@ def main(
     figure(scorecard).savefig(folder / "scorecard.png", dpi=100)
     print(f"wrote {folder / 'scorecard.json'}, scorecard.md and scorecard.png")
     return scorecard
+
+
+def check_base_config(folder: Path, base: StudyConfig) -> None:
+    r"""Refuse a scorecard folder whose runs were made with another configuration, then
+    record ``base`` as the folder's (``base_config.json``).
+
+    Only the number of trials may differ: trial ``k`` is the same run whatever the
+    count, so a folder of 2 trials grows to 4 by running it with ``--trials 4``.
+
+    Raises:
+        SystemExit: If ``base`` differs from the folder's configuration in anything but
+            ``trials``, naming what differs.
+    """
+    path = folder / "base_config.json"
+    wanted = asdict(base)
+    if path.exists():
+        stored = json.loads(path.read_text())
+        differs = sorted(k for k in set(stored) | set(wanted) if k != "trials" and stored.get(k) != wanted.get(k))
+        if differs:
+            detail = "; ".join(f"{k}: folder {stored.get(k)!r}, requested {wanted.get(k)!r}" for k in differs)
+            raise SystemExit(
+                f"{folder} holds a scorecard of another configuration ({detail}); delete it or choose --output."
+            )
+    path.write_text(json.dumps(wanted, indent=2))
 
 
 def judged_method(folder: Path, requested: str | None) -> str:

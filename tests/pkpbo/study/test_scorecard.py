@@ -173,3 +173,13 @@ def test_a_rewritten_summary_judges_the_method_its_scorecard_judged(tmp_path):
     assert scorecard.judged_method(tmp_path, "glisp") == "glisp"  # --judge wins
     (tmp_path / "scorecard.json").write_text(json.dumps({"cases": []}))  # written before the key
     assert scorecard.judged_method(tmp_path, None) == "pk_pbo"
+
+
+def test_a_scorecard_folder_grows_by_trials_but_refuses_another_configuration(tmp_path):
+    two = StudyConfig(iterations=30, trials=2)
+    scorecard.check_base_config(tmp_path, two)
+    scorecard.check_base_config(tmp_path, replace(two, trials=4))  # trial k is the same run
+    assert json.loads((tmp_path / "base_config.json").read_text())["trials"] == 4
+    with pytest.raises(SystemExit, match=r"another configuration \(iterations: folder 30, requested 20\)"):
+        scorecard.check_base_config(tmp_path, replace(two, iterations=20))
+    assert json.loads((tmp_path / "base_config.json").read_text())["iterations"] == 30
