@@ -43,7 +43,8 @@ class FittedModels:
 
     Attributes:
         model: The selected model.
-        name: ``"prior"`` (prior-informed), ``"plain"`` or ``"average"`` (a
+        name: ``"prior"`` (prior-informed), ``"plain"``, ``"weakened"`` (prior-informed
+            with ``disagreement_beta``) or ``"average"`` (a
             :class:`~botorch_pkpbo.model_average.PairwiseModelAverage` over ``beta``).
         answers_model: The answers model, if the selection fitted it (else ``None``).
         prior_model: The prior-informed model, if one was fitted (else ``None``).
@@ -127,6 +128,9 @@ class ModelBuilder:
             return self.beta_average(X, C, model)
         plain = self.answers_model(X, C)
         if self.settings.model_selection == "agreement" and not prior_agrees:
+            if self.settings.disagreement_beta > 0:
+                weakened = self.prior_model(X, C, self.settings.disagreement_beta)
+                return FittedModels(weakened, "weakened", plain, prior_model=model)
             return FittedModels(plain, "plain", plain, prior_model=model)
         gain = self.log_evidence_gain(model, plain)
         logger.info("log p(D | prior) - log p(D) = %.3f after %d comparisons", gain, len(C))

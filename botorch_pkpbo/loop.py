@@ -108,7 +108,7 @@ class PBOLoop:
         self.pending: tuple[Array, Array] | None = None
         self.n_answers = 0
         self._ties: list[tuple[Array, Array]] = []  # pairs answered "none"
-        #: Which model the last fit used: ``"prior"`` or ``"plain"`` (evidence or agreement selection).
+        #: Which model the last fit used: ``"prior"``, ``"plain"`` or ``"weakened"`` (evidence or agreement selection).
         self.selected_model: str | None = None
         self._speculated: dict[bytes, tuple[Array, Array]] = {}  # state_key -> next pair
         self._invalidate()

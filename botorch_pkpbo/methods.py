@@ -11,8 +11,8 @@ recommends by ``recommendation="box"`` (the posterior-mean argmax over the box) 
 its entry names another rule: ``pk_pbo_keep``, ``pk_pbo_keep5`` and ``pk_pbo_keep_hedge``
 the asked ride the answers rank best (``"answers"``), ``pk_pbo_keep_latest`` and
 ``pk_pbo_challenge_latest`` the latest winner, ``pk_pbo_agree``, ``pk_pbo_agree_lapse``,
-``pk_pbo_agree_drop``, ``pk_pbo_agree_drop_lapse``, ``pk_pbo_agree_pibo`` and
-``pk_pbo_agree_exploit`` ``"agreement"``, ``pk_pbo_refine``
+``pk_pbo_agree_drop``, ``pk_pbo_agree_drop_lapse``, ``pk_pbo_agree_pibo``,
+``pk_pbo_agree_mix``, ``pk_pbo_agree_soft`` and ``pk_pbo_agree_exploit`` ``"agreement"``, ``pk_pbo_refine``
 and ``pk_pbo_refine10`` ``"asked"``, ``pk_pbo_average`` ``"average"``; standard PBO
 recommends by ``"box"``, GLISp its latest winner. Earlier names stay as
 :data:`METHOD_ALIASES`, so committed results that use them still read.
@@ -98,6 +98,24 @@ METHODS: dict[str, dict[str, Any]] = {
         "agreement_lapse": 0.2,
         "prior_exponent": 3.0,
     },
+    "pk_pbo_agree_mix": {
+        **_INCUMBENT_FIRST,
+        "acquisition": "eubo_keep_agree_mix",
+        "hedge_from": 10,
+        "model_selection": "agreement",
+        "recommendation": "agreement",
+        "agreement_lapse": 0.2,
+        "prior_exponent": 3.0,
+    },
+    "pk_pbo_agree_soft": {
+        **_INCUMBENT_FIRST,
+        "acquisition": "eubo_keep_agree",
+        "hedge_from": 10,
+        "model_selection": "agreement",
+        "recommendation": "agreement",
+        "agreement_lapse": 0.2,
+        "disagreement_beta": 100.0,
+    },
     "pk_pbo_agree_exploit": {
         **_INCUMBENT_FIRST,
         "acquisition": "eubo_keep_agree_exploit",
@@ -151,7 +169,9 @@ METHOD_SUMMARIES: dict[str, str] = {
     "pk_pbo_agree_drop": "pk_pbo_keep_latest's pairs while the answers agree with the DM, else standard PBO's",
     "pk_pbo_agree_drop_lapse": "the default: pk_pbo_agree_drop, 20% of the answers allowed against the DM",
     "pk_pbo_agree_pibo": "pk_pbo_agree_drop_lapse, but while the answers agree the challenger is piBO's (pibo_pbo's)",
-    "pk_pbo_agree_exploit": "pk_pbo_agree_drop_lapse, but while the answers agree every 2nd challenger is the box maximizer",
+    "pk_pbo_agree_mix": "pk_pbo_agree_pibo, but every 2nd challenger pk_pbo_agree_drop_lapse's",
+    "pk_pbo_agree_soft": "pk_pbo_agree_drop_lapse, but once the answers disagree the prior stays with beta 100",
+    "pk_pbo_agree_exploit": "pk_pbo_agree_drop_lapse, but while the answers agree every 2nd challenger the box argmax",
     "pk_pbo_incumbent_first": "the DM's best ride against EUBO's challenger first, then EUBO pairs",
     "pk_pbo_refine": "every 2nd pair a challenger near the incumbent; recommends a ride asked",
     "pk_pbo_refine10": "pk_pbo_refine with its refinement pairs from answer 10",

@@ -35,11 +35,12 @@ Acquisition = Literal[
     "eubo_keep_hedge",
     "eubo_keep_agree",
     "eubo_keep_agree_pibo",
+    "eubo_keep_agree_mix",
     "eubo_keep_agree_exploit",
 ]
 ACQUISITIONS: tuple[str, ...] = get_args(Acquisition)
 #: The acquisitions whose challenger piBO's ``prior_exponent`` may weight.
-PIBO_ACQUISITIONS: tuple[str, ...] = ("eubo_incumbent", "eubo_keep_agree_pibo")
+PIBO_ACQUISITIONS: tuple[str, ...] = ("eubo_incumbent", "eubo_keep_agree_pibo", "eubo_keep_agree_mix")
 
 #: Whether the prior-informed model is checked against the plain one after each answer.
 ModelSelection = Literal["none", "evidence", "average", "agreement"]

@@ -100,7 +100,6 @@ class PairContext:
                 region=region,
             )
 
-
     def recommended_pair(self, rule: str, min_distance: float) -> Tensor | None:
         r"""The incumbent against the ride the rule ``rule`` recommends: ``2 x d``, or
         ``None`` where that ride is within ``min_distance`` of the incumbent in every
@@ -360,6 +359,25 @@ class AgreementPiBOPair(AgreementKeepPair):
         return super().later_pair(context)
 
 
+class AgreementMixPair(AgreementPiBOPair):
+    r""":class:`AgreementPiBOPair`, but while the answers agree with the virtual DM only
+    the pairs after an odd number of answers take piBO's challenger; the others take
+    EUBO's challenger under the selected model, as :class:`AgreementKeepPair`'s, so the
+    kept ride meets challengers near the DM's belief and far from it in turn."""
+
+    name: ClassVar[str] = "eubo_keep_agree_mix"
+
+    def uses_answers_model(self, context: PairContext) -> bool:
+        if context.prior_agrees() and context.n_answers % 2 == 0:
+            return False
+        return super().uses_answers_model(context)
+
+    def later_pair(self, context: PairContext) -> Tensor:
+        if context.prior_agrees() and context.n_answers % 2 == 0:
+            return context.incumbent_pair(context.model())
+        return super().later_pair(context)
+
+
 #: The smallest distance (a share of the box's width, in some coordinate) between the
 #: kept ride and the model's best guess for :class:`AgreementExploitPair` to ask it.
 EXPLOIT_MIN_DISTANCE = 0.05
@@ -405,6 +423,7 @@ PAIR_POLICIES: dict[str, type[PairPolicy]] = {
         KeepHedgePair,
         AgreementKeepPair,
         AgreementPiBOPair,
+        AgreementMixPair,
         AgreementExploitPair,
     )
 }

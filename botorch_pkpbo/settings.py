@@ -131,6 +131,11 @@ class PBOSettings:
             the share ``epsilon`` of answers that may go against the virtual DM whatever
             it says (:func:`~botorch_pkpbo.prior_agreement.agreement_log_ratios`), so
             a noisy passenger's wrong answers cannot outvote a prior that holds.
+        disagreement_beta: With ``model_selection="agreement"``, what the model is once
+            the answers speak against the virtual DM: ``0`` (the default) the answers
+            model; ``> 0`` the prior-informed model with this ``beta`` for the simulated
+            comparisons (``selected_model="weakened"``), a prior that still shapes the
+            model but weighs less than before.
         link: The link of every comparison's likelihood: ``"probit"`` (the paper's,
             :class:`~botorch_pkpbo.likelihoods.SplitProbitLikelihood`) or ``"logit"``
             (Bradley-Terry, :class:`~botorch_pkpbo.likelihoods.SplitLogitLikelihood`;
@@ -158,6 +163,7 @@ class PBOSettings:
     keep_from: int = 5
     link: Link = "probit"
     agreement_lapse: float = 0.0
+    disagreement_beta: float = 0.0
 
     def __post_init__(self) -> None:
         bounds = np.asarray(self.bounds, dtype=np.float64)
@@ -199,7 +205,7 @@ class PBOSettings:
                 "prior_exponent (piBO) weights a single challenger: it needs "
                 f"acquisition in {PIBO_ACQUISITIONS}, got {self.acquisition!r}."
             )
-        for name in ("beta_doubling_answers", "beta_prior_scale", "prior_exponent"):
+        for name in ("beta_doubling_answers", "beta_prior_scale", "prior_exponent", "disagreement_beta"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise SettingsError(f"{name} must be a finite number >= 0, got {value!r}.")

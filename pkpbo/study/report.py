@@ -42,6 +42,8 @@ COLORS = {
     "pk_pbo_agree_drop_lapse": "sandybrown",
     "pk_pbo_agree_pibo": "mediumseagreen",
     "pk_pbo_agree_exploit": "orchid",
+    "pk_pbo_agree_mix": "darkcyan",
+    "pk_pbo_agree_soft": "rosybrown",
     "pk_pbo_incumbent_first": "tab:pink",
     "pk_pbo_refine": "gold",
     "pk_pbo_refine10": "goldenrod",

@@ -596,3 +596,21 @@ def test_agree_exploit_asks_the_box_maximizer_against_the_latest_winner_after_an
     np.testing.assert_array_equal(pair[0], loop.X[loop.C[-1, 0]].numpy())
     assert np.abs(box - pair[0]).max() >= 0.05  # the best guess is not the kept ride (a box of width 1) ...
     np.testing.assert_array_equal(pair[1], box)  # ... so it is the challenger
+
+
+def test_a_disagreement_beta_weakens_the_prior_instead_of_dropping_it():
+    settings_ = PBOSettings.for_method("pk_pbo_agree_soft", BOUNDS, num_restarts=2, raw_samples=32)
+    assert settings_.disagreement_beta == 100.0
+    loop = PBOLoop(settings_, quadratic_prior(sign=-1.0))
+    for _ in range(8):
+        loop.tell(answer(loop.ask()))
+    assert not loop.prior_agrees()
+    assert loop.selected_model == "weakened"
+    model = loop.model()
+    assert model is not loop.answers_model()
+    assert float(model.likelihood.beta) == pytest.approx(100.0)
+    assert int(model.simulated.sum()) == len(quadratic_prior().comparisons)  # the simulated comparisons stay
+    loop.ask()
+    assert loop.diagnostics()["beta"] == pytest.approx(100.0)
+    with pytest.raises(SettingsError, match="disagreement_beta"):
+        PBOSettings(bounds=BOUNDS, disagreement_beta=-1.0)

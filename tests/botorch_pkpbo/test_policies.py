@@ -12,6 +12,7 @@ from botorch_pkpbo.policies import (
     PAIR_POLICIES,
     AgreementExploitPair,
     AgreementKeepPair,
+    AgreementMixPair,
     AgreementPiBOPair,
     AnswersChallenger,
     EUBOPair,
@@ -259,3 +260,18 @@ def test_agreement_exploit_explores_as_agreement_keep_once_the_answers_disagree(
 def test_a_context_without_recommendations_refuses_the_exploit_pair():
     with pytest.raises(ValueError, match="'box' recommendation"):
         AgreementExploitPair().next_pair(agreeing_context(1, True))
+
+
+def test_agreement_mix_alternates_pibos_challenger_and_the_selected_models(calls):
+    policy = AgreementMixPair(hedge_from=3, prior_exponent=3.0)
+    for n in range(1, 5):
+        pair = policy.next_pair(agreeing_context(n, True))
+        assert torch.equal(pair[0], INCUMBENT)
+        assert policy.uses_answers_model(agreeing_context(n, True)) == (n % 2 == 1)
+    assert [(kind, model) for kind, model, _ in calls] == [
+        ("incumbent", ANSWERS),
+        ("incumbent", SELECTED),
+        ("incumbent", ANSWERS),
+        ("incumbent", SELECTED),
+    ]
+    assert calls[0][2]["prior"] is BELIEF and calls[1][2]["prior"] is None
