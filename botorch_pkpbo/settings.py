@@ -74,7 +74,11 @@ class PBOSettings:
             (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`), like ``"eubo_hedge"``
             once they do not; ``"eubo_keep_agree_pibo"``: like ``"eubo_keep_agree"``, but
             while the answers agree the challenger is piBO's (EUBO under the answers
-            model weighted by the belief, ``prior_exponent``). The
+            model weighted by the belief, ``prior_exponent``); ``"eubo_keep_agree_mix"``:
+            like ``"eubo_keep_agree_pibo"``, but while the answers agree only every second
+            challenger is piBO's; ``"eubo_keep_agree_exploit"``: like
+            ``"eubo_keep_agree"``, but while the answers agree every second challenger is
+            the selected model's box maximizer. The
             incumbent is the recommendation (:meth:`~botorch_pkpbo.loop.PBOLoop.best`),
             and before any answer the virtual DM's best grid point, so the first
             ride already uses what the prior knows.
@@ -103,16 +107,16 @@ class PBOSettings:
             :data:`~botorch_pkpbo.kernels.OUTPUTSCALE_PRIORS` (``"moderate"``, the
             default, or ``"wide"``, ``pk_pbo_paper``'s).
         prior_exponent: piBO's ``gamma`` [Hvarfner2022pibo]_: if positive, the
-            challenger of ``"eubo_incumbent"`` (and of ``"eubo_keep_agree_pibo"``
-            while the answers agree) maximizes its expected improvement
+            challenger of ``"eubo_incumbent"`` (and piBO's challengers of
+            ``"eubo_keep_agree_pibo"`` and ``"eubo_keep_agree_mix"``) maximizes its expected improvement
             over the incumbent times ``pi(x)^(gamma / (n + 1))``, ``pi`` the virtual
             DM's belief (:class:`~botorch_pkpbo.acquisition.ThetaPrior`), ``n`` the
             passenger's comparisons: the prior steers early and fades by
             construction. ``0``: off.
         refine_from: With ``"eubo_refine"``, the number of answers from which on every
             second pair is a refinement pair (before it, EUBO's pairs explore).
-        hedge_from: With ``"eubo_hedge"``, ``"eubo_keep_hedge"``, ``"eubo_keep_agree"`` or
-            ``"eubo_keep_agree_pibo"``, the number of
+        hedge_from: With ``"eubo_hedge"``, ``"eubo_keep_hedge"`` or ``"eubo_keep_agree"``
+            (and its ``_pibo``, ``_mix`` and ``_exploit`` variants), the number of
             answers from which on every second pair comes from the answers model
             (before it, every pair is the model's own, as with ``"incumbent_first"``).
         keep_from: With ``"eubo_keep"``, the number of answers from which on every pair
@@ -125,7 +129,7 @@ class PBOSettings:
             model of the passenger's comparisons alone
             (:meth:`~botorch_pkpbo.loop.PBOLoop.answers_model`), so the prior chooses
             rides to ask but never outvotes what the passenger said.
-        agreement_lapse: With ``"eubo_keep_agree"``, ``"eubo_keep_agree_pibo"``,
+        agreement_lapse: With ``"eubo_keep_agree"`` (and its variants),
             ``recommendation="agreement"`` or
             ``model_selection="agreement"``,
             the share ``epsilon`` of answers that may go against the virtual DM whatever
