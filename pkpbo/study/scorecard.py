@@ -324,7 +324,8 @@ def check_base_config(folder: Path, base: StudyConfig) -> None:
     record ``base`` as the folder's (``base_config.json``).
 
     Only the number of trials may differ: trial ``k`` is the same run whatever the
-    count, so a folder of 2 trials grows to 4 by running it with ``--trials 4``.
+    count, so a folder of 2 trials grows to 4 by running it with ``--trials 4``; the
+    folder records the most trials it was run with.
 
     Raises:
         SystemExit: If ``base`` differs from the folder's configuration in anything but
@@ -340,6 +341,7 @@ def check_base_config(folder: Path, base: StudyConfig) -> None:
             raise SystemExit(
                 f"{folder} holds a scorecard of another configuration ({detail}); delete it or choose --output."
             )
+        wanted["trials"] = max(wanted["trials"], stored.get("trials", 0))  # fewer trials run fewer, delete none
     path.write_text(json.dumps(wanted, indent=2))
 
 

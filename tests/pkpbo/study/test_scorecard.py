@@ -180,6 +180,8 @@ def test_a_scorecard_folder_grows_by_trials_but_refuses_another_configuration(tm
     scorecard.check_base_config(tmp_path, two)
     scorecard.check_base_config(tmp_path, replace(two, trials=4))  # trial k is the same run
     assert json.loads((tmp_path / "base_config.json").read_text())["trials"] == 4
+    scorecard.check_base_config(tmp_path, two)  # fewer trials: runs fewer, the folder still holds 4
+    assert json.loads((tmp_path / "base_config.json").read_text())["trials"] == 4
     with pytest.raises(SystemExit, match=r"another configuration \(iterations: folder 30, requested 20\)"):
         scorecard.check_base_config(tmp_path, replace(two, iterations=20))
     assert json.loads((tmp_path / "base_config.json").read_text())["iterations"] == 30
