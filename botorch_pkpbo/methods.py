@@ -31,6 +31,18 @@ _INCUMBENT_FIRST: dict[str, Any] = {
     "recommendation": "box",
 }
 
+#: ``pk_pbo_agree_drop_lapse``: the latest winner against EUBO's challenger while the
+#: answers agree with the DM (a fifth may not), standard PBO's pairs once they do not;
+#: its candidates change one field each.
+_AGREE_DROP_LAPSE: dict[str, Any] = {
+    **_INCUMBENT_FIRST,
+    "acquisition": "eubo_keep_agree",
+    "hedge_from": 10,
+    "model_selection": "agreement",
+    "recommendation": "agreement",
+    "agreement_lapse": 0.2,
+}
+
 #: The method the library, the CLI and the scorecard's goals use when none is named.
 DEFAULT_METHOD = "pk_pbo_agree_drop_lapse"
 
@@ -81,49 +93,11 @@ METHODS: dict[str, dict[str, Any]] = {
         "model_selection": "agreement",
         "recommendation": "agreement",
     },
-    "pk_pbo_agree_drop_lapse": {
-        **_INCUMBENT_FIRST,
-        "acquisition": "eubo_keep_agree",
-        "hedge_from": 10,
-        "model_selection": "agreement",
-        "recommendation": "agreement",
-        "agreement_lapse": 0.2,
-    },
-    "pk_pbo_agree_pibo": {
-        **_INCUMBENT_FIRST,
-        "acquisition": "eubo_keep_agree_pibo",
-        "hedge_from": 10,
-        "model_selection": "agreement",
-        "recommendation": "agreement",
-        "agreement_lapse": 0.2,
-        "prior_exponent": 3.0,
-    },
-    "pk_pbo_agree_mix": {
-        **_INCUMBENT_FIRST,
-        "acquisition": "eubo_keep_agree_mix",
-        "hedge_from": 10,
-        "model_selection": "agreement",
-        "recommendation": "agreement",
-        "agreement_lapse": 0.2,
-        "prior_exponent": 3.0,
-    },
-    "pk_pbo_agree_soft": {
-        **_INCUMBENT_FIRST,
-        "acquisition": "eubo_keep_agree",
-        "hedge_from": 10,
-        "model_selection": "agreement",
-        "recommendation": "agreement",
-        "agreement_lapse": 0.2,
-        "disagreement_beta": 100.0,
-    },
-    "pk_pbo_agree_exploit": {
-        **_INCUMBENT_FIRST,
-        "acquisition": "eubo_keep_agree_exploit",
-        "hedge_from": 10,
-        "model_selection": "agreement",
-        "recommendation": "agreement",
-        "agreement_lapse": 0.2,
-    },
+    "pk_pbo_agree_drop_lapse": dict(_AGREE_DROP_LAPSE),
+    "pk_pbo_agree_pibo": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_pibo", "prior_exponent": 3.0},
+    "pk_pbo_agree_mix": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_mix", "prior_exponent": 3.0},
+    "pk_pbo_agree_soft": {**_AGREE_DROP_LAPSE, "disagreement_beta": 100.0},
+    "pk_pbo_agree_exploit": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_exploit"},
     "pk_pbo_incumbent_first": dict(_INCUMBENT_FIRST),
     "pk_pbo_refine": {**_INCUMBENT_FIRST, "acquisition": "eubo_refine", "recommendation": "asked"},
     "pk_pbo_refine10": {**_INCUMBENT_FIRST, "acquisition": "eubo_refine", "recommendation": "asked", "refine_from": 10},

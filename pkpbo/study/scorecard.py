@@ -33,9 +33,11 @@ from __future__ import annotations
 import functools
 import json
 import math
+import operator
 import shlex
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import Executor
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -140,9 +142,8 @@ def check_passenger(folder: Path, fingerprint: dict[str, object]) -> None:
         path.write_text(json.dumps(fingerprint, indent=2) + "\n")
         return
     stored = json.loads(path.read_text())
-    differs = sorted(k for k in set(stored) | set(fingerprint) if not _same_field(stored.get(k), fingerprint.get(k)))
-    if differs:
-        detail = "; ".join(f"{k}: runs {stored.get(k)!r}, this cache {fingerprint.get(k)!r}" for k in differs)
+    detail = _differences(stored, fingerprint, ("runs", "this cache"), _same_field)
+    if detail:
         raise SystemExit(
             f"the runs in {folder} met another passenger than this cache's ({detail}); their regrets would not "
             "be comparable. Run with the cache those runs were made with, or move the runs away."
@@ -152,6 +153,18 @@ def check_passenger(folder: Path, fingerprint: dict[str, object]) -> None:
 #: The relative tolerance of a fingerprint's searched best utility: two searches of
 #: one passenger on one machine ended 4e-16 apart, where another machine's was 5 off.
 BEST_UTILITY_RTOL = 1e-9
+
+
+def _differences(
+    stored: dict[str, object],
+    current: dict[str, object],
+    labels: tuple[str, str],
+    same: Callable[[object, object], bool] = operator.eq,
+) -> str:
+    r"""``"key: <label> stored, <label> current; ..."`` for every key whose values are not
+    ``same``; empty where none differs."""
+    keys = sorted(k for k in set(stored) | set(current) if not same(stored.get(k), current.get(k)))
+    return "; ".join(f"{k}: {labels[0]} {stored.get(k)!r}, {labels[1]} {current.get(k)!r}" for k in keys)
 
 
 def _same_field(stored: object, current: object) -> bool:
@@ -335,9 +348,12 @@ def check_base_config(folder: Path, base: StudyConfig) -> None:
     wanted = asdict(base)
     if path.exists():
         stored = json.loads(path.read_text())
-        differs = sorted(k for k in set(stored) | set(wanted) if k != "trials" and stored.get(k) != wanted.get(k))
-        if differs:
-            detail = "; ".join(f"{k}: folder {stored.get(k)!r}, requested {wanted.get(k)!r}" for k in differs)
+        detail = _differences(
+            {k: v for k, v in stored.items() if k != "trials"},
+            {k: v for k, v in wanted.items() if k != "trials"},
+            ("folder", "requested"),
+        )
+        if detail:
             raise SystemExit(
                 f"{folder} holds a scorecard of another configuration ({detail}); delete it or choose --output."
             )
