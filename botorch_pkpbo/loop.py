@@ -238,6 +238,7 @@ class PBOLoop:
             raw_samples=s.raw_samples,
             prior_agrees=self.prior_agrees,
             recommended=lambda rule: torch.as_tensor(self.recommend(rule)[0]),
+            seed=s.seed,
         )
 
     def _acquire(self) -> torch.Tensor:

@@ -37,6 +37,8 @@ Acquisition = Literal[
     "eubo_keep_agree_pibo",
     "eubo_keep_agree_mix",
     "eubo_keep_agree_exploit",
+    "eubo_keep_agree_sobol",
+    "eubo_keep_agree_answers",
 ]
 ACQUISITIONS: tuple[str, ...] = get_args(Acquisition)
 #: The acquisitions whose challenger piBO's ``prior_exponent`` may weight.

@@ -20,6 +20,7 @@ from typing import ClassVar
 import torch
 from botorch.models import PairwiseGP
 from botorch.models.model import Model
+from botorch.utils.sampling import draw_sobol_samples
 from torch import Tensor
 
 from botorch_pkpbo.acquisition import (
@@ -56,6 +57,7 @@ class PairContext:
         recommended: The ``theta`` (``d``) a recommendation rule gives now, by the rule's
             name (the loop's cached :meth:`~botorch_pkpbo.loop.PBOLoop.recommend`), for a
             policy that asks a recommendation; ``None``: no policy may.
+        seed: The loop's seed, for draws that stay the same after every answer.
     """
 
     bounds: Tensor
@@ -72,6 +74,7 @@ class PairContext:
     raw_samples: int = 256
     prior_agrees: Callable[[], bool] = lambda: False
     recommended: Callable[[str], Tensor] | None = None
+    seed: int = 0
 
     def eubo_pair(self, model: Model) -> Tensor:
         r"""Both rides by EUBO (``q = 2``) under ``model``: ``2 x d``."""
@@ -409,6 +412,66 @@ class AgreementExploitPair(AgreementKeepPair):
         return super().later_pair(context)
 
 
+@dataclass
+class AgreementSobolPair(AgreementKeepPair):
+    r""":class:`AgreementKeepPair`, but its first ``opening_rides`` challengers (while the
+    answers agree with the virtual DM) are a scrambled Sobol sequence over the box (the
+    loop's seed): the DM's best ride, then the kept one, meets rides spread over the box,
+    not only EUBO's, which the simulated comparisons hold near the DM's favourites.
+
+    Args:
+        hedge_from: The number of answers from which on the answers model chooses every
+            second exploring pair.
+        opening_rides: How many challengers the Sobol sequence gives.
+    """
+
+    name: ClassVar[str] = "eubo_keep_agree_sobol"
+    opening_rides: int = 2
+
+    @classmethod
+    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
+        return cls(hedge_from=settings.hedge_from, opening_rides=settings.opening_rides)
+
+    def next_pair(self, context: PairContext) -> Tensor:
+        if context.has_prior and context.n_answers < self.opening_rides and context.prior_agrees():
+            rides = draw_sobol_samples(context.bounds, n=self.opening_rides, q=1, seed=context.seed)
+            return torch.stack([context.incumbent(), rides[context.n_answers, 0]])
+        return super().next_pair(context)
+
+
+@dataclass
+class AgreementAnswersOpeningPair(AgreementKeepPair):
+    r""":class:`AgreementKeepPair`, but the kept ride's challengers after 1 to
+    ``opening_rides`` answers (while the answers agree with the virtual DM) are EUBO's
+    under the answers model, which after so few answers looks far from the rides asked.
+
+    Args:
+        hedge_from: The number of answers from which on the answers model chooses every
+            second exploring pair.
+        opening_rides: The number of answers up to which the answers model chooses the
+            challenger.
+    """
+
+    name: ClassVar[str] = "eubo_keep_agree_answers"
+    opening_rides: int = 2
+
+    @classmethod
+    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
+        return cls(hedge_from=settings.hedge_from, opening_rides=settings.opening_rides)
+
+    def _opens(self, context: PairContext) -> bool:
+        early = context.has_prior and 0 < context.n_comparisons and context.n_answers <= self.opening_rides
+        return early and context.prior_agrees()
+
+    def uses_answers_model(self, context: PairContext) -> bool:
+        return self._opens(context) or super().uses_answers_model(context)
+
+    def later_pair(self, context: PairContext) -> Tensor:
+        if self._opens(context):
+            return context.incumbent_pair(context.answers_model())
+        return super().later_pair(context)
+
+
 #: ``PBOSettings.acquisition`` -> its policy class.
 PAIR_POLICIES: dict[str, type[PairPolicy]] = {
     policy.name: policy
@@ -425,6 +488,8 @@ PAIR_POLICIES: dict[str, type[PairPolicy]] = {
         AgreementPiBOPair,
         AgreementMixPair,
         AgreementExploitPair,
+        AgreementSobolPair,
+        AgreementAnswersOpeningPair,
     )
 }
 

@@ -78,7 +78,11 @@ class PBOSettings:
             like ``"eubo_keep_agree_pibo"``, but while the answers agree only every second
             challenger is piBO's; ``"eubo_keep_agree_exploit"``: like
             ``"eubo_keep_agree"``, but while the answers agree every second challenger is
-            the selected model's box maximizer. The
+            the selected model's box maximizer; ``"eubo_keep_agree_sobol"``: like
+            ``"eubo_keep_agree"``, but the first ``opening_rides`` challengers are a
+            scrambled Sobol sequence over the box; ``"eubo_keep_agree_answers"``: like
+            ``"eubo_keep_agree"``, but the challengers after 1 to ``opening_rides``
+            answers are EUBO's under the answers model. The
             incumbent is the recommendation (:meth:`~botorch_pkpbo.loop.PBOLoop.best`),
             and before any answer the virtual DM's best grid point, so the first
             ride already uses what the prior knows.
@@ -122,6 +126,8 @@ class PBOSettings:
         keep_from: With ``"eubo_keep"``, the number of answers from which on every pair
             is the incumbent (the recommended ride) against EUBO's challenger (before
             it, both rides by EUBO, as with ``"incumbent_first"``).
+        opening_rides: With ``"eubo_keep_agree_sobol"`` or ``"eubo_keep_agree_answers"``,
+            how many of the first challengers the opening chooses.
         recommendation: ``"box"``: the posterior-mean argmax over the box (the
             paper's); ``"asked"``: the posterior-mean argmax among the rides the
             passenger has judged, so the recommendation is a ride they know and moves
@@ -165,6 +171,7 @@ class PBOSettings:
     refine_from: int = 2
     hedge_from: int = 1
     keep_from: int = 5
+    opening_rides: int = 2
     link: Link = "probit"
     agreement_lapse: float = 0.0
     disagreement_beta: float = 0.0
@@ -178,7 +185,7 @@ class PBOSettings:
         object.__setattr__(self, "bounds", tuple(tuple(float(v) for v in row) for row in bounds))
         if not (isinstance(self.beta, (int, float)) and math.isfinite(self.beta) and self.beta > 0):
             raise SettingsError(f"beta must be a positive finite number, got {self.beta!r}.")
-        for name in ("refine_from", "hedge_from", "keep_from"):
+        for name in ("refine_from", "hedge_from", "keep_from", "opening_rides"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise SettingsError(f"{name} must be a positive integer, got {value!r}.")

@@ -44,6 +44,8 @@ COLORS = {
     "pk_pbo_agree_exploit": "orchid",
     "pk_pbo_agree_mix": "darkcyan",
     "pk_pbo_agree_soft": "rosybrown",
+    "pk_pbo_agree_sobol": "steelblue",
+    "pk_pbo_agree_open_answers": "yellowgreen",
     "pk_pbo_incumbent_first": "tab:pink",
     "pk_pbo_refine": "gold",
     "pk_pbo_refine10": "goldenrod",

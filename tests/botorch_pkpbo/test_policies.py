@@ -3,6 +3,7 @@ from typing import get_args
 
 import pytest
 import torch
+from botorch.utils.sampling import draw_sobol_samples
 
 import botorch_pkpbo.policies as policies
 from botorch_pkpbo import PBOSettings
@@ -10,10 +11,12 @@ from botorch_pkpbo.acquisition import prior_guided_exponent, refine_half_width, 
 from botorch_pkpbo.names import ACQUISITIONS, Acquisition
 from botorch_pkpbo.policies import (
     PAIR_POLICIES,
+    AgreementAnswersOpeningPair,
     AgreementExploitPair,
     AgreementKeepPair,
     AgreementMixPair,
     AgreementPiBOPair,
+    AgreementSobolPair,
     AnswersChallenger,
     EUBOPair,
     HedgePair,
@@ -275,3 +278,52 @@ def test_agreement_mix_alternates_pibos_challenger_and_the_selected_models(calls
         ("incumbent", SELECTED),
     ]
     assert calls[0][2]["prior"] is BELIEF and calls[1][2]["prior"] is None
+
+
+def seeded_context(n_answers, agrees, seed):
+    made = agreeing_context(n_answers, agrees)
+    made.seed = seed
+    return made
+
+
+def test_agreement_sobol_opens_with_the_seeds_sobol_rides_against_the_kept_one(calls):
+    policy = AgreementSobolPair(hedge_from=3, opening_rides=3)
+    sobol = draw_sobol_samples(torch.tensor(BOUNDS, dtype=torch.float64), n=3, q=1, seed=7)[:, 0]
+    pairs = [policy.next_pair(seeded_context(n, True, seed=7)) for n in range(5)]
+    assert all(torch.equal(pair[0], INCUMBENT) for pair in pairs)
+    assert all(torch.equal(pairs[n][1], sobol[n]) for n in range(3))
+    assert len({tuple(sobol[n].tolist()) for n in range(3)}) == 3
+    assert [(kind, model) for kind, model, _ in calls] == [("incumbent", SELECTED)] * 2  # answers 3 and 4
+    other_seed = policy.next_pair(seeded_context(0, True, seed=8))
+    assert not torch.equal(other_seed[1], sobol[0])
+
+
+def test_agreement_sobol_opens_only_while_the_answers_agree_and_with_a_prior(calls):
+    policy, keep = AgreementSobolPair(hedge_from=3, opening_rides=2), AgreementKeepPair(hedge_from=3)
+    policy.next_pair(seeded_context(1, False, seed=0))
+    keep.next_pair(agreeing_context(1, False))
+    without_prior = seeded_context(0, True, seed=0)
+    without_prior.has_prior = False
+    policy.next_pair(without_prior)
+    assert [call[:2] for call in calls] == [("eubo", SELECTED), ("eubo", SELECTED), ("incumbent", SELECTED)]
+    settings = PBOSettings.for_method("pk_pbo_agree_sobol", BOUNDS, opening_rides=4)
+    assert pair_policy(settings) == AgreementSobolPair(hedge_from=10, opening_rides=4)
+
+
+def test_agreement_answers_opening_takes_the_answers_models_challenger_after_answers_1_to_k(calls):
+    policy = AgreementAnswersOpeningPair(hedge_from=3, opening_rides=2)
+    for n in range(5):
+        pair = policy.next_pair(agreeing_context(n, True))
+        assert torch.equal(pair[0], INCUMBENT)
+        assert policy.uses_answers_model(agreeing_context(n, True)) == (n in (1, 2))
+    models = [model for kind, model, _ in calls]
+    assert models == [SELECTED, ANSWERS, ANSWERS, SELECTED, SELECTED]
+    policy.next_pair(agreeing_context(1, False))
+    assert calls[-1][:2] == ("eubo", SELECTED)  # AgreementKeepPair's, before hedge_from
+    opening = PBOSettings.for_method("pk_pbo_agree_open_answers", BOUNDS)
+    assert pair_policy(opening) == AgreementAnswersOpeningPair(hedge_from=10, opening_rides=2)
+
+
+def test_opening_rides_must_be_a_positive_integer():
+    with pytest.raises(ValueError, match="opening_rides must be a positive integer"):
+        PBOSettings(bounds=BOUNDS, acquisition="eubo_keep_agree_sobol", opening_rides=0)
