@@ -9,13 +9,10 @@ import numpy as np
 from botorch_pkpbo.methods import DEFAULT_METHOD
 from pkpbo.study import report
 from pkpbo.study import scorecard_summary as summary
+from pkpbo.study.ride_goals import BASELINES, INTERIOR, ride_goals
 
-#: The baselines the goals compare against (the best of them, per budget).
-BASELINES = ("standard_pbo", "glisp", "pibo_pbo")
 #: Answers at which the summary reports intervals and win shares.
 REPORTED = (1, 5, 10, 20, 30, 50)
-#: The passengers whose goals are the interior ones.
-INTERIOR = ("smooth", "brisk", "sporty")
 #: The method a ``scorecard.json`` judged before it named its ``judged_method``.
 JUDGED_BEFORE_THE_KEY = "pk_pbo"
 
@@ -26,9 +23,18 @@ def track_name(track: str | None) -> str:
 
 
 def goals(case: dict, judged: str = DEFAULT_METHOD) -> list[tuple[str, bool, str]]:
-    r"""The keep-learning issue's goals of ``judged`` in one case (see :func:`scorecard_summary.goals`)."""
+    r"""Round 3's keep-learning goals of ``judged`` in one case (see :func:`scorecard_summary.goals`)."""
     interior = case["study"] == "loo" and case["passenger"] in INTERIOR
     return summary.goals(case, BASELINES, interior, judged)
+
+
+def summary_goals(case: dict, judged: str = DEFAULT_METHOD) -> list[tuple[str, bool, str]]:
+    r"""The goals the summary lists for ``judged`` in one case: those of "the ride a passenger
+    keeps" (:func:`~pkpbo.study.ride_goals.ride_goals`) and "one passenger" (every ride's
+    utility one number in all runs): ``(goal, met, numbers)``."""
+    listed = [(goal.name, goal.met, goal.numbers()) for goal in ride_goals(case, judged)]
+    one_passenger = [entry for entry in goals(case, judged) if entry[0].startswith("one passenger")]
+    return listed + one_passenger
 
 
 def markdown(scorecard: dict) -> str:
@@ -87,10 +93,17 @@ def markdown(scorecard: dict) -> str:
                     + " | ".join(fmt(shares.get(m)) for m in (judged,) + BASELINES)
                     + " |"
                 )
-    lines += [f"\n## Goals of {judged}, per case\n", "| case | goal | met | numbers |", "|---|---|---|---|"]
+    lines += [
+        f"\n## Goals of {judged}, per case\n",
+        'The goals of "the ride a passenger keeps" (`pkpbo.study.ride_goals`): "rec" is the '
+        'median recommendation regret, "simple" the median simple regret, "best baseline" the '
+        "lowest of standard_pbo, glisp and pibo_pbo at that budget.\n",
+        "| case | goal | met | numbers |",
+        "|---|---|---|---|",
+    ]
     shortfalls = 0
     for case in scorecard["cases"]:
-        for goal, met, numbers in goals(case, judged):
+        for goal, met, numbers in summary_goals(case, judged):
             shortfalls += not met
             lines.append(
                 f"| {case['study']} {case['passenger']} {case['noise']} | {goal} | "
