@@ -12,8 +12,8 @@ its entry names another rule: ``pk_pbo_keep``, ``pk_pbo_keep5`` and ``pk_pbo_kee
 the asked ride the answers rank best (``"answers"``), ``pk_pbo_keep_latest`` and
 ``pk_pbo_challenge_latest`` the latest winner, ``pk_pbo_agree``, ``pk_pbo_agree_lapse``,
 ``pk_pbo_agree_drop``, ``pk_pbo_agree_drop_lapse``, ``pk_pbo_agree_pibo``,
-``pk_pbo_agree_mix``, ``pk_pbo_agree_soft``, ``pk_pbo_agree_exploit``, ``pk_pbo_agree_sobol`` and
-``pk_pbo_agree_open_answers`` ``"agreement"``, ``pk_pbo_refine``
+``pk_pbo_agree_mix``, ``pk_pbo_agree_soft``, ``pk_pbo_agree_exploit``, ``pk_pbo_agree_sobol``,
+``pk_pbo_agree_sobol1`` and ``pk_pbo_agree_open_answers`` ``"agreement"``, ``pk_pbo_refine``
 and ``pk_pbo_refine10`` ``"asked"``, ``pk_pbo_average`` ``"average"``; standard PBO
 recommends by ``"box"``, GLISp its latest winner. Earlier names stay as
 :data:`METHOD_ALIASES`, so committed results that use them still read.
@@ -100,6 +100,7 @@ METHODS: dict[str, dict[str, Any]] = {
     "pk_pbo_agree_soft": {**_AGREE_DROP_LAPSE, "disagreement_beta": 100.0},
     "pk_pbo_agree_exploit": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_exploit"},
     "pk_pbo_agree_sobol": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_sobol"},
+    "pk_pbo_agree_sobol1": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_sobol", "opening_rides": 1},
     "pk_pbo_agree_open_answers": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_answers"},
     "pk_pbo_incumbent_first": dict(_INCUMBENT_FIRST),
     "pk_pbo_refine": {**_INCUMBENT_FIRST, "acquisition": "eubo_refine", "recommendation": "asked"},
@@ -150,6 +151,7 @@ METHOD_SUMMARIES: dict[str, str] = {
     "pk_pbo_agree_soft": "pk_pbo_agree_drop_lapse, but once the answers disagree the prior stays with beta 100",
     "pk_pbo_agree_exploit": "pk_pbo_agree_drop_lapse, but while the answers agree every 2nd challenger the box argmax",
     "pk_pbo_agree_sobol": "pk_pbo_agree_drop_lapse, but its first 2 challengers a scrambled Sobol sequence",
+    "pk_pbo_agree_sobol1": "pk_pbo_agree_sobol with 1 Sobol challenger (the first pair's)",
     "pk_pbo_agree_open_answers": "pk_pbo_agree_drop_lapse, its challengers after answers 1 and 2 by the answers model",
     "pk_pbo_incumbent_first": "the DM's best ride against EUBO's challenger first, then EUBO pairs",
     "pk_pbo_refine": "every 2nd pair a challenger near the incumbent; recommends a ride asked",

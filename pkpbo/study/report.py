@@ -45,6 +45,7 @@ COLORS = {
     "pk_pbo_agree_mix": "darkcyan",
     "pk_pbo_agree_soft": "rosybrown",
     "pk_pbo_agree_sobol": "steelblue",
+    "pk_pbo_agree_sobol1": "lightsteelblue",
     "pk_pbo_agree_open_answers": "yellowgreen",
     "pk_pbo_incumbent_first": "tab:pink",
     "pk_pbo_refine": "gold",
