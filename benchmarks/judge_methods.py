@@ -34,6 +34,7 @@ def goal_rows(folder: Path, methods: list[str]) -> list[dict]:
                         "goal": goal.name,
                         "value": goal.value,
                         "reference": goal.reference,
+                        "against": goal.against,
                         "met": goal.met,
                     }
                 )

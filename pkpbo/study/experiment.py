@@ -152,16 +152,23 @@ def run_named_job(config: StudyConfig, method: str, trial: int, path: Path, cach
     return write_atomically(table, path)
 
 
+#: Where the studies write their committed results: files there changing is not the code changing.
+RESULTS_FOLDER = "benchmarks/results/"
+
+
 def git_commit() -> str | None:
-    r"""The checkout's ``HEAD`` commit, with ``-dirty`` where tracked files differ from it
-    (the code that ran is then not that commit's); ``None`` outside a git checkout."""
+    r"""The checkout's ``HEAD`` commit, with ``-dirty`` where tracked files outside
+    :data:`RESULTS_FOLDER` differ from it (the code that ran is then not that commit's;
+    a study's own results, rewritten as it runs, do not count); ``None`` outside a git
+    checkout."""
     try:
         head = _git("rev-parse", "HEAD")
-        changed = _git("status", "--porcelain", "--untracked-files=no")
+        status = _git("status", "--porcelain", "--untracked-files=no")
     except OSError:
         return None
     if not head:
         return None
+    changed = [line for line in status.splitlines() if not line[2:].strip().startswith(RESULTS_FOLDER)]
     return f"{head}-dirty" if changed else head
 
 

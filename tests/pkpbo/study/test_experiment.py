@@ -203,7 +203,13 @@ def test_the_demo_command_the_summary_names_runs():
 
 @pytest.mark.parametrize(
     "status, commit",
-    [("", "abc123"), (" M botorch_pkpbo/policies.py", "abc123-dirty"), (None, None)],
+    [
+        ("", "abc123"),
+        (" M botorch_pkpbo/policies.py", "abc123-dirty"),
+        (" M benchmarks/results/screening/polar/scorecard.json", "abc123"),
+        (" M benchmarks/results/a/scorecard.md\n M docs/methods.rst", "abc123-dirty"),
+        (None, None),
+    ],
 )
 def test_git_commit_says_when_the_code_that_ran_is_not_the_commit(monkeypatch, status, commit):
     def git(args, **kwargs):
