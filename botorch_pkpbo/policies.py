@@ -14,7 +14,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from contextlib import AbstractContextManager
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, is_dataclass
 from typing import ClassVar
 
 import torch
@@ -124,8 +124,10 @@ class PairPolicy(ABC):
 
     @classmethod
     def from_settings(cls, settings: PBOSettings) -> PairPolicy:
-        r"""The policy with its options read from ``settings``."""
-        return cls()
+        r"""The policy with its options read from ``settings``: a dataclass policy's fields
+        are the settings' fields of the same name."""
+        options = fields(cls) if is_dataclass(cls) else ()
+        return cls(**{option.name: getattr(settings, option.name) for option in options})
 
     def uses_answers_model(self, context: PairContext) -> bool:
         r"""Whether the pair is chosen with the answers model (the diagnostics' ``pair_model``)."""
@@ -175,10 +177,6 @@ class IncumbentPair(PairPolicy):
     name: ClassVar[str] = "eubo_incumbent"
     prior_exponent: float = 0.0
 
-    @classmethod
-    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
-        return cls(prior_exponent=settings.prior_exponent)
-
     def next_pair(self, context: PairContext) -> Tensor:
         prior = context.theta_prior() if self.prior_exponent > 0 else None
         exponent = prior_guided_exponent(self.prior_exponent, context.n_comparisons)
@@ -198,10 +196,6 @@ class RefinePair(IncumbentFirst):
 
     name: ClassVar[str] = "eubo_refine"
     refine_from: int = 2
-
-    @classmethod
-    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
-        return cls(refine_from=settings.refine_from)
 
     def later_pair(self, context: PairContext) -> Tensor:
         if context.n_answers >= self.refine_from and context.n_answers % 2 == 0:
@@ -241,10 +235,6 @@ class HedgePair(IncumbentFirst):
     name: ClassVar[str] = "eubo_hedge"
     hedge_from: int = 1
 
-    @classmethod
-    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
-        return cls(hedge_from=settings.hedge_from)
-
     def uses_answers_model(self, context: PairContext) -> bool:
         return (
             context.has_prior
@@ -271,10 +261,6 @@ class KeepPair(IncumbentFirst):
 
     name: ClassVar[str] = "eubo_keep"
     keep_from: int = 5
-
-    @classmethod
-    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
-        return cls(keep_from=settings.keep_from)
 
     def later_pair(self, context: PairContext) -> Tensor:
         if context.n_answers >= self.keep_from:
@@ -344,10 +330,6 @@ class AgreementPiBOPair(AgreementKeepPair):
 
     name: ClassVar[str] = "eubo_keep_agree_pibo"
     prior_exponent: float = 3.0
-
-    @classmethod
-    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
-        return cls(hedge_from=settings.hedge_from, prior_exponent=settings.prior_exponent)
 
     def uses_answers_model(self, context: PairContext) -> bool:
         if context.has_prior and context.n_comparisons > 0 and context.prior_agrees():
@@ -428,10 +410,6 @@ class AgreementSobolPair(AgreementKeepPair):
     name: ClassVar[str] = "eubo_keep_agree_sobol"
     opening_rides: int = 2
 
-    @classmethod
-    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
-        return cls(hedge_from=settings.hedge_from, opening_rides=settings.opening_rides)
-
     def next_pair(self, context: PairContext) -> Tensor:
         if context.has_prior and context.n_answers < self.opening_rides and context.prior_agrees():
             rides = draw_sobol_samples(context.bounds, n=self.opening_rides, q=1, seed=context.seed)
@@ -454,10 +432,6 @@ class AgreementAnswersOpeningPair(AgreementKeepPair):
 
     name: ClassVar[str] = "eubo_keep_agree_answers"
     opening_rides: int = 2
-
-    @classmethod
-    def from_settings(cls, settings: PBOSettings) -> PairPolicy:
-        return cls(hedge_from=settings.hedge_from, opening_rides=settings.opening_rides)
 
     def _opens(self, context: PairContext) -> bool:
         early = context.has_prior and 0 < context.n_comparisons and context.n_answers <= self.opening_rides
