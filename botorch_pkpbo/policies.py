@@ -14,8 +14,8 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from contextlib import AbstractContextManager
-from dataclasses import dataclass, fields, is_dataclass
-from typing import ClassVar
+from dataclasses import Field, dataclass, fields, is_dataclass
+from typing import Any, ClassVar
 
 import torch
 from botorch.models import PairwiseGP
@@ -126,7 +126,7 @@ class PairPolicy(ABC):
     def from_settings(cls, settings: PBOSettings) -> PairPolicy:
         r"""The policy with its options read from ``settings``: a dataclass policy's fields
         are the settings' fields of the same name."""
-        options = fields(cls) if is_dataclass(cls) else ()
+        options: tuple[Field[Any], ...] = fields(cls) if is_dataclass(cls) else ()
         return cls(**{option.name: getattr(settings, option.name) for option in options})
 
     def uses_answers_model(self, context: PairContext) -> bool:
