@@ -25,7 +25,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from pkpbo.study.scorecard_report import INTERIOR, best_baseline_recommendation
+from pkpbo.study.ride_goals import is_interior
+from pkpbo.study.scorecard_report import best_baseline_recommendation
 
 
 def goal_rows(folder: Path, methods: list[str]) -> list[dict]:
@@ -33,7 +34,7 @@ def goal_rows(folder: Path, methods: list[str]) -> list[dict]:
     scorecard = json.loads((folder / "scorecard.json").read_text())
     rows = []
     for case in scorecard["cases"]:
-        interior = case["study"] == "loo" and case["passenger"] in INTERIOR
+        interior = is_interior(case)
         budgets = (5, 10, 20) if interior else (10, 20, 30)
         limit = 1.0 if interior else 1.25
         near = 1.2 if case["noise"] == "none" else 1.5

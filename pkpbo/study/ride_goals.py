@@ -23,6 +23,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from pkpbo.study import scorecard_summary
+
 #: The baselines whose best, per budget, the goals compare against.
 BASELINES = ("standard_pbo", "glisp", "pibo_pbo")
 #: The passengers whose goals are the interior ones.
@@ -75,8 +77,7 @@ def median(case: dict, method: str, key: str, i: int) -> float | None:
 
 def best_baseline(case: dict, key: str, i: int) -> tuple[str, float] | None:
     r"""``(name, value)`` of the baseline with the lowest median ``key`` after ``i`` answers."""
-    values = [(m, v) for m in BASELINES if (v := median(case, m, key, i)) is not None]
-    return min(values, key=lambda mv: mv[1]) if values else None
+    return scorecard_summary.best_baseline(case["methods"], key, i, BASELINES)
 
 
 def is_interior(case: dict) -> bool:

@@ -9,7 +9,7 @@ import numpy as np
 from botorch_pkpbo.methods import DEFAULT_METHOD
 from pkpbo.study import report
 from pkpbo.study import scorecard_summary as summary
-from pkpbo.study.ride_goals import BASELINES, INTERIOR, ride_goals
+from pkpbo.study.ride_goals import BASELINES, is_interior, ride_goals
 
 #: Answers at which the summary reports intervals and win shares.
 REPORTED = (1, 5, 10, 20, 30, 50)
@@ -24,17 +24,18 @@ def track_name(track: str | None) -> str:
 
 def goals(case: dict, judged: str = DEFAULT_METHOD) -> list[tuple[str, bool, str]]:
     r"""Round 3's keep-learning goals of ``judged`` in one case (see :func:`scorecard_summary.goals`)."""
-    interior = case["study"] == "loo" and case["passenger"] in INTERIOR
-    return summary.goals(case, BASELINES, interior, judged)
+    return summary.goals(case, BASELINES, is_interior(case), judged)
 
 
 def summary_goals(case: dict, judged: str = DEFAULT_METHOD) -> list[tuple[str, bool, str]]:
     r"""The goals the summary lists for ``judged`` in one case: those of "the ride a passenger
     keeps" (:func:`~pkpbo.study.ride_goals.ride_goals`) and "one passenger" (every ride's
     utility one number in all runs): ``(goal, met, numbers)``."""
+    if judged not in case["methods"]:
+        return []
     listed = [(goal.name, goal.met, goal.numbers()) for goal in ride_goals(case, judged)]
-    one_passenger = [entry for entry in goals(case, judged) if entry[0].startswith("one passenger")]
-    return listed + one_passenger
+    one_passenger = summary.one_passenger_goal(case)
+    return listed + ([one_passenger] if one_passenger is not None else [])
 
 
 def markdown(scorecard: dict) -> str:

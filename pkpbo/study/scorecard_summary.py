@@ -169,17 +169,22 @@ def goals(
                     f"{curve[10]:.4g} vs {std[-1]:.4g}",
                 )
             )
+    consistency = one_passenger_goal(case)
+    return out + ([consistency] if consistency is not None else [])
+
+
+def one_passenger_goal(case: dict) -> tuple[str, bool, str] | None:
+    r"""The goal "one passenger" of a ``scorecard.json`` case, ``(goal, met, numbers)``:
+    every ride's utility one number in all runs (``None`` where the case did not record it)."""
     consistency = case.get("passenger_consistency")
-    if consistency is not None:
-        out.append(
-            (
-                "one passenger: every ride's utility is one number in all runs",
-                consistency["rides_with_two_utilities"] == 0,
-                f"{consistency['rides_with_two_utilities']} of {consistency['rides']} rides with two utilities "
-                f"(largest spread {consistency['largest_spread']:.4g})",
-            )
-        )
-    return out
+    if consistency is None:
+        return None
+    return (
+        "one passenger: every ride's utility is one number in all runs",
+        consistency["rides_with_two_utilities"] == 0,
+        f"{consistency['rides_with_two_utilities']} of {consistency['rides']} rides with two utilities "
+        f"(largest spread {consistency['largest_spread']:.4g})",
+    )
 
 
 def one_passenger(queries: pd.DataFrame, theta_columns: list[str], rtol: float = 1e-6) -> dict[str, float]:
