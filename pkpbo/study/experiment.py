@@ -135,20 +135,25 @@ def write_atomically(table: pd.DataFrame, path: Path) -> Path:
 
 
 _SETUPS: dict[str, StudySetup] = {}
+#: Setups a process keeps (the most recently used): a scorecard of distinct passengers
+#: meets a hundred and more, and runs arrive trial by trial.
+SETUPS_KEPT = 32
 
 
 def cached_setup(config: StudyConfig, cache: Path) -> StudySetup:
     r"""The study setup of ``config``, built once per process (a worker's runs share it)."""
     key = json.dumps(asdict(config), sort_keys=True)
-    if key not in _SETUPS:
-        _SETUPS[key] = build_setup(config, workers=1, cache=cache)
-    return _SETUPS[key]
+    setup = _SETUPS.pop(key, None) or build_setup(config, workers=1, cache=cache)
+    _SETUPS[key] = setup  # the most recently used last
+    while len(_SETUPS) > SETUPS_KEPT:
+        _SETUPS.pop(next(iter(_SETUPS)))
+    return setup
 
 
 def run_named_job(config: StudyConfig, method: str, trial: int, path: Path, cache: Path) -> Path:
     r"""Run one named method x trial in a worker and write its rows atomically to ``path``."""
     torch.set_num_threads(1)  # more threads made PairwiseGP fits far slower on 2 cores
-    table = method_runner(method)(cached_setup(config, cache), trial).assign(method=method)
+    table = method_runner(method)(cached_setup(config.for_trial(trial), cache), trial).assign(method=method)
     return write_atomically(table, path)
 
 

@@ -88,6 +88,13 @@ def scorecard_parser(
         default=None,
         help=f"the method the goals table judges (default: the folder's scorecard's, else {DEFAULT_METHOD})",
     )
+    parser.add_argument(
+        "--passengers",
+        choices=("distinct", "one"),
+        default="distinct",
+        help="distinct: trial k meets person k of the style (its own parameters, laps and optimum); "
+        "one: every trial meets the style itself (default distinct)",
+    )
     parser.add_argument("--quick", action="store_true", help="3^5 grid, 10 m steps, fewer restarts (a smoke test)")
     return parser
 

@@ -1,8 +1,9 @@
 r"""One trial of one method: PK-PBO, standard PBO or GLISp, logged as tidy rows.
 
 Every row is one planner evaluation (a queried ride) or one recommendation:
-``method, trial, iteration, evaluation, kind (query | recommendation |
-recommendation:<rule>), side (a | b), won, utility, theta_0..theta_4``. The
+``method, passenger, trial, iteration, evaluation, kind (query | recommendation |
+recommendation:<rule>), side (a | b), won, utility, theta_0..theta_4``; ``passenger`` is
+the setup's :attr:`~pkpbo.study.setup.StudyConfig.passenger_name`. The
 ``recommendation`` rows are the method's own rule; a PBO run logs every rule of
 :data:`~botorch_pkpbo.recommendation.RECOMMENDATION_RULES` beside it at the same
 answers (the rides asked do not depend on the rule). Regret is derived later from the utilities
@@ -73,6 +74,7 @@ def _row(setup, method, trial, iteration, evaluation, kind, side, won, theta):
     full = setup.space.full(theta)
     row = {
         "method": method,
+        "passenger": setup.config.passenger_name,
         "trial": trial,
         "iteration": iteration,
         "evaluation": evaluation,

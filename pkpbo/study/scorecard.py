@@ -32,14 +32,11 @@ from __future__ import annotations
 
 import functools
 import json
-import math
-import operator
 import shlex
 import sys
 import time
-from collections.abc import Callable
 from concurrent.futures import Executor
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -57,6 +54,15 @@ from pkpbo.study.executor import StudyExecutor
 from pkpbo.study.experiment import QUICK, cached_setup, git_commit, run_named_job, write_atomically
 from pkpbo.study.options import KNOWN_METHODS, scorecard_parser
 from pkpbo.study.runs import PBO_METHODS, RULE_KIND
+from pkpbo.study.scorecard_folder import (  # noqa: F401 (check_base_config, PASSENGER_FILE: part of this API)
+    PASSENGER_FILE,
+    check_base_config,
+    check_passenger,
+    delete_runs,
+    judged_method,
+    record_runs_commit,
+    runs_commits,
+)
 from pkpbo.study.scorecard_report import (  # noqa: F401 (goals: part of this API)
     BASELINES,
     JUDGED_BEFORE_THE_KEY,
@@ -75,8 +81,6 @@ if TYPE_CHECKING:
 #: The passengers, in the order the tables report them.
 STYLES = tuple(SYNTHETIC_STYLES)
 METHODS = KNOWN_METHODS
-#: The file of a case folder that names the passenger its runs met (:func:`check_passenger`).
-PASSENGER_FILE = "passenger.json"
 #: Methods that ignore the virtual DM: their runs depend on the passenger, noise and
 #: trial only, so a case that shares those with another reuses its runs.
 PRIOR_FREE = ("standard_pbo", "glisp")
@@ -120,57 +124,6 @@ def prepare_case(config: StudyConfig, cache: Path) -> dict[str, object]:
     """
     torch.set_num_threads(1)
     return passenger_fingerprint(cached_setup(config, cache))
-
-
-def check_passenger(folder: Path, fingerprint: dict[str, object]) -> None:
-    r"""Refuse to add runs to a case folder whose runs met another passenger.
-
-    The first runs of a case write ``passenger.json`` (the
-    :func:`~pkpbo.study.setup.passenger_fingerprint`); later runs must match it.
-
-    Args:
-        folder: A case's runs folder.
-        fingerprint: The passenger this cache's runs would meet.
-
-    Raises:
-        SystemExit: If the folder's runs met another passenger (e.g. a cache built on
-            another machine), naming what differs.
-    """
-    path = folder / PASSENGER_FILE
-    if not path.exists():
-        folder.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(fingerprint, indent=2) + "\n")
-        return
-    stored = json.loads(path.read_text())
-    detail = _differences(stored, fingerprint, ("runs", "this cache"), _same_field)
-    if detail:
-        raise SystemExit(
-            f"the runs in {folder} met another passenger than this cache's ({detail}); their regrets would not "
-            "be comparable. Run with the cache those runs were made with, or move the runs away."
-        )
-
-
-#: The relative tolerance of a fingerprint's searched best utility: two searches of
-#: one passenger on one machine ended 4e-16 apart, where another machine's was 5 off.
-BEST_UTILITY_RTOL = 1e-9
-
-
-def _differences(
-    stored: dict[str, object],
-    current: dict[str, object],
-    labels: tuple[str, str],
-    same: Callable[[object, object], bool] = operator.eq,
-) -> str:
-    r"""``"key: <label> stored, <label> current; ..."`` for every key whose values are not
-    ``same``; empty where none differs."""
-    keys = sorted(k for k in set(stored) | set(current) if not same(stored.get(k), current.get(k)))
-    return "; ".join(f"{k}: {labels[0]} {stored.get(k)!r}, {labels[1]} {current.get(k)!r}" for k in keys)
-
-
-def _same_field(stored: object, current: object) -> bool:
-    if isinstance(stored, float) and isinstance(current, float):
-        return math.isclose(stored, current, rel_tol=BEST_UTILITY_RTOL)
-    return stored == current
 
 
 def run_job(config: StudyConfig, method: str, trial: int, path: Path, cache: Path) -> Path:
@@ -221,13 +174,22 @@ def _rule_medians(runs: pd.DataFrame, iterations: int) -> dict[str, dict[str, ob
 def summarize_case(
     case: Case, config: StudyConfig, folder: Path, cache: Path, judged: str = DEFAULT_METHOD
 ) -> dict | None:
-    r"""The case's entry of ``scorecard.json`` from its runs (``None`` without runs)."""
+    r"""The case's entry of ``scorecard.json`` from its runs (``None`` without runs).
+
+    Each trial's regret is measured against the optimum of the passenger it met (with
+    distinct passengers, :attr:`StudyConfig.individual_passengers`, each trial's own).
+    """
     paths = sorted((folder / "runs" / case.name).glob("*.csv"))
     if not paths:
         return None
-    setup = cached_setup(config, cache)
-    runs = pd.concat([pd.read_csv(p) for p in paths], ignore_index=True)
-    runs, best = report.add_regret(runs, setup.best_utility)
+    raw = pd.concat([pd.read_csv(p) for p in paths], ignore_index=True)
+    setups = {int(t): cached_setup(config.for_trial(int(t)), cache) for t in sorted(raw.trial.unique())}
+    runs = pd.concat(
+        [report.add_regret(raw[raw.trial == t], setup.best_utility)[0] for t, setup in setups.items()],
+        ignore_index=True,
+    )
+    threshold = runs.trial.map({t: setup.uncomfortable_threshold for t, setup in setups.items()})
+    runs = runs.assign(uncomfortable=runs.regret > threshold)
     curves = report.simple_regret(runs, config.iterations)
     theta_columns = [c for c in runs.columns if c.startswith("theta_")]
     methods = {}
@@ -237,7 +199,12 @@ def summarize_case(
         mine_curves = curves[curves.method == method]
         simple = mine_curves.groupby("iteration").simple_regret.median()
         final = recs[recs.iteration == recs.iteration.max()]
-        metrics = np.array([final_recommendation_metrics(setup, row) for row in final[theta_columns].to_numpy()])
+        metrics = np.array(
+            [
+                final_recommendation_metrics(setups[int(trial)], row)
+                for trial, row in zip(final.trial, final[theta_columns].to_numpy())
+            ]
+        )
         rec_per_trial = recs.groupby(["trial", "iteration"]).regret.first().reset_index()
         methods[method] = {
             "trials": int(mine.trial.nunique()),
@@ -245,32 +212,66 @@ def summarize_case(
             "simple_regret_ci90": _intervals(mine_curves, "simple_regret", config.iterations),
             "recommendation_regret_median": _median_list(recs.groupby("iteration").regret.median(), config.iterations),
             "recommendation_regret_ci90": _intervals(rec_per_trial, "regret", config.iterations),
+            "recommendation_regret_per_trial": _per_trial(rec_per_trial, "regret", config.iterations),
+            "simple_regret_per_trial": _per_trial(mine_curves, "simple_regret", config.iterations),
             "rms_speed_error_kmh": float(np.nanmedian(metrics[:, 0])) if len(metrics) else None,
             "within_2sigma_share": float(np.nanmedian(metrics[:, 1])) if len(metrics) else None,
-            "uncomfortable_share": float((queries.regret > setup.uncomfortable_threshold).mean()),
+            "uncomfortable_share": float(queries.uncomfortable.mean()),
             "wall_time_per_trial_median_s": float(mine.groupby("trial").wall_time_s.first().median()),
             "diagnostics": summary.diagnostics_summary(queries),
             "recommendation_rules": _rule_medians(mine, config.iterations),
         }
     compared = curves[curves.method.isin([m for m in methods if m in (judged, *BASELINES)])]
     wins = {str(i): summary.win_shares(compared, i) for i in (10, 20) if i <= config.iterations}
-    dm_best = setup.prior.grid[int(np.argmax(setup.prior.utilities))]
     first_pair = runs[(runs.method == judged) & (runs.kind == "query") & (runs.iteration == 1)]
     first_ride = first_pair.groupby("trial").regret.min().median() if len(first_pair) else float("nan")
+    queries = runs[runs.kind == "query"]
     return {
         "study": case.study,
         "track": track_name(config.track),
         "passenger": case.passenger,
         "dm_styles": list(case.dm_styles),
         "noise": case.noise,
-        "noise_std": float(setup.passenger.noise_std),
-        "best_utility": best,
-        "uncomfortable_regret_threshold": float(setup.uncomfortable_threshold),
-        "dm_best_grid_regret": float(best - setup.passenger.utility(dm_best)),
+        "distinct_passengers": bool(config.individual_passengers),
+        "passengers": {str(t): passenger_fingerprint(setup) for t, setup in setups.items()},
+        "noise_std": float(np.median([setup.passenger.noise_std for setup in setups.values()])),
+        "best_utility": float(np.median([setup.best_utility for setup in setups.values()])),
+        "best_utilities": [float(setup.best_utility) for setup in setups.values()],
+        "uncomfortable_regret_threshold": float(np.median([s.uncomfortable_threshold for s in setups.values()])),
+        "dm_best_grid_regret": float(np.median([_dm_best_grid_regret(setup) for setup in setups.values()])),
         "pk_pbo_first_pair_better_ride_regret": None if not np.isfinite(first_ride) else float(first_ride),
         "win_share": wins,
-        "passenger_consistency": summary.one_passenger(runs[runs.kind == "query"], theta_columns),
+        "passenger_consistency": _one_passenger_per_trial(queries, theta_columns),
         "methods": methods,
+    }
+
+
+def _dm_best_grid_regret(setup: StudySetup) -> float:
+    r"""The passenger's regret of the virtual DM's best grid point."""
+    dm_best = setup.prior.grid[int(np.argmax(setup.prior.utilities))]
+    return float(setup.best_utility - setup.passenger.utility(dm_best))
+
+
+def _per_trial(per_trial: pd.DataFrame, column: str, iterations: int) -> dict[str, dict[str, float]]:
+    r"""``{answers: {trial: value}}`` at the reported answers (what intervals over
+    passengers and ratios between methods are computed from)."""
+    out: dict[str, dict[str, float]] = {}
+    for i in (i for i in REPORTED if i <= iterations):
+        at = per_trial[per_trial.iteration == i].groupby("trial")[column].first()
+        out[str(i)] = {str(int(t)): float(v) for t, v in at.items() if np.isfinite(v)}
+    return out
+
+
+def _one_passenger_per_trial(queries: pd.DataFrame, theta_columns: list[str]) -> dict[str, float]:
+    r""":func:`~pkpbo.study.scorecard_summary.one_passenger` within each passenger (two
+    people may give one ride two utilities), summed over them."""
+    column = "passenger" if "passenger" in queries else None
+    groups = [group for _, group in queries.groupby(column)] if column else [queries]
+    parts = [summary.one_passenger(group, theta_columns) for group in groups]
+    return {
+        "rides": int(sum(p["rides"] for p in parts)),
+        "rides_with_two_utilities": int(sum(p["rides_with_two_utilities"] for p in parts)),
+        "largest_spread": float(max((p["largest_spread"] for p in parts), default=0.0)),
     }
 
 
@@ -296,6 +297,7 @@ def main(
         trials=args.trials,
         num_restarts=args.num_restarts,
         raw_samples=args.raw_samples,
+        individual_passengers=args.passengers == "distinct",
     )
     if args.quick:
         base = replace(base, **{k: v for k, v in QUICK.items() if k not in ("trials", "iterations")})
@@ -330,84 +332,6 @@ def main(
     figure(scorecard).savefig(folder / "scorecard.png", dpi=100)
     print(f"wrote {folder / 'scorecard.json'}, scorecard.md and scorecard.png")
     return scorecard
-
-
-def check_base_config(folder: Path, base: StudyConfig) -> None:
-    r"""Refuse a scorecard folder whose runs were made with another configuration, then
-    record ``base`` as the folder's (``base_config.json``).
-
-    Only the number of trials may differ: trial ``k`` is the same run whatever the
-    count, so a folder of 2 trials grows to 4 by running it with ``--trials 4``; the
-    folder records the most trials it was run with.
-
-    Raises:
-        SystemExit: If ``base`` differs from the folder's configuration in anything but
-            ``trials``, naming what differs.
-    """
-    path = folder / "base_config.json"
-    wanted = asdict(base)
-    if path.exists():
-        stored = json.loads(path.read_text())
-        detail = _differences(
-            {k: v for k, v in stored.items() if k != "trials"},
-            {k: v for k, v in wanted.items() if k != "trials"},
-            ("folder", "requested"),
-        )
-        if detail:
-            raise SystemExit(
-                f"{folder} holds a scorecard of another configuration ({detail}); delete it or choose --output."
-            )
-        wanted["trials"] = max(wanted["trials"], stored.get("trials", 0))  # fewer trials run fewer, delete none
-    path.write_text(json.dumps(wanted, indent=2))
-
-
-def judged_method(folder: Path, requested: str | None) -> str:
-    r"""The method the goals table judges: ``requested``, else the one the scorecard in
-    ``folder`` judged (so a rewritten summary judges as before), else :data:`DEFAULT_METHOD`.
-
-    A ``scorecard.json`` written before it named the judged method judged
-    :data:`~pkpbo.study.scorecard_report.JUDGED_BEFORE_THE_KEY`.
-    """
-    if requested is not None:
-        return requested
-    path = folder / "scorecard.json"
-    return json.loads(path.read_text()).get("judged_method", JUDGED_BEFORE_THE_KEY) if path.exists() else DEFAULT_METHOD
-
-
-def runs_commits(folder: Path) -> dict[str, str | None]:
-    r"""``{method: commit}`` of the code that produced each method's runs in ``folder``.
-
-    A folder written before ``runs_commits.json`` existed has one ``runs_commit.txt``
-    for every method.
-    """
-    path = folder / "runs_commits.json"
-    if path.exists():
-        stored = json.loads(path.read_text())
-        return {m: stored[m] for m in METHODS if m in stored}
-    legacy = folder / "runs_commit.txt"
-    return {m: legacy.read_text().strip() for m in METHODS} if legacy.exists() else {}
-
-
-def record_runs_commit(folder: Path, methods: list[str]) -> None:
-    r"""Record the current commit for each of ``methods`` that has no runs' commit yet."""
-    commits = runs_commits(folder)
-    commits.update({m: git_commit() for m in methods if m not in commits})
-    _write_runs_commits(folder, commits)
-
-
-def delete_runs(folder: Path, methods: list[str]) -> None:
-    r"""Delete every run of ``methods`` and their recorded commit (``--rerun``)."""
-    if not methods:
-        return
-    for method in methods:
-        for path in (folder / "runs").glob(f"*/{method}-trial*.csv"):
-            path.unlink()
-    _write_runs_commits(folder, {m: c for m, c in runs_commits(folder).items() if m not in methods})
-
-
-def _write_runs_commits(folder: Path, commits: dict[str, str | None]) -> None:
-    (folder / "runs_commits.json").write_text(json.dumps(commits, indent=2) + "\n")
-    (folder / "runs_commit.txt").unlink(missing_ok=True)  # the single-commit file it replaces
 
 
 def _solve_bank(config: StudyConfig, cache: Path, executor: Executor) -> None:
@@ -448,31 +372,51 @@ def _run_all(
     for config in _one_config_per_bank([c.config(base) for c, _, _ in todo]):
         # on all workers, before the setups: setups running side by side would each solve the same bank
         study.call(functools.partial(_solve_bank, config, cache))
-    needed = {c.config(base).passenger_style + "|" + ",".join(c.dm_styles): c for c, _, _ in todo}
-    # one setup per passenger first: it searches the passenger's optimum, which the
-    # passenger's other setups then read from the cache instead of searching again
-    first = {c.passenger: c for c in needed.values()}
+    # trial by trial, so that an interrupted scorecard has whole trials of every case
+    for trial in sorted({t for _, _, t in todo}):
+        of_trial = [(c, m, t) for c, m, t in todo if t == trial]
+        fingerprints = _prepare_passengers(base, of_trial, cache, study)
+        for case in {c for c, _, _ in of_trial}:
+            passenger = fingerprints[case.config(base).for_trial(trial).passenger_name]
+            check_passenger(folder / "runs" / case.name, passenger, trial if base.individual_passengers else None)
+        twins: dict[tuple, list[Path]] = {}
+        runs: list[tuple] = []
+        for c, m, t in of_trial:
+            key = _twin_key(c, m, t)
+            if key in done:
+                _copy_atomically(done[key], path_of(c, m, t))
+            elif key in twins:
+                twins[key].append(path_of(c, m, t))
+            else:
+                twins[key] = []
+                runs.append((key, (c.config(base), m, t, path_of(c, m, t), cache)))
+        for index, written in study.map_jobs(
+            run_job, [job for _, job in runs], desc=f"scorecard: runs of trial {trial}"
+        ):
+            for twin in twins[runs[index][0]]:
+                _copy_atomically(written, twin)
+
+
+def _prepare_passengers(
+    base: StudyConfig, todo: list[tuple[Case, str, int]], cache: Path, study: StudyExecutor
+) -> dict[str, dict[str, object]]:
+    r"""Build every setup the ``todo`` runs need; returns each passenger's fingerprint.
+
+    One setup per passenger first: it searches the passenger's optimum, which that
+    passenger's other setups (other virtual DMs) then read from the cache instead of
+    searching again.
+    """
+    needed: dict[str, StudyConfig] = {}
+    for case, _, trial in todo:
+        config = case.config(base).for_trial(trial)
+        needed.setdefault(config.passenger_name + "|" + ",".join(case.dm_styles), config)
+    first = {config.passenger_name: config for config in needed.values()}
+    rest = [config for config in needed.values() if config not in first.values()]
     fingerprints: dict[str, dict[str, object]] = {}
-    for wave in (list(first.values()), [c for c in needed.values() if c not in first.values()]):
-        jobs_of_wave = [(c.config(base), cache) for c in wave]
-        for index, fingerprint in study.map_jobs(prepare_case, jobs_of_wave, desc="scorecard: setups"):
-            fingerprints[wave[index].passenger] = fingerprint
-    for case in {c for c, _, _ in todo}:
-        check_passenger(folder / "runs" / case.name, fingerprints[case.passenger])
-    twins: dict[tuple, list[Path]] = {}
-    runs: list[tuple] = []
-    for c, m, t in todo:
-        key = _twin_key(c, m, t)
-        if key in done:
-            _copy_atomically(done[key], path_of(c, m, t))
-        elif key in twins:
-            twins[key].append(path_of(c, m, t))
-        else:
-            twins[key] = []
-            runs.append((key, (c.config(base), m, t, path_of(c, m, t), cache)))
-    for index, written in study.map_jobs(run_job, [job for _, job in runs], desc="scorecard: runs"):
-        for twin in twins[runs[index][0]]:
-            _copy_atomically(written, twin)
+    for wave in (list(first.values()), rest):
+        for index, fingerprint in study.map_jobs(prepare_case, [(c, cache) for c in wave], desc="scorecard: setups"):
+            fingerprints[wave[index].passenger_name] = fingerprint
+    return fingerprints
 
 
 def _copy_atomically(source: Path, target: Path) -> None:

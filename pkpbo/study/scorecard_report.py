@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from botorch_pkpbo.methods import DEFAULT_METHOD
-from pkpbo.study import report
+from pkpbo.study import baseline_ratio, report
 from pkpbo.study import scorecard_summary as summary
 from pkpbo.study.ride_goals import BASELINES, is_interior, ride_goals
 
@@ -80,6 +80,7 @@ def markdown(scorecard: dict) -> str:
                 + f" | {fmt(m['recommendation_regret_median'][-1])} | "
                 f"{m['uncomfortable_share']:.2f} | {fmt(face)} |"
             )
+    lines += ratio_lines(scorecard["cases"], scorecard["iterations"])
     lines += rules_table(scorecard)
     lines += [
         f"\n## Share of trials won (lowest simple regret among {judged} and the baselines)\n",
@@ -122,6 +123,42 @@ def markdown(scorecard: dict) -> str:
         + "."
     )
     return "\n".join(lines) + "\n"
+
+
+#: Answers at which the methods' ratios to the best baseline are reported.
+RATIO_BUDGETS = (5, 10, 20, 30)
+
+
+def ratio_lines(cases: list[dict], iterations: int) -> list[str]:
+    r"""The table of each method's recommendation regret over the best baseline's
+    (:mod:`pkpbo.study.baseline_ratio`); empty for cases without per-trial regrets."""
+    budgets = [i for i in RATIO_BUDGETS if i <= iterations]
+    methods = list(dict.fromkeys(m for case in cases for m in case["methods"]))
+    rows = {(r["group"], r["method"], r["answers"]): r for r in baseline_ratio.ratio_table(cases, methods, budgets)}
+    if not rows:
+        return []
+
+    def cell(row: dict | None) -> str:
+        if row is None:
+            return "-"
+        ci = row["ci"]
+        return f"{row['ratio']:.3g}" + ("" if ci is None else f" [{ci[0]:.3g}, {ci[1]:.3g}]")
+
+    lines = [
+        "\n## Recommendation regret over the best baseline's\n",
+        "Per case the method's median recommendation regret over the lowest median of standard_pbo, glisp and "
+        "pibo_pbo (a baseline: of the other two); the geometric mean over the cases of the group, [90% bootstrap "
+        "interval over passengers]. Below 1: better than the best baseline of each case.\n",
+        "| cases | method | " + " | ".join(f"@{i}" for i in budgets) + " | cases |",
+        "|---|---|" + "---|" * (len(budgets) + 1),
+    ]
+    for group in baseline_ratio.GROUPS:
+        for method in methods:
+            found = [rows.get((group, method, i)) for i in budgets]
+            if any(found):
+                count = max(r["cases"] for r in found if r)
+                lines.append(f"| {group} | {method} | " + " | ".join(map(cell, found)) + f" | {count} |")
+    return lines
 
 
 #: Answers at which the recommendation rules are compared.

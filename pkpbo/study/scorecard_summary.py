@@ -214,11 +214,25 @@ def one_passenger(queries: pd.DataFrame, theta_columns: list[str], rtol: float =
 
 
 def one_optimum_per_passenger(cases: list[dict]) -> list[tuple[str, bool, str]]:
-    r"""The goal "one optimum per passenger and track": the same ``best_utility`` in every case."""
-    by_passenger: dict[tuple[str, str], set[float]] = {}
+    r"""The goal "one optimum per passenger and track": every case that meets a passenger
+    measures regret against the same ``best_utility`` (with distinct passengers, each
+    person of a style against their own, from the case's ``passengers``)."""
+    by_style: dict[tuple[str, str], dict[str, set[float]]] = {}
     for case in cases:
-        by_passenger.setdefault((case["track"], case["passenger"]), set()).add(case["best_utility"])
-    return [
-        (f"one optimum for {passenger} on {track}", len(values) == 1, ", ".join(f"{v:.6g}" for v in sorted(values)))
-        for (track, passenger), values in by_passenger.items()
-    ]
+        people = by_style.setdefault((case["track"], case["passenger"]), {})
+        fingerprints = (case.get("passengers") or {}).values() if case.get("distinct_passengers") else ()
+        for fingerprint in fingerprints:
+            people.setdefault(str(fingerprint["passenger"]), set()).add(float(fingerprint["best_utility"]))
+        if not fingerprints:
+            people.setdefault(case["passenger"], set()).add(case["best_utility"])
+    goals = []
+    for (track, style), people in by_style.items():
+        if len(people) == 1:
+            values = next(iter(people.values()))
+            numbers = ", ".join(f"{v:.6g}" for v in sorted(values))
+            goals.append((f"one optimum for {style} on {track}", len(values) == 1, numbers))
+        else:
+            several = sorted(person for person, values in people.items() if len(values) > 1)
+            numbers = f"{len(people)} passengers" + (f"; several optima: {', '.join(several)}" if several else "")
+            goals.append((f"one optimum for each {style} passenger on {track}", not several, numbers))
+    return goals

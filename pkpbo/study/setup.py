@@ -11,21 +11,21 @@ import hashlib
 import json
 import os
 from concurrent.futures import Executor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
-from scipy.optimize import minimize
 
 from botorch_pkpbo.prior_data import PriorData, select_pairs
 from botorch_pkpbo.settings import PBOSettings
 from pkpbo.pipeline import DEFAULT_CACHE, PlannerSpec, ThetaSpace, check_styles, grid_bank, virtual_decision_maker
+from pkpbo.study.optimum_search import OPTIMUM_SEARCH, search_optimum
 from planner import PlannerSettings, Track
 from planner.bank import TrajectoryBank, temporary_beside
 from planner.drivers.decision_makers import SimulatedPassenger, VirtualDecisionMaker, calibrated_noise_std
-from planner.drivers.demonstrations import synthetic_laps
+from planner.drivers.demonstrations import individual_style, synthetic_laps
 from planner.drivers.driver_model import DriverModel
 
 Array = npt.NDArray[np.float64]
@@ -37,6 +37,12 @@ class StudyConfig:
     r"""One passenger, one virtual DM and the loop settings (JSON-serializable)."""
 
     passenger_style: str = "brisk"
+    #: ``None``: the style itself; ``k``: the k-th person of the style
+    #: (:func:`~planner.drivers.demonstrations.individual_style`, with laps of its own).
+    passenger_individual: int | None = None
+    #: Trial ``k`` meets person ``k`` of the passenger's style (:meth:`for_trial`), so
+    #: no two trials share a passenger; else every trial meets ``passenger_individual``.
+    individual_passengers: bool = False
     dm_styles: list[str] = field(default_factory=lambda: ["relaxed", "smooth", "sporty", "racing"])
     track: str | None = None  # centreline CSV; None = built-in handling course
     step_m: float = 5.0
@@ -48,8 +54,8 @@ class StudyConfig:
     pair_strategy: str = "largest_difference"
     noise: str = "none"  # "none" or "noisy" (calibrated_noise_std with wrong_answer_rate)
     wrong_answer_rate: float = 0.2
-    refine_starts: int = 8
-    refine_evaluations: int = 300
+    refine_starts: int = 3  # the grid's best local maxima the optimum search starts from
+    refine_evaluations: int = 250  # planner solves of each start (half for each polish)
     num_restarts: int = 8
     raw_samples: int = 256
     seed: int = 0
@@ -57,6 +63,21 @@ class StudyConfig:
     def key(self, *fields: str) -> str:
         values = asdict(self) if not fields else {f: getattr(self, f) for f in fields}
         return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:12]
+
+    @property
+    def passenger_name(self) -> str:
+        r"""``"brisk"`` for the style itself, ``"brisk~3"`` for its person 3."""
+        individual = self.passenger_individual
+        return self.passenger_style if individual is None else f"{self.passenger_style}~{individual}"
+
+    def for_passenger(self, individual: int | None) -> StudyConfig:
+        r"""The same study with another person of the passenger's style."""
+        return replace(self, passenger_individual=individual)
+
+    def for_trial(self, trial: int) -> StudyConfig:
+        r"""The configuration whose setup trial ``trial`` meets: with
+        ``individual_passengers`` person ``trial`` of the style, else this one."""
+        return self.for_passenger(trial) if self.individual_passengers else self
 
     @property
     def planner_spec(self) -> PlannerSpec:
@@ -119,14 +140,11 @@ def build_setup(
     spec, space = config.planner_spec, config.space
     track = spec.load_track()
     laps = synthetic_laps(track, seed=config.seed)
-    passenger_model = DriverModel.fit(laps, styles=[config.passenger_style])
     dm_model = DriverModel.fit(laps, styles=config.dm_styles)
     bank, points = grid_bank(spec, space, config.points_per_dim, cache, workers=workers, executor=executor, track=track)
-    probe = virtual_decision_maker(passenger_model, bank, space)
+    passenger_model, probe, grid_u = passenger_on_grid(config, laps, bank, points, cache)
     fn = probe.trajectory_fn
-    # the bank's key too: utilities of laps solved with other planner choices are kept apart
-    grid_key = config.key("track", "step_m", "points_per_dim", "free_dims", "fixed_theta", "seed") + "-" + bank.key
-    grid_u = cached_utilities(probe, points, cache / f"grid_u-{config.passenger_style}-{grid_key}.npy")
+    grid_key = _grid_key(config, bank)
     worst = float(np.min(grid_u[np.isfinite(grid_u)]))
     if config.noise not in NOISE_LEVELS:
         raise ValueError(f"noise must be one of {NOISE_LEVELS}, got {config.noise!r}.")
@@ -153,6 +171,44 @@ def build_setup(
     )
 
 
+def _grid_key(config: StudyConfig, bank: TrajectoryBank) -> str:
+    # the bank's key too: utilities of laps solved with other planner choices are kept apart
+    return config.key("track", "step_m", "points_per_dim", "free_dims", "fixed_theta", "seed") + "-" + bank.key
+
+
+def passenger_on_grid(
+    config: StudyConfig, laps: pd.DataFrame, bank: TrajectoryBank, points: Array, cache: Path
+) -> tuple[DriverModel, VirtualDecisionMaker, Array]:
+    r"""The study's passenger as a noise-free decision maker over the bank, and its
+    utilities of the grid ``points`` (cached).
+
+    Args:
+        config: The study.
+        laps: The study's demonstration laps (:func:`passenger_laps` picks the passenger's).
+        bank: The trajectory bank.
+        points: The ``N x d`` grid points.
+        cache: The cache folder.
+
+    Returns:
+        ``(driver_model, decision_maker, grid_utilities)``.
+    """
+    model = DriverModel.fit(passenger_laps(config, bank.track, laps), styles=[config.passenger_style])
+    probe = virtual_decision_maker(model, bank, config.space)
+    path = cache / f"grid_u-{config.passenger_name}-{_grid_key(config, bank)}.npy"
+    return model, probe, cached_utilities(probe, points, path)
+
+
+def passenger_laps(config: StudyConfig, track: Track, laps: pd.DataFrame) -> pd.DataFrame:
+    r"""The demonstration laps of the study's passenger: its style's in ``laps``, or for
+    a person of the style (``passenger_individual``) laps of their own, seeded by the
+    person."""
+    individual = config.passenger_individual
+    if individual is None:
+        return laps
+    person = individual_style(config.passenger_style, individual, config.seed)
+    return synthetic_laps(track, styles=[person], seed=[config.seed, individual, 0x1A95])
+
+
 def passenger_fingerprint(setup: StudySetup) -> dict[str, object]:
     r"""What identifies the passenger a study's runs meet, whatever the noise.
 
@@ -170,7 +226,7 @@ def passenger_fingerprint(setup: StudySetup) -> dict[str, object]:
     """
     grid = np.nan_to_num(np.asarray(setup.grid_utilities, dtype=np.float64), nan=0.0, posinf=1e300, neginf=-1e300)
     return {
-        "passenger": setup.config.passenger_style,
+        "passenger": setup.config.passenger_name,
         "track": setup.config.track,
         "best_utility": float(setup.best_utility),
         "grid_utilities_sha256": hashlib.sha256(np.round(grid, 6).tobytes()).hexdigest()[:16],
@@ -201,10 +257,10 @@ def best_achievable_utility(
 ) -> float:
     r"""Max of the passenger's utility over the box, searched once per passenger and track.
 
-    The search: the grid, then bounded Nelder-Mead from the ``refine_starts`` best grid
-    points (``refine_evaluations`` planner solves each), then a second Nelder-Mead from
-    the best point found with a small simplex (a restart, so a simplex that collapsed
-    early does not end the search). It depends on the passenger, the track, the planner
+    The search (:func:`~pkpbo.study.optimum_search.search_optimum`): bounded
+    Nelder-Mead from at most ``refine_starts`` of the grid's local maxima
+    (``refine_evaluations`` planner solves each), then polishes of the best point found.
+    It depends on the passenger, the track, the planner
     and the grid only, never on the noise, the virtual DM or any run, so every case of
     a study measures regret on the same scale. Cached as JSON (value and ``theta``), under the
     bank's ``lap_key`` too.
@@ -212,6 +268,7 @@ def best_achievable_utility(
     """
     key = config.key(
         "passenger_style",
+        "passenger_individual",
         "track",
         "step_m",
         "points_per_dim",
@@ -240,43 +297,3 @@ def best_achievable_utility(
     )
     os.replace(tmp, path)
     return best
-
-
-#: Name of the optimum search (part of its cache key: a new search never reads an old result).
-OPTIMUM_SEARCH = "nm-restart-v2"
-
-
-def search_optimum(
-    passenger: VirtualDecisionMaker, space: ThetaSpace, points: Array, utilities: Array, starts: int, evaluations: int
-) -> tuple[Array, float]:
-    r"""``(theta, utility)`` of the best point found by :func:`best_achievable_utility`'s search."""
-    lower, upper = space.bounds
-    box = list(zip(lower, upper))
-
-    def negative(theta: Array) -> float:
-        return -float(passenger.utility(np.clip(theta, lower, upper)))
-
-    order = np.argsort(-utilities)
-    best_theta, best = points[order[0]].copy(), float(utilities[order[0]])
-    for start in points[order[:starts]]:
-        result = minimize(
-            negative,
-            start,
-            method="Nelder-Mead",
-            bounds=box,
-            options={"maxfev": evaluations, "xatol": 1e-4, "fatol": 1e-6},
-        )
-        if -result.fun > best:
-            best_theta, best = np.clip(result.x, lower, upper), -float(result.fun)
-    step = 0.05 * (upper - lower)
-    simplex = np.vstack([best_theta] + [np.clip(best_theta + step * e, lower, upper) for e in np.eye(len(lower))])
-    result = minimize(
-        negative,
-        best_theta,
-        method="Nelder-Mead",
-        bounds=box,
-        options={"maxfev": evaluations, "xatol": 1e-5, "fatol": 1e-7, "initial_simplex": simplex},
-    )
-    if -result.fun > best:
-        best_theta, best = np.clip(result.x, lower, upper), -float(result.fun)
-    return best_theta, best

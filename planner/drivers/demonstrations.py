@@ -29,7 +29,8 @@ comfortable and for quick driving; they are not fitted to any recording.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -86,6 +87,53 @@ STYLES: dict[str, DrivingStyle] = {
         DrivingStyle("racing", "quick", 7.2, 0.07, 3.4, 4.6, 35.0, 1.9, 0.90, 0.020, 4),
     )
 }
+
+
+#: Relative standard deviation of each parameter between two people of one style
+#: (:func:`individual_style`): about a third of the step between neighbouring styles in
+#: :data:`STYLES`' accelerations, so an individual stays nearer its own style than the next.
+INDIVIDUAL_SPREAD: dict[str, float] = {
+    "a_lat0": 0.05,
+    "a_lat_slope": 0.10,
+    "a_accel": 0.06,
+    "a_brake": 0.06,
+    "v_top": 0.04,
+    "envelope_exponent": 0.04,
+    "line_share": 0.08,
+}
+
+
+def individual_style(name: str, individual: int, seed: int = 0) -> DrivingStyle:
+    r"""One person of a driving style: the style's parameters, each jittered.
+
+    Each parameter of :data:`INDIVIDUAL_SPREAD` is multiplied by a log-normal factor
+    of that relative spread (clipped to two spreads); the envelope exponent stays in
+    ``[1, 2]`` and the line share in ``(0, 1]``. The person is a function of
+    ``(name, individual, seed)`` alone.
+
+    Args:
+        name: A style of :data:`STYLES`.
+        individual: Which person of the style (``>= 0``).
+        seed: Seed of the population.
+
+    Returns:
+        The person's style; its ``name`` is the style's, so laps of it fit a driver
+        model of that style.
+    """
+    if name not in STYLES:
+        raise ValueError(f"unknown style {name!r}; choose from {list(STYLES)}.")
+    if individual < 0:
+        raise ValueError(f"individual must be >= 0, got {individual}.")
+    rng = np.random.default_rng([seed, list(STYLES).index(name), individual, 0x5EED])
+    style = STYLES[name]
+    factors = {
+        field: float(np.exp(spread * np.clip(rng.standard_normal(), -2.0, 2.0)))
+        for field, spread in INDIVIDUAL_SPREAD.items()
+    }
+    values = {field: getattr(style, field) * factor for field, factor in factors.items()}
+    values["envelope_exponent"] = float(np.clip(values["envelope_exponent"], 1.0, 2.0))
+    values["line_share"] = float(np.clip(values["line_share"], 0.05, 1.0))
+    return replace(style, **values)
 
 
 def driving_line(track: Track, share: float, s: Array) -> tuple[Array, Array]:
@@ -159,26 +207,27 @@ def speed_profile(style: DrivingStyle, kappa: Array, ds: Array) -> Array:
 
 def synthetic_laps(
     track: Track,
-    styles: list[str] | None = None,
+    styles: list[str | DrivingStyle] | None = None,
     laps_per_style: int | None = None,
-    seed: int = 0,
+    seed: int | Sequence[int] = 0,
     step_m: float = 5.0,
 ) -> pd.DataFrame:
     r"""Generate synthetic demonstration laps (see the module docstring).
 
     Args:
         track: The track.
-        styles: Style names (keys of :data:`STYLES`); all five by default.
+        styles: Style names (keys of :data:`STYLES`) or styles (e.g. an
+            :func:`individual_style`); all five of :data:`STYLES` by default.
         laps_per_style: Laps per style; by default each style's ``laps`` (22 in all).
-        seed: Seed of the lap-to-lap variation.
+        seed: Seed of the lap-to-lap variation (an int or a sequence of ints, as NumPy's).
         step_m: Spacing of the shared ``s`` grid (m).
 
     Returns:
         A tidy table with columns ``lap, style, s, v, a_x, a_y, d``, one row per lap
         and grid point; ``attrs`` holds ``length_m`` and ``synthetic=True``.
     """
-    names = list(STYLES) if styles is None else list(styles)
-    unknown = [name for name in names if name not in STYLES]
+    chosen = list(STYLES) if styles is None else list(styles)
+    unknown = [name for name in chosen if isinstance(name, str) and name not in STYLES]
     if unknown:
         raise ValueError(f"unknown style(s) {unknown}; choose from {list(STYLES)}.")
     rng = np.random.default_rng(seed)
@@ -186,8 +235,8 @@ def synthetic_laps(
     h = track.length_m / n
     s = np.asarray(np.arange(n) * h, dtype=np.float64)
     frames, lap_id = [], 0
-    for name in names:
-        style = STYLES[name]
+    for choice in chosen:
+        style = STYLES[choice] if isinstance(choice, str) else choice
         d, kappa = driving_line(track, style.line_share, s)
         ds = h * (1 - track.kappa_ref(s) * d)
         v_nominal = speed_profile(style, kappa, ds)
@@ -201,7 +250,7 @@ def synthetic_laps(
             d_lap = d + 0.15 * periodic_gaussian_smooth(rng.standard_normal(n), 60.0 / h) * np.sqrt(60.0 / h)
             columns = {
                 "lap": lap_id,
-                "style": name,
+                "style": style.name,
                 "s": s,
                 "v": v,
                 "a_x": v * np.gradient(v, h, edge_order=2),

@@ -1,5 +1,5 @@
 import json
-from dataclasses import replace
+from dataclasses import asdict, replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from botorch_pkpbo.methods import DEFAULT_METHOD
-from pkpbo.study import scorecard
+from pkpbo.study import scorecard, scorecard_folder
 from pkpbo.study.scorecard import MISLEADING_DM, STYLES, cases, final_recommendation_metrics, markdown
 from pkpbo.study.setup import StudyConfig, passenger_fingerprint
 
@@ -63,7 +63,7 @@ def test_markdown_lists_every_method_of_every_case():
 
 
 def test_rerun_deletes_only_that_methods_runs_and_commit(tmp_path, monkeypatch):
-    monkeypatch.setattr(scorecard, "git_commit", lambda: "new")
+    monkeypatch.setattr(scorecard_folder, "git_commit", lambda: "new")
     (tmp_path / "runs_commit.txt").write_text("old\n")  # a folder from before per-method commits
     for method in ("pk_pbo", "pk_pbo_paper", "glisp"):
         (tmp_path / "runs" / "loo-brisk-none").mkdir(parents=True, exist_ok=True)
@@ -185,3 +185,36 @@ def test_a_scorecard_folder_grows_by_trials_but_refuses_another_configuration(tm
     with pytest.raises(SystemExit, match=r"another configuration \(iterations: folder 30, requested 20\)"):
         scorecard.check_base_config(tmp_path, replace(two, iterations=20))
     assert json.loads((tmp_path / "base_config.json").read_text())["iterations"] == 30
+
+
+def test_a_folder_of_distinct_passengers_checks_each_trial_against_its_own(tmp_path):
+    folder = tmp_path / "runs" / "loo-brisk-none"
+    first, second = (passenger_fingerprint(_setup_with([-3.0, u])) for u in (-2.0, -2.5))
+    scorecard.check_passenger(folder, first, trial=0)
+    scorecard.check_passenger(folder, second, trial=1)  # another person, another trial: accepted
+    scorecard.check_passenger(folder, dict(first), trial=0)
+    assert json.loads((folder / scorecard.PASSENGER_FILE).read_text()) == {"trial 0": first, "trial 1": second}
+    with pytest.raises(SystemExit, match=r"\(trial 1\) met another passenger"):
+        scorecard.check_passenger(folder, first, trial=1)
+    with pytest.raises(SystemExit, match="met one passenger per trial, these runs would not"):
+        scorecard.check_passenger(folder, first)  # a one-passenger run into a folder of distinct ones
+    one = tmp_path / "runs" / "loo-brisk-noisy"
+    scorecard.check_passenger(one, first)
+    with pytest.raises(SystemExit, match="met one passenger in every trial"):
+        scorecard.check_passenger(one, first, trial=0)
+
+
+def test_trial_k_meets_person_k_only_with_individual_passengers():
+    one = StudyConfig(passenger_style="racing")
+    assert one.for_trial(3) == one and one.passenger_name == "racing"
+    distinct = replace(one, individual_passengers=True)
+    assert distinct.for_trial(3).passenger_individual == 3 and distinct.for_trial(3).passenger_name == "racing~3"
+    assert distinct.for_trial(3).key() != distinct.for_trial(4).key()
+
+
+def test_a_folder_written_before_a_field_existed_reads_it_at_the_value_its_runs_had(tmp_path):
+    stored = {k: v for k, v in asdict(StudyConfig(iterations=30)).items() if k != "individual_passengers"}
+    (tmp_path / "base_config.json").write_text(json.dumps(stored))
+    scorecard.check_base_config(tmp_path, StudyConfig(iterations=30))
+    with pytest.raises(SystemExit, match="individual_passengers: folder False, requested True"):
+        scorecard.check_base_config(tmp_path, StudyConfig(iterations=30, individual_passengers=True))

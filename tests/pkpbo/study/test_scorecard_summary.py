@@ -92,3 +92,22 @@ def test_one_passenger_flags_a_ride_with_two_utilities():
     }
     (goal,) = [g for g in goals(case, ("glisp",), interior=False, method="pk_pbo") if g[0].startswith("one passenger")]
     assert goal[1] is False and "1 of 3 rides" in goal[2]
+
+
+def test_one_optimum_for_each_person_of_a_style_across_the_cases_that_meet_them():
+    def distinct_case(noise, bests):
+        passengers = {str(t): {"passenger": f"racing~{t}", "best_utility": b} for t, b in enumerate(bests)}
+        return {
+            "track": "t",
+            "passenger": "racing",
+            "noise": noise,
+            "distinct_passengers": True,
+            "passengers": passengers,
+            "best_utility": float(np.median(bests)),
+        }
+
+    agree = [distinct_case("none", [-1.0, -2.0]), distinct_case("noisy", [-1.0, -2.0])]
+    assert one_optimum_per_passenger(agree) == [("one optimum for each racing passenger on t", True, "2 passengers")]
+    apart = [distinct_case("none", [-1.0, -2.0]), distinct_case("noisy", [-1.0, -2.5])]
+    ((goal, met, numbers),) = one_optimum_per_passenger(apart)
+    assert not met and numbers == "2 passengers; several optima: racing~1"

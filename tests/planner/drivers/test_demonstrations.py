@@ -51,3 +51,41 @@ def test_driving_line_stays_within_its_share_and_straightens(course):
 def test_unknown_style(course):
     with pytest.raises(ValueError, match="unknown style"):
         synthetic_laps(course, styles=["nascar"])
+
+
+def test_a_person_of_a_style_is_reproducible_distinct_and_near_the_style():
+    from planner.drivers.demonstrations import INDIVIDUAL_SPREAD, individual_style
+
+    people = [individual_style("brisk", k) for k in range(8)]
+    assert individual_style("brisk", 3) == people[3]  # a function of (style, person, seed) alone
+    assert len({p.a_lat0 for p in people}) == 8  # no two people alike
+    assert individual_style("brisk", 3, seed=1) != people[3]
+    nominal = STYLES["brisk"]
+    for person in people:
+        assert person.name == "brisk" and person.laps == nominal.laps
+        for field, spread in INDIVIDUAL_SPREAD.items():
+            ratio = getattr(person, field) / getattr(nominal, field)
+            assert np.exp(-2 * spread) - 1e-12 <= ratio <= np.exp(2 * spread) + 1e-12
+        assert 1.0 <= person.envelope_exponent <= 2.0 and 0 < person.line_share <= 1.0
+    # nearer its own style than the neighbouring ones
+    assert all(STYLES["smooth"].a_lat0 < p.a_lat0 < STYLES["sporty"].a_lat0 for p in people)
+
+
+def test_a_person_of_an_unknown_style_or_a_negative_index_is_refused():
+    from planner.drivers.demonstrations import individual_style
+
+    with pytest.raises(ValueError, match="unknown style 'nascar'"):
+        individual_style("nascar", 0)
+    with pytest.raises(ValueError, match="individual must be >= 0"):
+        individual_style("brisk", -1)
+
+
+def test_laps_of_a_person_are_that_persons_and_fit_the_style_name(course):
+    from planner.drivers.demonstrations import individual_style
+
+    person = individual_style("racing", 2)
+    laps = synthetic_laps(course, styles=[person], laps_per_style=2, seed=[0, 2])
+    nominal = synthetic_laps(course, styles=["racing"], laps_per_style=2, seed=[0, 2])
+    assert set(laps["style"]) == {"racing"}
+    ratio = laps.v.mean() / nominal.v.mean()
+    assert ratio != 1.0 and abs(np.log(ratio)) < 0.15

@@ -1,0 +1,171 @@
+r"""What a scorecard folder holds, and the runs it refuses.
+
+A folder keeps its configuration (``base_config.json``), the passenger each case's runs
+met (``runs/<case>/passenger.json``) and the commit that produced each method's runs
+(``runs_commits.json``). Runs that would not be comparable with those already there (another
+configuration, another passenger) are refused, naming what differs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import operator
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+
+from botorch_pkpbo.methods import DEFAULT_METHOD
+from pkpbo.study.experiment import git_commit
+from pkpbo.study.options import KNOWN_METHODS
+from pkpbo.study.scorecard_report import JUDGED_BEFORE_THE_KEY
+from pkpbo.study.setup import StudyConfig
+
+METHODS = KNOWN_METHODS
+
+#: The file of a case folder that names the passenger its runs met (:func:`check_passenger`).
+PASSENGER_FILE = "passenger.json"
+
+
+def check_passenger(folder: Path, fingerprint: dict[str, object], trial: int | None = None) -> None:
+    r"""Refuse to add runs to a case folder whose runs met another passenger.
+
+    The first runs of a case write ``passenger.json`` (the
+    :func:`~pkpbo.study.setup.passenger_fingerprint`); later runs must match it. With
+    distinct passengers (``trial`` given) the file holds one fingerprint per trial,
+    ``{"trial <k>": fingerprint}``, and each trial is checked against its own.
+
+    Args:
+        folder: A case's runs folder.
+        fingerprint: The passenger this cache's runs would meet.
+        trial: The trial whose passenger ``fingerprint`` is, for a folder of distinct
+            passengers; ``None`` for a folder whose trials all meet one passenger.
+
+    Raises:
+        SystemExit: If the folder's runs met another passenger (e.g. a cache built on
+            another machine), naming what differs.
+    """
+    path = folder / PASSENGER_FILE
+    stored_all = json.loads(path.read_text()) if path.exists() else {}
+    key = None if trial is None else f"trial {trial}"
+    per_trial = any(k.startswith("trial ") for k in stored_all)
+    if stored_all and (key is not None) != per_trial:
+        raise SystemExit(
+            f"the runs in {folder} met {'one passenger per trial' if per_trial else 'one passenger in every trial'}, "
+            "these runs would not; start a fresh --output rather than mixing them."
+        )
+    stored = stored_all.get(key, {}) if key is not None else stored_all
+    if not stored:
+        folder.mkdir(parents=True, exist_ok=True)
+        updated = fingerprint if key is None else {**stored_all, key: fingerprint}
+        path.write_text(json.dumps(updated, indent=2, sort_keys=key is not None) + "\n")
+        return
+    detail = _differences(stored, fingerprint, ("runs", "this cache"), _same_field)
+    if detail:
+        where = "" if key is None else f" ({key})"
+        raise SystemExit(
+            f"the runs in {folder}{where} met another passenger than this cache's ({detail}); their regrets would "
+            "not be comparable. Run with the cache those runs were made with, or move the runs away."
+        )
+
+
+#: The relative tolerance of a fingerprint's searched best utility: two searches of
+#: one passenger on one machine ended 4e-16 apart, where another machine's was 5 off.
+BEST_UTILITY_RTOL = 1e-9
+
+
+def _differences(
+    stored: dict[str, object],
+    current: dict[str, object],
+    labels: tuple[str, str],
+    same: Callable[[object, object], bool] = operator.eq,
+) -> str:
+    r"""``"key: <label> stored, <label> current; ..."`` for every key whose values are not
+    ``same``; empty where none differs."""
+    keys = sorted(k for k in set(stored) | set(current) if not same(stored.get(k), current.get(k)))
+    return "; ".join(f"{k}: {labels[0]} {stored.get(k)!r}, {labels[1]} {current.get(k)!r}" for k in keys)
+
+
+def _same_field(stored: object, current: object) -> bool:
+    if isinstance(stored, float) and isinstance(current, float):
+        return math.isclose(stored, current, rel_tol=BEST_UTILITY_RTOL)
+    return stored == current
+
+
+def check_base_config(folder: Path, base: StudyConfig) -> None:
+    r"""Refuse a scorecard folder whose runs were made with another configuration, then
+    record ``base`` as the folder's (``base_config.json``).
+
+    Only the number of trials may differ: trial ``k`` is the same run whatever the
+    count, so a folder of 2 trials grows to 4 by running it with ``--trials 4``; the
+    folder records the most trials it was run with.
+
+    Raises:
+        SystemExit: If ``base`` differs from the folder's configuration in anything but
+            ``trials``, naming what differs.
+    """
+    path = folder / "base_config.json"
+    wanted = asdict(base)
+    if path.exists():
+        # a field the folder does not record was added since, at the value its runs had
+        stored = {**asdict(StudyConfig()), **json.loads(path.read_text())}
+        detail = _differences(
+            {k: v for k, v in stored.items() if k != "trials"},
+            {k: v for k, v in wanted.items() if k != "trials"},
+            ("folder", "requested"),
+        )
+        if detail:
+            raise SystemExit(
+                f"{folder} holds a scorecard of another configuration ({detail}); delete it or choose --output."
+            )
+        wanted["trials"] = max(wanted["trials"], stored.get("trials", 0))  # fewer trials run fewer, delete none
+    path.write_text(json.dumps(wanted, indent=2))
+
+
+def judged_method(folder: Path, requested: str | None) -> str:
+    r"""The method the goals table judges: ``requested``, else the one the scorecard in
+    ``folder`` judged (so a rewritten summary judges as before), else :data:`DEFAULT_METHOD`.
+
+    A ``scorecard.json`` written before it named the judged method judged
+    :data:`~pkpbo.study.scorecard_report.JUDGED_BEFORE_THE_KEY`.
+    """
+    if requested is not None:
+        return requested
+    path = folder / "scorecard.json"
+    return json.loads(path.read_text()).get("judged_method", JUDGED_BEFORE_THE_KEY) if path.exists() else DEFAULT_METHOD
+
+
+def runs_commits(folder: Path) -> dict[str, str | None]:
+    r"""``{method: commit}`` of the code that produced each method's runs in ``folder``.
+
+    A folder written before ``runs_commits.json`` existed has one ``runs_commit.txt``
+    for every method.
+    """
+    path = folder / "runs_commits.json"
+    if path.exists():
+        stored = json.loads(path.read_text())
+        return {m: stored[m] for m in METHODS if m in stored}
+    legacy = folder / "runs_commit.txt"
+    return {m: legacy.read_text().strip() for m in METHODS} if legacy.exists() else {}
+
+
+def record_runs_commit(folder: Path, methods: list[str]) -> None:
+    r"""Record the current commit for each of ``methods`` that has no runs' commit yet."""
+    commits = runs_commits(folder)
+    commits.update({m: git_commit() for m in methods if m not in commits})
+    _write_runs_commits(folder, commits)
+
+
+def delete_runs(folder: Path, methods: list[str]) -> None:
+    r"""Delete every run of ``methods`` and their recorded commit (``--rerun``)."""
+    if not methods:
+        return
+    for method in methods:
+        for path in (folder / "runs").glob(f"*/{method}-trial*.csv"):
+            path.unlink()
+    _write_runs_commits(folder, {m: c for m, c in runs_commits(folder).items() if m not in methods})
+
+
+def _write_runs_commits(folder: Path, commits: dict[str, str | None]) -> None:
+    (folder / "runs_commits.json").write_text(json.dumps(commits, indent=2) + "\n")
+    (folder / "runs_commit.txt").unlink(missing_ok=True)  # the single-commit file it replaces
