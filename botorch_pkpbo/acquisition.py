@@ -19,9 +19,13 @@ Thin, documented wrappers around ``optimize_acqf`` on
 .. [Hvarfner2022pibo] C. Hvarfner, D. Stoll, A. Souza, M. Lindauer, F. Hutter,
    L. Nardi. piBO: Augmenting Acquisition Functions with User Beliefs for Bayesian
    Optimization. ICLR 2022.
+.. [Eriksson2019turbo] D. Eriksson, M. Pearce, J. Gardner, R. Turner, M. Poloczek.
+   Scalable Global Optimization via Local Bayesian Optimization. NeurIPS 2019.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import torch
 from botorch.acquisition import AcquisitionFunction
@@ -125,6 +129,47 @@ def refine_half_width(n_comparisons: int, initial: float = 0.25, floor: float = 
     if n_comparisons < 0:
         raise ValueError(f"n_comparisons must be >= 0, got {n_comparisons}.")
     return max(initial / (1.0 + n_comparisons / 10.0), floor)
+
+
+def challenger_half_width(
+    challenger_won: Sequence[bool],
+    initial: float = 0.2,
+    minimum: float = 0.025,
+    maximum: float = 0.5,
+    success_tolerance: int = 2,
+    failure_tolerance: int = 3,
+) -> float:
+    r"""Half-width of the region around the kept ride where its challenger is sought.
+
+    TuRBO's rule [Eriksson2019turbo]_ for answers: the region doubles after
+    ``success_tolerance`` challengers in a row beat the kept ride (the passenger's
+    favourites lie further out) and halves after ``failure_tolerance`` in a row lose to
+    it (the kept ride is near what the passenger likes), between ``minimum`` and ``maximum``.
+
+    Args:
+        challenger_won: Per answered pair of kept ride and challenger, in order, whether
+            the challenger won.
+        initial: The half-width before any answer (a share of each side of the box).
+        minimum: The smallest half-width.
+        maximum: The largest half-width.
+        success_tolerance: Wins in a row that double it.
+        failure_tolerance: Losses in a row that halve it.
+
+    Returns:
+        The half-width, a share of each side of the box.
+    """
+    if not 0 < minimum <= initial <= maximum:
+        raise ValueError(f"need 0 < minimum <= initial <= maximum, got {minimum}, {initial}, {maximum}.")
+    if success_tolerance < 1 or failure_tolerance < 1:
+        raise ValueError("success_tolerance and failure_tolerance must be >= 1.")
+    half_width, wins, losses = initial, 0, 0
+    for won in challenger_won:
+        wins, losses = (wins + 1, 0) if won else (0, losses + 1)
+        if wins >= success_tolerance:
+            half_width, wins = min(2 * half_width, maximum), 0
+        if losses >= failure_tolerance:
+            half_width, losses = max(half_width / 2, minimum), 0
+    return half_width
 
 
 def prior_guided_exponent(gamma: float, n_comparisons: int) -> float:

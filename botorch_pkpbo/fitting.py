@@ -31,6 +31,7 @@ from botorch_pkpbo.laplace import laplace_log_evidence
 from botorch_pkpbo.model_average import BETA_GRID, PairwiseModelAverage, beta_weights
 from botorch_pkpbo.models import PriorInformedPairwiseGP, default_covar_module
 from botorch_pkpbo.prior_data import PriorData
+from botorch_pkpbo.rank_weights import held_out_rank_weights
 from botorch_pkpbo.settings import PBOSettings
 from botorch_pkpbo.utility_prior import UtilityPrior
 
@@ -44,8 +45,9 @@ class FittedModels:
     Attributes:
         model: The selected model.
         name: ``"prior"`` (prior-informed), ``"plain"``, ``"weakened"`` (prior-informed
-            with ``disagreement_beta``) or ``"average"`` (a
-            :class:`~botorch_pkpbo.model_average.PairwiseModelAverage` over ``beta``).
+            with ``disagreement_beta``), ``"average"`` (a
+            :class:`~botorch_pkpbo.model_average.PairwiseModelAverage` over ``beta``) or
+            ``"rank"`` (one of the prior-informed and the answers model, rank-weighted).
         answers_model: The answers model, if the selection fitted it (else ``None``).
         prior_model: The prior-informed model, if one was fitted (else ``None``).
         log_evidence_gain: ``log p(D | prior) - log p(D)``, if the selection computed it.
@@ -127,6 +129,8 @@ class ModelBuilder:
         if self.settings.model_selection == "average":
             return self.beta_average(X, C, model)
         plain = self.answers_model(X, C)
+        if self.settings.model_selection == "rank":
+            return self.rank_weighted(X, C, model, plain)
         if self.settings.model_selection == "agreement" and not prior_agrees:
             if self.settings.disagreement_beta > 0:
                 weakened = self.prior_model(X, C, self.settings.disagreement_beta)
@@ -172,6 +176,39 @@ class ModelBuilder:
         logger.info("beta weights %s after %d comparisons", dict(zip(labels, weights.tolist(), strict=True)), len(C))
         return FittedModels(average, "average", prior_model=prior_model, log_evidence_gain=gain)
 
+    def rank_weighted(
+        self, X: torch.Tensor, C: torch.Tensor, prior_model: PriorInformedPairwiseGP, answers_model: PairwiseGP
+    ) -> FittedModels:
+        r"""The prior-informed and the answers model, combined by how well each predicts
+        the passenger's held-out answers (:mod:`botorch_pkpbo.rank_weights`).
+
+        Args:
+            X: ``n x d`` rides the passenger judged.
+            C: ``m x 2`` comparisons (winner first) into ``X``, ``m >= 1``.
+            prior_model: The fitted prior-informed model (the source, listed first: it
+                takes the ties).
+            answers_model: The fitted model of the answers alone.
+
+        Returns:
+            The :class:`~botorch_pkpbo.model_average.PairwiseModelAverage` of the two
+            (``name="rank"``; a weight 0 model left out), and the log odds of the prior
+            model's weight as ``log_evidence_gain``.
+        """
+        beta = prior_model.likelihood.beta.item()
+        builders = [
+            lambda others: self._at_kernel(prior_model, X, others, beta=beta),
+            lambda others: self._at_kernel(answers_model, X, others, beta=None),
+        ]
+        weights = held_out_rank_weights(builders, X, C, seed=self.settings.seed)
+        models: list[PairwiseGP] = [prior_model, answers_model]
+        kept = [i for i in range(2) if weights[i] > 0]
+        average = PairwiseModelAverage([models[i] for i in kept], weights[kept], [[beta, math.inf][i] for i in kept])
+        w_prior = min(max(float(weights[0]), 1e-12), 1 - 1e-12)
+        logger.info("rank weight of the prior %.3f after %d comparisons", w_prior, len(C))
+        return FittedModels(
+            average, "rank", answers_model, prior_model=prior_model, log_evidence_gain=math.log(w_prior / (1 - w_prior))
+        )
+
     def _at_kernel(
         self, template: PriorInformedPairwiseGP, X: torch.Tensor, C: torch.Tensor, beta: float | None
     ) -> PriorInformedPairwiseGP:
@@ -183,7 +220,8 @@ class ModelBuilder:
             "covar_module": copy.deepcopy(template.covar_module),
         }
         if beta is None:
-            return PriorInformedPairwiseGP(X, C, **kwargs)
+            # without comparisons the model is its prior: PairwiseGP needs at least one
+            return PriorInformedPairwiseGP(X, C, **kwargs) if len(C) else PriorInformedPairwiseGP(None, None, **kwargs)
         kwargs["utility_prior"] = copy.deepcopy(template.utility_prior)
         prior = self._known_prior()
         return PriorInformedPairwiseGP.from_comparison_sets(

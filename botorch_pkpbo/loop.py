@@ -239,6 +239,7 @@ class PBOLoop:
             prior_agrees=self.prior_agrees,
             recommended=lambda rule: torch.as_tensor(self.recommend(rule)[0]),
             seed=s.seed,
+            comparisons=self.C,
         )
 
     def _acquire(self) -> torch.Tensor:

@@ -13,8 +13,8 @@ the asked ride the answers rank best (``"answers"``), ``pk_pbo_keep_latest`` and
 ``pk_pbo_challenge_latest`` the latest winner, ``pk_pbo_agree``, ``pk_pbo_agree_lapse``,
 ``pk_pbo_agree_drop``, ``pk_pbo_agree_drop_lapse``, ``pk_pbo_agree_pibo``,
 ``pk_pbo_agree_mix``, ``pk_pbo_agree_soft``, ``pk_pbo_agree_exploit``, ``pk_pbo_agree_sobol``,
-``pk_pbo_agree_sobol1`` and ``pk_pbo_agree_open_answers`` ``"agreement"``, ``pk_pbo_refine``
-and ``pk_pbo_refine10`` ``"asked"``, ``pk_pbo_average`` ``"average"``; standard PBO
+``pk_pbo_agree_sobol1`` and ``pk_pbo_agree_open_answers`` ``"agreement"``, ``pk_pbo_refine``,
+``pk_pbo_refine10``, ``pk_pbo_rank`` and ``pk_pbo_trust`` ``"asked"``, ``pk_pbo_average`` ``"average"``; standard PBO
 recommends by ``"box"``, GLISp its latest winner. Earlier names stay as
 :data:`METHOD_ALIASES`, so committed results that use them still read.
 """
@@ -42,6 +42,16 @@ _AGREE_DROP_LAPSE: dict[str, Any] = {
     "model_selection": "agreement",
     "recommendation": "agreement",
     "agreement_lapse": 0.2,
+}
+
+#: ``pk_pbo_rank``: the prior-informed and the answers model weighted by how well each
+#: predicts the passenger's held-out answers (:mod:`botorch_pkpbo.rank_weights`); every
+#: pair the incumbent against EUBO's challenger; recommends the best ride asked.
+_RANK: dict[str, Any] = {
+    **_INCUMBENT_FIRST,
+    "acquisition": "eubo_incumbent",
+    "model_selection": "rank",
+    "recommendation": "asked",
 }
 
 #: The method the library, the CLI and the scorecard's goals use when none is named.
@@ -102,6 +112,8 @@ METHODS: dict[str, dict[str, Any]] = {
     "pk_pbo_agree_sobol": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_sobol"},
     "pk_pbo_agree_sobol1": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_sobol", "opening_rides": 1},
     "pk_pbo_agree_open_answers": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_answers"},
+    "pk_pbo_rank": dict(_RANK),
+    "pk_pbo_trust": {**_RANK, "acquisition": "eubo_trust_region"},
     "pk_pbo_incumbent_first": dict(_INCUMBENT_FIRST),
     "pk_pbo_refine": {**_INCUMBENT_FIRST, "acquisition": "eubo_refine", "recommendation": "asked"},
     "pk_pbo_refine10": {**_INCUMBENT_FIRST, "acquisition": "eubo_refine", "recommendation": "asked", "refine_from": 10},
@@ -153,6 +165,8 @@ METHOD_SUMMARIES: dict[str, str] = {
     "pk_pbo_agree_sobol": "pk_pbo_agree_drop_lapse, but its first 2 challengers a scrambled Sobol sequence",
     "pk_pbo_agree_sobol1": "pk_pbo_agree_sobol with 1 Sobol challenger (the first pair's)",
     "pk_pbo_agree_open_answers": "pk_pbo_agree_drop_lapse, its challengers after answers 1 and 2 by the answers model",
+    "pk_pbo_rank": "prior and answers models weighted by how well each predicts the held-out answers (RGPE)",
+    "pk_pbo_trust": "pk_pbo_rank, its challengers in a trust region around the kept ride (TuRBO's rule)",
     "pk_pbo_incumbent_first": "the DM's best ride against EUBO's challenger first, then EUBO pairs",
     "pk_pbo_refine": "every 2nd pair a challenger near the incumbent; recommends a ride asked",
     "pk_pbo_refine10": "pk_pbo_refine with its refinement pairs from answer 10",

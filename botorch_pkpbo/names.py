@@ -39,13 +39,14 @@ Acquisition = Literal[
     "eubo_keep_agree_exploit",
     "eubo_keep_agree_sobol",
     "eubo_keep_agree_answers",
+    "eubo_trust_region",
 ]
 ACQUISITIONS: tuple[str, ...] = get_args(Acquisition)
 #: The acquisitions whose challenger piBO's ``prior_exponent`` may weight.
 PIBO_ACQUISITIONS: tuple[str, ...] = ("eubo_incumbent", "eubo_keep_agree_pibo", "eubo_keep_agree_mix")
 
 #: Whether the prior-informed model is checked against the plain one after each answer.
-ModelSelection = Literal["none", "evidence", "average", "agreement"]
+ModelSelection = Literal["none", "evidence", "average", "agreement", "rank"]
 MODEL_SELECTIONS: tuple[str, ...] = get_args(ModelSelection)
 
 #: How the recommended ``theta`` is chosen (``PBOSettings.recommendation``).

@@ -14,7 +14,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from contextlib import AbstractContextManager
-from dataclasses import Field, dataclass, fields, is_dataclass
+from dataclasses import Field, dataclass, field, fields, is_dataclass
 from typing import Any, ClassVar
 
 import torch
@@ -25,6 +25,7 @@ from torch import Tensor
 
 from botorch_pkpbo.acquisition import (
     ThetaPrior,
+    challenger_half_width,
     next_pair,
     next_pair_against_incumbent,
     prior_guided_exponent,
@@ -58,6 +59,8 @@ class PairContext:
             name (the loop's cached :meth:`~botorch_pkpbo.loop.PBOLoop.recommend`), for a
             policy that asks a recommendation; ``None``: no policy may.
         seed: The loop's seed, for draws that stay the same after every answer.
+        comparisons: ``m x 2`` comparisons so far (winner first), the ``k``-th between
+            rides ``2k`` (ride A) and ``2k + 1`` (ride B) of the judged rides.
     """
 
     bounds: Tensor
@@ -75,6 +78,12 @@ class PairContext:
     prior_agrees: Callable[[], bool] = lambda: False
     recommended: Callable[[str], Tensor] | None = None
     seed: int = 0
+    comparisons: Tensor = field(default_factory=lambda: torch.empty(0, 2, dtype=torch.long))
+
+    def challenger_won(self) -> list[bool]:
+        r"""Per comparison, whether ride B (the challenger of an incumbent pair) won."""
+        rides_b = 2 * torch.arange(len(self.comparisons)) + 1
+        return (self.comparisons[:, 0] == rides_b).tolist()
 
     def eubo_pair(self, model: Model) -> Tensor:
         r"""Both rides by EUBO (``q = 2``) under ``model``: ``2 x d``."""
@@ -446,6 +455,22 @@ class AgreementAnswersOpeningPair(AgreementKeepPair):
         return super().later_pair(context)
 
 
+class TrustRegionPair(PairPolicy):
+    r"""Every pair is the incumbent (before any answer the virtual DM's best grid point)
+    against EUBO's best challenger within a region around it, as TuRBO's trust region
+    [Eriksson2019turbo]_: the region's half-width
+    (:func:`~botorch_pkpbo.acquisition.challenger_half_width`) doubles after challengers
+    win twice in a row and halves after they lose three times in a row, so challengers
+    stay where the passenger's favourites are and reach further once they keep winning."""
+
+    name = "eubo_trust_region"
+
+    def next_pair(self, context: PairContext) -> Tensor:
+        incumbent = context.incumbent()
+        region = trust_region(incumbent, context.bounds, challenger_half_width(context.challenger_won()))
+        return context.incumbent_pair(context.model(), region=region)
+
+
 #: ``PBOSettings.acquisition`` -> its policy class.
 PAIR_POLICIES: dict[str, type[PairPolicy]] = {
     policy.name: policy
@@ -464,6 +489,7 @@ PAIR_POLICIES: dict[str, type[PairPolicy]] = {
         AgreementExploitPair,
         AgreementSobolPair,
         AgreementAnswersOpeningPair,
+        TrustRegionPair,
     )
 }
 

@@ -106,6 +106,9 @@ class PBOSettings:
             ``"agreement"``: ``"evidence"`` while the passenger's answers agree with
             the virtual DM (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`, with
             ``agreement_lapse``), the plain model once they speak against it;
+            ``"rank"``: the prior-informed and the plain model combined, each weighted
+            by how often it predicts the passenger's held-out answers best
+            (:mod:`botorch_pkpbo.rank_weights`);
             ``"none"``: always the prior-informed model.
         outputscale_prior: The kernel's outputscale prior, a key of
             :data:`~botorch_pkpbo.kernels.OUTPUTSCALE_PRIORS` (``"moderate"``, the
@@ -127,7 +130,10 @@ class PBOSettings:
             is the incumbent (the recommended ride) against EUBO's challenger (before
             it, both rides by EUBO, as with ``"incumbent_first"``).
         opening_rides: With ``"eubo_keep_agree_sobol"`` or ``"eubo_keep_agree_answers"``,
-            how many of the first challengers the opening chooses.
+            how many of the first challengers the opening chooses. With
+            ``"eubo_trust_region"`` every pair is the incumbent against EUBO's challenger
+            within a region around it that grows on the challenger's wins and shrinks on
+            its losses (:func:`~botorch_pkpbo.acquisition.challenger_half_width`).
         recommendation: ``"box"``: the posterior-mean argmax over the box (the
             paper's); ``"asked"``: the posterior-mean argmax among the rides the
             passenger has judged, so the recommendation is a ride they know and moves
@@ -220,9 +226,10 @@ class PBOSettings:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise SettingsError(f"{name} must be a finite number >= 0, got {value!r}.")
-        if self.model_selection == "average" and not self.simulated_comparisons:
+        if self.model_selection in ("average", "rank") and not self.simulated_comparisons:
             raise SettingsError(
-                "model_selection='average' weighs the simulated comparisons: it needs simulated_comparisons=True."
+                f"model_selection={self.model_selection!r} weighs the simulated comparisons: it needs "
+                "simulated_comparisons=True."
             )
         if self.beta_prior_scale == 0:
             raise SettingsError("beta_prior_scale must be positive.")

@@ -3,6 +3,7 @@ r"""The scorecard as a reader sees it: the Markdown summary, the goals table and
 from __future__ import annotations
 
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -156,7 +157,7 @@ def ratio_lines(cases: list[dict], iterations: int) -> list[str]:
         for method in methods:
             found = [rows.get((group, method, i)) for i in budgets]
             if any(found):
-                count = max(r["cases"] for r in found if r)
+                count = max(int(cast(int, r["cases"])) for r in found if r)
                 lines.append(f"| {group} | {method} | " + " | ".join(map(cell, found)) + f" | {count} |")
     return lines
 

@@ -327,3 +327,40 @@ def test_agreement_answers_opening_takes_the_answers_models_challenger_after_ans
 def test_opening_rides_must_be_a_positive_integer():
     with pytest.raises(ValueError, match="opening_rides must be a positive integer"):
         PBOSettings(bounds=BOUNDS, acquisition="eubo_keep_agree_sobol", opening_rides=0)
+
+
+def test_the_challengers_region_doubles_on_two_wins_in_a_row_and_halves_on_three_losses():
+    from botorch_pkpbo.acquisition import challenger_half_width
+
+    assert challenger_half_width([]) == 0.2
+    assert challenger_half_width([True]) == 0.2 and challenger_half_width([True, True]) == 0.4
+    assert challenger_half_width([True, False, True]) == 0.2  # not in a row
+    assert challenger_half_width([False, False, False]) == 0.1
+    assert challenger_half_width([False] * 6) == 0.05 and challenger_half_width([False] * 60) == 0.025  # the floor
+    assert challenger_half_width([True] * 10) == 0.5  # the ceiling
+    assert challenger_half_width([False] * 3 + [True] * 2) == 0.2  # losses, then wins: back to where it was
+    with pytest.raises(ValueError, match="minimum <= initial <= maximum"):
+        challenger_half_width([], initial=0.6)
+    with pytest.raises(ValueError, match=">= 1"):
+        challenger_half_width([], failure_tolerance=0)
+
+
+def test_the_context_reads_the_challengers_wins_from_the_comparisons():
+    ctx = context(3)
+    ctx.comparisons = torch.tensor([[0, 1], [3, 2], [5, 4]])  # A won, then B twice
+    assert ctx.challenger_won() == [False, True, True]
+    assert context(0).challenger_won() == []
+
+
+def test_trust_region_pair_seeks_the_challenger_in_the_region_the_answers_set(calls):
+    from botorch_pkpbo.acquisition import challenger_half_width
+    from botorch_pkpbo.policies import TrustRegionPair
+
+    ctx = context(3)
+    ctx.comparisons = torch.tensor([[0, 1], [2, 3], [4, 5]])  # the kept ride won three times
+    pair = TrustRegionPair().next_pair(ctx)
+    (kind, model, kwargs), bounds = calls[0], torch.tensor(BOUNDS, dtype=torch.float64)
+    assert kind == "incumbent" and model is SELECTED and torch.equal(pair[0], INCUMBENT)
+    assert torch.equal(kwargs["region"], trust_region(INCUMBENT, bounds, challenger_half_width([False] * 3)))
+    TrustRegionPair().next_pair(context(0))
+    assert torch.equal(calls[1][2]["region"], trust_region(INCUMBENT, bounds, 0.2))
