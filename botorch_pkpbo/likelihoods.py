@@ -47,6 +47,8 @@ from gpytorch.constraints import GreaterThan, Interval, Positive
 from gpytorch.priors import LogNormalPrior, Prior
 from torch import Tensor
 
+from botorch_pkpbo.copying import GraphFreeCopy
+
 # Below this z the direct evaluation of ``lambda(z) + z`` cancels catastrophically;
 # the asymptotic series of the inverse Mills ratio is exact to double precision there.
 _ASYMPTOTIC_Z = -100.0
@@ -85,7 +87,7 @@ def probit_curvature(z: Tensor) -> Tensor:
     return lam * lam_plus_z
 
 
-class SplitPairwiseLikelihood(PairwiseLikelihood):
+class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
     r"""A pairwise likelihood with noise scale ``1`` for primary and ``beta`` for
     simulated comparisons [Theiner2025prior]_, for any link ``F``:
     ``P(i > j) = F((g_i - g_j) / (c s_l))``. Subclasses give the link (``c``,
@@ -160,6 +162,10 @@ class SplitPairwiseLikelihood(PairwiseLikelihood):
     def _load_from_state_dict(
         self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs
     ):
+        beta_error = self._beta_state_error(state_dict, prefix)
+        if beta_error is not None:
+            error_msgs.append(beta_error)
+            return
         key = prefix + "simulated"
         saved = state_dict.get(key)
         if saved is not None and not (self.simulated is not None and torch.equal(self.simulated.cpu(), saved.cpu())):
@@ -178,6 +184,24 @@ class SplitPairwiseLikelihood(PairwiseLikelihood):
             state_dict = {**state_dict, key: self.simulated}  # a mask of primaries only was not saved by PairwiseGP
         super()._load_from_state_dict(
             state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs
+        )
+
+    def _beta_state_error(self, state_dict: dict[str, Tensor], prefix: str) -> str | None:
+        r"""Why a saved ``beta`` would mean another ``beta`` here: a raw value saved under other
+        constraint bounds, or a learned ``beta`` loaded as a fixed one (or back)."""
+        bounds = [state_dict.get(prefix + f"raw_beta_constraint.{b}") for b in ("lower_bound", "upper_bound")]
+        own = [self.raw_beta_constraint.lower_bound, self.raw_beta_constraint.upper_bound]
+        learned = any(k.startswith(prefix + "beta_prior.") for k in state_dict)
+        moved = any(b is not None and not torch.equal(b.cpu(), o.cpu()) for b, o in zip(bounds, own, strict=True))
+        lower, upper = bounds
+        if lower is None or upper is None or (not moved and learned == self.learn_beta):
+            return None
+        saved = "learned" if learned else "fixed"
+        return (
+            f"the state_dict's beta is {saved}, constrained to [{float(lower):g}, {float(upper):g}], this "
+            f"model's {'learned' if self.learn_beta else 'fixed'} in [{float(own[0]):g}, {float(own[1]):g}]: its raw "
+            f"value would mean another beta. Build the model with learn_beta={learned} (and the same "
+            "beta_constraint) before loading."
         )
 
     @property

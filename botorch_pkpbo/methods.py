@@ -139,6 +139,18 @@ METHODS: dict[str, dict[str, Any]] = {
     },
 }
 
+#: The baselines by name: standard PBO runs through the loop (BoTorch's ``PairwiseGP``
+#: with EUBO pairs and a random first pair; a loop given a prior refuses it), GLISp
+#: does not (:data:`LOOP_FREE`).
+BASELINE_METHODS: dict[str, dict[str, Any]] = {
+    "standard_pbo": {**METHODS["pk_pbo_paper"], "simulated_comparisons": False, "prior_mean": False},
+}
+#: Baselines that are no :class:`~botorch_pkpbo.loop.PBOLoop` method, and where they run.
+LOOP_FREE: dict[str, str] = {
+    "glisp": "GLISp (the glis package) asks its own pairs: it runs in pkpbo.study.runs.run_glisp, "
+    "e.g. `pkpbo scorecard --methods glisp`",
+}
+
 #: Earlier names of methods in :data:`METHODS` (the same settings).
 METHOD_ALIASES: dict[str, str] = {"pk_pbo_r2": "pk_pbo_incumbent_first", "pk_pbo_hedge10": "pk_pbo"}
 

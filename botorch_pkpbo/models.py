@@ -43,6 +43,7 @@ from botorch_pkpbo.comparisons import (  # noqa: F401 (merge_comparison_sets: pa
     merge_comparison_sets,
     with_simulated,
 )
+from botorch_pkpbo.copying import GraphFreeCopy
 from botorch_pkpbo.kernels import (  # noqa: F401 (OUTPUTSCALE_PRIORS, default_covar_module: part of this API)
     OUTPUTSCALE_PRIORS,
     default_covar_module,
@@ -56,7 +57,7 @@ from botorch_pkpbo.laplace import (
     find_map_utility,
 )
 from botorch_pkpbo.likelihoods import SplitPairwiseLikelihood, split_likelihood
-from botorch_pkpbo.utility_prior import UtilityPrior
+from botorch_pkpbo.utility_prior import UtilityPrior, utility_prior_state_error
 from botorch_pkpbo.validation import (
     check_comparisons,
     check_consolidated_comparisons,
@@ -65,7 +66,7 @@ from botorch_pkpbo.validation import (
 )
 
 
-class PriorInformedPairwiseGP(PairwiseGP):
+class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
     r"""Preference GP over primary and simulated comparisons [Theiner2025prior]_.
 
     With no simulated comparisons, or with ``beta == 1``, the posterior equals
@@ -172,7 +173,8 @@ class PriorInformedPairwiseGP(PairwiseGP):
 
     def _load_from_state_dict(self, state_dict, prefix, *args: Any) -> None:
         error = outputscale_bounds_error(state_dict, prefix + "covar_module.", self.covar_module)
-        if error is not None:  # the raw outputscale would mean another outputscale: refuse, never reinterpret
+        error = error or utility_prior_state_error(state_dict, prefix + "utility_prior_module.", self.utility_prior)
+        if error is not None:  # the state would mean another posterior here: refuse, never reinterpret
             args[-1].append(error)  # error_msgs
             return
         super()._load_from_state_dict(state_dict, prefix, *args)

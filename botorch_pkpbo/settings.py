@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from botorch_pkpbo.methods import METHODS, canonical_method
+from botorch_pkpbo.methods import BASELINE_METHODS, LOOP_FREE, METHODS, canonical_method
 from botorch_pkpbo.names import (
     ACQUISITIONS,
     LINKS,
@@ -241,18 +241,26 @@ class PBOSettings:
         r"""Settings of a named method (see :data:`METHODS`) over ``bounds``.
 
         Args:
-            method: A key of :data:`METHODS` or of
-                :data:`~botorch_pkpbo.methods.METHOD_ALIASES`.
+            method: A key of :data:`METHODS`, of
+                :data:`~botorch_pkpbo.methods.METHOD_ALIASES`, or ``"standard_pbo"``
+                (:data:`~botorch_pkpbo.methods.BASELINE_METHODS`: run the loop with
+                ``prior=None``).
             bounds: ``2 x d`` box of ``theta``.
             **overrides: Further fields (``seed``, ``num_restarts``, ...).
 
         Returns:
             The settings.
+
+        Raises:
+            SettingsError: For an unknown name, or ``"glisp"`` (named with where it runs).
         """
         name = canonical_method(method)
-        if name not in METHODS:
-            raise SettingsError(f"unknown method {method!r}; choose one of {sorted(METHODS)}.")
-        values = {**METHODS[name], **overrides}
+        if name in LOOP_FREE:
+            raise SettingsError(f"{name!r} is no PBOLoop method: {LOOP_FREE[name]}.")
+        named = {**METHODS, **BASELINE_METHODS}
+        if name not in named:
+            raise SettingsError(f"unknown method {method!r}; choose one of {sorted(named)}.")
+        values = {**named[name], **overrides}
         return cls(bounds=np.asarray(bounds, dtype=np.float64).tolist(), **values)
 
     def uses_prior(self) -> bool:

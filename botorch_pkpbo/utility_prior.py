@@ -77,6 +77,14 @@ def _loo_error(K: Tensor, y: Tensor) -> float:
     return float((alpha / inverse_diag).square().mean())
 
 
+def _scale_of(prior: UtilityPrior) -> Tensor:
+    return prior.scale
+
+
+def _set_scale_of(prior: UtilityPrior, value: Tensor) -> None:
+    prior._set_scale(value)
+
+
 class UtilityPrior(Module):
     r"""Prior mean ``m(x) = a g(x)`` from a virtual DM's utilities on points of the unit cube.
 
@@ -125,7 +133,7 @@ class UtilityPrior(Module):
         self.register_parameter("raw_scale", torch.nn.Parameter(torch.zeros((), dtype=torch.float64)))
         self.register_constraint("raw_scale", Interval(0.0, 100.0))
         prior = LogNormalPrior(math.log(2.0), 1.0) if scale_prior is None else scale_prior
-        self.register_prior("scale_prior", prior, lambda m: m.scale, lambda m, v: m._set_scale(v))
+        self.register_prior("scale_prior", prior, _scale_of, _set_scale_of)
         self._set_scale(scale)
 
     @classmethod
@@ -173,3 +181,30 @@ class UtilityPrior(Module):
     def forward(self, X: Tensor) -> Tensor:
         r"""``m(X) = a g(X)`` for ``batch_shape x q x d`` normalized inputs (``batch_shape x q``)."""
         return self.scale * self.standardized(X)
+
+
+def utility_prior_state_error(state_dict: dict[str, Tensor], prefix: str, prior: UtilityPrior | None) -> str | None:
+    r"""Why a saved model's utility prior cannot be loaded into a model whose prior is ``prior``.
+
+    A ``state_dict`` with a utility prior loaded into a model without one (or the other
+    way round) would drop the prior mean or keep one the saved model did not have, so
+    the posterior would mean something else. Between two utility priors the state
+    restores the saved one exactly (its interpolation is buffers).
+
+    Args:
+        state_dict: The state being loaded.
+        prefix: The utility prior's prefix in it, e.g. ``"utility_prior_module."``.
+        prior: The model's utility prior (``None``: none).
+
+    Returns:
+        A message naming the difference and the fix, or ``None`` if both have one or neither.
+    """
+    saved = any(k.startswith(prefix) for k in state_dict)
+    if saved and prior is None:
+        return (
+            "the state_dict holds a utility prior (prior mean) but this model has none: build the model with "
+            "utility_prior=<any UtilityPrior of the same grid> before loading; the state restores the saved one."
+        )
+    if not saved and prior is not None:
+        return "this model has a utility prior but the state_dict holds none: build the model without utility_prior."
+    return None
