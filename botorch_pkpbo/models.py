@@ -62,6 +62,7 @@ from botorch_pkpbo.validation import (
     check_comparisons,
     check_consolidated_comparisons,
     check_datapoints,
+    check_new_comparisons,
     check_simulated_mask,
 )
 
@@ -146,12 +147,11 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
                 ``consolidate_rtol``, ``consolidate_atol``, ``maxfev``; ``maxfev``
                 caps the Newton steps of the MAP search).
         """
-        # Held outside the module tree until Module.__init__ has run; installed before
-        # the first MAP search (PairwiseGP's __init__ ends with one).
+        # outside the module tree until Module.__init__ has run; installed before the first MAP search
         object.__setattr__(self, "_pending_utility_prior", (utility_prior,))
         likelihood = split_likelihood(likelihood, beta=beta, learn_beta=learn_beta, beta_prior=beta_prior)
         if comparisons is not None and torch.is_tensor(comparisons) and comparisons.ndim >= 2:
-            likelihood.simulated = check_simulated_mask(simulated, comparisons.shape[-2])
+            likelihood.simulated = check_simulated_mask(simulated, comparisons.shape[-2], comparisons.shape[:-2])
         elif simulated is not None:
             raise ValueError("simulated was given without comparisons.")
         if covar_module is None:
@@ -295,14 +295,12 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         self.likelihood.utility_offset = offset  # with its gradient, for the evidence
         self.pred_cov_fac_need_update = True
         self.hlcov_eye = torch.empty(*f.shape[:-1], self.n, self.n)
-        # The utilities carry the exact implicit-function gradient w.r.t. the
-        # hyperparameters (the MAP search is converged tightly).
+        # the utilities carry the exact implicit-function gradient (the MAP search is converged tightly)
         self.utility = attach_implicit_gradient(
             f, self._prior_mean(datapoints).expand_as(f), self.covar_chol, self.D, self.likelihood, factor
         )
-        # W re-evaluated at the utilities carries the log det(I + K W) term's
-        # dependence on the hyperparameters through f, so the evidence gradient is
-        # exact (tested against finite differences).
+        # W re-evaluated at the utilities carries the log det(I + K W) term's dependence on the
+        # hyperparameters through f, so the evidence gradient is exact (tested against finite differences).
         self.likelihood_hess = self.likelihood.negative_log_hessian_sum(utility=self.utility, D=self.D)
 
     def _apply(self, fn: Any, *args: Any, **kwargs: Any) -> PriorInformedPairwiseGP:
@@ -341,6 +339,7 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         """
         if self.training:
             return self._training_posterior(datapoints)
+        check_datapoints(datapoints, "the posterior's X")  # else a NotPSDError of the jittered covariance
         if settings.prior_mode.on() or self._has_no_data():
             prior = super().forward(datapoints)
             if self.utility_prior is None:
@@ -431,6 +430,7 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
             A new model conditioned on the old and the new comparisons, its MAP
             search warm-started from this model's.
         """
+        check_new_comparisons(X, Y)
         new_model = cast(PriorInformedPairwiseGP, super().condition_on_observations(X, Y))
         if simulated is not None:
             old = self.simulated if self.simulated is not None else torch.zeros(0, dtype=torch.bool)

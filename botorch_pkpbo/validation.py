@@ -80,16 +80,42 @@ def check_comparisons(comparisons: Tensor, n: int, batch_shape: torch.Size, name
     return long
 
 
-def check_simulated_mask(simulated: Tensor | None, m: int) -> Tensor | None:
-    r"""Raise unless ``simulated`` is ``None`` or a bool tensor whose last dim is ``m``.
+def check_new_comparisons(X: Tensor, Y: Tensor) -> None:
+    r"""Raise if ``condition_on_observations``' comparisons ``Y`` do not index the new ``X``
+    (positions in the caller's ``X``, not in the merged datapoints); a ``Y`` of utilities
+    (a fantasy) is left to BoTorch, which refuses it.
+
+    Args:
+        X: ``batch_shape x n' x d`` new datapoints.
+        Y: ``batch_shape x m' x 2`` comparisons into ``X``.
+    """
+    if not (torch.is_tensor(Y) and torch.is_tensor(X) and Y.ndim >= 2 and Y.shape[-1] == 2 and X.ndim >= 2):
+        return
+    n, long = X.shape[-2], Y.long()
+    if long.numel() and (long.min() < 0 or long.max() >= n):
+        raise IndexError(
+            f"Y's comparisons index the new X, so they must lie in [0, {n - 1}] for its {n} points; "
+            f"got range [{long.min().item()}, {long.max().item()}]."
+        )
+
+
+def check_simulated_mask(simulated: Tensor | None, m: int, batch_shape: torch.Size = torch.Size()) -> Tensor | None:
+    r"""Raise unless there are comparisons and ``simulated`` is ``None`` or a bool tensor
+    whose last dim is ``m`` and whose batch shape is the comparisons'.
 
     Args:
         simulated: Candidate mask over comparisons.
-        m: Number of comparisons.
+        m: Number of comparisons (``> 0``).
+        batch_shape: The comparisons' batch shape.
 
     Returns:
         The mask, unchanged.
     """
+    if m == 0:
+        raise ValueError(
+            "comparisons is empty (0 x 2): a PairwiseGP needs at least one comparison; for the prior alone "
+            "build the model with datapoints=None, comparisons=None."
+        )
     if simulated is None:
         return None
     if not torch.is_tensor(simulated) or simulated.dtype != torch.bool:
@@ -99,6 +125,11 @@ def check_simulated_mask(simulated: Tensor | None, m: int) -> Tensor | None:
         raise ValueError(
             f"simulated has shape {tuple(simulated.shape)} but there are {m} comparisons; "
             "it must have one entry per comparison."
+        )
+    if simulated.ndim > 1 and simulated.shape[:-1] != batch_shape:
+        raise ValueError(
+            f"simulated has batch shape {tuple(simulated.shape[:-1])} but the comparisons have "
+            f"{tuple(batch_shape)}; give one mask of {m} entries, or one per batch."
         )
     return simulated
 

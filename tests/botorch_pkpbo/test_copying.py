@@ -130,3 +130,16 @@ def test_a_utility_prior_is_restored_exactly_or_the_load_is_refused():
     restored = PriorInformedPairwiseGP(X, C, simulated=mask, utility_prior=other)
     restored.load_state_dict(with_prior.state_dict())  # another interpolation: the saved one restored exactly
     assert float(restored.utility_prior.scale) == pytest.approx(3.5) and same_posterior(restored, with_prior)
+
+
+def test_unclear_inputs_get_errors_that_name_the_argument_and_the_fix():
+    X, C, _ = random_problem(n=6, d=2, m=5, seed=3)
+    with pytest.raises(ValueError, match=r"comparisons is empty \(0 x 2\).*datapoints=None, comparisons=None"):
+        PriorInformedPairwiseGP(X, torch.empty(0, 2, dtype=torch.long))
+    with pytest.raises(ValueError, match=r"simulated has batch shape \(3,\) but the comparisons have \(2,\)"):
+        PriorInformedPairwiseGP(X.expand(2, 6, 2), C.expand(2, 5, 2), simulated=torch.zeros(3, 5, dtype=torch.bool))
+    model = PriorInformedPairwiseGP(X, C)
+    with pytest.raises(ValueError, match=r"the posterior's X contain NaN or inf in row\(s\) \[1\]"):
+        model.posterior(torch.tensor([[0.1, 0.2], [float("nan"), 0.0]], dtype=torch.float64))
+    with pytest.raises(IndexError, match=r"index the new X, so they must lie in \[0, 1\] for its 2 points; got range"):
+        model.condition_on_observations(torch.rand(2, 2, dtype=torch.float64), torch.tensor([[0, 7]]))
