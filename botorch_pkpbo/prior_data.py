@@ -13,6 +13,7 @@ import itertools
 import json
 import os
 import uuid
+import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -119,6 +120,34 @@ def _spread_pairs(u: npt.NDArray[np.float64], n_pairs: int) -> npt.NDArray[np.in
     return pairs.astype(np.int64)
 
 
+class PriorDataWarning(UserWarning):
+    r"""Prior data that is accepted but probably not what was meant."""
+
+
+def _warn_about_utilities(utilities: np.ndarray, pairs: np.ndarray) -> None:
+    r"""Warn where the pairs contradict the utilities given with them, or the utilities say nothing."""
+    u = utilities.astype(float)
+    against = np.flatnonzero(u[pairs[:, 0]] < u[pairs[:, 1]])
+    if against.size:
+        row = int(against[0])
+        warnings.warn(
+            f"{against.size} of {len(pairs)} prior pairs contradict the utilities given with them (pair {row}: "
+            f"winner {int(pairs[row, 0])} has utility {u[pairs[row, 0]]:.6g}, loser {int(pairs[row, 1])} "
+            f"{u[pairs[row, 1]]:.6g}); the comparisons are used as given, the utilities by the DM's best ride, "
+            "piBO's belief and the utility prior.",
+            PriorDataWarning,
+            stacklevel=3,
+        )
+    finite = u[np.isfinite(u)]
+    if finite.size == u.size and np.all(finite == finite[0]):
+        warnings.warn(
+            f"the prior utilities are all {finite[0]:.6g}: the DM's best ride, piBO's belief and the utility prior "
+            "read them and learn nothing; give the utilities the comparisons came from.",
+            PriorDataWarning,
+            stacklevel=3,
+        )
+
+
 @dataclass
 class PriorData:
     r"""The virtual decision maker's comparisons, ready for ``PriorInformedPairwiseGP``.
@@ -155,6 +184,10 @@ class PriorData:
     def from_pairs(cls, grid_points: npt.NDArray, utilities: npt.NDArray, pairs: npt.NDArray) -> PriorData:
         r"""Keep only the grid points used by a pair and re-index the comparisons.
 
+        Warns:
+            PriorDataWarning: If pairs put the lower utility first, or the utilities are
+                all equal.
+
         Raises:
             ValueError: If the grid has NaN/inf points or is not ``N x d``, the
                 utilities are not ``N`` values without NaN, or the pairs are empty,
@@ -162,6 +195,7 @@ class PriorData:
         """
         grid_points, utilities, pairs = (np.asarray(a) for a in (grid_points, utilities, pairs))
         _check_prior_arrays(grid_points, utilities, pairs)
+        _warn_about_utilities(utilities, pairs)
         used, inverse = np.unique(pairs, return_inverse=True)
         return cls(
             datapoints=torch.as_tensor(grid_points[used], dtype=torch.float64),

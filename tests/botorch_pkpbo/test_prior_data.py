@@ -61,3 +61,18 @@ def test_spread_covers_utility_range():
 def test_select_pairs_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):
         select_pairs(**kwargs)
+
+
+def test_pairs_that_contradict_their_utilities_and_utilities_that_say_nothing_are_named():
+    import warnings
+
+    from botorch_pkpbo.prior_data import PriorData, PriorDataWarning
+
+    points = np.array([[0.0], [0.5], [1.0]])
+    with pytest.warns(PriorDataWarning, match=r"1 of 2 prior pairs contradict .*pair 1: winner 0 has utility 1"):
+        PriorData.from_pairs(points, np.array([1.0, 2.0, 3.0]), np.array([[2, 1], [0, 1]]))
+    with pytest.warns(PriorDataWarning, match="the prior utilities are all 0"):
+        PriorData.from_pairs(points, np.zeros(3), np.array([[2, 1]]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        PriorData.from_pairs(points, np.array([1.0, 2.0, 3.0]), np.array([[2, 1], [1, 0]]))  # consistent: silent
