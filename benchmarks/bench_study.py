@@ -65,7 +65,7 @@ def timed_study(base: StudyConfig, cache: Path, make: Callable[[], StudyExecutor
         start = time.perf_counter()
         scorecard._run_all(base, METHODS, cases, Path(folder), cache, study)
         seconds = time.perf_counter() - start
-        runs = [pd.read_csv(p).wall_time_s.max() for p in Path(folder).rglob("*.csv")]
+        runs = [pd.read_csv(p).wall_time_s.max() for p in Path(folder).rglob("*-trial*.csv*")]
     return seconds, runs
 
 

@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from pkpbo.study.scorecard_folder import run_files
+
 THETAS = [f"theta_{i}" for i in range(5)]
 RIDE_COLUMNS = ["iteration", "evaluation", "kind", "side", "won", *THETAS]
 
@@ -29,7 +31,7 @@ def compare(before: Path, after: Path, kinds: tuple[str, ...] = ("query", "recom
     on the rows of ``kinds`` (rows a newer version logs besides, such as the
     recommendation rules' ``recommendation:<rule>``, are left out)."""
     records = []
-    for path in sorted(before.glob("*-trial*.csv")):
+    for path in run_files(before):
         other = after / path.name
         if not other.exists():
             records.append({"run": path.name, "missing_after": True})

@@ -17,6 +17,7 @@ from pathlib import Path
 import pandas as pd
 
 from pkpbo.study import report
+from pkpbo.study.scorecard_folder import run_files
 
 
 def main() -> None:
@@ -31,11 +32,7 @@ def main() -> None:
     entry = next(c for c in card["cases"] if (c["study"], c["passenger"], c["noise"]) == (study, passenger, noise))
     methods = [m for m in args.methods.split(",") if m]
     runs = pd.concat(
-        [
-            pd.read_csv(p)
-            for m in methods
-            for p in sorted((args.scorecard / "runs" / args.case).glob(f"{m}-trial*.csv"))
-        ],
+        [pd.read_csv(p) for m in methods for p in run_files(args.scorecard / "runs" / args.case, m)],
         ignore_index=True,
     )
     runs, _ = report.add_regret(runs, entry["best_utility"])

@@ -27,6 +27,7 @@ directory; ``benchmarks/paper_experiment.py`` runs this with the repository's
 from __future__ import annotations
 
 import functools
+import gzip
 import json
 import os
 import shlex
@@ -126,10 +127,14 @@ def run_study(
 
 
 def write_atomically(table: pd.DataFrame, path: Path) -> Path:
-    r"""Write ``table`` as CSV through a temporary file, so a killed writer leaves all or nothing."""
+    r"""Write ``table`` as CSV (gzip-compressed where ``path`` ends in ``.gz``) through a
+    temporary file, so a killed writer leaves all or nothing."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = temporary_beside(path)
-    table.to_csv(tmp, index=False)
+    if path.name.endswith(".gz"):  # no name, no time in the header: the same table, the same bytes
+        tmp.write_bytes(gzip.compress(table.to_csv(index=False).encode(), mtime=0))
+    else:
+        table.to_csv(tmp, index=False)
     tmp.replace(path)
     return path
 

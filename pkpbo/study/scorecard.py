@@ -15,7 +15,7 @@ the same passenger (same answer-noise stream per trial). Jobs (case x method x t
 run in a process pool (``--workers``, both cores by default) or on a
 ``dask.distributed`` cluster (``--scheduler``), through
 :class:`~pkpbo.study.executor.StudyExecutor` (a job whose worker is lost runs again),
-each written as it finishes to ``runs/<case>/<method>-trial<k>.csv``, so an
+each written as it finishes to ``runs/<case>/<method>-trial<k>.csv.gz``, so an
 interrupted scorecard resumes where it stopped; trial 0 of every case runs first.
 ``scorecard.json`` / ``scorecard.md`` and ``scorecard.png`` are written from the data at
 the end (``--summarize-only`` rewrites them from whatever runs exist). The commit that
@@ -58,9 +58,13 @@ from pkpbo.study.scorecard_folder import (  # noqa: F401 (check_base_config, PAS
     PASSENGER_FILE,
     check_base_config,
     check_passenger,
+    compact_runs,
     delete_runs,
+    existing_run,
     judged_method,
     record_runs_commit,
+    run_file,
+    run_files,
     runs_commits,
 )
 from pkpbo.study.scorecard_report import (  # noqa: F401 (goals: part of this API)
@@ -179,7 +183,7 @@ def summarize_case(
     Each trial's regret is measured against the optimum of the passenger it met (with
     distinct passengers, :attr:`StudyConfig.individual_passengers`, each trial's own).
     """
-    paths = sorted((folder / "runs" / case.name).glob("*.csv"))
+    paths = run_files(folder / "runs" / case.name)
     if not paths:
         return None
     raw = pd.concat([pd.read_csv(p) for p in paths], ignore_index=True)
@@ -304,6 +308,7 @@ def main(
     folder = args.output
     folder.mkdir(parents=True, exist_ok=True)
     check_base_config(folder, base)
+    compact_runs(folder)  # runs written as plain CSV before runs were compressed
     judged = judged_method(folder, args.judge)
     start = time.perf_counter()
     if not args.summarize_only:
@@ -363,12 +368,13 @@ def _run_all(
     jobs = [(case, method, trial) for trial in range(base.trials) for case in chosen for method in methods]
 
     def path_of(case: Case, method: str, trial: int) -> Path:
-        return folder / "runs" / case.name / f"{method}-trial{trial}.csv"
+        return run_file(folder / "runs" / case.name, method, trial)
 
-    todo = [(c, m, t) for c, m, t in jobs if not path_of(c, m, t).exists()]
+    finished = {(c, m, t): existing_run(folder / "runs" / c.name, m, t) for c, m, t in jobs}
+    todo = [job for job, path in finished.items() if path is None]
     if not todo:
         return
-    done = {_twin_key(c, m, t): path_of(c, m, t) for c, m, t in jobs if path_of(c, m, t).exists()}
+    done = {_twin_key(*job): path for job, path in finished.items() if path is not None}
     for config in _one_config_per_bank([c.config(base) for c, _, _ in todo]):
         # on all workers, before the setups: setups running side by side would each solve the same bank
         study.call(functools.partial(_solve_bank, config, cache))
@@ -420,6 +426,6 @@ def _prepare_passengers(
 
 
 def _copy_atomically(source: Path, target: Path) -> None:
-    r"""A twin's run under the target's method name (``<method>-trial<k>.csv``)."""
-    method = target.stem.rsplit("-trial", 1)[0]
+    r"""A twin's run under the target's method name (``<method>-trial<k>.csv.gz``)."""
+    method = target.name.rsplit("-trial", 1)[0]
     write_atomically(pd.read_csv(source).assign(method=method), target)

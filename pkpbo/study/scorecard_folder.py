@@ -15,8 +15,10 @@ from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 
+import pandas as pd
+
 from botorch_pkpbo.methods import DEFAULT_METHOD
-from pkpbo.study.experiment import git_commit
+from pkpbo.study.experiment import git_commit, write_atomically
 from pkpbo.study.options import KNOWN_METHODS
 from pkpbo.study.scorecard_report import JUDGED_BEFORE_THE_KEY
 from pkpbo.study.setup import StudyConfig
@@ -156,13 +158,49 @@ def record_runs_commit(folder: Path, methods: list[str]) -> None:
     _write_runs_commits(folder, commits)
 
 
+#: A run's file: gzip-compressed CSV (runs written before are plain ``.csv``, read alike).
+RUN_SUFFIX = ".csv.gz"
+
+
+def run_file(case_folder: Path, method: str, trial: int) -> Path:
+    r"""Where a run of ``method``, trial ``trial``, is written in a case's runs folder."""
+    return case_folder / f"{method}-trial{trial}{RUN_SUFFIX}"
+
+
+def existing_run(case_folder: Path, method: str, trial: int) -> Path | None:
+    r"""The file of a finished run (compressed, or plain as written before), if any."""
+    for path in (run_file(case_folder, method, trial), case_folder / f"{method}-trial{trial}.csv"):
+        if path.exists():
+            return path
+    return None
+
+
+def run_files(case_folder: Path, method: str = "*") -> list[Path]:
+    r"""Every run file of a case (of ``method`` only, if given), sorted."""
+    return sorted([*case_folder.glob(f"{method}-trial*.csv"), *case_folder.glob(f"{method}-trial*{RUN_SUFFIX}")])
+
+
+def compact_runs(folder: Path) -> int:
+    r"""Rewrite every plain ``.csv`` run of a scorecard folder gzip-compressed (the same
+    table); returns how many. Not while another process runs the scorecard: its runs
+    would look unfinished."""
+    count = 0
+    for path in sorted((folder / "runs").glob("*/*-trial*.csv")):
+        method, trial = path.name.removesuffix(".csv").rsplit("-trial", 1)
+        write_atomically(pd.read_csv(path), run_file(path.parent, method, int(trial)))
+        path.unlink()
+        count += 1
+    return count
+
+
 def delete_runs(folder: Path, methods: list[str]) -> None:
     r"""Delete every run of ``methods`` and their recorded commit (``--rerun``)."""
     if not methods:
         return
     for method in methods:
-        for path in (folder / "runs").glob(f"*/{method}-trial*.csv"):
-            path.unlink()
+        for case_folder in (folder / "runs").glob("*"):
+            for path in run_files(case_folder, method):
+                path.unlink()
     _write_runs_commits(folder, {m: c for m, c in runs_commits(folder).items() if m not in methods})
 
 

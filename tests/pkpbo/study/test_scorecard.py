@@ -218,3 +218,21 @@ def test_a_folder_written_before_a_field_existed_reads_it_at_the_value_its_runs_
     scorecard.check_base_config(tmp_path, StudyConfig(iterations=30))
     with pytest.raises(SystemExit, match="individual_passengers: folder False, requested True"):
         scorecard.check_base_config(tmp_path, StudyConfig(iterations=30, individual_passengers=True))
+
+
+def test_runs_are_written_compressed_and_plain_runs_of_before_read_alike(tmp_path):
+    case_folder = tmp_path / "runs" / "loo-brisk-none"
+    table = pd.DataFrame({"method": ["pk_pbo"], "trial": [0], "utility": [-1.5]})
+    scorecard_folder.write_atomically(table, scorecard_folder.run_file(case_folder, "pk_pbo", 0))
+    case_folder.joinpath("glisp-trial0.csv").write_text(table.assign(method="glisp").to_csv(index=False))
+    assert scorecard_folder.existing_run(case_folder, "pk_pbo", 0).name == "pk_pbo-trial0.csv.gz"
+    assert scorecard_folder.existing_run(case_folder, "glisp", 0).name == "glisp-trial0.csv"
+    assert scorecard_folder.existing_run(case_folder, "glisp", 1) is None
+    assert scorecard_folder.compact_runs(tmp_path) == 1
+    assert [p.name for p in scorecard_folder.run_files(case_folder)] == ["glisp-trial0.csv.gz", "pk_pbo-trial0.csv.gz"]
+    pd.testing.assert_frame_equal(pd.read_csv(case_folder / "glisp-trial0.csv.gz"), table.assign(method="glisp"))
+    first = (case_folder / "pk_pbo-trial0.csv.gz").read_bytes()
+    scorecard_folder.write_atomically(table, scorecard_folder.run_file(case_folder, "pk_pbo", 0))
+    assert (case_folder / "pk_pbo-trial0.csv.gz").read_bytes() == first  # the same table, the same bytes
+    scorecard_folder.delete_runs(tmp_path, ["glisp"])
+    assert [p.name for p in scorecard_folder.run_files(case_folder)] == ["pk_pbo-trial0.csv.gz"]
