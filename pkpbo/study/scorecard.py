@@ -62,7 +62,9 @@ from pkpbo.study.scorecard_folder import (  # noqa: F401 (check_base_config, PAS
     delete_runs,
     existing_run,
     judged_method,
+    keep_passengers,
     record_runs_commit,
+    restore_passengers,
     run_file,
     run_files,
     runs_commits,
@@ -339,8 +341,9 @@ def main(
     return scorecard
 
 
-def _solve_bank(config: StudyConfig, cache: Path, executor: Executor) -> None:
-    grid_bank(config.planner_spec, config.space, config.points_per_dim, cache, executor=executor)
+def _solve_bank(config: StudyConfig, cache: Path, executor: Executor) -> str:
+    r"""Build the bank of ``config``; returns its key."""
+    return grid_bank(config.planner_spec, config.space, config.points_per_dim, cache, executor=executor)[0].key
 
 
 def _one_config_per_bank(configs: list[StudyConfig]) -> list[StudyConfig]:
@@ -375,9 +378,11 @@ def _run_all(
     if not todo:
         return
     done = {_twin_key(*job): path for job, path in finished.items() if path is not None}
+    lap_keys = []
     for config in _one_config_per_bank([c.config(base) for c, _, _ in todo]):
         # on all workers, before the setups: setups running side by side would each solve the same bank
-        study.call(functools.partial(_solve_bank, config, cache))
+        lap_keys.append(study.call(functools.partial(_solve_bank, config, cache)))
+        restore_passengers(folder, cache, lap_keys[-1])
     # trial by trial, so that an interrupted scorecard has whole trials of every case
     for trial in sorted({t for _, _, t in todo}):
         of_trial = [(c, m, t) for c, m, t in todo if t == trial]
@@ -396,6 +401,8 @@ def _run_all(
             else:
                 twins[key] = []
                 runs.append((key, (c.config(base), m, t, path_of(c, m, t), cache)))
+        for lap_key in lap_keys:
+            keep_passengers(folder, cache, lap_key)  # before the runs: the yardstick they are measured by
         for index, written in study.map_jobs(
             run_job, [job for _, job in runs], desc=f"scorecard: runs of trial {trial}"
         ):

@@ -193,6 +193,47 @@ def compact_runs(folder: Path) -> int:
     return count
 
 
+#: The folder's copy of its passengers' cached optima and grid utilities.
+PASSENGERS_FOLDER = "passengers"
+#: The cache files of a passenger's yardstick (and the virtual DMs' grid utilities).
+_PASSENGER_FILES = ("grid_u-*-{lap}.npy", "best_utility-*-{lap}.json")
+
+
+def restore_passengers(folder: Path, cache: Path, lap_key: str) -> int:
+    r"""Copy the folder's kept optima and grid utilities of the bank ``lap_key`` into the
+    cache where the cache lacks them, so runs made on another machine (whose laps may
+    differ in the last bits, or in one lap) are measured against the same optimum and
+    checked against the same passenger; returns how many files were copied."""
+    kept, copied = folder / PASSENGERS_FOLDER, 0
+    for pattern in _PASSENGER_FILES:
+        for path in sorted(kept.glob(pattern.format(lap=lap_key))):
+            target = cache / path.name
+            if not target.exists():
+                cache.mkdir(parents=True, exist_ok=True)
+                _copy_file(path, target)
+                copied += 1
+    return copied
+
+
+def keep_passengers(folder: Path, cache: Path, lap_key: str) -> int:
+    r"""Copy the cache's optima and grid utilities of the bank ``lap_key`` that the folder
+    does not keep yet into ``<folder>/passengers``; returns how many files were copied."""
+    kept, copied = folder / PASSENGERS_FOLDER, 0
+    for pattern in _PASSENGER_FILES:
+        for path in sorted(cache.glob(pattern.format(lap=lap_key))):
+            if not (kept / path.name).exists():
+                kept.mkdir(parents=True, exist_ok=True)
+                _copy_file(path, kept / path.name)
+                copied += 1
+    return copied
+
+
+def _copy_file(source: Path, target: Path) -> None:
+    tmp = target.with_name(target.name + ".tmp")
+    tmp.write_bytes(source.read_bytes())
+    tmp.replace(target)
+
+
 def delete_runs(folder: Path, methods: list[str]) -> None:
     r"""Delete every run of ``methods`` and their recorded commit (``--rerun``)."""
     if not methods:

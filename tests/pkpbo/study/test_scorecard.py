@@ -236,3 +236,21 @@ def test_runs_are_written_compressed_and_plain_runs_of_before_read_alike(tmp_pat
     assert (case_folder / "pk_pbo-trial0.csv.gz").read_bytes() == first  # the same table, the same bytes
     scorecard_folder.delete_runs(tmp_path, ["glisp"])
     assert [p.name for p in scorecard_folder.run_files(case_folder)] == ["pk_pbo-trial0.csv.gz"]
+
+
+def test_a_folder_keeps_its_passengers_yardstick_and_restores_it_into_an_empty_cache(tmp_path):
+    cache, folder, lap = tmp_path / "cache", tmp_path / "card", "abc123"
+    cache.mkdir()
+    (cache / f"grid_u-brisk~0-k1-{lap}.npy").write_bytes(b"grid")
+    (cache / f"best_utility-s-k2-{lap}.json").write_text('{"best_utility": -1.0}')
+    (cache / "grid_u-brisk~0-k1-otherlap.npy").write_bytes(b"another bank's")
+    assert scorecard_folder.keep_passengers(folder, cache, lap) == 2
+    assert scorecard_folder.keep_passengers(folder, cache, lap) == 0  # kept once
+    kept = sorted(p.name for p in (folder / scorecard_folder.PASSENGERS_FOLDER).iterdir())
+    assert kept == [f"best_utility-s-k2-{lap}.json", f"grid_u-brisk~0-k1-{lap}.npy"]
+    fresh = tmp_path / "another machine's cache"
+    assert scorecard_folder.restore_passengers(folder, fresh, lap) == 2
+    assert (fresh / f"best_utility-s-k2-{lap}.json").read_text() == '{"best_utility": -1.0}'
+    (fresh / f"grid_u-brisk~0-k1-{lap}.npy").write_bytes(b"this machine's own")
+    scorecard_folder.restore_passengers(folder, fresh, lap)  # never overwrites what a cache has
+    assert (fresh / f"grid_u-brisk~0-k1-{lap}.npy").read_bytes() == b"this machine's own"
