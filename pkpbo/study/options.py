@@ -54,8 +54,16 @@ def scorecard_parser(
         epilog=f"methods:\n{method_lines()}\n\nexample: {prog} --trials 5 --workers 2",
         formatter_class=HelpFormatter,
     )
-    parser.add_argument("--trials", type=int, default=5, help="trials per case and method (seeds 0..trials-1)")
-    parser.add_argument("--iterations", type=int, default=50, help="answers per trial")
+    parser.add_argument(
+        "--trials",
+        type=int,
+        default=8,
+        help="trials per case and method (seeds 0..trials-1; with distinct passengers, passengers 0..trials-1); "
+        "default 8, as the committed scorecards",
+    )
+    parser.add_argument(
+        "--iterations", type=int, default=30, help="answers per trial (default 30, as the committed scorecards)"
+    )
     parser.add_argument("--track", type=str, help="TUMFTM-format centreline CSV (default: built-in course)")
     parser.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     parser.add_argument("--scheduler", help=_SCHEDULER_HELP)
