@@ -177,7 +177,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0] if __doc__ else None)
     parser.add_argument("--answers", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--output", type=Path, default=Path("ax_preference.csv"))
+    parser.add_argument("--output", type=Path, default=Path("results") / "ax_preference.csv")
     args = parser.parse_args()
     torch.set_num_threads(1)  # more threads made preference-GP fits far slower on 2 cores
     prior = virtual_dm_prior()
@@ -185,6 +185,7 @@ def main() -> None:
         warnings.simplefilter("ignore")  # Ax's and GPyTorch's advice on fits a user cannot act on
         rows = run(prior, args.answers, args.seed) + run(None, args.answers, args.seed)
     table = pd.DataFrame(rows)
+    args.output.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(args.output, index=False)
     print(f"prior: {len(prior.comparisons)} simulated comparisons on {len(prior.datapoints)} grid points")
     print("simple regret and the recommended arm's regret per answer (Ax + qEUBO):")
