@@ -11,8 +11,9 @@ Reported per passenger: the best utility each found, the gap (previous minus lib
 relative: positive where the library's search is better), planner solves and wall time,
 and over passengers the median ratio of wall times (the library's over the previous, in
 the same process). Laps either search solves are stored in the bank, so a lap the other
-search asks again is read, not solved: solves are counted by utility evaluations of new
-thetas. The 1-minute load average is recorded beside the times.
+search asks again, or an earlier run solved, is read, not solved: the cost is the count
+of distinct thetas each search evaluates (``solves``), the wall times are only comparable
+on a bank that held neither search's laps. The 1-minute load average is recorded.
 
 Writes ``benchmarks/results/bench_optimum_search.json``.
 
@@ -129,13 +130,23 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--cache", type=Path, default=Path("pkpbo-cache"))
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument(
+        "--passengers",
+        default=",".join(f"{t or 'handling'}:{s}~{p}" for t, s, p in PASSENGERS),
+        help="comma-separated track:style~person (track 'handling' or a centreline CSV)",
+    )
     args = parser.parse_args()
+    chosen = []
+    for item in (i for i in args.passengers.split(",") if i):
+        track, person = item.split(":")
+        style, index = person.split("~")
+        chosen.append((None if track == "handling" else track, style, int(index)))
     load_before = os.getloadavg()[0]
-    for track in sorted({t for t, _, _ in PASSENGERS}, key=str):  # the banks first, on every worker
+    for track in sorted({t for t, _, _ in chosen}, key=str):  # the banks first, on every worker
         config = StudyConfig(track=track)
         grid_bank(config.planner_spec, config.space, config.points_per_dim, args.cache, workers=args.workers)
     with ProcessPoolExecutor(args.workers) as pool:
-        futures = [pool.submit(compare, t, s, p, args.cache) for t, s, p in PASSENGERS]
+        futures = [pool.submit(compare, t, s, p, args.cache) for t, s, p in chosen]
         rows = [f.result() for f in tqdm(futures, desc="searches")]
     ratios = [r["library"]["wall_time_s"] / r["previous"]["wall_time_s"] for r in rows]
     solve_ratios = [r["library"]["solves"] / r["previous"]["solves"] for r in rows]

@@ -328,7 +328,7 @@ def main() -> None:
             )
         }
     )
-    # the default window solver (FATROP, Ipopt fallback), and Ipopt's, the default until round 2
+    # the default window solver (FATROP, Ipopt fallback), and Ipopt's, the earlier default
     result["closed_loop_s_per_lap"] = result["closed_loop"]["fatrop"]["median_lap_wall_s"]
     result["closed_loop_ipopt_s_per_lap"] = result["closed_loop"]["ipopt"]["median_lap_wall_s"]
     result["cold_over_previous"] = result["cold_vs_previous"]["compiled_ldl"]["over_symbolic"]

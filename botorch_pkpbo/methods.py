@@ -1,7 +1,7 @@
 r"""The named methods: :class:`~botorch_pkpbo.settings.PBOSettings` field values by name (stdlib only).
 
 ``pk_pbo_agree_drop_lapse`` is the library's default, :data:`DEFAULT_METHOD`
-(``docs/methods.rst`` says how it was measured; ``pk_pbo`` was it until round 4);
+(``docs/methods.rst`` says how it was measured; ``pk_pbo``, the earlier default, stays as the reference);
 ``pk_pbo_paper`` is the paper's method [Theiner2025prior]_
 unchanged (243 simulated comparisons with fixed ``beta = 10``, both rides by EUBO, zero
 prior mean, a wide outputscale prior); ``pibo_pbo`` is standard PBO (BoTorch's
@@ -156,7 +156,7 @@ METHOD_ALIASES: dict[str, str] = {"pk_pbo_r2": "pk_pbo_incumbent_first", "pk_pbo
 
 #: One line per method, for help texts and tables.
 METHOD_SUMMARIES: dict[str, str] = {
-    "pk_pbo": "round 3's default: the DM's best ride first; from answer 10 every 2nd pair by the answers alone",
+    "pk_pbo": "the earlier default: the DM's best ride first; from answer 10 every 2nd pair by the answers alone",
     "pk_pbo_average": "pk_pbo's rides, recommending the asked ride the model average ranks highest",
     "pk_pbo_bma": "pk_pbo's pairs under a model average over beta (3 to 100, and no prior), weighted by the answers",
     "pk_pbo_fade": "pk_pbo with the simulated comparisons' beta growing as 10 (1 + n / 5)",

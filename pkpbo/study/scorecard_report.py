@@ -24,7 +24,7 @@ def track_name(track: str | None) -> str:
 
 
 def goals(case: dict, judged: str = DEFAULT_METHOD) -> list[tuple[str, bool, str]]:
-    r"""Round 3's keep-learning goals of ``judged`` in one case (see :func:`scorecard_summary.goals`)."""
+    r"""The keep-learning goals of ``judged`` in one case (see :func:`scorecard_summary.goals`)."""
     return summary.goals(case, BASELINES, is_interior(case), judged)
 
 
