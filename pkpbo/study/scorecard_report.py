@@ -11,6 +11,7 @@ from botorch_pkpbo.methods import DEFAULT_METHOD
 from pkpbo.study import baseline_ratio, report
 from pkpbo.study import scorecard_summary as summary
 from pkpbo.study.ride_goals import BASELINES, is_interior, ride_goals
+from pkpbo.study.trust_goals import trust_goals
 
 #: Answers at which the summary reports intervals and win shares.
 REPORTED = (1, 5, 10, 20, 30, 50)
@@ -82,6 +83,7 @@ def markdown(scorecard: dict) -> str:
                 f"{m['uncomfortable_share']:.2f} | {fmt(face)} |"
             )
     lines += ratio_lines(scorecard["cases"], scorecard["iterations"])
+    lines += trust_goal_lines(scorecard["cases"], judged)
     lines += rules_table(scorecard)
     lines += [
         f"\n## Share of trials won (lowest simple regret among {judged} and the baselines)\n",
@@ -160,6 +162,24 @@ def ratio_lines(cases: list[dict], iterations: int) -> list[str]:
                 count = max(int(cast(int, r["cases"])) for r in found if r)
                 lines.append(f"| {group} | {method} | " + " | ".join(map(cell, found)) + f" | {count} |")
     return lines
+
+
+def trust_goal_lines(cases: list[dict], judged: str) -> list[str]:
+    r"""The table of :func:`~pkpbo.study.trust_goals.trust_goals` for ``judged`` (empty
+    where the cases hold no per-trial regrets, as scorecards written before them)."""
+    if not any("recommendation_regret_per_trial" in m for c in cases for m in c["methods"].values()):
+        return []
+    goals = trust_goals(cases, judged)
+    missed = sum(not goal.met for goal in goals)
+    return [
+        f"\n## Goals of {judged}: trusting the prior as far as the answers do\n",
+        "`pkpbo.study.trust_goals`: geometric means with [90% bootstrap intervals over passengers]; "
+        "per case medians over its passengers.\n",
+        "| goal | met | numbers |",
+        "|---|---|---|",
+        *(f"| {goal.name} | {'yes' if goal.met else 'no'} | {goal.numbers()} |" for goal in goals),
+        f"\nMissed: {missed} of {len(goals)}.",
+    ]
 
 
 #: Answers at which the recommendation rules are compared.
