@@ -43,7 +43,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 import torch
-from tqdm.auto import tqdm
 
 from botorch_pkpbo.methods import DEFAULT_METHOD
 from botorch_pkpbo.methods import METHODS as PBO_SETTINGS
@@ -252,6 +251,22 @@ def summarize_case(
     }
 
 
+def summary_job(case: Case, config: StudyConfig, folder: Path, cache: Path, judged: str) -> dict | None:
+    r""":func:`summarize_case` in a worker (one thread: PairwiseGP fits were far slower with more)."""
+    torch.set_num_threads(1)
+    return summarize_case(case, config, folder, cache, judged)
+
+
+def _summaries(base: StudyConfig, folder: Path, cache: Path, judged: str, study: StudyExecutor) -> list[dict | None]:
+    r"""Every case's summary, in :func:`cases`' order, the cases spread over the workers
+    (each builds the setups of its case's passengers)."""
+    jobs = [(case, case.config(base), folder, cache, judged) for case in cases()]
+    entries: list[dict | None] = [None] * len(jobs)
+    for index, entry in study.map_jobs(summary_job, jobs, desc="summary"):
+        entries[index] = entry
+    return entries
+
+
 def _dm_best_grid_regret(setup: StudySetup) -> float:
     r"""The passenger's regret of the virtual DM's best grid point."""
     dm_best = setup.prior.grid[int(np.argmax(setup.prior.utilities))]
@@ -313,15 +328,13 @@ def main(
     compact_runs(folder)  # runs written as plain CSV before runs were compressed
     judged = judged_method(folder, args.judge)
     start = time.perf_counter()
-    if not args.summarize_only:
-        delete_runs(folder, rerun)
-        record_runs_commit(folder, methods)
-        with StudyExecutor(workers=args.workers, scheduler=args.scheduler) as study:
+    with StudyExecutor(workers=args.workers, scheduler=args.scheduler) as study:
+        if not args.summarize_only:
+            delete_runs(folder, rerun)
+            record_runs_commit(folder, methods)
             _run_all(base, methods, [c for c in cases() if c.name in chosen], folder, args.cache, study)
+        entries = _summaries(base, folder.resolve(), args.cache.resolve(), judged, study)
     commits = runs_commits(folder)
-    entries = [
-        summarize_case(case, case.config(base), folder, args.cache, judged) for case in tqdm(cases(), desc="summary")
-    ]
     scorecard = {
         "command": command,
         "git_commit": commits.get(METHODS[0]),

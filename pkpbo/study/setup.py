@@ -139,8 +139,8 @@ def build_setup(
     check_styles([config.passenger_style, *config.dm_styles])
     spec, space = config.planner_spec, config.space
     track = spec.load_track()
-    laps = synthetic_laps(track, seed=config.seed)
-    dm_model = DriverModel.fit(laps, styles=config.dm_styles)
+    laps = _demonstrations(track, config.track, config.seed)
+    dm_model = _dm_model(track, config.track, config.seed, tuple(config.dm_styles))
     bank, points = grid_bank(spec, space, config.points_per_dim, cache, workers=workers, executor=executor, track=track)
     passenger_model, probe, grid_u = passenger_on_grid(config, laps, bank, points, cache)
     fn = probe.trajectory_fn
@@ -169,6 +169,25 @@ def build_setup(
     return StudySetup(
         config, track, space, bank, laps, passenger_model, dm_model, passenger, dm, prior, grid_u, best, threshold
     )
+
+
+# a scorecard's setups of one course share the laps, and every case of a virtual DM its
+# model: a process fits each once, not once per passenger (keyed by the track's file)
+_LAPS: dict[tuple[str | None, int], pd.DataFrame] = {}
+_DM_MODELS: dict[tuple[str | None, int, tuple[str, ...]], DriverModel] = {}
+
+
+def _demonstrations(track: Track, track_path: str | None, seed: int) -> pd.DataFrame:
+    if (track_path, seed) not in _LAPS:
+        _LAPS[(track_path, seed)] = synthetic_laps(track, seed=seed)
+    return _LAPS[(track_path, seed)]
+
+
+def _dm_model(track: Track, track_path: str | None, seed: int, styles: tuple[str, ...]) -> DriverModel:
+    key = (track_path, seed, styles)
+    if key not in _DM_MODELS:
+        _DM_MODELS[key] = DriverModel.fit(_demonstrations(track, track_path, seed), styles=list(styles))
+    return _DM_MODELS[key]
 
 
 def _grid_key(config: StudyConfig, bank: TrajectoryBank) -> str:
