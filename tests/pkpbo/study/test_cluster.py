@@ -36,7 +36,9 @@ DASK = str(Path(sys.executable).with_name("dask"))
 
 
 def run_files(folder: Path) -> dict[str, pd.DataFrame]:
-    return {p.name: pd.read_csv(p).drop(columns="wall_time_s") for p in sorted((folder / "runs").rglob("*.csv"))}
+    return {
+        p.name: pd.read_csv(p).drop(columns="wall_time_s") for p in sorted((folder / "runs").rglob("*-trial*.csv.gz"))
+    }
 
 
 def assert_same_runs(folder: Path, reference: Path) -> None:
@@ -119,7 +121,7 @@ def test_a_real_scheduler_finishes_the_study_when_a_worker_is_killed(local_runs,
 
         driver = threading.Thread(target=study, daemon=True)  # a failed test must not hang the run
         driver.start()
-        wait_for(lambda: any((folder / "runs").rglob("*.csv")) or not driver.is_alive(), 300, "a first run")
+        wait_for(lambda: any((folder / "runs").rglob("*.csv.gz")) or not driver.is_alive(), 300, "a first run")
         busy = busy_worker_pid(monitor)
         victim = next(p for p in processes if p.pid == busy)
         os.kill(victim.pid, signal.SIGKILL)  # a worker lost in the middle of a run
