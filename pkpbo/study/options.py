@@ -51,18 +51,18 @@ def scorecard_parser(
     parser = argparse.ArgumentParser(
         prog=prog,
         description="The scorecard: every leave-one-out passenger and the misleading prior, noise-free and noisy.",
-        epilog=f"methods:\n{method_lines()}\n\nexample: {prog} --trials 5 --workers 2",
+        epilog=f"methods:\n{method_lines()}\n\nexample: {prog} --trials 8 --workers 2",
         formatter_class=HelpFormatter,
     )
     parser.add_argument(
         "--trials",
         type=int,
         default=8,
-        help="trials per case and method (seeds 0..trials-1; with distinct passengers, passengers 0..trials-1); "
-        "default 8, as the committed scorecards",
+        help="trials per case and method (seeds 0..trials-1; with distinct passengers, passengers 0..trials-1), "
+        "as many as the committed scorecards'",
     )
     parser.add_argument(
-        "--iterations", type=int, default=30, help="answers per trial (default 30, as the committed scorecards)"
+        "--iterations", type=int, default=30, help="answers per trial, as many as the committed scorecards'"
     )
     parser.add_argument("--track", type=str, help="TUMFTM-format centreline CSV (default: built-in course)")
     parser.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")

@@ -65,7 +65,7 @@ def test_help_is_plain_text_with_defaults(capsys):
     new = capsys.readouterr().out
     assert "(default: 0)" in new and "(default: 5.0)" in new  # --seed and --step, said by the formatter
     card = scorecard_parser().format_help()
-    assert "(default: 5)" in card and "(default: 50)" in card  # --trials, --iterations
+    assert "(default: 8)" in card and "(default: 30)" in card  # --trials, --iterations
     for method in SCORECARD_METHODS:  # one line per method
         assert sum(line.split()[:1] == [method] for line in card.splitlines()) == 1
 
