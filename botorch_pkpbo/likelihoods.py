@@ -48,6 +48,7 @@ from gpytorch.priors import LogNormalPrior, Prior
 from torch import Tensor
 
 from botorch_pkpbo.copying import GraphFreeCopy
+from botorch_pkpbo.validation import beta_state_error
 
 # Below this z the direct evaluation of ``lambda(z) + z`` cancels catastrophically;
 # the asymptotic series of the inverse Mills ratio is exact to double precision there.
@@ -162,7 +163,7 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
     def _load_from_state_dict(
         self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs
     ):
-        beta_error = self._beta_state_error(state_dict, prefix)
+        beta_error = beta_state_error(state_dict, prefix, self.raw_beta_constraint, self.learn_beta)
         if beta_error is not None:
             error_msgs.append(beta_error)
             return
@@ -184,24 +185,6 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
             state_dict = {**state_dict, key: self.simulated}  # a mask of primaries only was not saved by PairwiseGP
         super()._load_from_state_dict(
             state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs
-        )
-
-    def _beta_state_error(self, state_dict: dict[str, Tensor], prefix: str) -> str | None:
-        r"""Why a saved ``beta`` would mean another ``beta`` here: a raw value saved under other
-        constraint bounds, or a learned ``beta`` loaded as a fixed one (or back)."""
-        bounds = [state_dict.get(prefix + f"raw_beta_constraint.{b}") for b in ("lower_bound", "upper_bound")]
-        own = [self.raw_beta_constraint.lower_bound, self.raw_beta_constraint.upper_bound]
-        learned = any(k.startswith(prefix + "beta_prior.") for k in state_dict)
-        moved = any(b is not None and not torch.equal(b.cpu(), o.cpu()) for b, o in zip(bounds, own, strict=True))
-        lower, upper = bounds
-        if lower is None or upper is None or (not moved and learned == self.learn_beta):
-            return None
-        saved = "learned" if learned else "fixed"
-        return (
-            f"the state_dict's beta is {saved}, constrained to [{float(lower):g}, {float(upper):g}], this "
-            f"model's {'learned' if self.learn_beta else 'fixed'} in [{float(own[0]):g}, {float(own[1]):g}]: its raw "
-            f"value would mean another beta. Build the model with learn_beta={learned} (and the same "
-            "beta_constraint) before loading."
         )
 
     @property

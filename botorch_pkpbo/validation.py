@@ -7,6 +7,8 @@ These checks run before any data reach the model.
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 from torch import Tensor
 
@@ -154,4 +156,34 @@ def check_consolidated_comparisons(datapoints: Tensor, comparisons: Tensor, cons
         f"{distance:.3g}) would be merged into a self-comparison by duplicate "
         f"consolidation ({len(collapsed)} such comparison(s)). Query distinguishable "
         "points, drop the comparison, or lower `consolidate_atol`/`consolidate_rtol`."
+    )
+
+
+def beta_state_error(state_dict: dict[str, Tensor], prefix: str, constraint: Any, learn_beta: bool) -> str | None:
+    r"""Why a saved ``beta`` would mean another ``beta`` in a likelihood: a raw value saved
+    under other constraint bounds, or a learned ``beta`` loaded as a fixed one (or back).
+
+    Args:
+        state_dict: The state being loaded.
+        prefix: The likelihood's prefix in it.
+        constraint: The likelihood's ``raw_beta_constraint``.
+        learn_beta: Whether the likelihood learns ``beta``.
+
+    Returns:
+        A message naming both and the fix, or ``None`` if the state means the same ``beta``
+        (or holds none, as a ``PairwiseGP``'s).
+    """
+    lower, upper = (state_dict.get(prefix + f"raw_beta_constraint.{b}") for b in ("lower_bound", "upper_bound"))
+    own = (constraint.lower_bound, constraint.upper_bound)
+    if lower is None or upper is None:
+        return None
+    learned = any(k.startswith(prefix + "beta_prior.") for k in state_dict)
+    moved = not (torch.equal(lower.cpu(), own[0].cpu()) and torch.equal(upper.cpu(), own[1].cpu()))
+    if not moved and learned == learn_beta:
+        return None
+    return (
+        f"the state_dict's beta is {'learned' if learned else 'fixed'}, constrained to [{float(lower):g}, "
+        f"{float(upper):g}], this model's {'learned' if learn_beta else 'fixed'} in [{float(own[0]):g}, "
+        f"{float(own[1]):g}]: its raw value would mean another beta. Build the model with learn_beta={learned} "
+        "(and the same beta_constraint) before loading."
     )

@@ -22,6 +22,7 @@ from pkpbo.study.experiment import git_commit, write_atomically
 from pkpbo.study.options import KNOWN_METHODS
 from pkpbo.study.scorecard_report import JUDGED_BEFORE_THE_KEY
 from pkpbo.study.setup import StudyConfig
+from planner.bank import temporary_beside
 
 METHODS = KNOWN_METHODS
 
@@ -229,7 +230,7 @@ def keep_passengers(folder: Path, cache: Path, lap_key: str) -> int:
 
 
 def _copy_file(source: Path, target: Path) -> None:
-    tmp = target.with_name(target.name + ".tmp")
+    tmp = temporary_beside(target)  # a whole file or none, whoever else copies it
     tmp.write_bytes(source.read_bytes())
     tmp.replace(target)
 
