@@ -1,11 +1,12 @@
-r"""The per-answer diagnostics of one scorecard case, before and after the keep-learning fix.
+r"""The per-answer diagnostics of one scorecard case, medians over its trials.
 
-Reads the case's run CSVs and its searched optimum from ``scorecard.json`` (no planner
-runs), writes the medians over trials per answer and method as CSV, then the figure
+Reads the case's run CSVs and its searched optima from ``scorecard.json`` (one per
+trial where the passengers are distinct; no planner runs), writes the medians over
+trials per answer and method as CSV, then the figure
 (:func:`pkpbo.study.report.fig_diagnostics`). Example::
 
-    python benchmarks/fig_diagnostics.py benchmarks/results/scorecard loo-relaxed-none \
-        --methods pk_pbo_r2,pk_pbo,glisp --output docs/figures
+    python benchmarks/fig_diagnostics.py benchmarks/results/scorecard_distinct/polar loo-brisk-none \
+        --methods pk_pbo_agree_drop_lapse,standard_pbo --output results/diagnostics
 """
 
 from __future__ import annotations
@@ -20,12 +21,23 @@ from pkpbo.study import report
 from pkpbo.study.scorecard_folder import run_files
 
 
+def regret_per_trial(runs: pd.DataFrame, entry: dict) -> pd.DataFrame:
+    r"""``runs`` with a ``regret`` column, each trial against its passenger's optimum."""
+    optima = entry.get("best_utilities") if entry.get("distinct_passengers") else None
+    if optima is None:
+        return report.add_regret(runs, entry["best_utility"])[0]
+    return pd.concat(
+        [report.add_regret(trial_runs, optima[int(trial)])[0] for trial, trial_runs in runs.groupby("trial")],
+        ignore_index=True,
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("scorecard", type=Path, help="a scorecard folder (with scorecard.json and runs/)")
     parser.add_argument("case", help="case name, e.g. loo-relaxed-none")
-    parser.add_argument("--methods", default="pk_pbo_r2,pk_pbo", help="comma-separated methods to show")
-    parser.add_argument("--output", type=Path, default=Path("docs") / "figures")
+    parser.add_argument("--methods", default="pk_pbo_agree_drop_lapse,standard_pbo", help="comma-separated methods to show")
+    parser.add_argument("--output", type=Path, default=Path("results") / "diagnostics")
     args = parser.parse_args()
     card = json.loads((args.scorecard / "scorecard.json").read_text())
     study, passenger, noise = args.case.split("-")
@@ -35,7 +47,7 @@ def main() -> None:
         [pd.read_csv(p) for m in methods for p in run_files(args.scorecard / "runs" / args.case, m)],
         ignore_index=True,
     )
-    runs, _ = report.add_regret(runs, entry["best_utility"])
+    runs = regret_per_trial(runs, entry)
     queries = runs[runs.kind == "query"]
     columns = [c for c, _, _ in report.DIAGNOSTICS_PANELS if c in queries and c != "simple_regret"]
     medians = queries.groupby(["method", "iteration"])[columns].median().reset_index()

@@ -15,6 +15,8 @@ from pkpbo.study.trust_goals import trust_goals
 
 #: Answers at which the summary reports intervals and win shares.
 REPORTED = (1, 5, 10, 20, 30, 50)
+#: What :func:`figure` can draw: name -> the per-method key of ``scorecard.json``.
+FIGURE_STATISTICS = {"recommendation": "recommendation_regret_median", "simple": "simple_regret_median"}
 #: The method a ``scorecard.json`` judged before it named its ``judged_method``.
 JUDGED_BEFORE_THE_KEY = "pk_pbo"
 
@@ -83,6 +85,7 @@ def markdown(scorecard: dict) -> str:
                 f"{m['uncomfortable_share']:.2f} | {fmt(face)} |"
             )
     lines += ratio_lines(scorecard["cases"], scorecard["iterations"])
+    lines += challenger_lines(scorecard["cases"])
     lines += trust_goal_lines(scorecard["cases"], judged)
     lines += rules_table(scorecard)
     lines += [
@@ -164,6 +167,27 @@ def ratio_lines(cases: list[dict], iterations: int) -> list[str]:
     return lines
 
 
+def challenger_lines(cases: list[dict]) -> list[str]:
+    r"""Per method, over cases: where its challengers lie and how often they win
+    (:func:`~pkpbo.study.scorecard_summary.challengers`, rides after answer 5)."""
+    methods = list(dict.fromkeys(m for case in cases for m in case["methods"]))
+    keys = ("challenger_distance_median_after_5", "challenger_win_share_after_5", "face_share_after_5")
+    lines = [
+        "\n## Challengers\n",
+        "Of each pair after answer 5, the challenger is the ride farther from those asked before. Median over "
+        "cases of: its distance to the nearest earlier ride (unit cube), the share of pairs it wins, and the share "
+        "of the rides' coordinates on a face of the box.\n",
+        "| method | distance | wins | on faces | cases |",
+        "|---|---|---|---|---|",
+    ]
+    for method in methods:
+        found = [(c["methods"][method].get("diagnostics") or {}) for c in cases if method in c["methods"]]
+        medians = [np.median([d[k] for d in found if d.get(k) is not None] or [np.nan]) for k in keys]
+        if np.isfinite(medians[0]):
+            lines.append(f"| {method} | " + " | ".join(f"{v:.3g}" for v in medians) + f" | {len(found)} |")
+    return lines if len(lines) > 5 else []
+
+
 def trust_goal_lines(cases: list[dict], judged: str) -> list[str]:
     r"""The table of :func:`~pkpbo.study.trust_goals.trust_goals` for ``judged`` (empty
     where the cases hold no per-trial regrets, as scorecards written before them)."""
@@ -230,11 +254,27 @@ def _fmt(value: float | None) -> str:
     return "-" if value is None else f"{value:.4g}"
 
 
-def figure(scorecard: dict, columns: int = 6, methods: tuple[str, ...] | None = None):
-    r"""Simple regret vs answers per case (median over trials), one panel per case, at
-    most ``columns`` panels a row; only ``methods`` if given, one legend for all panels."""
+def figure(
+    scorecard: dict, columns: int = 6, methods: tuple[str, ...] | None = None, statistic: str = "recommendation"
+):
+    r"""Regret vs answers per case (median over trials), one panel per case, at most
+    ``columns`` panels a row; only ``methods`` if given, one legend for all panels.
+
+    Args:
+        scorecard: A ``scorecard.json``'s content.
+        columns: Panels per row at most.
+        methods: The methods drawn (default: every method of a case).
+        statistic: ``"recommendation"`` (the ride a passenger keeps) or ``"simple"``
+            (the best ride asked).
+
+    Returns:
+        The matplotlib figure.
+    """
     import matplotlib.pyplot as plt
 
+    if statistic not in FIGURE_STATISTICS:
+        raise ValueError(f"statistic must be one of {sorted(FIGURE_STATISTICS)}, not {statistic!r}")
+    key = FIGURE_STATISTICS[statistic]
     n = len(scorecard["cases"])
     cols = max(1, min(columns, n))
     rows = (n + cols - 1) // cols
@@ -243,7 +283,7 @@ def figure(scorecard: dict, columns: int = 6, methods: tuple[str, ...] | None = 
         for method, m in case["methods"].items():
             if methods is not None and method not in methods:
                 continue
-            y = np.array([np.nan if v is None else v for v in m["simple_regret_median"]], dtype=float)
+            y = np.array([np.nan if v is None else v for v in m[key]], dtype=float)
             ax.plot(np.arange(len(y)), y, color=report.COLORS.get(method), label=method, linewidth=1.4)
         ax.set_yscale("symlog", linthresh=10)
         ax.set_title(f"{case['passenger']} ({case['study']}, {case['noise']})", fontsize=9)
@@ -252,6 +292,6 @@ def figure(scorecard: dict, columns: int = 6, methods: tuple[str, ...] | None = 
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), fontsize=10, frameon=False)
     fig.supxlabel("answers (PBO iterations)", y=0.06)
-    fig.supylabel("simple regret (median)")
+    fig.supylabel(f"{statistic} regret (median)")
     fig.tight_layout(rect=(0, 0.08, 1, 1))
     return fig

@@ -61,6 +61,24 @@ def win_shares(curves: pd.DataFrame, iteration: int) -> dict[str, float]:
     return {m: float((winners[m] / winners.sum(axis=1)).mean()) for m in at.columns}
 
 
+def challengers(queries: pd.DataFrame) -> pd.DataFrame:
+    r"""The challenger of every pair: of its two rides, the one farther from the rides asked before.
+
+    The kept ride of a pair repeats (or lies near) an earlier ride; the challenger is the
+    new one. Which side a method puts it on does not matter.
+
+    Args:
+        queries: Query rows with ``trial, iteration, nearest_distance, won``; pairs of
+            the first answer (no earlier ride) are left out.
+
+    Returns:
+        One row per pair: ``trial, iteration, nearest_distance, won``.
+    """
+    asked = queries.dropna(subset=["nearest_distance"])
+    farther = asked.groupby(["trial", "iteration"]).nearest_distance.idxmax()
+    return asked.loc[farther.to_numpy(), ["trial", "iteration", "nearest_distance", "won"]]
+
+
 def diagnostics_summary(queries: pd.DataFrame) -> dict[str, float | None]:
     r"""Face share, repeats, distances and the fitted kernel of one method's queries.
 
@@ -71,8 +89,10 @@ def diagnostics_summary(queries: pd.DataFrame) -> dict[str, float | None]:
     Returns:
         ``face_share_after_5`` (mean share of coordinates on a face, rides after answer
         5), ``repeat_share``, ``nearest_distance_median_after_5``,
-        ``outputscale_last_median`` and ``outputscale_at_bound_share`` (fits within
-        1% of the moderate prior's bound 50, or of 200 for the wide one).
+        ``outputscale_last_median``, ``outputscale_at_bound_share`` (fits within
+        1% of the moderate prior's bound 50, or of 200 for the wide one), and the
+        challengers' (:func:`challengers`) ``challenger_distance_median_after_5`` and
+        ``challenger_win_share_after_5``.
     """
 
     def mean_of(column: str, rows: pd.DataFrame, how: str = "mean") -> float | None:
@@ -88,7 +108,13 @@ def diagnostics_summary(queries: pd.DataFrame) -> dict[str, float | None]:
         "nearest_distance_median_after_5": mean_of("nearest_distance", later, "median"),
         "outputscale_last_median": mean_of("outputscale", last, "median"),
         "outputscale_at_bound_share": None,
+        "challenger_distance_median_after_5": None,
+        "challenger_win_share_after_5": None,
     }
+    if {"nearest_distance", "won"} <= set(later.columns) and later.nearest_distance.notna().any():
+        challenged = challengers(later)
+        out["challenger_distance_median_after_5"] = float(challenged.nearest_distance.median())
+        out["challenger_win_share_after_5"] = float(challenged.won.astype(bool).mean())
     if "outputscale" in queries and queries.outputscale.notna().any():
         scale = queries.outputscale.dropna()
         out["outputscale_at_bound_share"] = float(((scale > 0.99 * 50) & (scale < 50.01) | (scale > 0.99 * 200)).mean())

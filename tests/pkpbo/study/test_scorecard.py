@@ -60,6 +60,23 @@ def test_markdown_lists_every_method_of_every_case():
     )
     assert "| loo brisk none | pk_pbo | 2 | 5 |" in text and "| loo brisk none | glisp |" in text
     assert "one optimum for brisk on handling_course | yes" in text
+    assert "## Challengers" not in text  # no method recorded its challengers
+    method["diagnostics"] = {"challenger_distance_median_after_5": 0.25, "challenger_win_share_after_5": 0.5}
+    assert "| pk_pbo | 0.25 | 0.5 | nan | 1 |" in markdown(
+        {"command": "c", "git_commit": "x", "wall_time_s": 1.0, "workers": 2, "iterations": 2, "cases": [case]}
+    )
+
+
+def test_the_figure_draws_the_recommendation_unless_told_the_simple_regret():
+    pytest.importorskip("matplotlib")
+    from pkpbo.study.scorecard_report import figure
+
+    method = {"simple_regret_median": [None, 5.0, 4.0], "recommendation_regret_median": [None, 60.0, 30.0]}
+    card = {"cases": [{"study": "loo", "passenger": "brisk", "noise": "none", "methods": {"pk_pbo": method}}]}
+    drawn = {s: figure(card, statistic=s).axes[0].lines[0].get_ydata()[1:].tolist() for s in ("recommendation", "simple")}
+    assert drawn == {"recommendation": [60.0, 30.0], "simple": [5.0, 4.0]}
+    with pytest.raises(ValueError, match="statistic must be one of"):
+        figure(card, statistic="best")
 
 
 def test_rerun_deletes_only_that_methods_runs_and_commit(tmp_path, monkeypatch):

@@ -2,7 +2,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pkpbo.study.scorecard_summary import goals, median_interval, one_optimum_per_passenger, one_passenger, win_shares
+from pkpbo.study.scorecard_summary import (
+    challengers,
+    diagnostics_summary,
+    goals,
+    median_interval,
+    one_optimum_per_passenger,
+    one_passenger,
+    win_shares,
+)
 
 
 def test_median_interval_brackets_the_median_and_is_reproducible():
@@ -111,3 +119,28 @@ def test_one_optimum_for_each_person_of_a_style_across_the_cases_that_meet_them(
     apart = [distinct_case("none", [-1.0, -2.0]), distinct_case("noisy", [-1.0, -2.5])]
     ((goal, met, numbers),) = one_optimum_per_passenger(apart)
     assert not met and numbers == "2 passengers; several optima: racing~1"
+
+
+def test_the_challenger_is_the_ride_farther_from_earlier_ones_whichever_side_it_takes():
+    queries = pd.DataFrame(
+        [
+            # trial, iteration, side, nearest_distance, won
+            (0, 1, "a", np.nan, True),
+            (0, 1, "b", np.nan, False),
+            (0, 2, "a", 0.0, False),
+            (0, 2, "b", 0.3, True),
+            (0, 3, "a", 0.1, False),
+            (0, 3, "b", 0.0, True),
+            (1, 2, "a", 0.0, True),
+            (1, 2, "b", 0.2, False),
+        ],
+        columns=["trial", "iteration", "side", "nearest_distance", "won"],
+    )
+    found = challengers(queries)
+    assert found[["trial", "iteration"]].values.tolist() == [[0, 2], [0, 3], [1, 2]]
+    assert found.nearest_distance.tolist() == [0.3, 0.1, 0.2]
+    assert found.won.tolist() == [True, False, False]
+    later = queries.assign(iteration=queries.iteration + 5)
+    diagnostics = diagnostics_summary(later.assign(face_share=0.0, repeat=False))
+    assert diagnostics["challenger_distance_median_after_5"] == pytest.approx(0.2)
+    assert diagnostics["challenger_win_share_after_5"] == pytest.approx(1 / 3)
