@@ -96,15 +96,37 @@ class ModelBuilder:
         self.bounds = torch.as_tensor(settings.bounds_array)
         self.d = settings.dim
         self._utility_prior_template: UtilityPrior | None = None
+        self._interpolation: dict | None = None
 
     def utility_prior_template(self) -> UtilityPrior:
-        r"""The virtual DM's interpolated utilities (solved once per builder)."""
+        r"""The virtual DM's interpolated utilities (solved once per builder, or given by
+        :meth:`use_interpolation`)."""
         prior = self._known_prior()
         if self._utility_prior_template is None:
+            solved = self._interpolation or {}
             self._utility_prior_template = UtilityPrior.from_grid(
-                prior.grid, prior.utilities, self.settings.bounds_array
+                prior.grid,
+                prior.utilities,
+                self.settings.bounds_array,
+                lengthscale=solved.get("lengthscale"),
+                weights=None if "weights" not in solved else torch.as_tensor(solved["weights"], dtype=torch.float64),
             )
         return self._utility_prior_template
+
+    def interpolation(self) -> dict | None:
+        r"""The template's solved interpolation (:meth:`UtilityPrior.interpolation_state
+        <botorch_pkpbo.utility_prior.UtilityPrior.interpolation_state>`), ``None`` until
+        it is built."""
+        template = self._utility_prior_template
+        return None if template is None else template.interpolation_state()
+
+    def use_interpolation(self, state: dict) -> None:
+        r"""Build the template from an interpolation solved before for the same prior
+        data (what a session keeps between calls), instead of solving it again."""
+        prior = self._known_prior()
+        if len(state.get("weights", ())) != len(prior.grid):
+            raise ValueError(f"an interpolation of {len(state.get('weights', ()))} points for {len(prior.grid)}.")
+        self._interpolation, self._utility_prior_template = dict(state), None
 
     def select(self, X: torch.Tensor, C: torch.Tensor, beta: float, prior_agrees: bool = True) -> FittedModels:
         r"""The fitted model the settings call for, with evidence or agreement selection if asked.

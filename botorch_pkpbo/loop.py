@@ -215,6 +215,18 @@ class PBOLoop:
         other = int(torch.multinomial(weights, 1, generator=generator))
         return torch.stack([grid[best], grid[other]])
 
+    def prior_interpolation(self) -> dict | None:
+        r"""The virtual DM's interpolated utilities as solved so far (``lengthscale``,
+        ``weights``; ``None`` before they are needed): answer-independent, so a session
+        keeps them between calls (:meth:`use_prior_interpolation`)."""
+        return None if self.prior is None else self._builder.interpolation()
+
+    def use_prior_interpolation(self, state: dict) -> None:
+        r"""Take the interpolation :meth:`prior_interpolation` gave for the same prior data."""
+        if self.prior is None:
+            raise LoopError("a loop without prior data has no interpolation to take.")
+        self._builder.use_interpolation(state)
+
     def theta_prior(self) -> ThetaPrior:
         r"""piBO's belief over ``theta`` from the virtual DM's utilities (see :class:`ThetaPrior`)."""
         if self.prior is None:

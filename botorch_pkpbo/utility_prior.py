@@ -97,6 +97,9 @@ class UtilityPrior(Module):
             ``g``, a factor ``e`` either way as one standard deviation.
         lengthscale: Interpolation lengthscale; chosen by leave-one-out error among
             :data:`LENGTHSCALE_CANDIDATES` if ``None``.
+        weights: ``N`` interpolation weights solved before for these points, scores
+            and ``lengthscale`` (:meth:`interpolation_state`; skips the solve, which is
+            cubic in ``N``); requires ``lengthscale``.
 
     Example:
         >>> pts = torch.rand(20, 2, dtype=torch.float64)
@@ -112,6 +115,7 @@ class UtilityPrior(Module):
         scale: float = 2.0,
         scale_prior: Prior | None = None,
         lengthscale: float | None = None,
+        weights: Tensor | None = None,
     ) -> None:
         super().__init__()
         points = torch.as_tensor(points, dtype=torch.float64)
@@ -120,14 +124,18 @@ class UtilityPrior(Module):
             raise ValueError(f"points must be N x d and scores N, got {tuple(points.shape)} and {tuple(scores.shape)}.")
         if not (torch.isfinite(points).all() and torch.isfinite(scores).all()):
             raise ValueError("points and scores must be finite.")
+        if weights is not None and (lengthscale is None or torch.as_tensor(weights).shape != scores.shape):
+            raise ValueError("weights need the lengthscale they were solved for and one weight per point.")
         eye = torch.eye(len(points), dtype=torch.float64)
         if lengthscale is None:
             errors = {ls: _loo_error(_rbf(points, points, ls) + _NUGGET * eye, scores) for ls in LENGTHSCALE_CANDIDATES}
             lengthscale = min(errors, key=lambda ls: errors[ls])
         # a buffer, so that a state_dict carries the whole interpolation
         self.register_buffer("interpolation_lengthscale", torch.tensor(float(lengthscale), dtype=torch.float64))
-        K = _rbf(points, points, self.lengthscale) + _NUGGET * eye
-        weights = torch.cholesky_solve(scores.unsqueeze(-1), torch.linalg.cholesky(K)).squeeze(-1)
+        if weights is None:
+            K = _rbf(points, points, self.lengthscale) + _NUGGET * eye
+            weights = torch.cholesky_solve(scores.unsqueeze(-1), torch.linalg.cholesky(K)).squeeze(-1)
+        weights = torch.as_tensor(weights, dtype=torch.float64)
         self.register_buffer("points", points)
         self.register_buffer("weights", weights)
         self.register_parameter("raw_scale", torch.nn.Parameter(torch.zeros((), dtype=torch.float64)))
@@ -177,6 +185,11 @@ class UtilityPrior(Module):
     def lengthscale(self) -> float:
         r"""The interpolation lengthscale (unit cube)."""
         return float(self.interpolation_lengthscale)
+
+    def interpolation_state(self) -> dict[str, float | list[float]]:
+        r"""What the constructor solved (``lengthscale`` and ``weights``), as plain
+        numbers: given back to it with the same points and scores, it skips the solve."""
+        return {"lengthscale": self.lengthscale, "weights": self.weights.tolist()}
 
     def forward(self, X: Tensor) -> Tensor:
         r"""``m(X) = a g(X)`` for ``batch_shape x q x d`` normalized inputs (``batch_shape x q``)."""

@@ -204,11 +204,9 @@ def cmd_session_undo(args) -> int:
 
 
 def cmd_session_status(args) -> int:
-    from botorch_pkpbo.session import PreferenceSession
-    from pkpbo.rides import status_lines
+    from pkpbo.status import status_lines
 
-    with PreferenceSession.open(args.file) as session:
-        print("\n".join(status_lines(session, args.file)))
+    print("\n".join(status_lines(Path(args.file))))
     return 0
 
 

@@ -14,7 +14,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import numpy.typing as npt  # noqa: E402
 
 from botorch_pkpbo.session import PreferenceSession, SessionError  # noqa: E402
 from pkpbo.pipeline import PlannerSpec  # noqa: E402
@@ -126,38 +125,3 @@ def write_pair(folder: Path, track: Track, laps: dict[str, Trajectory], limits: 
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
-
-
-def _rounded(theta: npt.ArrayLike) -> list[float]:
-    return [round(float(v), 3) for v in np.asarray(theta).reshape(-1)]
-
-
-def status_lines(session: PreferenceSession, file: Path) -> list[str]:
-    r"""What ``pkpbo session status`` prints: the counts, every answer, the pending pair
-    and the recommended theta (or why there is none yet)."""
-    history, settings = session.history(), session.settings
-    method = session.config.get("metadata", {}).get("method")
-    lines = [
-        f"{file}: {session.n_answers} answer(s), {int(history.undone.sum())} undone, "
-        f"prior {session.config['prior_ref'] or 'none'}"
-        + (f", method {method}" if method else "")
-        + f", beta {settings.beta}, seed {settings.seed}"
-    ]
-    d = session.bounds.shape[1]
-    answered = history[history.answer.notna() & ~history.undone]
-    for number, (_, row) in enumerate(answered.iterrows(), start=1):
-        a = [row[f"theta_a_{i}"] for i in range(d)]
-        b = [row[f"theta_b_{i}"] for i in range(d)]
-        lines.append(f"  answer {number}: a = {_rounded(a)}, b = {_rounded(b)} -> {row.answer}")
-    if session.pending is not None:
-        a, b = session.pending
-        lines.append(f"pending pair: a = {_rounded(a)}, b = {_rounded(b)}")
-    else:
-        lines.append(f"no pending pair: `pkpbo session ask {file}` asks the next one")
-    try:
-        theta, value = session.best()
-    except SessionError as exc:
-        lines.append(f"no recommendation yet ({exc})")
-    else:
-        lines.append(f"recommended theta: {_rounded(theta)} (posterior mean utility {value:.3g})")
-    return lines

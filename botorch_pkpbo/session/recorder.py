@@ -12,6 +12,7 @@ that both sides raise the same ones.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -51,6 +52,30 @@ def file_errors() -> Iterator[None]:
         raise ConcurrentAnswerError(str(exc)) from exc
     except StoreError as exc:
         raise SessionFileError(str(exc)) from exc
+
+
+def file_sha256(path: str | Path) -> str:
+    r"""SHA-256 of a file's bytes."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def check_prior_file(path: Path, config: dict[str, Any]) -> Path | None:
+    r"""The session's prior file, if it has one, checked to be the file it was created with.
+
+    Raises:
+        PriorMismatchError: The file is missing or its SHA-256 differs.
+    """
+    if config["prior_ref"] is None:
+        return None
+    ref = Path(config["prior_ref"])
+    if not ref.is_file():
+        raise PriorMismatchError(f"prior data file {ref} of session {path} is missing.")
+    if file_sha256(ref) != config["prior_sha256"]:
+        raise PriorMismatchError(
+            f"prior data file {ref} changed since session {path} was created (SHA-256 differs); "
+            "restore the original file or start a new session."
+        )
+    return ref
 
 
 def open_session_store(path: Path) -> tuple[SessionStore, dict[str, Any]]:

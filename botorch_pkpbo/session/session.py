@@ -14,7 +14,6 @@ The configuration stored with a session holds its :class:`~botorch_pkpbo.setting
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +23,7 @@ import pandas as pd
 
 from botorch_pkpbo.loop import LoopError, PBOLoop
 from botorch_pkpbo.prior_data import PriorData
+from botorch_pkpbo.session import cache
 from botorch_pkpbo.session.recorder import (  # noqa: F401 (the errors are part of this module's API)
     AnswerError,
     AnswerRecorder,
@@ -31,8 +31,10 @@ from botorch_pkpbo.session.recorder import (  # noqa: F401 (the errors are part 
     PriorMismatchError,
     SessionError,
     SessionFileError,
+    check_prior_file,
     check_winner,
     file_errors,
+    file_sha256,
     open_session_store,
 )
 from botorch_pkpbo.session.store import SessionStore, StoreError, now
@@ -40,11 +42,6 @@ from botorch_pkpbo.settings import PBOSettings, SettingsError
 from botorch_pkpbo.version import __version__
 
 Array = npt.NDArray[np.float64]
-
-
-def file_sha256(path: str | Path) -> str:
-    r"""SHA-256 of a file's bytes."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 class PreferenceSession:
@@ -63,6 +60,7 @@ class PreferenceSession:
         self.settings = PBOSettings.from_dict(config["settings"])
         self.bounds = self.settings.bounds_array
         self._loop = PBOLoop(self.settings, prior)
+        self._take_cached_interpolation()
         self._replay()
 
     # ------------------------------------------------------------ lifecycle
@@ -140,18 +138,12 @@ class PreferenceSession:
         except (SettingsError, TypeError) as exc:
             store.close()
             raise SessionFileError(f"{path} has invalid PBO settings ({exc}).") from exc
-        prior = None
-        if config["prior_ref"] is not None:
-            ref = Path(config["prior_ref"])
-            if not ref.is_file():
-                raise PriorMismatchError(f"prior data file {ref} of session {path} is missing.")
-            if file_sha256(ref) != config["prior_sha256"]:
-                raise PriorMismatchError(
-                    f"prior data file {ref} changed since session {path} was created (SHA-256 differs); "
-                    "restore the original file or start a new session."
-                )
-            prior = _load_prior(ref)
-        return cls(store, config, prior)
+        try:
+            ref = check_prior_file(path, config)
+        except PriorMismatchError:
+            store.close()
+            raise
+        return cls(store, config, None if ref is None else _load_prior(ref))
 
     def close(self) -> None:
         r"""Close the database connection."""
@@ -205,6 +197,7 @@ class PreferenceSession:
                 query_id = self._store.insert_pending(theta_a.tolist(), theta_b.tolist(), basis)
             if query_id is not None:
                 self._pending_id = query_id
+                self._keep_between_calls()
                 return theta_a, theta_b
             # another process asked (its pair stands) or changed the answers (recompute)
 
@@ -271,11 +264,44 @@ class PreferenceSession:
 
     # -------------------------------------------------------------- results
     def best(self) -> tuple[Array, float]:
-        r"""``theta`` maximizing the posterior mean utility, and that mean."""
+        r"""The recommended ``theta`` (by the settings' rule) and its posterior mean
+        utility; kept in the file for these answers (:mod:`~botorch_pkpbo.session.cache`),
+        so that the next call, in any process, reads it instead of fitting again."""
+        cached = cache.cached_recommendation(self._store, self.config)
+        if cached is not None:
+            return np.asarray(cached[0], dtype=np.float64), cached[1]
         try:
-            return self._loop.best()
+            theta, value = self._loop.best()
         except LoopError as exc:
             raise SessionError(str(exc)) from exc
+        self._keep_between_calls(theta, value)
+        return theta, value
+
+    # ---------------------------------------------------------------- cache
+    def _take_cached_interpolation(self) -> None:
+        if self.prior is not None:
+            state = cache.read_entry(self._store, cache.UTILITY_PRIOR, cache.prior_key(self.config))
+            if state is not None:
+                self._loop.use_prior_interpolation(state)
+
+    def _keep_between_calls(self, theta: Array | None = None, value: float | None = None) -> None:
+        r"""Write what this process computed and the next call would compute again: the
+        prior's interpolation once, and the recommendation for the current answers
+        (computed now if not given, only where the model is fitted already)."""
+        state = self._loop.prior_interpolation()
+        key = cache.prior_key(self.config)
+        if state is not None and cache.read_entry(self._store, cache.UTILITY_PRIOR, key) is None:
+            cache.write_entry(self._store, cache.UTILITY_PRIOR, key, state)
+        fingerprint = cache.answers_fingerprint(self._store, self.config)
+        if theta is None:
+            try:
+                theta, value = self._loop.best()
+            except LoopError as exc:  # standard PBO before its first answer: kept as the reason
+                cache.write_entry(self._store, cache.RECOMMENDATION, fingerprint, {"theta": None, "reason": str(exc)})
+                return
+        cache.write_entry(
+            self._store, cache.RECOMMENDATION, fingerprint, {"theta": np.asarray(theta).tolist(), "value": value}
+        )
 
     def history(self) -> pd.DataFrame:
         r"""Every asked pair: ``id, asked_at, theta_a_*, theta_b_*, answer, answered_at, undone``."""

@@ -245,6 +245,23 @@ class SessionStore:
                     self.db.execute("ROLLBACK")
             raise store_error(self.path, exc, "write") from exc
 
+    # ------------------------------------------------------------------ meta
+    def read_meta(self, key: str) -> str | None:
+        r"""The ``meta`` value of ``key`` (``None`` if absent)."""
+        try:
+            row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        except sqlite3.Error as exc:
+            raise store_error(self.path, exc, "read") from exc
+        return None if row is None else str(row[0])
+
+    def write_meta(self, key: str, value: str) -> None:
+        r"""Set the ``meta`` value of ``key`` in one transaction (``config`` and
+        ``schema_version`` are the store's own and refused)."""
+        if key in ("config", "schema_version"):
+            raise ValueError(f"meta key {key!r} belongs to the store; choose another.")
+        with self.transaction() as db:
+            db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, value))
+
     # --------------------------------------------------------------- queries
     def active_rows(self, answered: bool | None = None) -> list[tuple[int, list[float], list[float], str | None]]:
         r"""Rows not undone, oldest first: ``(id, theta_a, theta_b, answer)``.

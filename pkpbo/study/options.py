@@ -12,6 +12,7 @@ from pathlib import Path
 
 from botorch_pkpbo.methods import DEFAULT_METHOD, METHOD_ALIASES, METHOD_SUMMARIES, METHODS
 from pkpbo.defaults import DEFAULT_CACHE, HelpFormatter
+from pkpbo.study.run_cost import default_estimate_line
 
 #: The scorecard's methods, in the order its tables report them: every named method of
 #: the library, then the two baselines without a prior.
@@ -51,7 +52,9 @@ def scorecard_parser(
     parser = argparse.ArgumentParser(
         prog=prog,
         description="The scorecard: every leave-one-out passenger and the misleading prior, noise-free and noisy.",
-        epilog=f"methods:\n{method_lines()}\n\nexample: {prog} --trials 8 --workers 2",
+        epilog=f"methods:\n{method_lines()}\n\ntime: with the defaults, "
+        + default_estimate_line(SCORECARD_METHODS, 12, 8, 30, 2)
+        + f".\n\nexample: {prog} --trials 8 --workers 2",
         formatter_class=HelpFormatter,
     )
     parser.add_argument(

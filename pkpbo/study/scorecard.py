@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 import shlex
 import sys
 import time
@@ -51,6 +52,7 @@ from pkpbo.study import report
 from pkpbo.study import scorecard_summary as summary
 from pkpbo.study.executor import StudyExecutor
 from pkpbo.study.experiment import QUICK, cached_setup, git_commit, run_named_job, write_atomically
+from pkpbo.study import run_cost
 from pkpbo.study.options import KNOWN_METHODS, scorecard_parser
 from pkpbo.study.runs import PBO_METHODS, RULE_KIND
 from pkpbo.study.scorecard_folder import (  # noqa: F401 (check_base_config, PASSENGER_FILE: part of this API)
@@ -391,6 +393,12 @@ def _run_all(
     if not todo:
         return
     done = {_twin_key(*job): path for job, path in finished.items() if path is not None}
+    to_make = {_twin_key(*job): job[1] for job in todo if _twin_key(*job) not in done}
+    workers = study.workers or os.cpu_count() or 1
+    hours = run_cost.estimated_hours(
+        [(method, base.iterations) for method in to_make.values()], workers, run_cost.run_seconds(folder)
+    )
+    print(f"scorecard: {len(to_make)} runs to make, estimated {hours:.1f} h on {workers} worker(s)", flush=True)
     lap_keys = []
     for config in _one_config_per_bank([c.config(base) for c, _, _ in todo]):
         # on all workers, before the setups: setups running side by side would each solve the same bank

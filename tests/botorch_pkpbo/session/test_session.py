@@ -21,25 +21,11 @@ from botorch_pkpbo.session import (
     SessionFileError,
 )
 from botorch_pkpbo.session.store import SessionStore
-
-BOUNDS = np.array([[0.0, 0.0], [1.0, 1.0]])
-
-
-def utility(theta):
-    return -float(((np.asarray(theta) - 0.3) ** 2).sum())
+from tests.botorch_pkpbo.session.helpers import BOUNDS, utility
 
 
 def answer_for(pair):
     return "a" if utility(pair[0]) >= utility(pair[1]) else "b"
-
-
-@pytest.fixture
-def prior_file(tmp_path):
-    points = grid(BOUNDS, 4)
-    u = np.array([utility(p + 0.05) for p in points])
-    path = tmp_path / "prior.npz"
-    PriorData.from_pairs(points, u, select_pairs(u, 9)).save(path)
-    return path
 
 
 def new_session(tmp_path, prior_file, name="s.pkpbo", **kwargs):

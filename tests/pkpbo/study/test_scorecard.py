@@ -73,7 +73,9 @@ def test_the_figure_draws_the_recommendation_unless_told_the_simple_regret():
 
     method = {"simple_regret_median": [None, 5.0, 4.0], "recommendation_regret_median": [None, 60.0, 30.0]}
     card = {"cases": [{"study": "loo", "passenger": "brisk", "noise": "none", "methods": {"pk_pbo": method}}]}
-    drawn = {s: figure(card, statistic=s).axes[0].lines[0].get_ydata()[1:].tolist() for s in ("recommendation", "simple")}
+    drawn = {
+        s: figure(card, statistic=s).axes[0].lines[0].get_ydata()[1:].tolist() for s in ("recommendation", "simple")
+    }
     assert drawn == {"recommendation": [60.0, 30.0], "simple": [5.0, 4.0]}
     with pytest.raises(ValueError, match="statistic must be one of"):
         figure(card, statistic="best")

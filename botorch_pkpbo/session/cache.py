@@ -1,0 +1,86 @@
+r"""What a session keeps between calls: results that are expensive and unchanged until an answer.
+
+A session file is reopened by every command (``pkpbo session ask``, ``status``, the
+browser's server after a restart); without this, each would recompute from nothing
+what the previous one already knew:
+
+* the virtual DM's interpolated utilities (:class:`~botorch_pkpbo.utility_prior.UtilityPrior`:
+  the leave-one-out choice of its lengthscale on the prior's whole grid and its weights),
+  which depend on the prior file alone, keyed by its SHA-256 (:func:`prior_key`);
+* the recommended ``theta`` and its value, keyed by :func:`answers_fingerprint`: the
+  answers that are active (not undone), the settings and the prior's SHA-256.
+
+Entries live in the store's ``meta`` table under ``cache:<name>`` as JSON, beside the
+answers but never mixed with them: a cache entry is only read when its key matches, and
+failing to write one (a read-only file, a busy lock) loses nothing but time, so a
+command that only reads never fails for it. This module imports the standard library
+only, so that ``pkpbo session status`` can answer from the cache without torch.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Any
+
+from botorch_pkpbo.session.recorder import SessionError
+from botorch_pkpbo.session.store import SessionStore, StoreError
+from botorch_pkpbo.version import __version__
+
+#: Cache entry names (``cache:<name>`` keys of the ``meta`` table).
+RECOMMENDATION, UTILITY_PRIOR = "recommendation", "utility_prior"
+
+
+def prior_key(config: dict[str, Any]) -> str:
+    r"""The key of what depends on the prior file alone: its SHA-256 and this library's version."""
+    return f"{config.get('prior_sha256')}:{__version__}"
+
+
+def answers_fingerprint(store: SessionStore, config: dict[str, Any]) -> str:
+    r"""The SHA-256 of everything a recommendation depends on: the active answers in
+    order (both thetas and the answer), the loop's settings, the prior file's hash and
+    this library's version."""
+    answered = [(a, b, answer) for _, a, b, answer in store.active_rows(answered=True)]
+    basis = {"answers": answered, "settings": config["settings"], "prior": prior_key(config)}
+    return hashlib.sha256(json.dumps(basis, sort_keys=True).encode()).hexdigest()
+
+
+def read_entry(store: SessionStore, name: str, key: str) -> Any | None:
+    r"""The value cached under ``name`` if it was stored for ``key``, else ``None``."""
+    try:
+        raw = store.read_meta(f"cache:{name}")
+    except StoreError:
+        return None
+    if raw is None:
+        return None
+    entry = json.loads(raw)
+    return entry["value"] if entry.get("key") == key else None
+
+
+def write_entry(store: SessionStore, name: str, key: str, value: Any) -> bool:
+    r"""Cache ``value`` under ``name`` for ``key`` (replacing an entry for another key).
+
+    Returns:
+        Whether it was written (``False``: the file could not be written now; nothing
+        else changes).
+    """
+    try:
+        store.write_meta(f"cache:{name}", json.dumps({"key": key, "value": value}))
+    except StoreError:
+        return False
+    return True
+
+
+def cached_recommendation(store: SessionStore, config: dict[str, Any]) -> tuple[list[float], float] | None:
+    r"""The recommendation cached for the session's current answers, or ``None``.
+
+    Raises:
+        SessionError: The loop said there is none yet for these answers (standard PBO
+            before its first answer), with its reason.
+    """
+    value = read_entry(store, RECOMMENDATION, answers_fingerprint(store, config))
+    if value is None:
+        return None
+    if value.get("theta") is None:
+        raise SessionError(str(value["reason"]))
+    return list(value["theta"]), float(value["value"])
