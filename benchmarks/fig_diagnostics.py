@@ -36,7 +36,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("scorecard", type=Path, help="a scorecard folder (with scorecard.json and runs/)")
     parser.add_argument("case", help="case name, e.g. loo-relaxed-none")
-    parser.add_argument("--methods", default="pk_pbo_agree_drop_lapse,standard_pbo", help="comma-separated methods to show")
+    parser.add_argument(
+        "--methods", default="pk_pbo_agree_drop_lapse,standard_pbo", help="comma-separated methods to show"
+    )
     parser.add_argument("--output", type=Path, default=Path("results") / "diagnostics")
     args = parser.parse_args()
     card = json.loads((args.scorecard / "scorecard.json").read_text())
