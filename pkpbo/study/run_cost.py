@@ -45,16 +45,12 @@ def run_seconds(folder: Path | None = None) -> dict[str, float]:
             rows = list(csv.DictReader(handle))
         if rows and rows[-1].get("wall_time_s") and rows[-1].get("iteration"):
             answers = max(int(float(rows[-1]["iteration"])), 1)
-            found.setdefault(rows[-1]["method"], []).append(
-                float(rows[-1]["wall_time_s"]) * MEASURED_ANSWERS / answers
-            )
+            found.setdefault(rows[-1]["method"], []).append(float(rows[-1]["wall_time_s"]) * MEASURED_ANSWERS / answers)
     seconds.update({method: statistics.median(times) for method, times in found.items()})
     return seconds
 
 
-def estimated_hours(
-    runs: Iterable[tuple[str, int]], workers: int, seconds: Mapping[str, float] | None = None
-) -> float:
+def estimated_hours(runs: Iterable[tuple[str, int]], workers: int, seconds: Mapping[str, float] | None = None) -> float:
     r"""Wall hours of ``runs`` on ``workers`` workers.
 
     Args:

@@ -48,11 +48,10 @@ import torch
 from botorch_pkpbo.methods import DEFAULT_METHOD
 from botorch_pkpbo.methods import METHODS as PBO_SETTINGS
 from pkpbo.pipeline import grid_bank
-from pkpbo.study import report
+from pkpbo.study import report, run_cost
 from pkpbo.study import scorecard_summary as summary
 from pkpbo.study.executor import StudyExecutor
 from pkpbo.study.experiment import QUICK, cached_setup, git_commit, run_named_job, write_atomically
-from pkpbo.study import run_cost
 from pkpbo.study.options import KNOWN_METHODS, scorecard_parser
 from pkpbo.study.runs import PBO_METHODS, RULE_KIND
 from pkpbo.study.scorecard_folder import (  # noqa: F401 (check_base_config, PASSENGER_FILE: part of this API)
