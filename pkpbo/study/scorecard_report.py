@@ -184,7 +184,8 @@ def challenger_lines(cases: list[dict]) -> list[str]:
         found = [(c["methods"][method].get("diagnostics") or {}) for c in cases if method in c["methods"]]
         medians = [np.median([d[k] for d in found if d.get(k) is not None] or [np.nan]) for k in keys]
         if np.isfinite(medians[0]):
-            lines.append(f"| {method} | " + " | ".join(f"{v:.3g}" for v in medians) + f" | {len(found)} |")
+            cells = ["-" if not np.isfinite(v) else f"{v:.3g}" for v in medians]
+            lines.append(f"| {method} | " + " | ".join(cells) + f" | {len(found)} |")
     return lines if len(lines) > 5 else []
 
 

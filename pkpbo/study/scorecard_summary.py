@@ -92,7 +92,8 @@ def diagnostics_summary(queries: pd.DataFrame) -> dict[str, float | None]:
         ``outputscale_last_median``, ``outputscale_at_bound_share`` (fits within
         1% of the moderate prior's bound 50, or of 200 for the wide one), and the
         challengers' (:func:`challengers`) ``challenger_distance_median_after_5`` and
-        ``challenger_win_share_after_5``.
+        ``challenger_win_share_after_5`` (``None`` for runs whose rides have no
+        side, whose winner is not recorded).
     """
 
     def mean_of(column: str, rows: pd.DataFrame, how: str = "mean") -> float | None:
@@ -114,7 +115,9 @@ def diagnostics_summary(queries: pd.DataFrame) -> dict[str, float | None]:
     if {"nearest_distance", "won"} <= set(later.columns) and later.nearest_distance.notna().any():
         challenged = challengers(later)
         out["challenger_distance_median_after_5"] = float(challenged.nearest_distance.median())
-        out["challenger_win_share_after_5"] = float(challenged.won.astype(bool).mean())
+        # a pair's winner is recorded where its rides have sides (GLISp's runs name none)
+        if "side" not in later or later.side.isin(["a", "b"]).any():
+            out["challenger_win_share_after_5"] = float(challenged.won.astype(bool).mean())
     if "outputscale" in queries and queries.outputscale.notna().any():
         scale = queries.outputscale.dropna()
         out["outputscale_at_bound_share"] = float(((scale > 0.99 * 50) & (scale < 50.01) | (scale > 0.99 * 200)).mean())

@@ -62,7 +62,7 @@ def test_markdown_lists_every_method_of_every_case():
     assert "one optimum for brisk on handling_course | yes" in text
     assert "## Challengers" not in text  # no method recorded its challengers
     method["diagnostics"] = {"challenger_distance_median_after_5": 0.25, "challenger_win_share_after_5": 0.5}
-    assert "| pk_pbo | 0.25 | 0.5 | nan | 1 |" in markdown(
+    assert "| pk_pbo | 0.25 | 0.5 | - | 1 |" in markdown(
         {"command": "c", "git_commit": "x", "wall_time_s": 1.0, "workers": 2, "iterations": 2, "cases": [case]}
     )
 

@@ -144,3 +144,13 @@ def test_the_challenger_is_the_ride_farther_from_earlier_ones_whichever_side_it_
     diagnostics = diagnostics_summary(later.assign(face_share=0.0, repeat=False))
     assert diagnostics["challenger_distance_median_after_5"] == pytest.approx(0.2)
     assert diagnostics["challenger_win_share_after_5"] == pytest.approx(1 / 3)
+
+
+def test_runs_without_sides_record_no_winner_so_no_win_share():
+    queries = pd.DataFrame(
+        [(0, 6, np.nan, 0.0, False), (0, 6, np.nan, 0.4, False)],
+        columns=["trial", "iteration", "side", "nearest_distance", "won"],
+    )
+    diagnostics = diagnostics_summary(queries.assign(face_share=0.0, repeat=False))
+    assert diagnostics["challenger_distance_median_after_5"] == pytest.approx(0.4)
+    assert diagnostics["challenger_win_share_after_5"] is None
