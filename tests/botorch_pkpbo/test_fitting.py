@@ -76,7 +76,8 @@ def test_selection_is_a_value_with_no_state_behind_it():
     second = builder.select(X, C, beta=10.0)
     assert isinstance(first, FittedModels) and first.model is not second.model
     torch.testing.assert_close(first.model.utility, second.model.utility)
-    assert vars(builder).keys() == {"settings", "prior", "bounds", "d", "_utility_prior_template"}
+    answer_independent = {"_utility_prior_template", "_interpolation"}  # of the prior data alone
+    assert vars(builder).keys() == {"settings", "prior", "bounds", "d", *answer_independent}
 
 
 def test_the_prior_mean_alone_needs_no_answer():
