@@ -74,7 +74,7 @@ def challengers(queries: pd.DataFrame) -> pd.DataFrame:
     Returns:
         One row per pair: ``trial, iteration, nearest_distance, won``.
     """
-    asked = queries.dropna(subset=["nearest_distance"])
+    asked = queries.dropna(subset=["nearest_distance"]).reset_index(drop=True)  # rows of many trials repeat labels
     farther = asked.groupby(["trial", "iteration"]).nearest_distance.idxmax()
     return asked.loc[farther.to_numpy(), ["trial", "iteration", "nearest_distance", "won"]]
 

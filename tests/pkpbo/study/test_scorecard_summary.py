@@ -136,6 +136,7 @@ def test_the_challenger_is_the_ride_farther_from_earlier_ones_whichever_side_it_
         ],
         columns=["trial", "iteration", "side", "nearest_distance", "won"],
     )
+    queries.index = [0, 1, 2, 3, 4, 5, 2, 3]  # trials concatenated: their labels repeat
     found = challengers(queries)
     assert found[["trial", "iteration"]].values.tolist() == [[0, 2], [0, 3], [1, 2]]
     assert found.nearest_distance.tolist() == [0.3, 0.1, 0.2]
