@@ -36,12 +36,17 @@ def prior_key(config: dict[str, Any]) -> str:
     return f"{config.get('prior_sha256')}:{__version__}"
 
 
-def answers_fingerprint(store: SessionStore, config: dict[str, Any]) -> str:
+def answers_fingerprint(
+    answered: list[tuple[int, list[float], list[float], str | None]], config: dict[str, Any]
+) -> str:
     r"""The SHA-256 of everything a recommendation depends on: the active answers in
-    order (both thetas and the answer), the loop's settings, the prior file's hash and
-    this library's version."""
-    answered = [(a, b, answer) for _, a, b, answer in store.active_rows(answered=True)]
-    basis = {"answers": answered, "settings": config["settings"], "prior": prior_key(config)}
+    order (``SessionStore.active_rows(answered=True)``: both thetas and the answer), the
+    loop's settings, the prior file's hash and this library's version."""
+    basis = {
+        "answers": [(a, b, answer) for _, a, b, answer in answered],
+        "settings": config["settings"],
+        "prior": prior_key(config),
+    }
     return hashlib.sha256(json.dumps(basis, sort_keys=True).encode()).hexdigest()
 
 
@@ -71,14 +76,18 @@ def write_entry(store: SessionStore, name: str, key: str, value: Any) -> bool:
     return True
 
 
-def cached_recommendation(store: SessionStore, config: dict[str, Any]) -> tuple[list[float], float] | None:
-    r"""The recommendation cached for the session's current answers, or ``None``.
+def cached_recommendation(
+    store: SessionStore, config: dict[str, Any], fingerprint: str | None = None
+) -> tuple[list[float], float] | None:
+    r"""The recommendation cached for the session's current answers (or for the answers
+    of ``fingerprint``, :func:`answers_fingerprint`), or ``None``.
 
     Raises:
         SessionError: The loop said there is none yet for these answers (standard PBO
             before its first answer), with its reason.
     """
-    value = read_entry(store, RECOMMENDATION, answers_fingerprint(store, config))
+    key = fingerprint or answers_fingerprint(store.active_rows(answered=True), config)
+    value = read_entry(store, RECOMMENDATION, key)
     if value is None:
         return None
     if value.get("theta") is None:

@@ -157,9 +157,9 @@ class PreferenceSession:
 
     # --------------------------------------------------------------- replay
     def _replay(self) -> None:
-        answered = [
-            (np.array(a), np.array(b), str(answer)) for _, a, b, answer in self._store.active_rows(answered=True)
-        ]
+        rows = self._store.active_rows(answered=True)
+        self._hold(rows)
+        answered = [(np.array(a), np.array(b), str(answer)) for _, a, b, answer in rows]
         pending = self._store.active_rows(answered=False)
         self._pending_id = pending[-1][0] if pending else None
         self._loop.restore(answered, None if not pending else (pending[-1][1], pending[-1][2]))
@@ -218,8 +218,18 @@ class PreferenceSession:
             raise ConcurrentAnswerError(
                 "this pair was already answered (or undone) by another process; nothing was recorded. Ask again."
             )
+        pending = self._loop.pending
+        assert pending is not None  # the replay restores the pending pair with its id
         self._loop.tell(winner)
+        self._hold(
+            [*self._held, (self._pending_id, [float(v) for v in pending[0]], [float(v) for v in pending[1]], winner)]
+        )
         self._pending_id = None
+
+    def _hold(self, rows: list[tuple[int, list[float], list[float], str | None]]) -> None:
+        r"""The answered rows the loop holds, and their fingerprint: what its
+        recommendation is kept and read under (:mod:`~botorch_pkpbo.session.cache`)."""
+        self._held, self._fingerprint = rows, cache.answers_fingerprint(rows, self.config)
 
     def speculate(self, winner: str) -> tuple[Array, Array]:
         r"""The pair that :meth:`ask` will return after the pending pair is answered
@@ -267,7 +277,7 @@ class PreferenceSession:
         r"""The recommended ``theta`` (by the settings' rule) and its posterior mean
         utility; kept in the file for these answers (:mod:`~botorch_pkpbo.session.cache`),
         so that the next call, in any process, reads it instead of fitting again."""
-        cached = cache.cached_recommendation(self._store, self.config)
+        cached = cache.cached_recommendation(self._store, self.config, self._fingerprint)
         if cached is not None:
             return np.asarray(cached[0], dtype=np.float64), cached[1]
         try:
@@ -292,7 +302,7 @@ class PreferenceSession:
         key = cache.prior_key(self.config)
         if state is not None and cache.read_entry(self._store, cache.UTILITY_PRIOR, key) is None:
             cache.write_entry(self._store, cache.UTILITY_PRIOR, key, state)
-        fingerprint = cache.answers_fingerprint(self._store, self.config)
+        fingerprint = self._fingerprint
         if theta is None:
             try:
                 theta, value = self._loop.best()

@@ -123,3 +123,19 @@ def test_a_standard_session_keeps_why_it_has_no_recommendation_yet(tmp_path, mon
             s.best()
     monkeypatch.setattr(PreferenceSession, "open", classmethod(lambda cls, path: no_solve()))
     assert status_lines(tmp_path / "plain.pkpbo")[-1].startswith("no recommendation yet (standard PBO has no model")
+
+
+def test_an_answer_told_in_process_is_not_answered_by_the_recommendation_kept_before_it(tmp_path, prior_file):
+    session = answered_session(tmp_path, prior_file, answers=2)  # the 3rd pair pending, the 2-answer rec kept
+    kept = cache.cached_recommendation(session._store, session.config)
+    a, b = session.pending
+    session.tell("a" if utility(a) >= utility(b) else "b")
+    after = session.best()
+    with PreferenceSession.open(tmp_path / "s.pkpbo") as again:  # the file's three answers, replayed
+        assert again._fingerprint == session._fingerprint
+        assert np.array_equal(again.best()[0], after[0])
+    fresh = PBOLoop(session.settings, session.prior)
+    fresh.restore([(np.array(x), np.array(y), str(w)) for _, x, y, w in session._store.active_rows(True)], None)
+    assert np.allclose(after[0], fresh.best()[0])
+    assert kept is not None and cache.cached_recommendation(session._store, session.config)[0] == after[0].tolist()
+    session.close()
