@@ -392,7 +392,7 @@ def _run_all(
     if not todo:
         return
     done = {_twin_key(*job): path for job, path in finished.items() if path is not None}
-    to_make = {_twin_key(*job): job[1] for job in todo if _twin_key(*job) not in done}
+    to_make = {key: method for key, method in ((_twin_key(*job), job[1]) for job in todo) if key not in done}
     workers = study.workers or os.cpu_count() or 1
     hours = run_cost.estimated_hours(
         [(method, base.iterations) for method in to_make.values()], workers, run_cost.run_seconds(folder)
