@@ -35,6 +35,8 @@ from botorch_pkpbo.models import PriorInformedPairwiseGP
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_no_prior_swap.json"
 MODELS = {"PairwiseGP": PairwiseGP, "PriorInformedPairwiseGP": PriorInformedPairwiseGP}
 BOUNDS = torch.tensor([[0.0, 0.0], [1.0, 1.0]], dtype=torch.float64)
+#: Final regrets closer than this (relative) count as equal: the fits' own tolerance.
+REGRET_TOLERANCE = 1e-6
 
 
 def tilted_branin(x: torch.Tensor) -> torch.Tensor:
@@ -133,8 +135,8 @@ def main() -> None:
         "optimum": best,
         "load_average_1min_at_start": os.getloadavg()[0],
         "final_regret": {"PriorInformedPairwiseGP": [o for o, _ in final], "PairwiseGP": [t for _, t in final]},
-        "seeds_worse": sum(o > t + 1e-9 for o, t in final),
-        "seeds_better": sum(o < t - 1e-9 for o, t in final),
+        "seeds_worse": sum(o > t + REGRET_TOLERANCE * (1.0 + t) for o, t in final),
+        "seeds_better": sum(o < t - REGRET_TOLERANCE * (1.0 + t) for o, t in final),
         "first_parting_answer": [first_parting(o["pairs"], t["pairs"]) for o, t in zip(ours, theirs)],
         "last_outputscale": {name: [r["outputscale"][-1] for r in rs] for name, rs in runs.items()},
         "runs": runs,

@@ -4,7 +4,7 @@ For each passenger (a person of a style, :func:`~planner.drivers.demonstrations.
 on the built-in or the polar course; 5^5 grid, 5 m steps, the scorecard's search
 budget), both searches run in one process, one after the other, each with a fresh
 decision maker (no utility cached between them): the library's
-(:func:`pkpbo.study.optimum_search.search_optimum`) and the previous one (``nm-restart-v2``,
+(:func:`pkpbo.simulation.optimum_search.search_optimum`) and the previous one (``nm-restart-v2``,
 kept here as the reference: Nelder-Mead from the 8 best grid points, 300 solves each,
 SciPy's default first simplex, then one restart of 300 solves with a small simplex).
 Reported per passenger: the best utility each found, the gap (previous minus library's,
@@ -37,8 +37,8 @@ from scipy.optimize import minimize
 from tqdm.auto import tqdm
 
 from pkpbo.pipeline import grid_bank
-from pkpbo.study.optimum_search import OPTIMUM_SEARCH, search_optimum
-from pkpbo.study.setup import StudyConfig, passenger_on_grid
+from pkpbo.simulation.optimum_search import OPTIMUM_SEARCH, search_optimum
+from pkpbo.simulation.setup import StudyConfig, passenger_on_grid
 from planner.drivers.decision_makers import VirtualDecisionMaker
 from planner.drivers.demonstrations import synthetic_laps
 

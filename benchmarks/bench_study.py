@@ -7,7 +7,7 @@ a fresh folder, with the bank and setups already in the shared cache (built firs
 timed). Every configuration is timed ``--repeats`` times, interleaved, and reported as
 the median; ratios are against the local pool of 2 workers measured in the same run.
 The scheduler's overhead per job is the median round trip of a job that does nothing
-(submitted through :class:`~pkpbo.study.executor.StudyExecutor`), as a share of the
+(submitted through :class:`~pkpbo.simulation.executor.StudyExecutor`), as a share of the
 median run's own time (its ``wall_time_s``). ``torch.set_num_threads(1)`` in every
 worker (more threads made PairwiseGP fits far slower on 2 cores). The 1-minute load
 average before and after is recorded: timings of this 2-core machine are only
@@ -33,9 +33,9 @@ from pathlib import Path
 import pandas as pd
 from tqdm.auto import tqdm
 
-from pkpbo.study import scorecard
-from pkpbo.study.executor import StudyExecutor
-from pkpbo.study.setup import StudyConfig
+from pkpbo.simulation import scorecard
+from pkpbo.simulation.executor import StudyExecutor
+from pkpbo.simulation.setup import StudyConfig
 
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_study.json"
 METHODS = ["pk_pbo", "glisp"]

@@ -3,10 +3,10 @@ r"""The per-answer diagnostics of one scorecard case, medians over its trials.
 Reads the case's run CSVs and its searched optima from ``scorecard.json`` (one per
 trial where the passengers are distinct; no planner runs), writes the medians over
 trials per answer and method as CSV, then the figure
-(:func:`pkpbo.study.report.fig_diagnostics`). Example::
+(:func:`pkpbo.simulation.report.fig_diagnostics`). Example::
 
     python benchmarks/fig_diagnostics.py benchmarks/results/scorecard_distinct/polar loo-brisk-none \
-        --methods pk_pbo_agree_drop_lapse,standard_pbo --output results/diagnostics
+        --methods pk_pbo_checked,standard_pbo --output results/diagnostics
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from pkpbo.study import report
-from pkpbo.study.scorecard_folder import run_files
+from pkpbo.simulation import report
+from pkpbo.simulation.scorecard_folder import run_files
 
 
 def regret_per_trial(runs: pd.DataFrame, entry: dict) -> pd.DataFrame:
@@ -36,9 +36,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("scorecard", type=Path, help="a scorecard folder (with scorecard.json and runs/)")
     parser.add_argument("case", help="case name, e.g. loo-relaxed-none")
-    parser.add_argument(
-        "--methods", default="pk_pbo_agree_drop_lapse,standard_pbo", help="comma-separated methods to show"
-    )
+    parser.add_argument("--methods", default="pk_pbo_checked,standard_pbo", help="comma-separated methods to show")
     parser.add_argument("--output", type=Path, default=Path("results") / "diagnostics")
     args = parser.parse_args()
     card = json.loads((args.scorecard / "scorecard.json").read_text())

@@ -1,6 +1,6 @@
 r"""The paper's simulation study, writing into this repository's ``benchmarks/results``.
 
-A thin wrapper of :func:`pkpbo.study.experiment.main` (``pkpbo experiment``), whose
+A thin wrapper of :func:`pkpbo.simulation.experiment.main` (``pkpbo experiment``), whose
 ``--help`` lists the studies and options. Run from the repository root, e.g.
 ``python benchmarks/paper_experiment.py --study misleading``; the cache goes to
 ``./pkpbo-cache`` unless ``--cache`` says otherwise.
@@ -8,7 +8,7 @@ A thin wrapper of :func:`pkpbo.study.experiment.main` (``pkpbo experiment``), wh
 
 from pathlib import Path
 
-from pkpbo.study.experiment import main
+from pkpbo.simulation.experiment import main
 
 if __name__ == "__main__":
     main(results=Path(__file__).resolve().parent / "results", prog="python benchmarks/paper_experiment.py")

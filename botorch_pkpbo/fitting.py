@@ -28,6 +28,7 @@ from gpytorch.kernels import ScaleKernel
 from gpytorch.priors import LogNormalPrior
 
 from botorch_pkpbo.laplace import laplace_log_evidence
+from botorch_pkpbo.likelihoods import SplitLogitLikelihood, SplitPairwiseLikelihood, SplitProbitLikelihood
 from botorch_pkpbo.model_average import BETA_GRID, PairwiseModelAverage, beta_weights
 from botorch_pkpbo.models import PriorInformedPairwiseGP, default_covar_module
 from botorch_pkpbo.prior_data import PriorData
@@ -242,6 +243,7 @@ class ModelBuilder:
             "covar_module": copy.deepcopy(template.covar_module),
         }
         if beta is None:
+            kwargs["likelihood"] = self.unclamped_likelihood()
             # without comparisons the model is its prior: PairwiseGP needs at least one
             return PriorInformedPairwiseGP(X, C, **kwargs) if len(C) else PriorInformedPairwiseGP(None, None, **kwargs)
         kwargs["utility_prior"] = copy.deepcopy(template.utility_prior)
@@ -258,7 +260,7 @@ class ModelBuilder:
         r"""The passenger's comparisons alone, with the prior-informed model's kernel (fitted)."""
         return fit_model(
             PriorInformedPairwiseGP(
-                X, C, self.likelihood(), covar_module=self._covar_module(), input_transform=self._transform()
+                X, C, self.unclamped_likelihood(), covar_module=self._covar_module(), input_transform=self._transform()
             )
         )
 
@@ -285,9 +287,9 @@ class ModelBuilder:
                 **kwargs,
             )
         elif len(C) > 0:
-            model = PriorInformedPairwiseGP(X, C, **kwargs)
+            model = PriorInformedPairwiseGP(X, C, **{**kwargs, "likelihood": self.unclamped_likelihood()})
         else:  # the prior mean alone, before the first answer: nothing to fit
-            return PriorInformedPairwiseGP(None, None, **kwargs)
+            return PriorInformedPairwiseGP(None, None, **{**kwargs, "likelihood": self.unclamped_likelihood()})
         return fit_model(model)
 
     def evidence_given_prior(self, model: PriorInformedPairwiseGP) -> float:
@@ -312,6 +314,12 @@ class ModelBuilder:
     def likelihood(self) -> PairwiseLikelihood:
         r"""BoTorch's likelihood of the settings' link (the models make it split)."""
         return PairwiseLogitLikelihood() if self.settings.link == "logit" else PairwiseProbitLikelihood()
+
+    def unclamped_likelihood(self) -> SplitPairwiseLikelihood:
+        r"""The split likelihood of the settings' link without BoTorch's clamp: the loop's
+        models of the answers alone were measured so (with prior knowledge the split
+        likelihood never clamps)."""
+        return (SplitLogitLikelihood if self.settings.link == "logit" else SplitProbitLikelihood)(clamp=False)
 
     def _transform(self) -> Normalize:
         return Normalize(self.d, bounds=self.bounds)

@@ -125,8 +125,8 @@ def pairwise_gp_covar_module(dim: int | None, batch_shape: torch.Size = torch.Si
     ``SmoothedBoxPrior(0.01, 100)`` on the outputscale, bounded in ``[0.005, 200]``
     (``botorch.models.pairwise_gp.PairwiseGP.__init__``). With it and no simulated
     comparisons, :class:`~botorch_pkpbo.models.PriorInformedPairwiseGP` has
-    ``PairwiseGP``'s posterior wherever BoTorch's probit clamp is inactive, and loads
-    a ``PairwiseGP``'s ``state_dict`` exactly.
+    ``PairwiseGP``'s posterior (BoTorch's probit clamp included), and loads a
+    ``PairwiseGP``'s ``state_dict`` exactly.
 
     Args:
         dim: Input dimension ``d`` (one lengthscale per dimension), or ``None``.

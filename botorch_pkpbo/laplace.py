@@ -28,6 +28,7 @@ from botorch.models.pairwise_gp import PairwiseGP
 from linear_operator.operators import LinearOperator
 from torch import Tensor
 
+from botorch_pkpbo.clamp import map_objective
 from botorch_pkpbo.likelihoods import comparison_indices
 
 _ARMIJO = 1e-4
@@ -94,19 +95,21 @@ def find_map_utility(
         The ``batch_shape x n`` MAP utilities (detached), and with ``return_factor``
         the ``batch_shape x n x n`` factor.
     """
+    searched = map_objective(likelihood)
     with torch.no_grad():
         f = x0.clone()
         eye = torch.eye(f.shape[-1], dtype=f.dtype, device=f.device)
-        objective = negative_log_posterior(f, prior_mean, covar_chol, D, likelihood)
+        objective = negative_log_posterior(f, prior_mean, covar_chol, D, searched)
         for _ in range(max_iter):
-            grad = negative_log_posterior_gradient(f, prior_mean, covar_chol, D, likelihood)
-            B = eye + whitened_likelihood_hessian(likelihood, f, D, covar_chol)
-            B_chol = torch.linalg.cholesky(0.5 * (B + B.transpose(-1, -2)))
+            grad = negative_log_posterior_gradient(f, prior_mean, covar_chol, D, searched)
+            B_chol = _b_factor(searched, f, D, covar_chol, eye)
             delta = newton_direction(grad, covar_chol, B_chol)
-            step, objective = _armijo_step(f, delta, grad, objective, prior_mean, covar_chol, D, likelihood)
+            step, objective = _armijo_step(f, delta, grad, objective, prior_mean, covar_chol, D, searched)
             f = f - step.unsqueeze(-1) * delta
             size = (step.unsqueeze(-1) * delta).abs().amax(-1)
             if (size <= xtol * (1.0 + f.abs().amax(-1))).all():
+                if searched is not likelihood:  # the posterior's factor has the likelihood's own W
+                    B_chol = _b_factor(likelihood, f, D, covar_chol, eye)
                 return (f, B_chol) if return_factor else f
         warnings.warn(
             f"MAP search stopped after {max_iter} Newton steps with last step "
@@ -115,6 +118,12 @@ def find_map_utility(
             stacklevel=3,
         )
         return (f, B_chol) if return_factor else f
+
+
+def _b_factor(likelihood: PairwiseLikelihood, f: Tensor, D: Tensor, covar_chol: Tensor, eye: Tensor) -> Tensor:
+    r"""The Cholesky factor of ``B = I + L^T W L`` at ``f``."""
+    B = eye + whitened_likelihood_hessian(likelihood, f, D, covar_chol)
+    return torch.linalg.cholesky(0.5 * (B + B.transpose(-1, -2)))
 
 
 def attach_implicit_gradient(

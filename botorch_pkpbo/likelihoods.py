@@ -14,15 +14,18 @@ the primary noise ``sigma`` is fixed at one and the kernel's outputscale carries
 signal-to-noise ratio, so ``sigma_sim = beta * sigma`` is exactly the paper's modified
 likelihood.
 
-Unlike BoTorch's probit likelihood, nothing is clamped: ``log Phi``, its gradient and
-its Hessian are evaluated stably for any ``z`` (``log_ndtr`` and the inverse Mills
-ratio via ``erfcx``), so confidently satisfied comparisons keep informing the
-hyperparameters.
+With prior knowledge (a simulated comparison or a prior-mean offset) nothing is
+clamped, unlike BoTorch's probit likelihood: ``log Phi``, its gradient and its Hessian
+are evaluated stably for any ``z`` (``log_ndtr`` and the inverse Mills ratio via
+``erfcx``), so 243 confidently satisfied simulated comparisons keep informing the
+hyperparameters instead of saturating. Without prior knowledge the likelihood applies
+BoTorch's clamp by default, so it is BoTorch's likelihood exactly
+(``clamp`` of :class:`SplitPairwiseLikelihood` says which).
 
 :class:`SplitLogitLikelihood` is the same split for BoTorch's logistic (Bradley-Terry)
 link, :class:`~botorch.models.likelihoods.pairwise.PairwiseLogitLikelihood`:
-``P = sigmoid((g_i - g_j) / s_l)``, again without BoTorch's clamp (``|logit| <= 8`` in
-its ``p`` and ``log_p``). Which to pick: the probit is the paper's, and the link of
+``P = sigmoid((g_i - g_j) / s_l)``, with BoTorch's clamp (``|logit| <= 8`` in its
+``p`` and ``log_p``) under the same rule. Which to pick: the probit is the paper's, and the link of
 the virtual decision maker's own noise model (Gaussian utility noise); the logit has
 heavier tails, so a comparison that contradicts the model costs less, which is kinder
 to a passenger who sometimes answers against their own preference. Both are
@@ -42,50 +45,13 @@ from abc import abstractmethod
 
 import torch
 from botorch.models.likelihoods.pairwise import PairwiseLikelihood, PairwiseLogitLikelihood, PairwiseProbitLikelihood
-from botorch.utils.probability.utils import standard_normal_log_hazard
 from gpytorch.constraints import GreaterThan, Interval, Positive
 from gpytorch.priors import LogNormalPrior, Prior
 from torch import Tensor
 
 from botorch_pkpbo.copying import GraphFreeCopy
+from botorch_pkpbo.probit import inverse_mills_ratio, probit_curvature
 from botorch_pkpbo.validation import beta_state_error
-
-# Below this z the direct evaluation of ``lambda(z) + z`` cancels catastrophically;
-# the asymptotic series of the inverse Mills ratio is exact to double precision there.
-_ASYMPTOTIC_Z = -100.0
-
-
-def inverse_mills_ratio(z: Tensor) -> Tensor:
-    r"""``lambda(z) = phi(z) / Phi(z)``, stable for any ``z``.
-
-    Args:
-        z: A tensor of any shape.
-
-    Returns:
-        A tensor of the same shape, ``phi(z) / Phi(z)``.
-    """
-    return standard_normal_log_hazard(-z).exp()
-
-
-def probit_curvature(z: Tensor) -> Tensor:
-    r"""Second derivative of ``-log Phi(z)``: ``lambda(z) * (lambda(z) + z)``.
-
-    It lies in ``(0, 1)``; for very negative ``z`` the difference ``lambda + z`` is
-    taken from the asymptotic expansion ``1/x - 2/x^3 + 10/x^5 - 74/x^7`` with
-    ``x = -z`` instead of a cancelling subtraction.
-
-    Args:
-        z: A tensor of any shape.
-
-    Returns:
-        A tensor of the same shape.
-    """
-    lam = inverse_mills_ratio(z)
-    x = (-z).clamp(min=-_ASYMPTOTIC_Z)  # only used where z < _ASYMPTOTIC_Z
-    inv_x2 = x.reciprocal().square()
-    tail = (1.0 - inv_x2 * (2.0 - inv_x2 * (10.0 - 74.0 * inv_x2))) / x
-    lam_plus_z = torch.where(z < _ASYMPTOTIC_Z, tail, lam + z)
-    return lam * lam_plus_z
 
 
 class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
@@ -113,6 +79,7 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
         learn_beta: bool = False,
         beta_prior: Prior | None = None,
         beta_constraint: Interval | None = None,
+        clamp: bool | None = None,
     ) -> None:
         r"""
         Args:
@@ -131,6 +98,11 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
                 misleading prior and a positive-only constraint, the evidence drove
                 ``beta`` below 1 after a few answers, with the outputscale at its
                 bound, so the simulated comparisons overruled the passenger's.
+            clamp: Apply BoTorch's clamp of ``z`` (``botorch_clamp``): ``None``
+                (default) where the likelihood holds no prior knowledge (no simulated
+                comparison, no prior-mean offset), so that it is then BoTorch's
+                likelihood exactly; ``True`` always; ``False`` never (the loop's
+                answers models, as they were measured).
         """
         super().__init__()
         beta_value = float(beta)
@@ -159,6 +131,24 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
         #: ``(batch_shape x) n`` prior-mean utilities ``m`` added to the (residual) utilities
         #: in every comparison, set by the model; ``None`` means zero.
         self.utility_offset: Tensor | None = None
+        self.clamp = clamp
+
+    #: BoTorch's clamp of this link: the limit of ``|z|``, and whether the gradient and
+    #: the Hessian see the clamped ``z`` too (BoTorch's probit) or only ``p`` and ``log_p``.
+    botorch_clamp: tuple[float, bool] = (math.inf, False)
+
+    def clamps(self) -> bool:
+        r"""Whether BoTorch's clamp applies now (see ``clamp`` in the constructor)."""
+        clamp = getattr(self, "clamp", None)  # a likelihood pickled before the attribute
+        if clamp is not None:
+            return clamp
+        return self.utility_offset is None and (self.simulated is None or not bool(self.simulated.any()))
+
+    def _clamped(self, z: Tensor, derivative: bool) -> Tensor:
+        limit, in_derivatives = self.botorch_clamp
+        if (in_derivatives or not derivative) and self.clamps():
+            return z.clamp(-limit, limit)
+        return z
 
     def _load_from_state_dict(
         self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs
@@ -249,10 +239,10 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
         if log:
             return self.log_p(utility, D)
         z, _ = self._z_and_scale(utility, D)
-        return self.link_cdf(z)
+        return self.link_cdf(self._clamped(z, derivative=False))
 
     def log_p(self, utility: Tensor, D: Tensor) -> Tensor:
-        r"""Log probability of each comparison, ``log F(z_l)``, without saturation.
+        r"""Log probability of each comparison, ``log F(z_l)`` (clamped where :meth:`clamps`).
 
         Args:
             utility: A ``(batch_shape x) n`` tensor of latent utilities.
@@ -262,7 +252,7 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
             A ``(batch_shape x) m`` tensor.
         """
         z, _ = self._z_and_scale(utility, D)
-        return self.link_log_cdf(z)
+        return self.link_log_cdf(self._clamped(z, derivative=False))
 
     def negative_log_gradient_sum(self, utility: Tensor, D: Tensor) -> Tensor:
         r"""Gradient of ``-sum_l log F(z_l)`` with respect to the utilities.
@@ -276,7 +266,7 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
         """
         z, scale = self._z_and_scale(utility, D)
         dz_du = 1.0 / (self.link_scale * scale)
-        weight = -self.link_hazard(z) * dz_du
+        weight = -self.link_hazard(self._clamped(z, derivative=True)) * dz_du
         return (weight.unsqueeze(-2) @ D.to(utility)).squeeze(-2)
 
     def negative_log_hessian_sum(self, utility: Tensor, D: Tensor) -> Tensor:
@@ -305,7 +295,7 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
             A ``(batch_shape x) m`` nonnegative tensor.
         """
         z, scale = self._z_and_scale(utility, D)
-        return self.link_curvature(z) / (self.link_scale * scale).square()
+        return self.link_curvature(self._clamped(z, derivative=True)) / (self.link_scale * scale).square()
 
     # ---------------------------------------------------------------- the link
     #: ``c`` in ``z = (g_i - g_j) / (c s_l)``.
@@ -332,11 +322,12 @@ class SplitProbitLikelihood(SplitPairwiseLikelihood, PairwiseProbitLikelihood):
     r"""Probit likelihood with noise scale ``1`` for primary and ``beta`` for simulated
     comparisons [Theiner2025prior]_: ``P = Phi((g_i - g_j) / (sqrt(2) s_l))``, the
     paper's eq. 9 and, with no simulated comparisons, BoTorch's
-    :class:`~botorch.models.likelihoods.pairwise.PairwiseProbitLikelihood` without its
-    clamp of ``|z| <= 3``. Arguments as :class:`SplitPairwiseLikelihood`.
+    :class:`~botorch.models.likelihoods.pairwise.PairwiseProbitLikelihood`, its clamp of
+    ``|z| <= 3`` included unless told otherwise. Arguments as :class:`SplitPairwiseLikelihood`.
     """
 
     link_scale = math.sqrt(2.0)
+    botorch_clamp = (float(PairwiseProbitLikelihood._zlim), True)
 
     def link_cdf(self, z: Tensor) -> Tensor:
         return torch.special.ndtr(z)
@@ -355,12 +346,13 @@ class SplitLogitLikelihood(SplitPairwiseLikelihood, PairwiseLogitLikelihood):
     r"""Logistic (Bradley-Terry) likelihood with noise scale ``1`` for primary and
     ``beta`` for simulated comparisons: ``P = sigmoid((g_i - g_j) / s_l)``. With no
     simulated comparisons it is BoTorch's
-    :class:`~botorch.models.likelihoods.pairwise.PairwiseLogitLikelihood` without its
-    clamp of ``|logit| <= 8`` in ``p`` and ``log_p``. Arguments as
+    :class:`~botorch.models.likelihoods.pairwise.PairwiseLogitLikelihood`, its clamp of
+    ``|logit| <= 8`` in ``p`` and ``log_p`` included unless told otherwise. Arguments as
     :class:`SplitPairwiseLikelihood`.
     """
 
     link_scale = 1.0
+    botorch_clamp = (float(PairwiseLogitLikelihood._logit_lim), False)
 
     def link_cdf(self, z: Tensor) -> Tensor:
         return torch.sigmoid(z)

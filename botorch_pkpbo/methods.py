@@ -1,22 +1,21 @@
 r"""The named methods: :class:`~botorch_pkpbo.settings.PBOSettings` field values by name (stdlib only).
 
-``pk_pbo_agree_drop_lapse`` is the library's default, :data:`DEFAULT_METHOD`
-(``docs/methods.rst`` says how it was measured; ``pk_pbo``, the earlier default, stays as the reference);
-``pk_pbo_paper`` is the paper's method [Theiner2025prior]_
-unchanged (243 simulated comparisons with fixed ``beta = 10``, both rides by EUBO, zero
-prior mean, a wide outputscale prior); ``pibo_pbo`` is standard PBO (BoTorch's
-``PairwiseGP``, no simulated comparisons) whose challenger is chosen by piBO
-[Hvarfner2022pibo]_ with the virtual DM's belief, against the incumbent. A method
-recommends by ``recommendation="box"`` (the posterior-mean argmax over the box) unless
-its entry names another rule: ``pk_pbo_keep``, ``pk_pbo_keep5`` and ``pk_pbo_keep_hedge``
-the asked ride the answers rank best (``"answers"``), ``pk_pbo_keep_latest`` and
-``pk_pbo_challenge_latest`` the latest winner, ``pk_pbo_agree``, ``pk_pbo_agree_lapse``,
-``pk_pbo_agree_drop``, ``pk_pbo_agree_drop_lapse``, ``pk_pbo_agree_pibo``,
-``pk_pbo_agree_mix``, ``pk_pbo_agree_soft``, ``pk_pbo_agree_exploit``, ``pk_pbo_agree_sobol``,
-``pk_pbo_agree_sobol1`` and ``pk_pbo_agree_open_answers`` ``"agreement"``, ``pk_pbo_refine``,
-``pk_pbo_refine10``, ``pk_pbo_rank`` and ``pk_pbo_trust`` ``"asked"``, ``pk_pbo_average`` ``"average"``; standard PBO
-recommends by ``"box"``, GLISp its latest winner. Earlier names stay as
-:data:`METHOD_ALIASES`, so committed results that use them still read.
+A user picks from :data:`PUBLIC_METHODS` (``docs/methods.rst`` says how each works and how
+well it does): ``pk_pbo_checked``, the library's default (:data:`DEFAULT_METHOD`), trusts the
+virtual DM while the passenger's answers agree with it and drops it when they do not;
+``pk_pbo_paper`` is the paper's method [Theiner2025prior]_ unchanged (243 simulated
+comparisons with fixed ``beta = 10``, both rides by EUBO, zero prior mean, a wide
+outputscale prior); ``pibo_pbo`` is standard PBO (BoTorch's ``PairwiseGP``, no simulated
+comparisons) whose challenger is chosen by piBO [Hvarfner2022pibo]_ with the virtual DM's
+belief; ``standard_pbo`` and ``glisp`` use no prior. A method recommends by
+``recommendation="box"`` (the posterior-mean argmax over the box) unless its entry names
+another rule: ``pk_pbo_checked`` by ``"agreement"`` (the latest winner while the answers
+agree with the DM, the posterior-mean argmax over the box once they do not); GLISp recommends
+its latest winner.
+
+The other entries of :data:`METHODS` are the candidates measured on the way
+(``docs/research.rst``): they stay runnable by name so that committed results reproduce,
+but no help text or table offers them. Earlier names stay as :data:`METHOD_ALIASES`.
 """
 
 from __future__ import annotations
@@ -32,10 +31,10 @@ _INCUMBENT_FIRST: dict[str, Any] = {
     "recommendation": "box",
 }
 
-#: ``pk_pbo_agree_drop_lapse``: the latest winner against EUBO's challenger while the
+#: ``pk_pbo_checked``: the latest winner against EUBO's challenger while the
 #: answers agree with the DM (a fifth may not), standard PBO's pairs once they do not;
 #: its candidates change one field each.
-_AGREE_DROP_LAPSE: dict[str, Any] = {
+_CHECKED: dict[str, Any] = {
     **_INCUMBENT_FIRST,
     "acquisition": "eubo_keep_agree",
     "hedge_from": 10,
@@ -55,7 +54,7 @@ _RANK: dict[str, Any] = {
 }
 
 #: The method the library, the CLI and the scorecard's goals use when none is named.
-DEFAULT_METHOD = "pk_pbo_agree_drop_lapse"
+DEFAULT_METHOD = "pk_pbo_checked"
 
 #: Named methods: field values over the settings' defaults.
 METHODS: dict[str, dict[str, Any]] = {
@@ -104,14 +103,14 @@ METHODS: dict[str, dict[str, Any]] = {
         "model_selection": "agreement",
         "recommendation": "agreement",
     },
-    "pk_pbo_agree_drop_lapse": dict(_AGREE_DROP_LAPSE),
-    "pk_pbo_agree_pibo": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_pibo", "prior_exponent": 3.0},
-    "pk_pbo_agree_mix": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_mix", "prior_exponent": 3.0},
-    "pk_pbo_agree_soft": {**_AGREE_DROP_LAPSE, "disagreement_beta": 100.0},
-    "pk_pbo_agree_exploit": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_exploit"},
-    "pk_pbo_agree_sobol": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_sobol"},
-    "pk_pbo_agree_sobol1": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_sobol", "opening_rides": 1},
-    "pk_pbo_agree_open_answers": {**_AGREE_DROP_LAPSE, "acquisition": "eubo_keep_agree_answers"},
+    "pk_pbo_checked": dict(_CHECKED),
+    "pk_pbo_agree_pibo": {**_CHECKED, "acquisition": "eubo_keep_agree_pibo", "prior_exponent": 3.0},
+    "pk_pbo_agree_mix": {**_CHECKED, "acquisition": "eubo_keep_agree_mix", "prior_exponent": 3.0},
+    "pk_pbo_agree_soft": {**_CHECKED, "disagreement_beta": 100.0},
+    "pk_pbo_agree_exploit": {**_CHECKED, "acquisition": "eubo_keep_agree_exploit"},
+    "pk_pbo_agree_sobol": {**_CHECKED, "acquisition": "eubo_keep_agree_sobol"},
+    "pk_pbo_agree_sobol1": {**_CHECKED, "acquisition": "eubo_keep_agree_sobol", "opening_rides": 1},
+    "pk_pbo_agree_open_answers": {**_CHECKED, "acquisition": "eubo_keep_agree_answers"},
     "pk_pbo_rank": dict(_RANK),
     "pk_pbo_trust": {**_RANK, "acquisition": "eubo_trust_region"},
     "pk_pbo_incumbent_first": dict(_INCUMBENT_FIRST),
@@ -147,12 +146,20 @@ BASELINE_METHODS: dict[str, dict[str, Any]] = {
 }
 #: Baselines that are no :class:`~botorch_pkpbo.loop.PBOLoop` method, and where they run.
 LOOP_FREE: dict[str, str] = {
-    "glisp": "GLISp (the glis package) asks its own pairs: it runs in pkpbo.study.runs.run_glisp, "
+    "glisp": "GLISp (the glis package) asks its own pairs: it runs in pkpbo.simulation.runs.run_glisp, "
     "e.g. `pkpbo scorecard --methods glisp`",
 }
 
 #: Earlier names of methods in :data:`METHODS` (the same settings).
-METHOD_ALIASES: dict[str, str] = {"pk_pbo_r2": "pk_pbo_incumbent_first", "pk_pbo_hedge10": "pk_pbo"}
+METHOD_ALIASES: dict[str, str] = {
+    "pk_pbo_r2": "pk_pbo_incumbent_first",
+    "pk_pbo_hedge10": "pk_pbo",
+    "pk_pbo_agree_drop_lapse": "pk_pbo_checked",
+}
+
+#: The methods a user picks from, in the order tables report them: the default, the
+#: paper's method and the three baselines.
+PUBLIC_METHODS: tuple[str, ...] = (DEFAULT_METHOD, "pk_pbo_paper", "pibo_pbo", "standard_pbo", "glisp")
 
 #: One line per method, for help texts and tables.
 METHOD_SUMMARIES: dict[str, str] = {
@@ -169,14 +176,14 @@ METHOD_SUMMARIES: dict[str, str] = {
     "pk_pbo_agree": "pk_pbo_keep_latest's pairs while the answers agree with the DM, else pk_pbo's pairs and rule",
     "pk_pbo_agree_lapse": "pk_pbo_agree, 20% of the answers allowed against the DM (a noisy passenger's)",
     "pk_pbo_agree_drop": "pk_pbo_keep_latest's pairs while the answers agree with the DM, else standard PBO's",
-    "pk_pbo_agree_drop_lapse": "the default: pk_pbo_agree_drop, 20% of the answers allowed against the DM",
-    "pk_pbo_agree_pibo": "pk_pbo_agree_drop_lapse, but while the answers agree the challenger is piBO's (pibo_pbo's)",
-    "pk_pbo_agree_mix": "pk_pbo_agree_pibo, but every 2nd challenger pk_pbo_agree_drop_lapse's",
-    "pk_pbo_agree_soft": "pk_pbo_agree_drop_lapse, but once the answers disagree the prior stays with beta 100",
-    "pk_pbo_agree_exploit": "pk_pbo_agree_drop_lapse, but while the answers agree every 2nd challenger the box argmax",
-    "pk_pbo_agree_sobol": "pk_pbo_agree_drop_lapse, but its first 2 challengers a scrambled Sobol sequence",
+    "pk_pbo_checked": "the default: the DM's prior while the answers agree with it (1 in 5 may not), else none",
+    "pk_pbo_agree_pibo": "pk_pbo_checked, but while the answers agree the challenger is piBO's (pibo_pbo's)",
+    "pk_pbo_agree_mix": "pk_pbo_agree_pibo, but every 2nd challenger pk_pbo_checked's",
+    "pk_pbo_agree_soft": "pk_pbo_checked, but once the answers disagree the prior stays with beta 100",
+    "pk_pbo_agree_exploit": "pk_pbo_checked, but while the answers agree every 2nd challenger the box argmax",
+    "pk_pbo_agree_sobol": "pk_pbo_checked, but its first 2 challengers a scrambled Sobol sequence",
     "pk_pbo_agree_sobol1": "pk_pbo_agree_sobol with 1 Sobol challenger (the first pair's)",
-    "pk_pbo_agree_open_answers": "pk_pbo_agree_drop_lapse, its challengers after answers 1 and 2 by the answers model",
+    "pk_pbo_agree_open_answers": "pk_pbo_checked, its challengers after answers 1 and 2 by the answers model",
     "pk_pbo_rank": "prior and answers models weighted by how well each predicts the held-out answers (RGPE)",
     "pk_pbo_trust": "pk_pbo_rank, its challengers in a trust region around the kept ride (TuRBO's rule)",
     "pk_pbo_incumbent_first": "the DM's best ride against EUBO's challenger first, then EUBO pairs",

@@ -21,12 +21,10 @@ Differences from ``PairwiseGP`` beyond the likelihood:
 
 from __future__ import annotations
 
-import warnings
 from typing import Any, cast
 
 import torch
 from botorch.exceptions.errors import UnsupportedError
-from botorch.exceptions.warnings import InputDataWarning
 from botorch.models.likelihoods.pairwise import PairwiseLikelihood
 from botorch.models.pairwise_gp import PairwiseGP, _check_strict_input, _scaled_psd_safe_cholesky
 from botorch.models.transforms.input import InputTransform
@@ -64,15 +62,16 @@ from botorch_pkpbo.validation import (
     check_datapoints,
     check_new_comparisons,
     check_simulated_mask,
+    warn_about_merged_points,
 )
 
 
 class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
     r"""Preference GP over primary and simulated comparisons [Theiner2025prior]_.
 
-    With no simulated comparisons, or with ``beta == 1``, the posterior equals
-    ``PairwiseGP``'s wherever BoTorch's clamp of ``|z| <= 3`` is inactive at the MAP;
-    beyond that, this model does not saturate.
+    Without prior knowledge (no simulated comparison, no ``utility_prior``) it is
+    ``PairwiseGP``, BoTorch's clamp of ``|z| <= 3`` included; with it nothing saturates
+    (``clamp`` of :class:`~botorch_pkpbo.likelihoods.SplitPairwiseLikelihood`).
 
     Example:
         >>> X = torch.rand(4, 2, dtype=torch.float64)
@@ -154,6 +153,7 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
             likelihood.simulated = check_simulated_mask(simulated, comparisons.shape[-2], comparisons.shape[:-2])
         elif simulated is not None:
             raise ValueError("simulated was given without comparisons.")
+        self._kernel_by_data = covar_module is None  # chosen by default_kernel: it follows the data
         if covar_module is None:
             covar_module = default_kernel(datapoints, likelihood.simulated, utility_prior)
         super().__init__(
@@ -256,16 +256,7 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
             return  # PairwiseGP does not consolidate in batch mode
         self._consolidate_duplicates(datapoints, comparisons)
         check_consolidated_comparisons(datapoints, comparisons, self.consolidated_indices)
-        kept = self.consolidated_datapoints[self.consolidated_indices]
-        if not torch.equal(kept, datapoints):
-            n_moved = (kept != datapoints).any(dim=-1).sum().item()
-            warnings.warn(
-                f"{n_moved} datapoint(s) lie within consolidate_atol="
-                f"{self._consolidate_atol} / rtol={self._consolidate_rtol} of another "
-                "datapoint but are not identical; they were merged into it.",
-                InputDataWarning,
-                stacklevel=4,
-            )
+        warn_about_merged_points(datapoints, self.consolidated_datapoints[self.consolidated_indices], self)
 
     # ------------------------------------------------------------- MAP search
     def _update(self, datapoints: Tensor, **kwargs: Any) -> None:
@@ -428,16 +419,21 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
 
         Returns:
             A new model conditioned on the old and the new comparisons, its MAP
-            search warm-started from this model's.
+            search warm-started from this model's. Where they bring the first simulated
+            comparisons to a model whose kernel was chosen by default, the new model's
+            kernel is the one a model built with all of them gets (fresh).
         """
         check_new_comparisons(X, Y)
         new_model = cast(PriorInformedPairwiseGP, super().condition_on_observations(X, Y))
         if simulated is not None:
             old = self.simulated if self.simulated is not None else torch.zeros(0, dtype=torch.bool)
+            mask = torch.cat([old.to(simulated.device), simulated], dim=-1)
+            no_prior_before = not bool(old.any()) and self.utility_prior is None
+            if getattr(self, "_kernel_by_data", False) and bool(mask.any()) and no_prior_before:
+                # the first prior knowledge: the kernel a model built with these data gets
+                new_model.covar_module = default_kernel(X, mask, None).to(X)
             new_model.set_train_data(
-                new_model.unconsolidated_datapoints,
-                new_model.unconsolidated_comparisons,
-                simulated=torch.cat([old.to(simulated.device), simulated], dim=-1),
+                new_model.unconsolidated_datapoints, new_model.unconsolidated_comparisons, simulated=mask
             )
         return new_model
 

@@ -158,6 +158,8 @@ class PriorData:
         grid: ``N x d`` array of all grid points.
         utilities: ``N`` virtual-DM utilities of the grid points.
         pairs: ``m x 2`` indices into ``grid``, winner first.
+        utilities_estimated: True where the user gave comparisons alone and
+            ``utilities`` were estimated from them (:meth:`from_comparisons`).
     """
 
     datapoints: Tensor
@@ -165,6 +167,7 @@ class PriorData:
     grid: npt.NDArray[np.float64]
     utilities: npt.NDArray[np.float64]
     pairs: npt.NDArray[np.int64]
+    utilities_estimated: bool = False
 
     @property
     def simulated(self) -> Tensor:
@@ -177,8 +180,34 @@ class PriorData:
         path = Path(path)
         tmp = path.with_name(f"{path.name}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp")
         with open(tmp, "wb") as stream:
-            np.savez(stream, grid=self.grid, utilities=self.utilities, pairs=self.pairs)
+            np.savez(
+                stream,
+                grid=self.grid,
+                utilities=self.utilities,
+                pairs=self.pairs,
+                utilities_estimated=np.array(self.utilities_estimated),
+            )
         os.replace(tmp, path)
+
+    @classmethod
+    def from_comparisons(cls, grid_points: npt.NDArray, pairs: npt.NDArray) -> PriorData:
+        r"""The DM's comparisons without utilities: the grid's utilities are estimated
+        from the comparisons, as the posterior mean of a preference GP of them alone
+        (:func:`utilities_from_comparisons`), and ``utilities_estimated`` says so.
+        Where a method reads the DM's utilities (its best ride, piBO's belief, the
+        utility prior, the agreement check), it reads these.
+
+        Raises:
+            ValueError: As :meth:`from_pairs` for the grid and the pairs.
+        """
+        grid_points, pairs = np.asarray(grid_points), np.asarray(pairs)
+        _check_prior_arrays(grid_points, np.zeros(len(grid_points)), pairs)
+        utilities = utilities_from_comparisons(grid_points, pairs)
+        with warnings.catch_warnings():  # a pair against the estimate is the fit's doing, not the user's
+            warnings.simplefilter("ignore", PriorDataWarning)
+            data = cls.from_pairs(grid_points, utilities, pairs)
+        data.utilities_estimated = True
+        return data
 
     @classmethod
     def from_pairs(cls, grid_points: npt.NDArray, utilities: npt.NDArray, pairs: npt.NDArray) -> PriorData:
@@ -220,7 +249,44 @@ class PriorData:
             missing = [k for k in ("grid", "utilities", "pairs") if k not in data.files]
             if missing:
                 raise ValueError(f"{path} lacks the array(s) {missing} of a prior data file.")
-            return cls.from_pairs(data["grid"], data["utilities"], data["pairs"])
+            estimated = "utilities_estimated" in data.files and bool(data["utilities_estimated"])
+            with warnings.catch_warnings():
+                if estimated:  # estimated from the pairs: a pair against them is the fit's, not the user's
+                    warnings.simplefilter("ignore", PriorDataWarning)
+                loaded = cls.from_pairs(data["grid"], data["utilities"], data["pairs"])
+            loaded.utilities_estimated = estimated
+            return loaded
+
+
+def utilities_from_comparisons(grid_points: npt.NDArray, pairs: npt.NDArray) -> npt.NDArray[np.float64]:
+    r"""The posterior mean at every grid point of a preference GP of the comparisons
+    alone (BoTorch's ``PairwiseGP`` model and fit, inputs normalized to the grid's box).
+
+    Args:
+        grid_points: ``N x d`` grid.
+        pairs: ``m x 2`` indices into the grid, winner first.
+
+    Returns:
+        ``N`` utilities, higher for the points the comparisons prefer.
+    """
+    from botorch.fit import fit_gpytorch_mll
+    from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
+    from botorch.models.transforms.input import Normalize
+
+    from botorch_pkpbo.models import PriorInformedPairwiseGP
+
+    points = torch.as_tensor(np.asarray(grid_points), dtype=torch.float64)
+    used, inverse = np.unique(pairs, return_inverse=True)
+    bounds = torch.stack([points.min(0).values, points.max(0).values])
+    model = PriorInformedPairwiseGP(
+        points[used],
+        torch.as_tensor(inverse.reshape(np.shape(pairs)), dtype=torch.long),
+        input_transform=Normalize(points.shape[-1], bounds=bounds),
+    )
+    fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
+    with torch.no_grad():
+        mean = model.posterior(points).mean  # type: ignore[attr-defined]
+        return mean.squeeze(-1).numpy().astype(np.float64)
 
 
 def _check_prior_arrays(grid_points: np.ndarray, utilities: np.ndarray, pairs: np.ndarray) -> None:

@@ -7,9 +7,11 @@ These checks run before any data reach the model.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import torch
+from botorch.exceptions.warnings import InputDataWarning
 from torch import Tensor
 
 
@@ -186,4 +188,19 @@ def beta_state_error(state_dict: dict[str, Tensor], prefix: str, constraint: Any
         f"{float(upper):g}], this model's {'learned' if learn_beta else 'fixed'} in [{float(own[0]):g}, "
         f"{float(own[1]):g}]: its raw value would mean another beta. Build the model with learn_beta={learned} "
         "(and the same beta_constraint) before loading."
+    )
+
+
+def warn_about_merged_points(datapoints: Tensor, kept: Tensor, model: object) -> None:
+    r"""Warn where ``PairwiseGP``'s consolidation moved a datapoint onto another (``kept``:
+    each datapoint's consolidated point), naming the model's tolerances."""
+    if torch.equal(kept, datapoints):
+        return
+    n_moved = (kept != datapoints).any(dim=-1).sum().item()
+    warnings.warn(
+        f"{n_moved} datapoint(s) lie within consolidate_atol={getattr(model, '_consolidate_atol', None)} / "
+        f"rtol={getattr(model, '_consolidate_rtol', None)} of another datapoint but are not identical; "
+        "they were merged into it.",
+        InputDataWarning,
+        stacklevel=5,
     )

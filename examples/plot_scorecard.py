@@ -24,7 +24,7 @@ import matplotlib.pyplot as plt
 
 import pkpbo
 from botorch_pkpbo.methods import DEFAULT_METHOD
-from pkpbo.study.scorecard_report import figure
+from pkpbo.simulation.scorecard_report import figure
 
 # the repository this package is installed from (editable): the committed results live there
 RESULTS = Path(pkpbo.__file__).resolve().parents[1] / "benchmarks" / "results" / "scorecard_distinct"

@@ -13,9 +13,10 @@ import sys
 import warnings
 from pathlib import Path
 
-from botorch_pkpbo.methods import DEFAULT_METHOD, METHODS  # stdlib only: the heavy imports wait for the command
+from botorch_pkpbo.methods import DEFAULT_METHOD  # stdlib only: the heavy imports wait for the command
 from botorch_pkpbo.names import LINKS, PAIR_STRATEGIES, WINNERS
 from pkpbo.defaults import DEFAULT_CACHE, HelpFormatter, MissingExtraError, plain_text, require_extra
+from pkpbo.study_commands import METHOD_HELP, add_study_commands, session_method
 
 
 def user_errors() -> tuple[type[BaseException], ...]:
@@ -243,30 +244,31 @@ def cmd_serve(args) -> int:
 
 
 def cmd_experiment(args) -> int:
-    from pkpbo.study.options import experiment_parser
+    from pkpbo.simulation.options import experiment_parser
 
     experiment_parser().parse_args(args.rest)  # --help and mistakes answered before torch is imported
-    from pkpbo.study.experiment import main as experiment
+    from pkpbo.simulation.experiment import main as experiment
 
     experiment(args.rest)
     return 0
 
 
 def cmd_scorecard(args) -> int:
-    from pkpbo.study.options import scorecard_parser
+    from pkpbo.simulation.options import scorecard_parser
 
     scorecard_parser().parse_args(args.rest)  # --help and mistakes answered before torch is imported
-    from pkpbo.study.scorecard import main as scorecard
+    from pkpbo.simulation.scorecard import main as scorecard
 
     scorecard(args.rest)
     return 0
 
 
 def cmd_demo(args) -> int:
-    from pkpbo.study.experiment import main as experiment
+    from pkpbo.simulation.experiment import main as experiment
 
     output = ["--output", str(args.output)] if args.output else []
-    experiment(["--quick", *output], prog="pkpbo demo", command=" ".join(["pkpbo demo", *output]))
+    # the command as it runs after the README's set-up, from the repository
+    experiment(["--quick", *output], prog="pkpbo demo", command=" ".join([".venv/bin/pkpbo demo", *output]))
     return 0
 
 
@@ -347,9 +349,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--prior", type=Path, help="prior file from `pkpbo prior build` (default: standard PBO)")
     p.add_argument(
         "--method",
-        choices=sorted(METHODS),
+        type=session_method,
         default=DEFAULT_METHOD,
-        help=f"prior-informed method (default {DEFAULT_METHOD}; pk_pbo_paper is the paper's)",
+        help=METHOD_HELP + "; without --prior the session is standard PBO",
     )
     p.add_argument("--beta", type=float, default=None, help="sigma_sim / sigma (default: the method's, 10)")
     p.add_argument(
@@ -391,6 +393,8 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("file", type=Path)
     p.add_argument("--out", type=Path, required=True, help="folder to write learned_theta.json and history.csv into")
+
+    add_study_commands(sub, command, _group)
 
     p = command(
         sub,

@@ -6,7 +6,7 @@ from botorch.fit import _fit_fallback, fit_gpytorch_mll
 from botorch.models import PairwiseGP
 from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
 
-from botorch_pkpbo import PriorInformedPairwiseGP
+from botorch_pkpbo import PriorInformedPairwiseGP, SplitProbitLikelihood
 from botorch_pkpbo.kernels import default_covar_module, pairwise_gp_covar_module
 from tests.botorch_pkpbo.helpers import random_problem
 
@@ -78,10 +78,11 @@ def test_why_our_kernel_is_the_default_with_a_prior():
     machine's arithmetic; ours keeps the wall); our log-normal prior fits them inside
     its bounds."""
     X, C = consistent_six_points()
-    boxed = PriorInformedPairwiseGP(X, C, covar_module=pairwise_gp_covar_module(2))
+    unclamped = SplitProbitLikelihood(clamp=False)  # as with simulated comparisons
+    boxed = PriorInformedPairwiseGP(X, C, unclamped, covar_module=pairwise_gp_covar_module(2))
     fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(boxed.likelihood, boxed))
     assert boxed.covar_module.outputscale.item() > 99.0
-    ours = PriorInformedPairwiseGP(X, C, covar_module=default_covar_module(2))
+    ours = PriorInformedPairwiseGP(X, C, SplitProbitLikelihood(clamp=False), covar_module=default_covar_module(2))
     fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(ours.likelihood, ours))
     assert 0.005 < ours.covar_module.outputscale.item() < 50.0
     clamped = PairwiseGP(X, C)  # BoTorch's own: its clamp bounds the evidence
@@ -91,10 +92,11 @@ def test_why_our_kernel_is_the_default_with_a_prior():
 
 def test_noise_free_answers_fit_without_a_prior_as_pairwise_gps_do():
     r"""BoTorch's fit raised on 3 of 30 such sets (seeds 9, 13, 28) with PairwiseGP's
-    kernel and no clamp; PairwiseGP raises on none, and neither does the swapped model."""
+    kernel and no clamp; PairwiseGP raises on none, and neither does the swapped model
+    (which keeps BoTorch's clamp without prior knowledge)."""
     failed_before = []
     for seed, X, C in noise_free_sets((0, 9, 13, 28)):
-        model = PriorInformedPairwiseGP(X, C)
+        model = PriorInformedPairwiseGP(X, C, SplitProbitLikelihood(clamp=False))
         torch.manual_seed(seed)
         try:
             _fit_fallback(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))

@@ -92,13 +92,38 @@ def test_inverse_mills_ratio_and_curvature_against_mpmath(z):
     assert probit_curvature(t).item() == pytest.approx(float(lam * (lam + zz)), rel=1e-10, abs=1e-300)
 
 
-def test_no_saturation_beyond_botorch_clamp():
-    D = comparison_matrix(torch.tensor([[0, 1]]), 2)
-    lik = SplitProbitLikelihood()
-    values = [lik.log_p(torch.tensor([0.0, d], dtype=torch.float64), D).item() for d in (5.0, 10.0, 20.0)]
+@pytest.mark.parametrize("make", [lambda: SplitProbitLikelihood(clamp=False), "simulated"])
+def test_no_saturation_beyond_botorch_clamp_with_prior_knowledge_or_when_told(make):
+    D = comparison_matrix(torch.tensor([[0, 1], [1, 0]]), 2)
+    if make == "simulated":
+        lik = SplitProbitLikelihood(beta=1.0 + 1e-9)  # a simulated row: no clamp by default
+        lik.simulated = torch.tensor([False, True])
+        assert not lik.clamps()
+    else:
+        lik = make()
+    values = [lik.log_p(torch.tensor([0.0, d], dtype=torch.float64), D)[0].item() for d in (5.0, 10.0, 20.0)]
     assert values[0] > values[1] > values[2]  # BoTorch's clamp makes these equal
     grad = lik.negative_log_gradient_sum(torch.tensor([0.0, 20.0], dtype=torch.float64), D)
     assert grad[0].item() < -5  # still pulls the winner up
+
+
+@pytest.mark.parametrize(
+    ("ours", "theirs"),
+    [(SplitProbitLikelihood, PairwiseProbitLikelihood), (SplitLogitLikelihood, PairwiseLogitLikelihood)],
+)
+def test_without_prior_knowledge_it_is_botorchs_likelihood_beyond_the_clamp_too(ours, theirs):
+    D = comparison_matrix(torch.tensor([[0, 1], [2, 1], [0, 2]]), 3)
+    utility = torch.tensor([-15.0, 12.0, 0.5], dtype=torch.float64)  # |z| far beyond 3 and 8
+    mine, botorch = ours(), theirs()
+    assert mine.clamps()
+    torch.testing.assert_close(mine.p(utility, D), botorch.p(utility, D))
+    torch.testing.assert_close(mine.log_p(utility, D), botorch.log_p(utility, D))
+    torch.testing.assert_close(
+        mine.negative_log_gradient_sum(utility, D), botorch.negative_log_gradient_sum(utility, D)
+    )
+    torch.testing.assert_close(mine.negative_log_hessian_sum(utility, D), botorch.negative_log_hessian_sum(utility, D))
+    mine.utility_offset = torch.zeros(3, dtype=torch.float64)  # a prior mean: prior knowledge
+    assert not mine.clamps() and not ours(clamp=False).clamps() and ours(clamp=True).clamps()
 
 
 def test_matches_botorch_probit_inside_clamp(problem):

@@ -574,7 +574,7 @@ def test_agree_pibo_is_agree_drop_lapse_until_its_first_challenger(sign):
     def loop_of(method):
         return PBOLoop(PBOSettings.for_method(method, BOUNDS, num_restarts=2, raw_samples=32), quadratic_prior(sign))
 
-    pibo, drop = loop_of("pk_pbo_agree_pibo"), loop_of("pk_pbo_agree_drop_lapse")
+    pibo, drop = loop_of("pk_pbo_agree_pibo"), loop_of("pk_pbo_checked")
     first = pibo.ask()
     np.testing.assert_array_equal(first, drop.ask())  # the same opening: DM's best against EUBO's challenger
     for loop in (pibo, drop):

@@ -24,9 +24,9 @@ def test_only_the_default_method_is_summarized_as_the_default():
     assert said_default == [DEFAULT_METHOD] and DEFAULT_METHOD in METHODS
 
 
-def test_the_module_names_every_method_that_does_not_recommend_by_the_box():
+def test_the_module_names_every_public_method_that_does_not_recommend_by_the_box():
     for name, values in METHODS.items():
-        if values.get("recommendation", "box") != "box":
+        if name in methods.PUBLIC_METHODS and values.get("recommendation", "box") != "box":
             assert f"``{name}``" in methods.__doc__, name
 
 
@@ -65,3 +65,30 @@ def test_standard_pbo_by_name_is_the_studies_standard_pbo_and_glisp_says_where_i
         PBOLoop(PBOSettings.for_method("standard_pbo", bounds), prior)
     with pytest.raises(SettingsError, match="'glisp' is no PBOLoop method: .*run_glisp"):
         PBOSettings.for_method("glisp", bounds)
+
+
+def test_the_public_list_is_short_starts_with_the_default_and_every_one_runs_by_name():
+    from botorch_pkpbo.methods import LOOP_FREE, PUBLIC_METHODS
+    from pkpbo.simulation.options import scorecard_parser
+    from pkpbo.simulation.runs import PBO_METHODS
+
+    assert len(PUBLIC_METHODS) <= 6 and PUBLIC_METHODS[0] == DEFAULT_METHOD
+    for name in PUBLIC_METHODS:
+        if name in LOOP_FREE:
+            with pytest.raises(SettingsError, match="run_glisp"):
+                PBOSettings.for_method(name, BOUNDS)
+        else:
+            PBOSettings.for_method(name, BOUNDS)
+            assert name in PBO_METHODS  # the studies run it by name
+    assert scorecard_parser().parse_args([]).methods.split(",") == list(PUBLIC_METHODS)
+    help_text = scorecard_parser().format_help()
+    assert "pk_pbo_agree_sobol1" not in help_text and "pk_pbo_rank " not in help_text  # candidates leave the help
+
+
+def test_a_session_takes_the_public_names_and_the_earlier_ones():
+    from pkpbo.cli import parser
+
+    for name in ("pk_pbo_checked", "pk_pbo_paper", "pibo_pbo", "pk_pbo_agree_drop_lapse"):
+        assert parser().parse_args(["session", "new", "a.pkpbo", "--method", name]).method == name
+    with pytest.raises(SystemExit):
+        parser().parse_args(["session", "new", "a.pkpbo", "--method", "pk_pbo_r9"])

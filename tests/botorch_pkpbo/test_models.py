@@ -25,6 +25,7 @@ from botorch_pkpbo import (
     SplitProbitLikelihood,
     default_covar_module,
 )
+from botorch_pkpbo.kernels import pairwise_gp_covar_module
 
 from .helpers import random_problem
 
@@ -402,3 +403,37 @@ def test_prior_only_model_conditioned_on_one_dimensional_data():
     model = PriorInformedPairwiseGP(None, None).condition_on_observations(x, torch.tensor([[0, 1], [2, 3]]))
     assert model.datapoints.shape == (4, 1)
     assert model.posterior(torch.rand(3, 1, dtype=torch.float64)).mean.shape == (3, 1)
+
+
+def test_without_prior_knowledge_equals_pairwise_gp_where_its_clamp_binds_too():
+    X, C, _ = random_problem(n=12, d=2, m=30, seed=4)
+    theirs = PairwiseGP(X, C)
+    ours = PriorInformedPairwiseGP(X, C)
+    for model in (theirs, ours):
+        set_hypers(model, torch.tensor([0.4, 0.4], dtype=torch.float64), torch.tensor(90.0, dtype=torch.float64))
+    assert max_abs_z(theirs) > 3  # the clamp binds at this outputscale
+    torch.testing.assert_close(ours.utility, theirs.utility, rtol=1e-7, atol=1e-7)  # both searches' tolerance
+    test_points = torch.rand(6, 2, dtype=torch.float64)
+    mine, botorch = ours.posterior(test_points), theirs.posterior(test_points)
+    torch.testing.assert_close(mine.mean, botorch.mean, rtol=1e-7, atol=1e-7)
+    torch.testing.assert_close(mine.covariance_matrix, botorch.covariance_matrix, rtol=1e-7, atol=1e-7)
+    told = PriorInformedPairwiseGP(X, C, SplitProbitLikelihood(clamp=False))
+    set_hypers(told, torch.tensor([0.4, 0.4], dtype=torch.float64), torch.tensor(90.0, dtype=torch.float64))
+    assert not torch.allclose(told.utility, theirs.utility)  # the clamp mattered here
+
+
+def test_the_same_data_give_the_same_kernel_by_either_route():
+    X, C, _ = random_problem(n=10, d=2, m=12, seed=2)
+    mask = torch.arange(len(C)) >= 4
+    built = PriorInformedPairwiseGP(X, C, simulated=mask)
+    conditioned = PriorInformedPairwiseGP(None, None).condition_on_observations(X, C, simulated=mask)
+    for model in (built, conditioned):
+        assert type(model.covar_module.outputscale_prior).__name__ == "LogNormalPrior"  # ours, with prior knowledge
+    assert_same_posterior(built, conditioned, torch.rand(5, 2, dtype=torch.float64))
+    plain = PriorInformedPairwiseGP(None, None).condition_on_observations(X, C)  # no prior knowledge: PairwiseGP's
+    assert type(plain.covar_module.outputscale_prior).__name__ == "SmoothedBoxPrior"
+    chosen = PriorInformedPairwiseGP(X[:4], C[:1], covar_module=pairwise_gp_covar_module(2))
+    kept = chosen.condition_on_observations(
+        X[4:8], torch.tensor([[0, 1], [2, 3]]), simulated=torch.tensor([True, True])
+    )
+    assert type(kept.covar_module.outputscale_prior).__name__ == "SmoothedBoxPrior"  # the user's kernel stays

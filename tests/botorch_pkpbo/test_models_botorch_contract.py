@@ -50,7 +50,7 @@ DTYPES = (torch.float32, torch.float64)
 #: What ours does on purpose where BoTorch's tests expect BoTorch's behaviour.
 INTENDED = {
     "likelihood": "BoTorch's probit or logit likelihood is used as our split likelihood of that link, "
-    "without BoTorch's clamps (|z| <= 3, |logit| <= 8)",
+    "with BoTorch's clamps (|z| <= 3, |logit| <= 8) without prior knowledge and without them with it",
     "outputscale_prior": "LogNormalPrior(log 4, 0.5) on [0.005, 50] instead of SmoothedBoxPrior(0.01, 100)",
     "consolidation": "comparisons that merging would turn into (i, i) raise ValueError",
 }

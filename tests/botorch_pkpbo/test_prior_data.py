@@ -76,3 +76,31 @@ def test_pairs_that_contradict_their_utilities_and_utilities_that_say_nothing_ar
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         PriorData.from_pairs(points, np.array([1.0, 2.0, 3.0]), np.array([[2, 1], [1, 0]]))  # consistent: silent
+
+
+def test_comparisons_alone_give_estimated_utilities_that_say_so_and_survive_a_save(tmp_path):
+    import warnings
+
+    from botorch_pkpbo.loop import PBOLoop
+    from botorch_pkpbo.prior_data import PriorData
+    from botorch_pkpbo.settings import PBOSettings
+
+    bounds = np.array([[0.0, 0.0], [1.0, 1.0]])
+    points = grid(bounds, 4)
+    truth = -((points - 0.7) ** 2).sum(1)
+    pairs = np.array([(i, j) if truth[i] > truth[j] else (j, i) for i, j in itertools.combinations(range(16), 2)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # comparisons alone: no warning about utilities never given
+        prior = PriorData.from_comparisons(points, pairs)
+    assert prior.utilities_estimated and not PriorData.from_pairs(points, truth, pairs).utilities_estimated
+    assert np.argmax(prior.utilities) == np.argmax(truth)  # the DM's best ride is the comparisons' best
+    won = prior.utilities[pairs[:, 0]] > prior.utilities[pairs[:, 1]]
+    assert won.mean() >= 0.9
+    prior.save(tmp_path / "prior.npz")
+    loaded = PriorData.load(tmp_path / "prior.npz")
+    assert loaded.utilities_estimated and np.array_equal(loaded.utilities, prior.utilities)
+    loop = PBOLoop(PBOSettings.for_method("pk_pbo_checked", bounds, num_restarts=2, raw_samples=16), prior)
+    a, b = loop.ask()
+    assert np.array_equal(a, points[np.argmax(prior.utilities)])  # the first ride: the DM's best
+    with pytest.raises(ValueError, match="compares grid point 1 with itself"):
+        PriorData.from_comparisons(points, np.array([[1, 1]]))

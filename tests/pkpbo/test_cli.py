@@ -7,7 +7,7 @@ import pytest
 
 from botorch_pkpbo.methods import DEFAULT_METHOD
 from pkpbo.cli import command_paths, main
-from pkpbo.study.options import SCORECARD_METHODS, scorecard_parser
+from pkpbo.simulation.options import SCORECARD_METHODS, scorecard_parser
 from planner import PlannerSettings, Track
 
 

@@ -1,0 +1,191 @@
+r"""A study of many passengers: one folder, one prior, a durable session per passenger.
+
+``pkpbo study new STUDY --prior PRIOR`` writes the folder: ``study.json`` (the method,
+seed, planner and the prior's checksum) and a copy of the prior, ``prior.npz``, so the
+study holds everything its sessions read. ``pkpbo study add STUDY`` adds a passenger
+under an anonymous id (``P001``, ``P002``, ...): a session file
+``passengers/<id>.pkpbo`` with every guarantee a session has (an acknowledged answer is
+never lost, undo, one pending pair), its seed the study's plus the passenger's number.
+``pkpbo study status STUDY`` gives one line per passenger and ``pkpbo study export STUDY``
+one tidy table of every answer (CSV and Parquet).
+
+Not here yet: one server for the whole study (``pkpbo serve`` serves one passenger's
+session file) and earlier passengers as sources of a new passenger's model.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from botorch_pkpbo.session import cache
+from botorch_pkpbo.session.recorder import SessionError, file_sha256, open_session_store
+
+#: The study's configuration file, beside the copy of its prior.
+CONFIG_FILE, PRIOR_FILE, PASSENGERS = "study.json", "prior.npz", "passengers"
+#: Passenger ids: ``P`` and a number, never reused in a study.
+ID_PREFIX, ID_DIGITS = "P", 3
+
+
+class StudyError(ValueError):
+    r"""A study folder that is missing, not a study, or refuses what was asked."""
+
+
+def create_study(folder: Path, prior: Path, method: str, seed: int, planner: dict[str, Any]) -> dict[str, Any]:
+    r"""Create the study folder with its configuration and a copy of ``prior``.
+
+    Args:
+        folder: A folder that must not exist yet.
+        prior: The prior file (``pkpbo prior build``).
+        method: The method of every passenger's session.
+        seed: The study's seed; passenger ``k`` gets ``seed + k``.
+        planner: The planner's settings the rides are planned with (``PlannerSpec.asdict()``).
+
+    Returns:
+        The configuration written to ``study.json``.
+    """
+    if folder.exists():
+        raise StudyError(f"{folder} exists already: a new study needs a new folder.")
+    if not prior.is_file():
+        raise StudyError(f"prior {prior} is not a file (build one with `pkpbo prior build`).")
+    (folder / PASSENGERS).mkdir(parents=True)
+    shutil.copyfile(prior, folder / PRIOR_FILE)
+    config = {
+        "method": method,
+        "seed": seed,
+        "planner": planner,
+        "prior_source": str(prior),
+        "prior_sha256": file_sha256(folder / PRIOR_FILE),
+    }
+    (folder / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
+    return config
+
+
+def study_config(folder: Path) -> dict[str, Any]:
+    r"""The study's configuration, after checking that ``folder`` is a study."""
+    path = folder / CONFIG_FILE
+    if not path.is_file():
+        raise StudyError(f"{folder} is no study (no {CONFIG_FILE}); create one with `pkpbo study new`.")
+    return json.loads(path.read_text())
+
+
+def passenger_files(folder: Path) -> list[Path]:
+    r"""Every passenger's session file, by id."""
+    study_config(folder)
+    return sorted((folder / PASSENGERS).glob(f"{ID_PREFIX}*.pkpbo"))
+
+
+def add_passenger(folder: Path) -> tuple[str, Path]:
+    r"""A new passenger's session: the first free id, created exclusively (two engineers
+    adding at once get two ids).
+
+    Returns:
+        The passenger's id and session file.
+    """
+    from botorch_pkpbo.session import PreferenceSession
+    from botorch_pkpbo.session.store import StoreError
+    from botorch_pkpbo.settings import PBOSettings
+    from planner import DEFAULT_THETA_BOUNDS
+
+    config = study_config(folder)
+    number = len(passenger_files(folder)) + 1
+    while True:
+        passenger = f"{ID_PREFIX}{number:0{ID_DIGITS}d}"
+        path = folder / PASSENGERS / f"{passenger}.pkpbo"
+        settings = PBOSettings.for_method(config["method"], DEFAULT_THETA_BOUNDS, seed=config["seed"] + number)
+        metadata = {"planner": config["planner"], "method": config["method"], "study_passenger": passenger}
+        try:
+            PreferenceSession.create(path, prior=folder / PRIOR_FILE, settings=settings, metadata=metadata).close()
+        except (StoreError, SessionError) as exc:
+            if path.exists():  # another engineer took this id first
+                number += 1
+                continue
+            raise StudyError(f"cannot add a passenger to {folder}: {exc}") from exc
+        return passenger, path
+
+
+def _answered(rows: list[tuple]) -> list[tuple]:
+    return [row for row in rows if row[4] is not None and not row[6]]
+
+
+def _recommendation(path: Path) -> list[float] | None:
+    r"""The passenger's recommended theta: from the session's cache, else computed (and kept)."""
+    store, config = open_session_store(path)
+    try:
+        cached = cache.cached_recommendation(store, config)
+    except SessionError:
+        return None
+    finally:
+        store.close()
+    if cached is not None:
+        return list(cached[0])
+    from botorch_pkpbo.session import PreferenceSession
+
+    try:
+        with PreferenceSession.open(path) as session:
+            theta, _ = session.best()
+    except SessionError:
+        return None
+    return [float(v) for v in theta]
+
+
+def status_lines(folder: Path) -> list[str]:
+    r"""One line per passenger: answers, pending pair, recommended theta."""
+    files = passenger_files(folder)
+    config = study_config(folder)
+    lines = [f"{folder}: {len(files)} passenger(s), method {config['method']}"]
+    for path in files:
+        store, _ = open_session_store(path)
+        try:
+            rows = store.all_rows()
+        finally:
+            store.close()
+        pending = any(row[4] is None and not row[6] for row in rows)
+        theta = _recommendation(path)
+        recommended = "none yet" if theta is None else str([round(v, 3) for v in theta])
+        lines.append(
+            f"  {path.stem}: {len(_answered(rows))} answer(s), {'a pair pending' if pending else 'no pair pending'}, "
+            f"recommended theta {recommended}"
+        )
+    return lines
+
+
+def answers_table(folder: Path) -> pd.DataFrame:
+    r"""Every answer of every passenger, one row each: ``passenger``, ``answer`` (1, 2, ...),
+    ``theta_a_<i>``, ``theta_b_<i>``, ``winner`` (``a``, ``b`` or ``none``), ``asked_at``,
+    ``answered_at`` and ``recommended_<i>``, the passenger's recommended theta after
+    their answers so far (the same on each of their rows)."""
+    records = []
+    for path in passenger_files(folder):
+        store, _ = open_session_store(path)
+        try:
+            rows = _answered(store.all_rows())
+        finally:
+            store.close()
+        recommended = _recommendation(path) if rows else None
+        for number, (_, asked, a, b, winner, answered_at, _) in enumerate(rows, start=1):
+            record: dict[str, Any] = {"passenger": path.stem, "answer": number}
+            record.update({f"theta_a_{i}": float(v) for i, v in enumerate(a)})
+            record.update({f"theta_b_{i}": float(v) for i, v in enumerate(b)})
+            record.update({"winner": winner, "asked_at": asked, "answered_at": answered_at})
+            record.update({f"recommended_{i}": float(v) for i, v in enumerate(recommended or [])})
+            records.append(record)
+    return pd.DataFrame.from_records(records)
+
+
+def export_study(folder: Path, out: Path) -> tuple[Path, Path]:
+    r"""Write :func:`answers_table` as ``<out>.csv`` and ``<out>.parquet``.
+
+    Returns:
+        Both paths.
+    """
+    table = answers_table(folder)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    csv, parquet = out.with_suffix(".csv"), out.with_suffix(".parquet")
+    table.to_csv(csv, index=False)
+    table.to_parquet(parquet, index=False)
+    return csv, parquet

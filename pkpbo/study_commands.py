@@ -1,0 +1,97 @@
+r"""``pkpbo study``: the commands of a study of many passengers
+(:mod:`pkpbo.participant_study`), and the session method option they share with
+``pkpbo session new``. Standard library only until a command runs."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+
+from botorch_pkpbo.methods import DEFAULT_METHOD, METHOD_ALIASES, METHODS, PUBLIC_METHODS
+
+#: The public methods a session with a prior runs.
+PRIOR_METHODS = tuple(m for m in PUBLIC_METHODS if m in METHODS)
+METHOD_HELP = (
+    f"prior-informed method: {', '.join(PRIOR_METHODS)} (default {DEFAULT_METHOD}; pk_pbo_paper is the paper's)"
+)
+
+
+def session_method(name: str) -> str:
+    r"""``--method``'s type: a named method (public, or a candidate measured before)."""
+    if name not in METHODS and name not in METHOD_ALIASES:
+        raise argparse.ArgumentTypeError(
+            f"unknown method {name!r}: choose {', '.join(PRIOR_METHODS)} "
+            "(the candidates measured before: docs/research.rst)"
+        )
+    return name
+
+
+def cmd_study_new(args) -> int:
+    from pkpbo.participant_study import create_study
+    from pkpbo.pipeline import PlannerSpec
+
+    spec = PlannerSpec.from_user(args.track, args.step)  # fail now, not at the first ride
+    create_study(args.folder, args.prior, args.method, args.seed, spec.asdict())
+    print(
+        f"created study {args.folder} ({args.method}, prior copied to {args.folder / 'prior.npz'}); "
+        f"next: pkpbo study add {args.folder}"
+    )
+    return 0
+
+
+def cmd_study_add(args) -> int:
+    from pkpbo.participant_study import add_passenger
+
+    passenger, path = add_passenger(args.folder)
+    print(f"passenger {passenger}: session {path}")
+    print(f"  next: pkpbo session ask {path} (or pkpbo serve {path} for the passenger's page)")
+    return 0
+
+
+def cmd_study_status(args) -> int:
+    from pkpbo.participant_study import status_lines
+
+    print("\n".join(status_lines(args.folder)))
+    return 0
+
+
+def cmd_study_export(args) -> int:
+    from pkpbo.participant_study import export_study
+
+    csv, parquet = export_study(args.folder, args.out)
+    print(f"wrote {csv} and {parquet}")
+    return 0
+
+
+def add_study_commands(sub, command: Callable, group: Callable) -> None:
+    r"""``pkpbo study new | add | status | export`` on the top parser's subcommands."""
+    study = group(sub, "study", "a study of many passengers: one prior, one durable session per passenger")
+    p = command(study, "new", cmd_study_new, "create a study folder", "pkpbo study new drivers --prior prior.npz")
+    p.add_argument("folder", type=Path)
+    p.add_argument("--prior", type=Path, required=True, help="prior file from `pkpbo prior build` (copied in)")
+    p.add_argument("--method", type=session_method, default=DEFAULT_METHOD, help=METHOD_HELP)
+    p.add_argument("--seed", type=int, default=0, help="the study's seed; passenger k's sessions use seed + k")
+    p.add_argument("--track", help="centreline CSV of the rides (default: built-in course)")
+    p.add_argument("--step", type=float, default=5.0, help="planner step in metres")
+    p = command(
+        study, "add", cmd_study_add, "add a passenger (an anonymous id and a session)", "pkpbo study add drivers"
+    )
+    p.add_argument("folder", type=Path)
+    p = command(
+        study,
+        "status",
+        cmd_study_status,
+        "every passenger's answers, pending pair and recommendation",
+        "pkpbo study status drivers",
+    )
+    p.add_argument("folder", type=Path)
+    p = command(
+        study,
+        "export",
+        cmd_study_export,
+        "every answer of every passenger as one table (CSV and Parquet)",
+        "pkpbo study export drivers --out drivers-answers",
+    )
+    p.add_argument("folder", type=Path)
+    p.add_argument("--out", type=Path, required=True, help="path without suffix: <out>.csv and <out>.parquet")

@@ -1,0 +1,67 @@
+import numpy as np
+import pandas as pd
+import pytest
+
+from botorch_pkpbo.prior_data import PriorData, grid, select_pairs
+from botorch_pkpbo.session import PreferenceSession
+from pkpbo import participant_study
+from pkpbo.cli import main
+from planner import DEFAULT_THETA_BOUNDS
+
+
+@pytest.fixture
+def prior(tmp_path):
+    points = grid(DEFAULT_THETA_BOUNDS, 2)
+    utilities = -np.abs(points + 1.5).sum(1)
+    path = tmp_path / "prior.npz"
+    PriorData.from_pairs(points, utilities, select_pairs(utilities, 12)).save(path)
+    return path
+
+
+def answer(path, *winners):
+    with PreferenceSession.open(path) as session:
+        for winner in winners:
+            session.ask()
+            session.tell(winner)
+
+
+def test_a_study_adds_passengers_lists_them_and_exports_one_table(tmp_path, prior, capsys):
+    folder = tmp_path / "drivers"
+    assert main(["study", "new", str(folder), "--prior", str(prior), "--seed", "7"]) == 0
+    assert (folder / "prior.npz").read_bytes() == prior.read_bytes()  # the study holds its prior
+    assert participant_study.study_config(folder)["method"] == "pk_pbo_checked"
+    assert main(["study", "add", str(folder)]) == 0 and main(["study", "add", str(folder)]) == 0
+    assert "passenger P002: session" in capsys.readouterr().out
+    first, second = participant_study.passenger_files(folder)
+    answer(first, "a", "b")
+    answer(second, "none")
+    with PreferenceSession.open(second) as session:
+        session.ask()  # left pending
+    assert main(["study", "status", str(folder)]) == 0
+    status = capsys.readouterr().out
+    assert "2 passenger(s), method pk_pbo_checked" in status
+    assert "P001: 2 answer(s), no pair pending, recommended theta [" in status
+    assert "P002: 1 answer(s), a pair pending, recommended theta" in status
+    assert main(["study", "export", str(folder), "--out", str(tmp_path / "answers")]) == 0
+    table = participant_study.answers_table(folder)
+    assert table.passenger.tolist() == ["P001", "P001", "P002"] and table.answer.tolist() == [1, 2, 1]
+    assert table.winner.tolist() == ["a", "b", "none"]
+    assert {f"theta_a_{i}" for i in range(5)} | {f"recommended_{i}" for i in range(5)} <= set(table.columns)
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "answers.parquet"), table)
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "answers.csv"), table)
+    with PreferenceSession.open(first) as session:  # each passenger's own seed: the study's plus their number
+        assert session.settings.seed == 8
+
+
+def test_an_id_taken_meanwhile_is_skipped_and_a_study_is_never_overwritten(tmp_path, prior, capsys):
+    folder = tmp_path / "drivers"
+    participant_study.create_study(folder, prior, "pk_pbo_checked", 0, {})
+    participant_study.add_passenger(folder)
+    (folder / "passengers" / "P002.pkpbo").write_bytes((folder / "passengers" / "P001.pkpbo").read_bytes())
+    (folder / "passengers" / "P001.pkpbo").rename(folder / "passengers" / "P003.pkpbo")  # 2 files; P002, P003 taken
+    passenger, _ = participant_study.add_passenger(folder)
+    assert passenger == "P004"
+    assert main(["study", "new", str(folder), "--prior", str(prior)]) == 2
+    assert "exists already" in capsys.readouterr().err
+    assert main(["study", "status", str(tmp_path)]) == 2
+    assert "is no study" in capsys.readouterr().err
