@@ -16,7 +16,7 @@ from pathlib import Path
 from botorch_pkpbo.methods import DEFAULT_METHOD  # stdlib only: the heavy imports wait for the command
 from botorch_pkpbo.names import LINKS, PAIR_STRATEGIES, WINNERS
 from pkpbo.defaults import DEFAULT_CACHE, HelpFormatter, MissingExtraError, plain_text, require_extra
-from pkpbo.study_commands import METHOD_HELP, add_study_commands, session_method
+from pkpbo.study_commands import METHOD_HELP, add_ride_options, add_study_commands, session_method
 
 
 def user_errors() -> tuple[type[BaseException], ...]:
@@ -361,8 +361,7 @@ def parser() -> argparse.ArgumentParser:
         help="likelihood link of the comparisons (default probit, the paper's; logit: Bradley-Terry)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the first pair, the fits and the acquisition")
-    p.add_argument("--track", help="centreline CSV of the rides (default: built-in course)")
-    p.add_argument("--step", type=float, default=5.0, help="planner step of the rides in m")
+    add_ride_options(p)
     p = command(
         session, "ask", cmd_session_ask, "next pair: numbers, PNG and trajectories", "pkpbo session ask alice.pkpbo"
     )

@@ -27,6 +27,12 @@ def session_method(name: str) -> str:
     return name
 
 
+def add_ride_options(p: argparse.ArgumentParser) -> None:
+    r"""``--track`` and ``--step``: the planner of a session's rides."""
+    p.add_argument("--track", help="centreline CSV of the rides (default: built-in course)")
+    p.add_argument("--step", type=float, default=5.0, help="planner step of the rides in m")
+
+
 def cmd_study_new(args) -> int:
     from pkpbo.participant_study import create_study
     from pkpbo.pipeline import PlannerSpec
@@ -72,8 +78,7 @@ def add_study_commands(sub, command: Callable, group: Callable) -> None:
     p.add_argument("--prior", type=Path, required=True, help="prior file from `pkpbo prior build` (copied in)")
     p.add_argument("--method", type=session_method, default=DEFAULT_METHOD, help=METHOD_HELP)
     p.add_argument("--seed", type=int, default=0, help="the study's seed; passenger k's sessions use seed + k")
-    p.add_argument("--track", help="centreline CSV of the rides (default: built-in course)")
-    p.add_argument("--step", type=float, default=5.0, help="planner step in metres")
+    add_ride_options(p)
     p = command(
         study, "add", cmd_study_add, "add a passenger (an anonymous id and a session)", "pkpbo study add drivers"
     )
