@@ -23,7 +23,7 @@ from typing import Any
 import pandas as pd
 
 from botorch_pkpbo.session import cache
-from botorch_pkpbo.session.recorder import SessionError, file_sha256, open_session_store
+from botorch_pkpbo.session.recorder import SessionError, check_prior_file, file_sha256, open_session_store
 
 #: The study's configuration file, beside the copy of its prior.
 CONFIG_FILE, PRIOR_FILE, PASSENGERS = "study.json", "prior.npz", "passengers"
@@ -134,13 +134,18 @@ def _recommendation(path: Path) -> list[float] | None:
 
 
 def status_lines(folder: Path) -> list[str]:
-    r"""One line per passenger: answers, pending pair, recommended theta."""
+    r"""One line per passenger: answers, pending pair, recommended theta.
+
+    Raises:
+        PriorMismatchError: The study's copy of the prior is missing or changed.
+    """
     files = passenger_files(folder)
     config = study_config(folder)
     lines = [f"{folder}: {len(files)} passenger(s), method {config['method']}"]
     for path in files:
-        store, _ = open_session_store(path)
+        store, session_config = open_session_store(path)
         try:
+            check_prior_file(path, session_config)  # the study's copy of the prior, unchanged
             rows = store.all_rows()
         finally:
             store.close()

@@ -65,3 +65,6 @@ def test_an_id_taken_meanwhile_is_skipped_and_a_study_is_never_overwritten(tmp_p
     assert "exists already" in capsys.readouterr().err
     assert main(["study", "status", str(tmp_path)]) == 2
     assert "is no study" in capsys.readouterr().err
+    (folder / "prior.npz").write_bytes(prior.read_bytes() + b"changed")
+    assert main(["study", "status", str(folder)]) == 2
+    assert "changed since session" in capsys.readouterr().err
