@@ -8,17 +8,17 @@ Cases (each with ``noise`` ``none`` and ``noisy``, see
 * ``misleading``: the ``racing`` passenger with a virtual DM of the comfortable styles
   ``relaxed, smooth, brisk``.
 
-Methods: the library's named methods (:data:`botorch_pkpbo.methods.METHODS`; the default
-:data:`~botorch_pkpbo.methods.DEFAULT_METHOD`; ``pk_pbo_paper``: beta 10,
-largest-difference pairs, EUBO), ``standard_pbo`` and ``glisp``, every method meeting
-the same passenger (same answer-noise stream per trial). Jobs (case x method x trial)
+Methods: the public ones by default (:data:`botorch_pkpbo.methods.PUBLIC_METHODS`: the
+default :data:`~botorch_pkpbo.methods.DEFAULT_METHOD`, ``pk_pbo_paper``, ``pibo_pbo``,
+``standard_pbo`` and ``glisp``), any named method with ``--methods``, every method
+meeting the same passenger (same answer-noise stream per trial). Jobs (case x method x trial)
 run in a process pool (``--workers``, both cores by default) or on a
 ``dask.distributed`` cluster (``--scheduler``), through
 :class:`~pkpbo.simulation.executor.StudyExecutor` (a job whose worker is lost runs again),
 each written as it finishes to ``runs/<case>/<method>-trial<k>.csv.gz``, so an
 interrupted scorecard resumes where it stopped; trial 0 of every case runs first.
 ``scorecard.json`` / ``scorecard.md`` and ``scorecard.png`` are written from the data at
-the end (``--summarize-only`` rewrites them from whatever runs exist). The commit that
+the end (``--summarize-only`` rewrites them from the runs of trials ``0..--trials - 1``). The commit that
 produced each method's runs is kept in ``runs_commits.json``; ``--rerun METHODS``
 deletes those methods' runs and runs them again with the current code (the other
 methods' runs are kept, and keep their commits).
