@@ -53,6 +53,8 @@ _EXPORTS = {
     "SessionError": "botorch_pkpbo.session.recorder",
     "SessionFileError": "botorch_pkpbo.session.recorder",
     "METHODS": "botorch_pkpbo.methods",
+    "PUBLIC_METHODS": "botorch_pkpbo.methods",
+    "DEFAULT_METHOD": "botorch_pkpbo.methods",
     "PBOSettings": "botorch_pkpbo.settings",
     "SettingsError": "botorch_pkpbo.settings",
     "UtilityPrior": "botorch_pkpbo.utility_prior",
