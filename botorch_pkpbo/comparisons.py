@@ -79,19 +79,36 @@ def extends_comparisons(
     return old.shape == new.shape and torch.equal(old, new)
 
 
-def check_same_space(datapoints: Tensor, simulated_datapoints: Tensor) -> None:
-    r"""Raise if the dataset lies in the unit cube (Ax's ``UnitX``) but the simulated
-    points do not: they would be compared in another space than the passenger's."""
-    if not (torch.is_tensor(datapoints) and torch.is_tensor(simulated_datapoints)) or datapoints.numel() == 0:
+def check_inside_input_box(
+    datapoints: Tensor | None, comparisons: Tensor | None, simulated: Tensor | None, input_transform: object
+) -> None:
+    r"""Raise if a simulated datapoint lies outside the box of the model's ``Normalize``
+    (fixed bounds): it would be compared in another space than the passenger's, e.g. a
+    virtual DM's raw parameters against Ax's data after its ``UnitX`` transform. Nothing
+    is guessed from the data: without such bounds there is nothing to check."""
+    bounds = getattr(input_transform, "bounds", None)
+    if (
+        not torch.is_tensor(datapoints)
+        or not torch.is_tensor(comparisons)
+        or simulated is None
+        or not bool(simulated.any())
+        or not torch.is_tensor(bounds)
+        or getattr(input_transform, "learn_bounds", True)
+        or datapoints.ndim != 2
+        or simulated.ndim != 1
+    ):
         return
-    in_cube = bool(((datapoints >= 0) & (datapoints <= 1)).all())
-    outside = ~((simulated_datapoints >= 0) & (simulated_datapoints <= 1)).all(dim=-1)
-    if in_cube and bool(outside.any()):
+    lower, upper = bounds[0].to(datapoints), bounds[1].to(datapoints)
+    slack = 1e-9 * (upper - lower).abs().clamp_min(1.0)
+    outside = ((datapoints < lower - slack) | (datapoints > upper + slack)).any(dim=-1)
+    points = torch.unique(comparisons[simulated.to(comparisons.device)].long().flatten())
+    bad = points[outside[points]]
+    if bad.numel():
         raise ValueError(
-            f"the dataset's datapoints lie in the unit cube, as after Ax's UnitX transform, but {int(outside.sum())} "
-            "of the simulated_datapoints do not: give them in the space the model sees the data in. With Ax, "
-            "build the adapter with transforms=[] and let the model's Normalize scale both "
-            "(examples/ax_preference.py), or map the simulated points to the unit cube with the search space's bounds."
+            f"{bad.numel()} simulated datapoint(s) lie outside the model's input box {lower.tolist()} - "
+            f"{upper.tolist()} (its Normalize bounds), e.g. {datapoints[bad[0]].tolist()}: give them in the space the "
+            "model sees the data in. With Ax's default transforms (UnitX) that is the unit cube; with transforms=[] "
+            "on the adapter the raw parameters (examples/ax_preference.py)."
         )
 
 
@@ -119,7 +136,6 @@ def with_simulated(
         return {**inputs, "simulated": simulated}
     if simulated is not None:
         raise ValueError("give either a mask over the dataset or simulated comparisons to merge, not both.")
-    check_same_space(inputs["datapoints"], simulated_datapoints)
     datapoints, comparisons, mask = merge_comparison_sets(
         inputs["datapoints"], inputs["comparisons"], simulated_datapoints, simulated_comparisons
     )

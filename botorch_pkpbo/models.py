@@ -37,6 +37,7 @@ from linear_operator.operators import RootLinearOperator
 from torch import Tensor
 
 from botorch_pkpbo.comparisons import (  # noqa: F401 (merge_comparison_sets: part of this API)
+    check_inside_input_box,
     extends_comparisons,
     merge_comparison_sets,
     with_simulated,
@@ -151,6 +152,7 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         likelihood = split_likelihood(likelihood, beta=beta, learn_beta=learn_beta, beta_prior=beta_prior)
         if comparisons is not None and torch.is_tensor(comparisons) and comparisons.ndim >= 2:
             likelihood.simulated = check_simulated_mask(simulated, comparisons.shape[-2], comparisons.shape[:-2])
+            check_inside_input_box(datapoints, comparisons, likelihood.simulated, input_transform)
         elif simulated is not None:
             raise ValueError("simulated was given without comparisons.")
         self._kernel_by_data = covar_module is None  # chosen by default_kernel: it follows the data

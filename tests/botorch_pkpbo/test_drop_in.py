@@ -89,26 +89,42 @@ def test_subclasses_of_botorchs_likelihoods_are_accepted_unless_they_change_the_
         PriorInformedPairwiseGP(X, C, likelihood=OwnLink())
 
 
-def test_simulated_points_outside_the_unit_cube_of_ax_data_are_refused():
+def _ranking_dataset(values):
     from botorch.utils.containers import DenseContainer, SliceContainer
     from botorch.utils.datasets import RankingDataset
 
-    values = torch.rand(4, 2, dtype=torch.float64)  # Ax's data after UnitX
-    dataset = RankingDataset(
+    return RankingDataset(
         X=SliceContainer(values=values, indices=torch.tensor([[0, 1], [2, 3]]), event_shape=torch.Size([4])),
         Y=DenseContainer(values=torch.tensor([[0, 1], [1, 0]]), event_shape=torch.Size([2])),
         feature_names=["a", "b"],
         outcome_names=["rank"],
     )
+
+
+def test_simulated_points_outside_the_models_input_box_are_refused_and_nothing_is_guessed_from_the_data():
+    from botorch.models.transforms.input import Normalize
+
     raw = torch.tensor([[-3.0, 1.0], [0.5, -2.0]], dtype=torch.float64)  # the DM's grid in raw units
-    with pytest.raises(ValueError, match=r"transforms=\[\]"):
-        PriorInformedPairwiseGP.construct_inputs(
-            dataset, simulated_datapoints=raw, simulated_comparisons=torch.tensor([[0, 1]])
-        )
-    inside = PriorInformedPairwiseGP.construct_inputs(
-        dataset, simulated_datapoints=raw.sigmoid(), simulated_comparisons=torch.tensor([[0, 1]])
+    unit = Normalize(2, bounds=torch.tensor([[0.0, 0.0], [1.0, 1.0]], dtype=torch.float64))  # after Ax's UnitX
+    inputs = PriorInformedPairwiseGP.construct_inputs(
+        _ranking_dataset(torch.rand(4, 2, dtype=torch.float64)),
+        simulated_datapoints=raw,
+        simulated_comparisons=torch.tensor([[0, 1]]),
     )
-    assert inside["simulated"].tolist() == [False, False, True]
+    with pytest.raises(
+        ValueError, match=r"2 simulated datapoint\(s\) lie outside the model's input box.*transforms=\[\]"
+    ):
+        PriorInformedPairwiseGP(**inputs, input_transform=unit)
+    # a [-1, 1]^2 space whose first answers happen to lie in the unit cube: no misfire (it was refused)
+    box = Normalize(2, bounds=torch.tensor([[-1.0, -1.0], [1.0, 1.0]], dtype=torch.float64))
+    answers = torch.tensor([[0.2, 0.3], [0.7, 0.9], [0.1, 0.5], [0.6, 0.2]], dtype=torch.float64)
+    inputs = PriorInformedPairwiseGP.construct_inputs(
+        _ranking_dataset(answers),
+        simulated_datapoints=torch.tensor([[-0.5, 0.8], [0.9, -0.7]], dtype=torch.float64),
+        simulated_comparisons=torch.tensor([[0, 1]]),
+    )
+    model = PriorInformedPairwiseGP(**inputs, input_transform=box)
+    assert model.simulated.tolist() == [False, False, True]
 
 
 def test_the_utility_prior_round_trips_with_the_state_dict():
