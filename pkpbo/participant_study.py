@@ -27,7 +27,7 @@ from botorch_pkpbo.session.recorder import SessionError, check_prior_file, file_
 
 #: The study's configuration file, beside the copy of its prior.
 CONFIG_FILE, PRIOR_FILE, PASSENGERS = "study.json", "prior.npz", "passengers"
-#: Passenger ids: ``P`` and a number, never reused in a study.
+#: Passenger ids: ``P`` and a number, the next after the highest in the study.
 ID_PREFIX, ID_DIGITS = "P", 3
 
 
@@ -80,8 +80,8 @@ def passenger_files(folder: Path) -> list[Path]:
 
 
 def add_passenger(folder: Path) -> tuple[str, Path]:
-    r"""A new passenger's session: the first free id, created exclusively (two engineers
-    adding at once get two ids).
+    r"""A new passenger's session: the next id after the highest, created exclusively (two
+    engineers adding at once get two ids).
 
     Returns:
         The passenger's id and session file.
@@ -92,7 +92,10 @@ def add_passenger(folder: Path) -> tuple[str, Path]:
     from planner import DEFAULT_THETA_BOUNDS
 
     config = study_config(folder)
-    number = len(passenger_files(folder)) + 1
+    taken = [
+        int(path.stem[len(ID_PREFIX) :]) for path in passenger_files(folder) if path.stem[len(ID_PREFIX) :].isdigit()
+    ]
+    number = max(taken, default=0) + 1  # after the highest, so no id below a passenger's is handed out again
     while True:
         passenger = f"{ID_PREFIX}{number:0{ID_DIGITS}d}"
         path = folder / PASSENGERS / f"{passenger}.pkpbo"

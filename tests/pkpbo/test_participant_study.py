@@ -61,6 +61,11 @@ def test_an_id_taken_meanwhile_is_skipped_and_a_study_is_never_overwritten(tmp_p
     (folder / "passengers" / "P001.pkpbo").rename(folder / "passengers" / "P003.pkpbo")  # 2 files; P002, P003 taken
     passenger, _ = participant_study.add_passenger(folder)
     assert passenger == "P004"
+    (folder / "passengers" / "P004.pkpbo").unlink()
+    (folder / "passengers" / "P003.pkpbo").unlink()
+    assert participant_study.add_passenger(folder)[0] == "P003"  # the next after the highest id there
+    (folder / "passengers" / "P002.pkpbo").rename(folder / "passengers" / "P009.pkpbo")
+    assert participant_study.add_passenger(folder)[0] == "P010"  # never one below the highest
     assert main(["study", "new", str(folder), "--prior", str(prior)]) == 2
     assert "exists already" in capsys.readouterr().err
     assert main(["study", "status", str(tmp_path)]) == 2
