@@ -107,8 +107,8 @@ def check_inside_input_box(
         raise ValueError(
             f"{bad.numel()} simulated datapoint(s) lie outside the model's input box {lower.tolist()} - "
             f"{upper.tolist()} (its Normalize bounds), e.g. {datapoints[bad[0]].tolist()}: give them in the space the "
-            "model sees the data in. With Ax's default transforms (UnitX) that is the unit cube; with transforms=[] "
-            "on the adapter the raw parameters (examples/ax_preference.py)."
+            "model sees the data in. Inside Ax, botorch_pkpbo.ax_space.simulated_model_options maps them by the "
+            "adapter's transforms (examples/ax_preference.py)."
         )
 
 

@@ -17,9 +17,12 @@ would count, plot and recommend from them), so they travel in ``model_options``
 (``simulated_datapoints``, ``simulated_comparisons``, ``beta``) and
 :meth:`PriorInformedPairwiseGP.construct_inputs
 <botorch_pkpbo.models.PriorInformedPairwiseGP.construct_inputs>` merges them with
-Ax's data and builds the mask. The simulated datapoints must be in the space the
-model sees Ax's datapoints in: here the raw parameters (``transforms=[]``, the
-model's own ``Normalize``), as in Ax's ``get_preference_adapter``.
+Ax's data and builds the mask. The adapter keeps Ax's parameter transforms
+(``Cont_X_trans``: ``Log``, ``UnitX``, ...);
+:func:`~botorch_pkpbo.ax_space.simulated_model_options` maps the DM's datapoints,
+given in the user's space, by the same transforms, and
+:func:`~botorch_pkpbo.ax_space.best_asked_arm` reads the recommendation back as an
+arm in the user's space.
 
 The same loop runs with BoTorch's ``PairwiseGP`` (no prior) for comparison, on a
 synthetic 3-D quadratic utility whose virtual DM believes the optimum is shifted.
@@ -39,6 +42,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import torch
+from ax.adapter.registry import Cont_X_trans
 from ax.adapter.torch import TorchAdapter
 from ax.core import Arm, GeneratorRun
 from ax.core.experiment import Experiment
@@ -55,8 +59,8 @@ from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
 from botorch.models.transforms.input import Normalize
 
 from botorch_pkpbo import PriorInformedPairwiseGP
+from botorch_pkpbo.ax_space import best_asked_arm, simulated_model_options
 from botorch_pkpbo.prior_data import PriorData, grid, select_pairs
-from botorch_pkpbo.recommendation import best_asked_ride
 
 NAMES = ("theta0", "theta1", "theta2")
 LOWER, UPPER = -3.0, 1.0
@@ -108,7 +112,13 @@ def adapter(experiment: Experiment, prior: PriorData | None) -> TorchAdapter:
     options = (
         {}
         if prior is None
-        else {"simulated_datapoints": prior.datapoints, "simulated_comparisons": prior.comparisons, "beta": 10.0}
+        else simulated_model_options(
+            experiment,
+            [dict(zip(NAMES, map(float, theta))) for theta in prior.datapoints],
+            prior.comparisons,
+            transforms=Cont_X_trans,
+            beta=10.0,
+        )
     )
     config = ModelConfig(
         botorch_model_class=PairwiseGP if prior is None else PriorInformedPairwiseGP,
@@ -127,7 +137,7 @@ def adapter(experiment: Experiment, prior: PriorData | None) -> TorchAdapter:
         generator=BoTorchGenerator(
             surrogate_spec=SurrogateSpec(model_configs=[config], metric_to_model_configs={PREFERENCE: [config]})
         ),
-        transforms=[],
+        transforms=Cont_X_trans,
     )
 
 
@@ -137,16 +147,15 @@ def next_thetas(model_adapter: TorchAdapter) -> np.ndarray:
     return np.array([[arm.parameters[n] for n in NAMES] for arm in run.arms])
 
 
-def recommended_theta(model_adapter: TorchAdapter, asked: np.ndarray) -> np.ndarray:
+def recommended_theta(model_adapter: TorchAdapter, experiment: Experiment) -> np.ndarray:
     r"""The asked arm the model ranks highest (its posterior mean): the style to keep.
 
     Ax's trace and raw best point read the preference metric (1 for every pair's
     preferred arm), not the passenger's utility, so the recommendation comes from the
-    model Ax fitted (raw parameters in: the model normalizes them itself).
+    model Ax fitted, mapped back to the user's space.
     """
-    model = model_adapter.generator.surrogate.model.models[0]
-    theta, _ = best_asked_ride(model, torch.as_tensor(asked, dtype=torch.float64))
-    return theta
+    arm = best_asked_arm(model_adapter, experiment)
+    return np.array([arm.parameters[n] for n in NAMES])
 
 
 def run(prior: PriorData | None, answers: int, seed: int) -> list[dict]:
@@ -161,7 +170,7 @@ def run(prior: PriorData | None, answers: int, seed: int) -> list[dict]:
         if answer > 1:
             ask_passenger(experiment, next_thetas(adapter(experiment, prior)))
         asked = np.array([[arm.parameters[n] for n in NAMES] for arm in experiment.arms_by_name.values()])
-        recommended = recommended_theta(adapter(experiment, prior), asked)
+        recommended = recommended_theta(adapter(experiment, prior), experiment)
         rows.append(
             {
                 "method": "pk_pbo" if prior is not None else "standard_pbo",

@@ -71,8 +71,12 @@ def test_ax_builds_our_model_with_the_simulated_comparisons_and_generates_a_pair
     assert int(model.simulated.sum()) == len(prior.comparisons) and int((~model.simulated).sum()) == 1
     winner, loser = model.comparisons[~model.simulated][0]
     preferred = thetas[int(ex.utility(thetas[1]) > ex.utility(thetas[0]))]
-    np.testing.assert_allclose(model.datapoints[winner].numpy(), preferred)
-    assert not np.allclose(model.datapoints[loser].numpy(), preferred)
+    # the model sees Ax's UnitX coordinates: (theta - LOWER) / (UPPER - LOWER)
+    in_unit_cube = (preferred - ex.LOWER) / (ex.UPPER - ex.LOWER)
+    np.testing.assert_allclose(model.datapoints[winner].numpy(), in_unit_cube)
+    assert not np.allclose(model.datapoints[loser].numpy(), in_unit_cube)
+    simulated = model.datapoints[model.comparisons[model.simulated].flatten()]
+    assert bool(((simulated >= 0) & (simulated <= 1)).all())  # the DM's points mapped alike
     pair = ex.next_thetas(model_adapter)
     assert pair.shape == (2, 3) and ((pair >= ex.LOWER) & (pair <= ex.UPPER)).all()
 
