@@ -51,7 +51,7 @@ from torch import Tensor
 
 from botorch_pkpbo.copying import GraphFreeCopy
 from botorch_pkpbo.probit import inverse_mills_ratio, probit_curvature
-from botorch_pkpbo.validation import beta_state_error
+from botorch_pkpbo.validation import beta_state_error, clamp_state_text, mask_state_error
 
 
 class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
@@ -139,10 +139,23 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
 
     def clamps(self) -> bool:
         r"""Whether BoTorch's clamp applies now (see ``clamp`` in the constructor)."""
-        clamp = getattr(self, "clamp", None)  # a likelihood pickled before the attribute
+        return self.clamps_with(getattr(self, "clamp", None))  # a likelihood pickled before the attribute
+
+    def clamps_with(self, clamp: bool | None) -> bool:
+        r"""Whether BoTorch's clamp would apply on this likelihood's data with setting ``clamp``."""
         if clamp is not None:
-            return clamp
+            return bool(clamp)
         return self.utility_offset is None and (self.simulated is None or not bool(self.simulated.any()))
+
+    def get_extra_state(self) -> Tensor:
+        r"""The ``clamp`` setting (``-1`` for ``None``, ``0`` / ``1`` for ``False`` /
+        ``True``), so that a state_dict says which likelihood it was fitted with; a
+        tensor, as BoTorch's fits copy every state value as one."""
+        clamp = getattr(self, "clamp", None)
+        return torch.tensor(-1 if clamp is None else int(clamp), dtype=torch.int8)
+
+    def set_extra_state(self, state: Tensor) -> None:
+        r"""Nothing to set: :meth:`_load_from_state_dict` refuses a ``clamp`` that differs."""
 
     def _clamped(self, z: Tensor, derivative: bool) -> Tensor:
         limit, in_derivatives = self.botorch_clamp
@@ -157,25 +170,32 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
         if beta_error is not None:
             error_msgs.append(beta_error)
             return
+        clamp_error = self._clamp_state_error(state_dict.get(prefix + "_extra_state"))
+        if clamp_error is not None:
+            error_msgs.append(clamp_error)
+            return
+        state_dict = {prefix + "_extra_state": self.get_extra_state(), **state_dict}  # PairwiseGP saves none
         key = prefix + "simulated"
         saved = state_dict.get(key)
-        if saved is not None and not (self.simulated is not None and torch.equal(self.simulated.cpu(), saved.cpu())):
-            here = "no simulated comparisons" if self.simulated is None else _mask_text(self.simulated)
-            error_msgs.append(
-                f"the saved model's simulated mask ({_mask_text(saved)}) is not this model's ({here}): build the "
-                "model from the same comparisons with simulated=<the saved model's .simulated> before loading."
-            )
+        mask_error = mask_state_error(saved, self.simulated)
+        if mask_error is not None:
+            error_msgs.append(mask_error)
+        if saved is not None and mask_error is not None:
             state_dict = {k: v for k, v in state_dict.items() if k != key}
-        elif saved is None and self.simulated is not None and bool(self.simulated.any()):
-            error_msgs.append(
-                f"the state_dict holds no simulated mask but this model has {_mask_text(self.simulated)}: it was "
-                "saved from a model without simulated comparisons (a PairwiseGP?); load it into one built the same way."
-            )
         if saved is None and self.simulated is not None:
             state_dict = {**state_dict, key: self.simulated}  # a mask of primaries only was not saved by PairwiseGP
         super()._load_from_state_dict(
             state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs
         )
+
+    def _clamp_state_error(self, saved: object) -> str | None:
+        r"""Why a saved ``clamp`` would give another posterior on this model's data (or ``None``)."""
+        if not torch.is_tensor(saved) or saved.numel() != 1:
+            return None
+        clamp = None if int(saved) < 0 else bool(int(saved))
+        if self.clamps_with(clamp) == self.clamps():
+            return None
+        return clamp_state_text(clamp, getattr(self, "clamp", None), self.clamps())
 
     @property
     def beta(self) -> Tensor:
@@ -471,7 +491,3 @@ _LINK_METHODS = ("p", "log_p", "negative_log_gradient_sum", "negative_log_hessia
 def _overridden_link_methods(cls: type, base: type) -> list[str]:
     r"""The link methods ``cls`` (a subclass of BoTorch's ``base``) defines anew."""
     return [name for name in _LINK_METHODS if getattr(cls, name, None) is not getattr(base, name, None)]
-
-
-def _mask_text(mask: Tensor) -> str:
-    return f"{int(mask.sum())} of {mask.shape[-1]} comparisons simulated"

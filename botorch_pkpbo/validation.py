@@ -191,6 +191,44 @@ def beta_state_error(state_dict: dict[str, Tensor], prefix: str, constraint: Any
     )
 
 
+def mask_state_error(saved: Tensor | None, own: Tensor | None) -> str | None:
+    r"""Why a saved simulated mask cannot load into a likelihood whose mask is ``own``.
+
+    Args:
+        saved: The state's ``simulated`` buffer (``None``: a ``PairwiseGP``'s state).
+        own: The likelihood's mask.
+
+    Returns:
+        A message naming both and the fix, or ``None`` if they agree (a state without a
+        mask loads into a model without simulated comparisons).
+    """
+    if saved is not None and not (own is not None and torch.equal(own.cpu(), saved.cpu())):
+        here = "no simulated comparisons" if own is None else _mask_text(own)
+        return (
+            f"the saved model's simulated mask ({_mask_text(saved)}) is not this model's ({here}): build the "
+            "model from the same comparisons with simulated=<the saved model's .simulated> before loading."
+        )
+    if saved is None and own is not None and bool(own.any()):
+        return (
+            f"the state_dict holds no simulated mask but this model has {_mask_text(own)}: it was "
+            "saved from a model without simulated comparisons (a PairwiseGP?); load it into one built the same way."
+        )
+    return None
+
+
+def clamp_state_text(saved: bool | None, own: bool | None, clamps_here: bool) -> str:
+    r"""The refusal of a saved likelihood ``clamp`` setting that would change the posterior."""
+    return (
+        f"the saved likelihood was built with clamp={saved} and this one with clamp={own}: BoTorch's clamp of z "
+        f"would {'' if clamps_here else 'not '}apply here, another posterior from the same state. Build the model "
+        f"with clamp={saved} (SplitPairwiseLikelihood / ModelBuilder) before loading."
+    )
+
+
+def _mask_text(mask: Tensor) -> str:
+    return f"{int(mask.sum())} of {mask.shape[-1]} comparisons simulated"
+
+
 def warn_about_merged_points(datapoints: Tensor, kept: Tensor, model: object) -> None:
     r"""Warn where ``PairwiseGP``'s consolidation moved a datapoint onto another (``kept``:
     each datapoint's consolidated point), naming the model's tolerances."""

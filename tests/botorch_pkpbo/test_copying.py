@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 import torch
 from botorch.fit import fit_gpytorch_mll
-from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
+from botorch.models.pairwise_gp import PairwiseGP, PairwiseLaplaceMarginalLogLikelihood
 from botorch.sampling import SobolQMCNormalSampler
 
 from botorch_pkpbo import PriorInformedPairwiseGP
 from botorch_pkpbo.copying import graph_free
+from botorch_pkpbo.likelihoods import SplitProbitLikelihood
 from botorch_pkpbo.loop import PBOLoop
 from botorch_pkpbo.methods import METHODS
 from botorch_pkpbo.prior_data import PriorData, grid, select_pairs
@@ -112,6 +113,22 @@ def test_a_learned_beta_never_loads_as_a_fixed_one_or_under_other_bounds():
     again = PriorInformedPairwiseGP(X, C, simulated=mask, beta=5.0, learn_beta=True)
     again.load_state_dict(learned.state_dict())  # the same kind: restored exactly
     assert float(again.likelihood.beta) == pytest.approx(3.0)
+
+
+def test_a_clamp_that_would_change_the_posterior_is_refused_on_load():
+    X, C, _ = random_problem(n=10, d=2, m=8, seed=0)
+    clamped = PriorInformedPairwiseGP(X, C)  # no prior knowledge: BoTorch's clamp by default
+    unclamped = PriorInformedPairwiseGP(X, C, likelihood=SplitProbitLikelihood(clamp=False))
+    assert clamped.likelihood.clamps() and not unclamped.likelihood.clamps()
+    with pytest.raises(RuntimeError, match=r"built with clamp=False .* Build the model with clamp=False"):
+        clamped.load_state_dict(unclamped.state_dict())
+    with pytest.raises(RuntimeError, match=r"built with clamp=None .* clamp=None"):
+        unclamped.load_state_dict(clamped.state_dict())
+    # the same behaviour on this data: None resolves to the clamp without prior knowledge
+    PriorInformedPairwiseGP(X, C, likelihood=SplitProbitLikelihood(clamp=True)).load_state_dict(clamped.state_dict())
+    # BoTorch's PairwiseGP saves no setting: accepted as before
+    PriorInformedPairwiseGP(X, C).load_state_dict(PairwiseGP(X, C).state_dict(), strict=False)
+    assert int(clamped.state_dict()["likelihood._extra_state"]) == -1  # None
 
 
 def test_a_utility_prior_is_restored_exactly_or_the_load_is_refused():

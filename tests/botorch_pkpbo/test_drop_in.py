@@ -112,7 +112,7 @@ def test_simulated_points_outside_the_models_input_box_are_refused_and_nothing_i
         simulated_comparisons=torch.tensor([[0, 1]]),
     )
     with pytest.raises(
-        ValueError, match=r"2 simulated datapoint\(s\) lie outside the model's input box.*transforms=\[\]"
+        ValueError, match=r"2 simulated datapoint\(s\) lie outside the model's input box.*simulated_model_options"
     ):
         PriorInformedPairwiseGP(**inputs, input_transform=unit)
     # a [-1, 1]^2 space whose first answers happen to lie in the unit cube: no misfire (it was refused)
