@@ -237,6 +237,15 @@ def cmd_session_export(args) -> int:
 def cmd_serve(args) -> int:
     require_extra("starlette", "web", "pkpbo serve")
     require_extra("uvicorn", "web", "pkpbo serve")
+    from pkpbo.participant_study import CONFIG_FILE
+
+    if args.file.is_dir() and (args.file / CONFIG_FILE).is_file():
+        if args.token:
+            raise UserError("a study's pages have a token each (tokens.json): --token is for one session file.")
+        from pkpbo.web.study_app import serve_study
+
+        serve_study(args.file, host=args.host, port=args.port, precompute=not args.no_precompute)
+        return 0
     from pkpbo.web.app import serve
 
     serve(str(args.file), host=args.host, port=args.port, token=args.token, precompute=not args.no_precompute)
@@ -399,10 +408,10 @@ def parser() -> argparse.ArgumentParser:
         sub,
         "serve",
         cmd_serve,
-        "serve a session to the passenger's and the engineer's browser",
-        "pkpbo serve alice.pkpbo --port 8000",
+        "serve a session (or a study: every passenger's page and an overview) to the browser",
+        "pkpbo serve alice.pkpbo --port 8000  |  pkpbo serve drivers",
     )
-    p.add_argument("file", type=Path)
+    p.add_argument("file", type=Path, help="a session file, or a study folder (pkpbo study new)")
     p.add_argument(
         "--host",
         default="127.0.0.1",

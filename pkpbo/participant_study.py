@@ -9,13 +9,18 @@ never lost, undo, one pending pair), its seed the study's plus the passenger's n
 ``pkpbo study status STUDY`` gives one line per passenger and ``pkpbo study export STUDY``
 one tidy table of every answer (CSV and Parquet).
 
-Not here yet: one server for the whole study (``pkpbo serve`` serves one passenger's
-session file) and earlier passengers as sources of a new passenger's model.
+``pkpbo serve STUDY`` serves every passenger's page and the engineer's overview from one
+server (:mod:`pkpbo.web.study_app`); each passenger has their own token
+(``tokens.json``, readable by its owner only), so one passenger's page can neither read
+nor answer another's. Not here yet: earlier passengers as sources of a new passenger's
+model.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import secrets
 import shutil
 from pathlib import Path
 from typing import Any
@@ -25,8 +30,10 @@ import pandas as pd
 from botorch_pkpbo.session import cache
 from botorch_pkpbo.session.recorder import SessionError, check_prior_file, file_sha256, open_session_store
 
-#: The study's configuration file, beside the copy of its prior.
-CONFIG_FILE, PRIOR_FILE, PASSENGERS = "study.json", "prior.npz", "passengers"
+#: The study's configuration file, beside the copy of its prior and the page tokens.
+CONFIG_FILE, PRIOR_FILE, PASSENGERS, TOKENS_FILE = "study.json", "prior.npz", "passengers", "tokens.json"
+#: The overview's entry in ``tokens.json`` (passengers are under their ids).
+ENGINEER = "engineer"
 #: Passenger ids: ``P`` and a number, the next after the highest in the study.
 ID_PREFIX, ID_DIGITS = "P", 3
 
@@ -102,21 +109,50 @@ def add_passenger(folder: Path) -> tuple[str, Path]:
         settings = PBOSettings.for_method(config["method"], DEFAULT_THETA_BOUNDS, seed=config["seed"] + number)
         metadata = {"planner": config["planner"], "method": config["method"], "study_passenger": passenger}
         try:
-            PreferenceSession.create(path, prior=folder / PRIOR_FILE, settings=settings, metadata=metadata).close()
+            prior = folder / PRIOR_FILE if settings.uses_prior() else None  # a baseline study keeps the prior unread
+            PreferenceSession.create(path, prior=prior, settings=settings, metadata=metadata).close()
         except (StoreError, SessionError) as exc:
             if path.exists():  # another engineer took this id first
                 number += 1
                 continue
             raise StudyError(f"cannot add a passenger to {folder}: {exc}") from exc
+        study_tokens(folder)  # their page's token
         return passenger, path
+
+
+def study_tokens(folder: Path) -> dict[str, str]:
+    r"""Every page's token: the engineer's overview and each passenger's, created where
+    missing (``tokens.json``, mode 0600, rewritten atomically).
+
+    Returns:
+        ``{"engineer": token, "<passenger id>": token, ...}``.
+    """
+    path = folder / TOKENS_FILE
+    tokens = json.loads(path.read_text()) if path.is_file() else {}
+    wanted = [ENGINEER, *(p.stem for p in passenger_files(folder))]
+    missing = [name for name in wanted if name not in tokens]
+    if missing:
+        tokens.update({name: secrets.token_urlsafe(16) for name in missing})
+        partial = path.with_suffix(".json.part")
+        descriptor = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        with os.fdopen(descriptor, "w") as out:
+            out.write(json.dumps(tokens, indent=2) + "\n")
+        os.replace(partial, path)
+    return tokens
+
+
+def passenger_page(folder: Path, passenger: str) -> str:
+    r"""The passenger page's path and token on ``pkpbo serve`` of the study: ``/p/<id>/?token=...``."""
+    return f"/p/{passenger}/?token={study_tokens(folder)[passenger]}"
 
 
 def _answered(rows: list[tuple]) -> list[tuple]:
     return [row for row in rows if row[4] is not None and not row[6]]
 
 
-def _recommendation(path: Path) -> list[float] | None:
-    r"""The passenger's recommended theta: from the session's cache, else computed (and kept)."""
+def _recommendation(path: Path, compute: bool = True) -> list[float] | None:
+    r"""The passenger's recommended theta: from the session's cache, else computed (and
+    kept) if ``compute``."""
     store, config = open_session_store(path)
     try:
         cached = cache.cached_recommendation(store, config)
@@ -126,6 +162,8 @@ def _recommendation(path: Path) -> list[float] | None:
         store.close()
     if cached is not None:
         return list(cached[0])
+    if not compute:
+        return None
     from botorch_pkpbo.session import PreferenceSession
 
     try:
@@ -136,28 +174,44 @@ def _recommendation(path: Path) -> list[float] | None:
     return [float(v) for v in theta]
 
 
+def overview_rows(folder: Path, compute: bool = False) -> list[dict[str, Any]]:
+    r"""One dict per passenger: ``passenger``, ``answers``, ``pending`` and ``recommended``
+    (the theta, or ``None`` where none is known yet; computed only if ``compute``).
+
+    Raises:
+        PriorMismatchError: The study's copy of the prior is missing or changed.
+    """
+    rows = []
+    for path in passenger_files(folder):
+        store, session_config = open_session_store(path)
+        try:
+            check_prior_file(path, session_config)  # the study's copy of the prior, unchanged
+            answers = store.all_rows()
+        finally:
+            store.close()
+        pending = any(row[4] is None and not row[6] for row in answers)
+        recommended = _recommendation(path, compute=compute)
+        rows.append(
+            {"passenger": path.stem, "answers": len(_answered(answers)), "pending": pending, "recommended": recommended}
+        )
+    return rows
+
+
 def status_lines(folder: Path) -> list[str]:
     r"""One line per passenger: answers, pending pair, recommended theta.
 
     Raises:
         PriorMismatchError: The study's copy of the prior is missing or changed.
     """
-    files = passenger_files(folder)
     config = study_config(folder)
-    lines = [f"{folder}: {len(files)} passenger(s), method {config['method']}"]
-    for path in files:
-        store, session_config = open_session_store(path)
-        try:
-            check_prior_file(path, session_config)  # the study's copy of the prior, unchanged
-            rows = store.all_rows()
-        finally:
-            store.close()
-        pending = any(row[4] is None and not row[6] for row in rows)
-        theta = _recommendation(path)
+    rows = overview_rows(folder, compute=True)
+    lines = [f"{folder}: {len(rows)} passenger(s), method {config['method']}"]
+    for row in rows:
+        theta = row["recommended"]
         recommended = "none yet" if theta is None else str([round(v, 3) for v in theta])
         lines.append(
-            f"  {path.stem}: {len(_answered(rows))} answer(s), {'a pair pending' if pending else 'no pair pending'}, "
-            f"recommended theta {recommended}"
+            f"  {row['passenger']}: {row['answers']} answer(s), "
+            f"{'a pair pending' if row['pending'] else 'no pair pending'}, recommended theta {recommended}"
         )
     return lines
 

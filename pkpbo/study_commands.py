@@ -47,11 +47,12 @@ def cmd_study_new(args) -> int:
 
 
 def cmd_study_add(args) -> int:
-    from pkpbo.participant_study import add_passenger
+    from pkpbo.participant_study import add_passenger, passenger_page
 
     passenger, path = add_passenger(args.folder)
     print(f"passenger {passenger}: session {path}")
-    print(f"  next: pkpbo session ask {path} (or pkpbo serve {path} for the passenger's page)")
+    print(f"  page: {passenger_page(args.folder, passenger)} on `pkpbo serve {args.folder}` (its own token)")
+    print(f"  or alone: pkpbo session ask {path}")
     return 0
 
 

@@ -13,10 +13,11 @@ r"""What keeps other web pages and other machines from driving ``pkpbo serve``.
   ``frame-ancestors 'none'``, ``X-Content-Type-Options: nosniff``,
   ``Referrer-Policy: no-referrer`` and ``Cache-Control: no-store``.
 
-:class:`TokenMiddleware` (off loopback): every request needs the token, as
-``Authorization: Bearer TOKEN`` or as the HttpOnly, ``SameSite=Strict`` cookie that a
-page opened once with ``?token=TOKEN`` sets, while the server redirects to the same
-page without the token in the address bar.
+:class:`TokenMiddleware` (off loopback, and for every page of a study): every request
+needs the token, as ``Authorization: Bearer TOKEN`` or as the HttpOnly,
+``SameSite=Strict`` cookie that a page opened once with ``?token=TOKEN`` sets (for the
+app's own path: a study's passenger's cookie is sent to their pages only), while the
+server redirects to the same page without the token in the address bar.
 """
 
 from __future__ import annotations
@@ -153,18 +154,19 @@ class TokenMiddleware:
             return
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
         query = {k: v[0] for k, v in parse_qs(scope.get("query_string", b"").decode("latin-1")).items()}
-        path = scope["path"]
+        path, root = scope["path"], scope.get("root_path", "")
         if path in PAGES and "token" in query and self._matches(query["token"]):
-            cookie = f"{TOKEN_COOKIE}={query['token']}; HttpOnly; SameSite=Strict; Path=/"
+            # under a study server the app is mounted at root (/p/<id>): the cookie is that passenger's only
+            cookie = f"{TOKEN_COOKIE}={query['token']}; HttpOnly; SameSite=Strict; Path={root}/"
             await send_plain(
                 send,
                 303,
                 "",
-                [(b"location", path.encode()), (b"set-cookie", cookie.encode())],
+                [(b"location", (root + path).encode()), (b"set-cookie", cookie.encode())],
                 content_type=b"text/plain",
             )
             return
-        if self._matches(self._given(headers)):
+        if self._matches_any(headers):
             await self.app(scope, receive, send)
             return
         if path in PAGES:
@@ -180,16 +182,18 @@ class TokenMiddleware:
     def _matches(self, given: str) -> bool:
         return secrets.compare_digest(given.encode(), self.token)
 
+    def _matches_any(self, headers: dict[str, str]) -> bool:
+        return any(self._matches(given) for given in self._given(headers))
+
     @staticmethod
-    def _given(headers: dict[str, str]) -> str:
+    def _given(headers: dict[str, str]) -> list[str]:
+        r"""Every credential sent: the bearer token, else each token cookie (a study's
+        overview and a passenger's page each set one, on their own paths)."""
         authorization = headers.get("authorization", "")
         if authorization.lower().startswith("bearer "):
-            return authorization[7:]
-        for part in headers.get("cookie", "").split(";"):
-            name, _, value = part.strip().partition("=")
-            if name == TOKEN_COOKIE:
-                return value
-        return ""
+            return [authorization[7:]]
+        cookies = (part.strip().partition("=") for part in headers.get("cookie", "").split(";"))
+        return [value for name, _, value in cookies if name == TOKEN_COOKIE]
 
 
 UNAUTHORIZED_PAGE = """<!doctype html><html lang="en"><head><meta charset="utf-8">

@@ -12,12 +12,12 @@ function refreshPlots(e) {
   if (key === plotsKey) return;
   plotsKey = key;
   for (const name of ["pair-speed", "pair-gg", "best-speed"])
-    document.getElementById(name).src = `/plots/${name}.svg?v=${encodeURIComponent(key)}`;
+    document.getElementById(name).src = `plots/${name}.svg?v=${encodeURIComponent(key)}`;
 }
 
 async function refresh() {
   let e;
-  try { const r = await fetch("/api/engineer"); if (!r.ok) return; e = await r.json(); } catch (err) { return; }
+  try { const r = await fetch("api/engineer"); if (!r.ok) return; e = await r.json(); } catch (err) { return; }
   current = e;
   const names = e.theta_names;
   document.getElementById("answers").textContent = `(${answersText(e.answers)})`;
@@ -52,7 +52,7 @@ async function refresh() {
 
 async function refreshHistory() {
   try {
-    const r = await fetch("/api/history"); if (!r.ok) return;
+    const r = await fetch("api/history"); if (!r.ok) return;
     const rows = await r.json();
     const keys = rows.length ? Object.keys(rows[0]) : [];
     document.getElementById("history").innerHTML = row(keys, "th") +
@@ -62,7 +62,7 @@ async function refreshHistory() {
 
 for (const b of document.querySelectorAll("button[data-ride]")) b.addEventListener("click", async () => {
   if (!current || !current.pending) return;
-  await fetch("/api/driving", {method: "POST", headers: {"Content-Type": "application/json"},
+  await fetch("api/driving", {method: "POST", headers: {"Content-Type": "application/json"},
     body: JSON.stringify({pair_id: current.pending.pair_id, ride: b.dataset.ride || null})});
   refresh();
 });

@@ -54,7 +54,7 @@ function render() {
 let soon = null;  // a quick re-poll while the next pair is planned (often ready within a fraction of a second)
 async function refresh() {
   try {
-    const r = await fetch("/api/state");
+    const r = await fetch("api/state");
     if (r.ok) state = await r.json();
     else toast(plainError(r.status), true);
   } catch (e) { /* offline for a moment: keep the last state */ }
@@ -93,7 +93,7 @@ async function post(url, body, working, done) {
 function answer(button) {
   if (!state || !state.pending || busy) return;
   const winner = button.dataset.winner;
-  post("/api/answer", {pair_id: state.pending.pair_id, winner}, "Saving ...",
+  post("api/answer", {pair_id: state.pending.pair_id, winner}, "Saving ...",
        () => `Saved: ${winner === "none" ? "no preference" : "Ride " + winner.toUpperCase()}.`);
 }
 
@@ -106,7 +106,7 @@ function undo(button) {
     return;
   }
   disarmUndo();
-  post("/api/undo", {pair_id: state.last_answer_id}, "Undoing ...",
+  post("api/undo", {pair_id: state.last_answer_id}, "Undoing ...",
        reply => `Last answer undone. ${answersText(reply.answers)}.`);
 }
 

@@ -1,8 +1,11 @@
 import time
 
+import numpy as np
 import pytest
 
+from botorch_pkpbo.prior_data import PriorData, grid, select_pairs
 from botorch_pkpbo.session import PreferenceSession
+from pkpbo import participant_study
 from pkpbo.pipeline import PlannerSpec
 from planner import DEFAULT_THETA_BOUNDS, PlannerSettings
 
@@ -51,3 +54,18 @@ def served(session_file):
     with TestClient(create_app(owner), base_url=LOCAL) as client:
         yield owner, client
     owner.close()
+
+
+@pytest.fixture
+def study(tmp_path):
+    r"""A study of two standard-PBO passengers on the built-in course (10 m steps)."""
+    points = grid(DEFAULT_THETA_BOUNDS, 2)
+    utilities = -np.abs(points + 1.5).sum(1)
+    prior = tmp_path / "prior.npz"
+    PriorData.from_pairs(points, utilities, select_pairs(utilities, 12)).save(prior)
+    folder = tmp_path / "drivers"
+    planner = PlannerSpec(None, PlannerSettings(step_m=10.0)).asdict()
+    participant_study.create_study(folder, prior, "standard_pbo", 0, planner)
+    participant_study.add_passenger(folder)
+    participant_study.add_passenger(folder)
+    return folder

@@ -285,3 +285,51 @@ def test_the_engineer_page_fits_1280_px(browser, planning_server):
     box = "document.getElementById('pair').parentElement"
     assert engineer.evaluate(f"() => {box}.scrollWidth - {box}.clientWidth") <= 0  # the pair needs no sideways scroll
     assert engineer.evaluate("() => document.documentElement.scrollWidth") <= 1280
+
+
+def test_in_a_study_each_passengers_page_answers_for_that_passenger_only(browser, study, tmp_path):
+    from pkpbo.participant_study import study_tokens
+
+    tokens = study_tokens(study)
+    port = free_port()
+    process = start_server(study, port)
+    base = f"http://127.0.0.1:{port}"
+
+    def ready():
+        request = urllib.request.Request(
+            f"{base}/p/P001/api/state", headers={"Authorization": f"Bearer {tokens['P001']}"}
+        )
+        with urllib.request.urlopen(request, timeout=30) as reply:
+            return json.loads(reply.read())["pending"]
+
+    try:
+        wait_for(lambda: _try(ready))
+        page = tablet(browser)
+        page.goto(f"{base}/p/P001/?token={tokens['P001']}")
+        assert page.url == f"{base}/p/P001/"  # the token left the address bar
+        page.wait_for_function("() => !document.getElementById('answer-a').disabled")
+        page.click("#answer-a")
+        page.wait_for_selector("text=Saved: Ride A")
+        assert rows(study / "passengers" / "P001.pkpbo")[0][1] == "a"
+        # from passenger P001's page, with P001's cookie: P002's session is out of reach
+        other = page.evaluate(
+            """async () => {
+                const read = await fetch("/p/P002/api/state");
+                const answer = await fetch("/p/P002/api/answer", {method: "POST",
+                    headers: {"Content-Type": "application/json"}, body: JSON.stringify({pair_id: 1, winner: "a"})});
+                const overview = await fetch("/api/study");
+                return [read.status, answer.status, overview.status];
+            }"""
+        )
+        assert other == [401, 401, 401]
+        assert rows(study / "passengers" / "P002.pkpbo") == []
+        overview = browser.new_page(viewport={"width": 1280, "height": 900})
+        overview.goto(f"{base}/?token={tokens['engineer']}")
+        overview.wait_for_selector("#passengers td")
+        text = overview.inner_text("#passengers")
+        assert "P001" in text and "P002" in text
+        assert overview.evaluate("() => document.documentElement.scrollWidth") <= 1280
+        screenshot(overview, tmp_path, "study-overview.png")
+    finally:
+        process.kill()
+        process.wait()

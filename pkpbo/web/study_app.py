@@ -1,0 +1,209 @@
+r"""``pkpbo serve STUDY``: every passenger's page and the engineer's overview from one server.
+
+* ``/p/<id>/`` is passenger ``<id>``'s page, ``/p/<id>/engineer`` their engineer page,
+  ``/p/<id>/api/...`` their API: :func:`pkpbo.web.app.create_app` on their session,
+  behind their own token (``tokens.json`` of the study). A passenger's token opens
+  their own pages only: another passenger's answer 401, however it is sent.
+* ``/`` is the overview (every passenger's answers, pending pair, recommended style and
+  links to their pages), ``/api/study`` its JSON; both need the engineer's token.
+
+A passenger's session is opened (and its planning started) on the first request that
+carries their token, so a study of many passengers costs nothing for those not riding.
+Every request passes :class:`~pkpbo.web.security.SecurityMiddleware` (``Host``, origin,
+content type, body size, the security headers).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Iterable
+from importlib import resources
+from pathlib import Path
+
+from starlette.applications import Starlette
+from starlette.concurrency import run_in_threadpool
+from starlette.middleware import Middleware
+from starlette.requests import Request
+from starlette.responses import JSONResponse, Response
+from starlette.routing import Route
+
+from pkpbo.participant_study import ENGINEER, PASSENGERS, overview_rows, study_tokens
+from pkpbo.web.app import LOOPBACK_NAMES, create_app
+from pkpbo.web.owner import SessionOwner
+from pkpbo.web.security import ASGIApp, Scope, SecurityMiddleware, TokenMiddleware, send_plain
+
+#: Where passengers' pages live: ``/p/<id>/``.
+PASSENGER_ROOT = "/p/"
+
+
+class PassengerApps:
+    r"""Each passenger's app, behind their token; the session opened on first use.
+
+    Args:
+        folder: The study folder.
+        owner_factory: ``path -> SessionOwner`` (the default opens the session's planner).
+    """
+
+    def __init__(self, folder: Path, owner_factory: Callable[[Path], SessionOwner]) -> None:
+        self.folder = folder
+        self.owner_factory = owner_factory
+        self.owners: dict[str, SessionOwner] = {}
+        self._entries: dict[str, ASGIApp] = {}
+        self._lock = threading.Lock()
+
+    def entry(self, passenger: str) -> ASGIApp | None:
+        r"""The passenger's token check in front of their app, or ``None`` if no such passenger."""
+        if passenger not in self._entries:
+            path = self.folder / PASSENGERS / f"{passenger}.pkpbo"
+            token = study_tokens(self.folder).get(passenger) if path.is_file() else None
+            if token is None:
+                return None
+            self._entries[passenger] = TokenMiddleware(self._opened_on_first_use(passenger, path), token)
+        return self._entries[passenger]
+
+    def _opened_on_first_use(self, passenger: str, path: Path) -> ASGIApp:
+        app: list[ASGIApp] = []
+
+        def open_once() -> ASGIApp:
+            with self._lock:
+                if not app:
+                    owner = self.owner_factory(path)
+                    self.owners[passenger] = owner
+                    app.append(create_app(owner))  # the token is checked in front of it
+            return app[0]
+
+        async def asgi(scope: Scope, receive: Callable, send: Callable) -> None:
+            inner = app[0] if app else await run_in_threadpool(open_once)  # opening plans: off the event loop
+            await inner(scope, receive, send)
+
+        return asgi
+
+    def close(self) -> None:
+        r"""Close every opened session (their files' locks released)."""
+        for owner in self.owners.values():
+            owner.close()
+        self.owners.clear()
+
+
+def overview_app(folder: Path, token: str, allowed_hosts: Iterable[str]) -> Starlette:
+    r"""The engineer's overview of the study, behind the engineer's token."""
+
+    async def study(request: Request) -> Response:
+        rows = await run_in_threadpool(overview_rows, folder)
+        tokens = study_tokens(folder)
+        for row in rows:
+            row["page"] = f"{PASSENGER_ROOT}{row['passenger']}/?token={tokens[row['passenger']]}"
+            row["engineer_page"] = f"{PASSENGER_ROOT}{row['passenger']}/engineer?token={tokens[row['passenger']]}"
+        return JSONResponse({"study": folder.name, "passengers": rows})
+
+    def page(name: str, media_type: str = "text/html"):
+        content = resources.files("pkpbo.web").joinpath("pages", name).read_bytes()
+
+        async def serve_page(request: Request) -> Response:
+            return Response(content, media_type=media_type)
+
+        return serve_page
+
+    routes = [
+        Route("/", page("study.html")),
+        Route("/study.js", page("study.js", "text/javascript")),
+        Route("/favicon.svg", page("favicon.svg", "image/svg+xml")),
+        Route("/favicon.ico", page("favicon.svg", "image/svg+xml")),
+        Route("/api/study", study),
+    ]
+    middleware = [
+        Middleware(SecurityMiddleware, allowed_hosts=allowed_hosts),
+        Middleware(TokenMiddleware, token=token),
+    ]
+    return Starlette(routes=routes, middleware=middleware)
+
+
+class StudyApp:
+    r"""The study's ASGI app: ``/p/<id>/...`` to that passenger, the rest to the overview.
+
+    Args:
+        folder: The study folder (``pkpbo study new``).
+        allowed_hosts: Names the server answers to in ``Host``.
+        owner_factory: ``path -> SessionOwner`` for a passenger's session file.
+    """
+
+    def __init__(
+        self,
+        folder: Path,
+        allowed_hosts: Iterable[str] = LOOPBACK_NAMES,
+        owner_factory: Callable[[Path], SessionOwner] = SessionOwner,
+    ) -> None:
+        hosts = list(allowed_hosts)
+        tokens = study_tokens(folder)
+        self.passengers = PassengerApps(folder, owner_factory)
+        self.overview = overview_app(folder, tokens[ENGINEER], hosts)
+        self.security = SecurityMiddleware(self._route, hosts)
+
+    async def __call__(self, scope: Scope, receive: Callable, send: Callable) -> None:
+        if scope["type"] != "http":
+            await self.overview(scope, receive, send)  # lifespan
+            return
+        await self.security(scope, receive, send)
+
+    async def _route(self, scope: Scope, receive: Callable, send: Callable) -> None:
+        path = scope["path"]
+        if not path.startswith(PASSENGER_ROOT):
+            await self.overview(scope, receive, send)
+            return
+        passenger, slash, rest = path[len(PASSENGER_ROOT) :].partition("/")
+        entry = await run_in_threadpool(self.passengers.entry, passenger)
+        if entry is None:
+            await send_plain(send, 404, f"this study has no passenger {passenger!r}.")
+            return
+        if not slash:  # /p/P001 -> /p/P001/: the page's relative links need the slash
+            query = scope.get("query_string", b"")
+            location = f"{path}/" + (f"?{query.decode('latin-1')}" if query else "")
+            await send_plain(send, 308, "", [(b"location", location.encode())], content_type=b"text/plain")
+            return
+        root = scope.get("root_path", "") + PASSENGER_ROOT + passenger
+        child = {**scope, "root_path": root, "path": "/" + rest, "raw_path": ("/" + rest).encode()}
+        await entry(child, receive, send)
+
+    def close(self) -> None:
+        r"""Close every passenger's opened session."""
+        self.passengers.close()
+
+
+def study_addresses(folder: Path, base: str) -> list[str]:
+    r"""The lines ``pkpbo serve STUDY`` prints: the overview and each passenger's page."""
+    tokens = study_tokens(folder)
+    lines = [f"overview (engineer): {base}/?token={tokens[ENGINEER]}"]
+    for name in sorted(t for t in tokens if t != ENGINEER):
+        lines.append(f"  passenger {name}: {base}{PASSENGER_ROOT}{name}/?token={tokens[name]}")
+    return lines
+
+
+def owner_factory(precompute: bool) -> Callable[[Path], SessionOwner]:
+    r"""``path -> SessionOwner`` with ``precompute``."""
+
+    def open_owner(path: Path) -> SessionOwner:
+        return SessionOwner(path, precompute=precompute)
+
+    return open_owner
+
+
+def serve_study(folder: Path, host: str = "127.0.0.1", port: int = 8000, precompute: bool = True) -> None:
+    r"""Serve a study until interrupted (``pkpbo serve STUDY``): tokens on loopback too,
+    as passengers share the server."""
+    import uvicorn
+
+    from pkpbo.web.app import check_port_free, served_names
+
+    check_port_free(host, port)
+    names, shown = served_names(host)
+    app = StudyApp(folder, names, owner_factory(precompute))
+    display = f"[{shown}]" if ":" in shown else shown
+    base = f"http://{display}:{port}"
+    try:
+        print(f"serving study {folder}:", flush=True)
+        for line in study_addresses(folder, base):
+            print(line, flush=True)
+        print("passengers added later are served at once: pkpbo study add prints their page.", flush=True)
+        uvicorn.run(app, host=host, port=port, log_level="warning")
+    finally:
+        app.close()
