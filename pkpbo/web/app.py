@@ -135,14 +135,7 @@ def create_app(
             content, media_type="application/zip", headers={"Content-Disposition": f'attachment; filename="{name}"'}
         )
 
-    def page(name: str, media_type: str = "text/html"):
-        content = resources.files("pkpbo.web").joinpath("pages", name).read_bytes()  # read once
-
-        async def serve_page(request: Request) -> Response:
-            return Response(content, media_type=media_type)
-
-        return serve_page
-
+    page = static_page
     routes = [
         Route("/", page("passenger.html")),
         Route("/engineer", page("engineer.html")),
@@ -163,6 +156,16 @@ def create_app(
     if token:
         middleware.append(Middleware(TokenMiddleware, token=token))
     return Starlette(routes=routes, middleware=middleware, exception_handlers=_ERROR_HANDLERS)
+
+
+def static_page(name: str, media_type: str = "text/html"):
+    r"""An endpoint serving ``pkpbo/web/pages/<name>`` (read once)."""
+    content = resources.files("pkpbo.web").joinpath("pages", name).read_bytes()
+
+    async def serve_page(request: Request) -> Response:
+        return Response(content, media_type=media_type)
+
+    return serve_page
 
 
 async def _limited_body(request: Request) -> bytes:

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable, Iterable
-from importlib import resources
 from pathlib import Path
 
 from starlette.applications import Starlette
@@ -28,7 +27,7 @@ from starlette.responses import JSONResponse, Response
 from starlette.routing import Route
 
 from pkpbo.participant_study import ENGINEER, PASSENGERS, overview_rows, study_tokens
-from pkpbo.web.app import LOOPBACK_NAMES, create_app
+from pkpbo.web.app import LOOPBACK_NAMES, create_app, static_page
 from pkpbo.web.owner import SessionOwner
 from pkpbo.web.security import ASGIApp, Scope, SecurityMiddleware, TokenMiddleware, send_plain
 
@@ -96,14 +95,7 @@ def overview_app(folder: Path, token: str, allowed_hosts: Iterable[str]) -> Star
             row["engineer_page"] = f"{PASSENGER_ROOT}{row['passenger']}/engineer?token={tokens[row['passenger']]}"
         return JSONResponse({"study": folder.name, "passengers": rows})
 
-    def page(name: str, media_type: str = "text/html"):
-        content = resources.files("pkpbo.web").joinpath("pages", name).read_bytes()
-
-        async def serve_page(request: Request) -> Response:
-            return Response(content, media_type=media_type)
-
-        return serve_page
-
+    page = static_page
     routes = [
         Route("/", page("study.html")),
         Route("/study.js", page("study.js", "text/javascript")),
