@@ -244,8 +244,12 @@ def cmd_serve(args) -> int:
             raise UserError("a study's pages have a token each (tokens.json): --token is for one session file.")
         from pkpbo.web.study_app import serve_study
 
-        serve_study(args.file, host=args.host, port=args.port, precompute=not args.no_precompute)
+        serve_study(
+            args.file, host=args.host, port=args.port, precompute=not args.no_precompute, slots=args.compute_slots
+        )
         return 0
+    if args.compute_slots is not None:
+        raise UserError("--compute-slots shares the compute among a study's passengers; serve a study folder.")
     from pkpbo.web.app import serve
 
     serve(str(args.file), host=args.host, port=args.port, token=args.token, precompute=not args.no_precompute)
@@ -424,6 +428,13 @@ def parser() -> argparse.ArgumentParser:
         action="store_true",
         help="plan the next pair only after the answer (default: precompute it for either answer "
         "while the passenger rides)",
+    )
+    p.add_argument(
+        "--compute-slots",
+        type=int,
+        default=None,
+        help="a study: fits and ride plans of all passengers at once, at most (default: the cores, at most 2; "
+        "0: no limit)",
     )
 
     p = command(

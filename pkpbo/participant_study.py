@@ -25,6 +25,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from botorch_pkpbo.session import cache
@@ -219,22 +220,27 @@ def status_lines(folder: Path) -> list[str]:
 def answers_table(folder: Path) -> pd.DataFrame:
     r"""Every answer of every passenger, one row each: ``passenger``, ``answer`` (1, 2, ...),
     ``theta_a_<i>``, ``theta_b_<i>``, ``winner`` (``a``, ``b`` or ``none``), ``asked_at``,
-    ``answered_at`` and ``recommended_<i>``, the passenger's recommended theta after
-    their answers so far (the same on each of their rows)."""
+    ``answered_at`` and ``recommended_<i>``, the passenger's recommended theta after that
+    answer: as the session kept it when it computed it (each ask does), the last answer's
+    computed now if it was not; empty where a session never computed one (answers given
+    without an ask after them)."""
     records = []
     for path in passenger_files(folder):
-        store, _ = open_session_store(path)
+        store, config = open_session_store(path)
         try:
             rows = _answered(store.all_rows())
+            after = [cache.recommendation_after(store, config, k) for k in range(1, len(rows) + 1)]
         finally:
             store.close()
-        recommended = _recommendation(path) if rows else None
-        for number, (_, asked, a, b, winner, answered_at, _) in enumerate(rows, start=1):
+        if rows and after[-1] is None:
+            after[-1] = _recommendation(path)
+        for number, ((_, asked, a, b, winner, answered_at, _), recommended) in enumerate(zip(rows, after), start=1):
             record: dict[str, Any] = {"passenger": path.stem, "answer": number}
             record.update({f"theta_a_{i}": float(v) for i, v in enumerate(a)})
             record.update({f"theta_b_{i}": float(v) for i, v in enumerate(b)})
             record.update({"winner": winner, "asked_at": asked, "answered_at": answered_at})
-            record.update({f"recommended_{i}": float(v) for i, v in enumerate(recommended or [])})
+            dims = len(a)
+            record.update({f"recommended_{i}": float(recommended[i]) if recommended else np.nan for i in range(dims)})
             records.append(record)
     return pd.DataFrame.from_records(records)
 

@@ -50,6 +50,22 @@ def answers_fingerprint(
     return hashlib.sha256(json.dumps(basis, sort_keys=True).encode()).hexdigest()
 
 
+def after_answers(answers: int) -> str:
+    r"""The entry name of the recommendation kept for the first ``answers`` answers (the
+    current one is also kept under :data:`RECOMMENDATION`): a study's learning curve."""
+    return f"{RECOMMENDATION}@{answers}"
+
+
+def recommendation_after(store: SessionStore, config: dict[str, Any], answers: int) -> list[float] | None:
+    r"""The recommended theta the session computed after its first ``answers`` active
+    answers (as they are now: an undone answer's entry no longer matches), or ``None``."""
+    rows = store.active_rows(answered=True)[:answers]
+    if len(rows) < answers:
+        return None
+    value = read_entry(store, after_answers(answers), answers_fingerprint(rows, config))
+    return None if value is None or value.get("theta") is None else list(value["theta"])
+
+
 def read_entry(store: SessionStore, name: str, key: str) -> Any | None:
     r"""The value cached under ``name`` if it was stored for ``key``, else ``None``."""
     try:

@@ -309,9 +309,9 @@ class PreferenceSession:
             except LoopError as exc:  # standard PBO before its first answer: kept as the reason
                 cache.write_entry(self._store, cache.RECOMMENDATION, fingerprint, {"theta": None, "reason": str(exc)})
                 return
-        cache.write_entry(
-            self._store, cache.RECOMMENDATION, fingerprint, {"theta": np.asarray(theta).tolist(), "value": value}
-        )
+        kept = {"theta": np.asarray(theta).tolist(), "value": value}
+        cache.write_entry(self._store, cache.RECOMMENDATION, fingerprint, kept)
+        cache.write_entry(self._store, cache.after_answers(len(self._held)), fingerprint, kept)
 
     def history(self) -> pd.DataFrame:
         r"""Every asked pair: ``id, asked_at, theta_a_*, theta_b_*, answer, answered_at, undone``."""

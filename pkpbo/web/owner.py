@@ -23,6 +23,7 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -56,6 +57,9 @@ class SessionOwner:
             by default.
         precompute: Precompute the next pair (and its rides) for an answer ``a`` and
             for ``b`` while the passenger rides.
+        compute_slots: Shared by the owners of one server (a study's): fits and ride
+            plans of all of them run at most this semaphore's count at a time, so that
+            the threads answering requests keep their share of the interpreter.
     """
 
     def __init__(
@@ -63,9 +67,11 @@ class SessionOwner:
         path: str | Path,
         planner_factory: Callable[[PreferenceSession], tuple[Any, Any]] = session_planner,
         precompute: bool = True,
+        compute_slots: threading.Semaphore | None = None,
     ) -> None:
         self.path = Path(path)
         self.precompute = precompute
+        self._compute_slots = compute_slots
         self._lock_fd: int | None = _lock_exclusively(self.path)
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pkpbo-session")
         self._queued = 0  # submitted calls not yet started: precomputing yields to them
@@ -240,7 +246,8 @@ class SessionOwner:
             return  # an earlier planning already presented it
         try:
             self._progress("fitting the model and choosing the next pair", 0)
-            theta_a, theta_b = self._session.ask()
+            with self._compute_slot():
+                theta_a, theta_b = self._session.ask()
             rides, laps = {}, {}
             for step, (name, theta) in enumerate(zip(RIDES, (theta_a, theta_b)), start=1):
                 self._progress(f"planning ride {name.upper()}", step)
@@ -264,7 +271,8 @@ class SessionOwner:
             if self._session.pending is None or self._yield_to_request():
                 return
             try:
-                pair = self._session.speculate(winner)
+                with self._compute_slot():
+                    pair = self._session.speculate(winner)
             except Exception:  # noqa: BLE001 - only a head start: the ask after the answer reports errors
                 return
             for theta in pair:
@@ -284,8 +292,12 @@ class SessionOwner:
         if key not in self._rides:
             if len(self._rides) >= _RIDES_KEPT:
                 self._rides.pop(next(iter(self._rides)))
-            self._rides[key] = self._solve_ride(theta)
+            with self._compute_slot():
+                self._rides[key] = self._solve_ride(theta)
         return self._rides[key]
+
+    def _compute_slot(self) -> AbstractContextManager[Any]:
+        return self._compute_slots if self._compute_slots is not None else nullcontext()
 
     def _solve_ride(self, theta: np.ndarray) -> tuple[dict[str, Any], Any]:
         try:

@@ -15,6 +15,7 @@ content type, body size, the security headers).
 
 from __future__ import annotations
 
+import os
 import threading
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -110,22 +111,42 @@ def overview_app(folder: Path, token: str, allowed_hosts: Iterable[str]) -> Star
     return Starlette(routes=routes, middleware=middleware)
 
 
+#: Fits and ride plans of all passengers at once, at most (the machine's cores, 2 here):
+#: more only share the cores and starve the threads that answer requests.
+COMPUTE_SLOTS = max(1, min(2, os.cpu_count() or 1))
+
+
+def shared_slot_owners(precompute: bool = True, slots: int = COMPUTE_SLOTS) -> Callable[[Path], SessionOwner]:
+    r"""``path -> SessionOwner`` with ``precompute``, all sharing ``slots`` compute slots
+    (``0``: no limit)."""
+    if slots < 0:
+        raise ValueError(f"compute slots must be 0 (no limit) or more, got {slots}.")
+    shared = threading.Semaphore(slots) if slots else None
+
+    def open_owner(path: Path) -> SessionOwner:
+        return SessionOwner(path, precompute=precompute, compute_slots=shared)
+
+    return open_owner
+
+
 class StudyApp:
     r"""The study's ASGI app: ``/p/<id>/...`` to that passenger, the rest to the overview.
 
     Args:
         folder: The study folder (``pkpbo study new``).
         allowed_hosts: Names the server answers to in ``Host``.
-        owner_factory: ``path -> SessionOwner`` for a passenger's session file.
+        owner_factory: ``path -> SessionOwner`` for a passenger's session file
+            (:func:`shared_slot_owners` by default).
     """
 
     def __init__(
         self,
         folder: Path,
         allowed_hosts: Iterable[str] = LOOPBACK_NAMES,
-        owner_factory: Callable[[Path], SessionOwner] = SessionOwner,
+        owner_factory: Callable[[Path], SessionOwner] | None = None,
     ) -> None:
         hosts = list(allowed_hosts)
+        owner_factory = owner_factory or shared_slot_owners()
         tokens = study_tokens(folder)
         self.passengers = PassengerApps(folder, owner_factory)
         self.overview = overview_app(folder, tokens[ENGINEER], hosts)
@@ -170,25 +191,19 @@ def study_addresses(folder: Path, base: str) -> list[str]:
     return lines
 
 
-def owner_factory(precompute: bool) -> Callable[[Path], SessionOwner]:
-    r"""``path -> SessionOwner`` with ``precompute``."""
-
-    def open_owner(path: Path) -> SessionOwner:
-        return SessionOwner(path, precompute=precompute)
-
-    return open_owner
-
-
-def serve_study(folder: Path, host: str = "127.0.0.1", port: int = 8000, precompute: bool = True) -> None:
+def serve_study(
+    folder: Path, host: str = "127.0.0.1", port: int = 8000, precompute: bool = True, slots: int | None = None
+) -> None:
     r"""Serve a study until interrupted (``pkpbo serve STUDY``): tokens on loopback too,
-    as passengers share the server."""
+    as passengers share the server; ``slots``: see :func:`shared_slot_owners`
+    (:data:`COMPUTE_SLOTS` if ``None``)."""
     import uvicorn
 
     from pkpbo.web.app import check_port_free, served_names
 
     check_port_free(host, port)
     names, shown = served_names(host)
-    app = StudyApp(folder, names, owner_factory(precompute))
+    app = StudyApp(folder, names, shared_slot_owners(precompute, COMPUTE_SLOTS if slots is None else slots))
     display = f"[{shown}]" if ":" in shown else shown
     base = f"http://{display}:{port}"
     try:

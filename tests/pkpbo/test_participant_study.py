@@ -47,6 +47,9 @@ def test_a_study_adds_passengers_lists_them_and_exports_one_table(tmp_path, prio
     assert table.passenger.tolist() == ["P001", "P001", "P002"] and table.answer.tolist() == [1, 2, 1]
     assert table.winner.tolist() == ["a", "b", "none"]
     assert {f"theta_a_{i}" for i in range(5)} | {f"recommended_{i}" for i in range(5)} <= set(table.columns)
+    # after each answer: P001's first from the ask that followed it, its second computed by status
+    assert table.filter(like="recommended_").notna().all().all()
+    assert not np.allclose(table.filter(like="recommended_").iloc[0], table.filter(like="recommended_").iloc[1])
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "answers.parquet"), table)
     pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "answers.csv"), table)
     with PreferenceSession.open(first) as session:  # each passenger's own seed: the study's plus their number

@@ -139,3 +139,22 @@ def test_an_answer_told_in_process_is_not_answered_by_the_recommendation_kept_be
     assert np.allclose(after[0], fresh.best()[0])
     assert kept is not None and cache.cached_recommendation(session._store, session.config)[0] == after[0].tolist()
     session.close()
+
+
+def test_each_asks_recommendation_is_kept_as_the_learning_curve(tmp_path, prior_file):
+    session = answered_session(tmp_path, prior_file, answers=3)  # an ask after every answer
+    store, config = session._store, session.config
+    curve = [cache.recommendation_after(store, config, k) for k in (1, 2, 3)]
+    assert all(theta is not None for theta in curve)
+    assert curve[-1] == cache.cached_recommendation(store, config)[0]  # the current one
+    fresh = PBOLoop(session.settings, session.prior)  # the first answer's, recomputed by hand
+    fresh.restore([(np.array(a), np.array(b), str(w)) for _, a, b, w in store.active_rows(answered=True)[:1]], None)
+    assert np.allclose(curve[0], fresh.best()[0])
+    assert cache.recommendation_after(store, config, 4) is None  # no fourth answer
+    session.undo()  # the third answer withdrawn, answered otherwise: its entry no longer matches
+    session.ask()
+    rows = store.active_rows(answered=True)
+    assert len(rows) == 2 and cache.recommendation_after(store, config, 2) == curve[1]
+    session.tell("none")
+    assert cache.recommendation_after(store, config, 3) is None
+    session.close()

@@ -90,3 +90,44 @@ def test_a_passenger_added_while_serving_is_served(served_study, study):
     passenger, _ = participant_study.add_passenger(study)
     token = json.loads((study / "tokens.json").read_text())[passenger]  # made by study add
     assert client.get(f"/p/{passenger}/api/state", headers=bearer(token)).status_code == 200
+
+
+def test_the_passengers_share_the_compute_slots(study):
+    import threading
+    import time
+
+    from pkpbo.rides import session_planner
+    from pkpbo.web.owner import SessionOwner
+
+    lock, running, most = threading.Lock(), [0], [0]
+
+    def watched_planner(session):
+        track, planner = session_planner(session)
+        solve = planner.solve
+
+        def counted(theta, **kw):
+            with lock:
+                running[0] += 1
+                most[0] = max(most[0], running[0])
+            try:
+                time.sleep(0.05)  # long enough for two owners' plans to overlap without the slot
+                return solve(theta, **kw)
+            finally:
+                with lock:
+                    running[0] -= 1
+
+        planner.solve = counted
+        return track, planner
+
+    slot = threading.Semaphore(1)
+    owners = [
+        SessionOwner(path, planner_factory=watched_planner, compute_slots=slot)
+        for path in participant_study.passenger_files(study)
+    ]
+    try:
+        wait_for(lambda: all(owner.state()["pending"] for owner in owners))
+        wait_for(lambda: running[0] == 0 and most[0] > 0)
+    finally:
+        for owner in owners:
+            owner.close()
+    assert most[0] == 1
