@@ -32,6 +32,7 @@ import numpy as np
 from botorch_pkpbo.names import WINNERS
 from botorch_pkpbo.session import AnswerError, AnswerRecorder, PreferenceSession, SessionError, check_winner
 from pkpbo.rides import export_files, ride_profile, ride_summary, session_planner, zip_files
+from pkpbo.web.compute_slots import ComputeSlots
 from planner import PlannerError
 from planner.ocp.limits import FEATURE_NAMES
 
@@ -57,9 +58,10 @@ class SessionOwner:
             by default.
         precompute: Precompute the next pair (and its rides) for an answer ``a`` and
             for ``b`` while the passenger rides.
-        compute_slots: Shared by the owners of one server (a study's): fits and ride
-            plans of all of them run at most this semaphore's count at a time, so that
-            the threads answering requests keep their share of the interpreter.
+        compute_slots: Shared by the owners of one server (a study's): their fits and
+            ride plans hold one of its slots, the pending pair's before precomputed
+            ones (:class:`~pkpbo.web.compute_slots.ComputeSlots`), so that the threads
+            answering requests keep their share of the interpreter.
     """
 
     def __init__(
@@ -67,7 +69,7 @@ class SessionOwner:
         path: str | Path,
         planner_factory: Callable[[PreferenceSession], tuple[Any, Any]] = session_planner,
         precompute: bool = True,
-        compute_slots: threading.Semaphore | None = None,
+        compute_slots: ComputeSlots | None = None,
     ) -> None:
         self.path = Path(path)
         self.precompute = precompute
@@ -246,12 +248,12 @@ class SessionOwner:
             return  # an earlier planning already presented it
         try:
             self._progress("fitting the model and choosing the next pair", 0)
-            with self._compute_slot():
+            with self._compute_slot(urgent=True):
                 theta_a, theta_b = self._session.ask()
             rides, laps = {}, {}
             for step, (name, theta) in enumerate(zip(RIDES, (theta_a, theta_b)), start=1):
                 self._progress(f"planning ride {name.upper()}", step)
-                rides[name], laps[name] = self._plan_ride(theta)
+                rides[name], laps[name] = self._plan_ride(theta, urgent=True)
             with self._guard:
                 self._profiles = {k: ride_profile(lap) for k, lap in laps.items() if lap is not None}
             self._publish_answers(planning=False, progress=None, pending={"pair_id": self._session.pending_id, **rides})
@@ -271,14 +273,14 @@ class SessionOwner:
             if self._session.pending is None or self._yield_to_request():
                 return
             try:
-                with self._compute_slot():
+                with self._compute_slot(urgent=False):
                     pair = self._session.speculate(winner)
             except Exception:  # noqa: BLE001 - only a head start: the ask after the answer reports errors
                 return
             for theta in pair:
                 if self._yield_to_request():
                     return
-                self._plan_ride(theta)
+                self._plan_ride(theta, urgent=False)
 
     def _yield_to_request(self) -> bool:
         r"""If a request waits, queue the precomputing again behind it and say so."""
@@ -287,17 +289,17 @@ class SessionOwner:
         self._run(self._precompute_next)
         return True
 
-    def _plan_ride(self, theta: np.ndarray) -> tuple[dict[str, Any], Any]:
+    def _plan_ride(self, theta: np.ndarray, urgent: bool) -> tuple[dict[str, Any], Any]:
         key = np.asarray(theta, dtype=np.float64).tobytes()
         if key not in self._rides:
             if len(self._rides) >= _RIDES_KEPT:
                 self._rides.pop(next(iter(self._rides)))
-            with self._compute_slot():
+            with self._compute_slot(urgent):
                 self._rides[key] = self._solve_ride(theta)
         return self._rides[key]
 
-    def _compute_slot(self) -> AbstractContextManager[Any]:
-        return self._compute_slots if self._compute_slots is not None else nullcontext()
+    def _compute_slot(self, urgent: bool) -> AbstractContextManager[Any]:
+        return nullcontext() if self._compute_slots is None else self._compute_slots.slot(urgent)
 
     def _solve_ride(self, theta: np.ndarray) -> tuple[dict[str, Any], Any]:
         try:

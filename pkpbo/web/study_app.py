@@ -29,6 +29,7 @@ from starlette.routing import Route
 
 from pkpbo.participant_study import ENGINEER, PASSENGERS, overview_rows, study_tokens
 from pkpbo.web.app import LOOPBACK_NAMES, create_app, static_page
+from pkpbo.web.compute_slots import ComputeSlots
 from pkpbo.web.owner import SessionOwner
 from pkpbo.web.security import ASGIApp, Scope, SecurityMiddleware, TokenMiddleware, send_plain
 
@@ -121,7 +122,7 @@ def shared_slot_owners(precompute: bool = True, slots: int = COMPUTE_SLOTS) -> C
     (``0``: no limit)."""
     if slots < 0:
         raise ValueError(f"compute slots must be 0 (no limit) or more, got {slots}.")
-    shared = threading.Semaphore(slots) if slots else None
+    shared = ComputeSlots(slots) if slots else None
 
     def open_owner(path: Path) -> SessionOwner:
         return SessionOwner(path, precompute=precompute, compute_slots=shared)

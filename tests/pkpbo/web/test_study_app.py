@@ -97,6 +97,7 @@ def test_the_passengers_share_the_compute_slots(study):
     import time
 
     from pkpbo.rides import session_planner
+    from pkpbo.web.compute_slots import ComputeSlots
     from pkpbo.web.owner import SessionOwner
 
     lock, running, most = threading.Lock(), [0], [0]
@@ -119,7 +120,7 @@ def test_the_passengers_share_the_compute_slots(study):
         planner.solve = counted
         return track, planner
 
-    slot = threading.Semaphore(1)
+    slot = ComputeSlots(1)
     owners = [
         SessionOwner(path, planner_factory=watched_planner, compute_slots=slot)
         for path in participant_study.passenger_files(study)
