@@ -50,8 +50,18 @@ def cmd_study_add(args) -> int:
     from pkpbo.participant_study import add_passenger, passenger_page
 
     passenger, path = add_passenger(args.folder)
+    page = passenger_page(args.folder, passenger)
     print(f"passenger {passenger}: session {path}")
-    print(f"  page: {passenger_page(args.folder, passenger)} on `pkpbo serve {args.folder}` (its own token)")
+    if args.host is None:
+        print(f"  page: {page} on `pkpbo serve {args.folder}` (its own token)")
+    else:
+        from pkpbo.web.app import is_loopback, print_qr_code, served_names
+
+        _, shown = served_names(args.host)
+        address = f"http://{f'[{shown}]' if ':' in shown else shown}:{args.port}{page}"
+        print(f"  page: {address} once `pkpbo serve {args.folder} --host {args.host} --port {args.port}` runs")
+        if not is_loopback(args.host):
+            print_qr_code(address)
     print(f"  or alone: pkpbo session ask {path}")
     return 0
 
@@ -84,6 +94,11 @@ def add_study_commands(sub, command: Callable, group: Callable) -> None:
         study, "add", cmd_study_add, "add a passenger (an anonymous id and a session)", "pkpbo study add drivers"
     )
     p.add_argument("folder", type=Path)
+    p.add_argument(
+        "--host",
+        help="print the page's full address for `pkpbo serve STUDY --host HOST` (and a QR code beyond loopback)",
+    )
+    p.add_argument("--port", type=int, default=8000, help="the port of that server (default 8000)")
     p = command(
         study,
         "status",

@@ -76,3 +76,17 @@ def test_an_id_taken_meanwhile_is_skipped_and_a_study_is_never_overwritten(tmp_p
     (folder / "prior.npz").write_bytes(prior.read_bytes() + b"changed")
     assert main(["study", "status", str(folder)]) == 2
     assert "changed since session" in capsys.readouterr().err
+
+
+def test_study_add_prints_the_page_with_its_token(tmp_path, prior, capsys):
+    folder = tmp_path / "drivers"
+    participant_study.create_study(folder, prior, "pk_pbo_checked", 0, {})
+    assert main(["study", "add", str(folder), "--host", "127.0.0.1", "--port", "8123"]) == 0
+    token = participant_study.study_tokens(folder)["P001"]
+    assert f"page: http://127.0.0.1:8123/p/P001/?token={token} once `pkpbo serve" in capsys.readouterr().out
+    assert main(["study", "add", str(folder)]) == 0
+    assert f"page: /p/P002/?token={participant_study.study_tokens(folder)['P002']} on" in capsys.readouterr().out
+    assert main(["study", "add", str(folder), "--host", "0.0.0.0"]) == 0  # beyond loopback: a QR code too
+    printed = capsys.readouterr().out
+    assert f"/p/P003/?token={participant_study.study_tokens(folder)['P003']}" in printed
+    assert len(printed.splitlines()) > 10
