@@ -12,12 +12,14 @@ speculative work (a precomputed pair).
 from __future__ import annotations
 
 import threading
+from collections import deque
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 
 class ComputeSlots:
-    r"""At most ``slots`` holders at once; urgent requests before speculative ones.
+    r"""At most ``slots`` holders at once; urgent requests before speculative ones, each
+    kind in the order it asked (no passenger's pair waits behind later ones).
 
     Args:
         slots: How many may compute at once (``>= 1``).
@@ -28,8 +30,13 @@ class ComputeSlots:
             raise ValueError(f"compute slots must be at least 1, got {slots}.")
         self.slots = slots
         self._free = slots
-        self._urgent_waiting = 0
+        self._waiting: dict[bool, deque[object]] = {True: deque(), False: deque()}
         self._changed = threading.Condition()
+
+    def _my_turn(self, ticket: object, urgent: bool) -> bool:
+        if self._free == 0 or self._waiting[urgent][0] is not ticket:
+            return False
+        return urgent or not self._waiting[True]
 
     @contextmanager
     def slot(self, urgent: bool = True) -> Iterator[None]:
@@ -39,13 +46,15 @@ class ComputeSlots:
             urgent: Whether someone waits for the result (the pending pair) or it is a
                 guess (a pair precomputed for an answer not given yet).
         """
+        ticket = object()
         with self._changed:
-            self._urgent_waiting += urgent
+            self._waiting[urgent].append(ticket)
             try:
-                self._changed.wait_for(lambda: self._free > 0 and (urgent or self._urgent_waiting == 0))
+                self._changed.wait_for(lambda: self._my_turn(ticket, urgent))
             finally:
-                self._urgent_waiting -= urgent
+                self._waiting[urgent].remove(ticket)
             self._free -= 1
+            self._changed.notify_all()  # the next in line may take another free slot
         try:
             yield
         finally:

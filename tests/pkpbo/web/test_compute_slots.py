@@ -66,3 +66,30 @@ def test_a_slot_is_freed_when_the_work_fails():
 def test_at_least_one_slot():
     with pytest.raises(ValueError, match="at least 1"):
         ComputeSlots(0)
+
+
+def test_pending_pairs_take_their_turns_in_the_order_they_asked():
+    slots, order = ComputeSlots(1), []
+    held, release = threading.Event(), threading.Event()
+
+    def holder():
+        with slots.slot():
+            held.set()
+            release.wait()
+
+    def waiter(name):
+        with slots.slot(urgent=True):
+            order.append(name)
+
+    first = threading.Thread(target=holder)
+    first.start()
+    held.wait()
+    waiters = []
+    for name in ("P001", "P002", "P003", "P004"):
+        waiters.append(threading.Thread(target=waiter, args=(name,)))
+        waiters[-1].start()
+        time.sleep(0.03)  # each asks after the one before
+    release.set()
+    for thread in (first, *waiters):
+        thread.join(timeout=10)
+    assert order == ["P001", "P002", "P003", "P004"]
