@@ -24,6 +24,7 @@ Run: ``python benchmarks/bench_study_server.py`` (about 5-10 minutes)
 from __future__ import annotations
 
 import argparse
+import http.client
 import json
 import os
 import random
@@ -121,7 +122,7 @@ class Client:
                     self.answer_seconds.append(took)
                     self.acknowledged.append((pair, winner))
                     acknowledged.append(pair)
-            except (OSError, ValueError):  # the server is down (killed): try again
+            except (OSError, ValueError, http.client.HTTPException):  # the server is down (killed): try again
                 time.sleep(0.5)
 
 
