@@ -16,6 +16,7 @@ content type, body size, the security headers).
 from __future__ import annotations
 
 import os
+import re
 import threading
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -27,7 +28,8 @@ from starlette.requests import Request
 from starlette.responses import JSONResponse, Response
 from starlette.routing import Route
 
-from pkpbo.participant_study import ENGINEER, PASSENGERS, overview_rows, study_tokens
+from botorch_pkpbo.session import SessionError
+from pkpbo.participant_study import ENGINEER, ID_PREFIX, PASSENGERS, overview_rows, study_tokens
 from pkpbo.web.app import LOOPBACK_NAMES, create_app, static_page
 from pkpbo.web.compute_slots import ComputeSlots
 from pkpbo.web.owner import SessionOwner
@@ -35,6 +37,8 @@ from pkpbo.web.security import ASGIApp, Scope, SecurityMiddleware, TokenMiddlewa
 
 #: Where passengers' pages live: ``/p/<id>/``.
 PASSENGER_ROOT = "/p/"
+#: What a passenger id looks like (``P001``): anything else is no passenger.
+PASSENGER_ID = re.compile(rf"{ID_PREFIX}[0-9]+")
 
 
 class PassengerApps:
@@ -43,11 +47,15 @@ class PassengerApps:
     Args:
         folder: The study folder.
         owner_factory: ``path -> SessionOwner`` (the default opens the session's planner).
+        allowed_hosts: Names the server answers to in ``Host`` (the passengers' apps check too).
     """
 
-    def __init__(self, folder: Path, owner_factory: Callable[[Path], SessionOwner]) -> None:
+    def __init__(
+        self, folder: Path, owner_factory: Callable[[Path], SessionOwner], allowed_hosts: Iterable[str]
+    ) -> None:
         self.folder = folder
         self.owner_factory = owner_factory
+        self.allowed_hosts = list(allowed_hosts)
         self.owners: dict[str, SessionOwner] = {}
         self._entries: dict[str, ASGIApp] = {}
         self._lock = threading.Lock()
@@ -55,6 +63,8 @@ class PassengerApps:
     def entry(self, passenger: str) -> ASGIApp | None:
         r"""The passenger's token check in front of their app, or ``None`` if no such passenger."""
         if passenger not in self._entries:
+            if not PASSENGER_ID.fullmatch(passenger):  # an id, never a path
+                return None
             path = self.folder / PASSENGERS / f"{passenger}.pkpbo"
             token = study_tokens(self.folder).get(passenger) if path.is_file() else None
             if token is None:
@@ -70,11 +80,15 @@ class PassengerApps:
                 if not app:
                     owner = self.owner_factory(path)
                     self.owners[passenger] = owner
-                    app.append(create_app(owner))  # the token is checked in front of it
+                    app.append(create_app(owner, allowed_hosts=self.allowed_hosts))  # the token is checked before
             return app[0]
 
         async def asgi(scope: Scope, receive: Callable, send: Callable) -> None:
-            inner = app[0] if app else await run_in_threadpool(open_once)  # opening plans: off the event loop
+            try:
+                inner = app[0] if app else await run_in_threadpool(open_once)  # opening plans: off the event loop
+            except SessionError as exc:  # e.g. the file is served elsewhere: nothing was opened
+                await send_plain(send, 503, f"passenger {passenger}'s session cannot be opened: {exc}")
+                return
             await inner(scope, receive, send)
 
         return asgi
@@ -149,7 +163,7 @@ class StudyApp:
         hosts = list(allowed_hosts)
         owner_factory = owner_factory or shared_slot_owners()
         tokens = study_tokens(folder)
-        self.passengers = PassengerApps(folder, owner_factory)
+        self.passengers = PassengerApps(folder, owner_factory, hosts)
         self.overview = overview_app(folder, tokens[ENGINEER], hosts)
         self.security = SecurityMiddleware(self._route, hosts)
 

@@ -132,3 +132,38 @@ def test_the_passengers_share_the_compute_slots(study):
         for owner in owners:
             owner.close()
     assert most[0] == 1
+
+
+def test_a_name_the_server_answers_to_reaches_the_passengers_pages_too(study):
+    from starlette.testclient import TestClient
+
+    from pkpbo.web.study_app import StudyApp
+
+    app = StudyApp(study, allowed_hosts=["127.0.0.1", "studyhost"])
+    tokens = participant_study.study_tokens(study)
+    try:
+        with TestClient(app, base_url="http://studyhost:8000") as client:
+            assert client.get("/p/P001/api/state", headers=bearer(tokens["P001"])).status_code == 200
+            assert client.get("/api/study", headers=bearer(tokens["engineer"])).status_code == 200
+    finally:
+        app.close()
+
+
+def test_a_path_is_no_passenger_id(served_study):
+    _, client, tokens = served_study
+    for name in ("..", "engineer", "P001.pkpbo", "p001"):
+        assert client.get(f"/p/{name}/api/state", headers=bearer(tokens["engineer"])).status_code == 404
+
+
+def test_a_session_served_elsewhere_answers_503_and_the_server_goes_on(served_study, study):
+    from pkpbo.web.owner import SessionOwner
+
+    _, client, tokens = served_study
+    elsewhere = SessionOwner(study / "passengers" / "P002.pkpbo", precompute=False)  # holds the file's lock
+    try:
+        refused = client.get("/p/P002/api/state", headers=bearer(tokens["P002"]))
+        assert refused.status_code == 503 and "cannot be opened" in refused.text
+        assert client.get("/p/P001/api/state", headers=bearer(tokens["P001"])).status_code == 200
+    finally:
+        elsewhere.close()
+    assert client.get("/p/P002/api/state", headers=bearer(tokens["P002"])).status_code == 200  # opened now
