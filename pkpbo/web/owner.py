@@ -315,8 +315,9 @@ class SessionOwner:
         if self._session.n_answers == 0 and self._session.prior is None:
             return
         try:
-            theta, value = self._session.best()
-            lap = self._planner.solve(theta)
+            with self._compute_slot(urgent=False):  # for the engineer page: no passenger waits on it
+                theta, value = self._session.best()
+                lap = self._planner.solve(theta)
         except (SessionError, PlannerError):
             return  # the engineer page keeps the last best; the passenger is not affected
         entry = {
