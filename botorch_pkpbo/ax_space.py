@@ -28,11 +28,17 @@ from ax.core.parameter import RangeParameter
 from ax.core.search_space import SearchSpace
 from ax.core.types import TParameterization
 from ax.generators.torch.botorch_modular.generator import BoTorchGenerator
+from ax.generators.torch.botorch_modular.surrogate import ModelConfig, SurrogateSpec
+from ax.utils.common.constants import Keys
 from botorch.acquisition.analytic import PosteriorMean
 from botorch.models.model import Model, ModelList
+from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
+from botorch.models.transforms.input import Normalize
 from botorch.optim import optimize_acqf
 from botorch.posteriors.gpytorch import GPyTorchPosterior
 from torch import Tensor
+
+from botorch_pkpbo.models import PriorInformedPairwiseGP
 
 #: what every Ax adapter applies before the transforms it is given
 ADAPTER_PREFIX: tuple[type[Transform], ...] = (FillMissingParameters, Cast)
@@ -146,6 +152,53 @@ def simulated_model_options(
     built, space = transforms_on_space(experiment.search_space, transforms, transform_configs)
     datapoints = to_model_space(simulated_parameterizations, built, list(space.parameters))
     return {"simulated_datapoints": datapoints, "simulated_comparisons": simulated_comparisons, **model_options}
+
+
+def preference_adapter(
+    experiment: Experiment,
+    model_options: dict[str, Any],
+    transforms: Sequence[type[Transform]] = (),
+    model_class: type[Model] | None = None,
+    normalize_bounds: Tensor | None = None,
+) -> TorchAdapter:
+    r"""Ax's ``TorchAdapter`` fitted with a preference GP for the experiment's pairwise
+    preference metric (qEUBO generates its pairs).
+
+    The model's config is given for that metric by name: for a preference dataset
+    without a per-metric config, Ax 1.3.1 falls back to ``PairwiseGP`` silently.
+
+    Args:
+        experiment: An experiment whose objective is ``Keys.PAIRWISE_PREFERENCE_QUERY``.
+        model_options: The model's options (:func:`simulated_model_options` for ours;
+            ``{}`` for ``PairwiseGP``).
+        transforms: The adapter's transforms (those given to :func:`simulated_model_options`).
+        model_class: ``PriorInformedPairwiseGP`` by default; ``PairwiseGP`` for a loop without prior.
+        normalize_bounds: Fixed bounds of the model's ``Normalize`` (``2 x d``), or
+            ``None`` to learn them from the data.
+
+    Returns:
+        The fitted adapter (``adapter.gen(n=2)`` gives the next pair).
+    """
+    metric = Keys.PAIRWISE_PREFERENCE_QUERY.value
+    dims = len(transforms_on_space(experiment.search_space, transforms)[1].parameters)
+    config = ModelConfig(
+        botorch_model_class=model_class or PriorInformedPairwiseGP,
+        mll_class=PairwiseLaplaceMarginalLogLikelihood,
+        model_options=model_options,
+        input_transform_classes=[Normalize],
+        input_transform_options={"Normalize": {"d": dims, "bounds": normalize_bounds, "indices": None}},
+    )
+    return TorchAdapter(
+        experiment=experiment,
+        search_space=experiment.search_space,
+        data=experiment.lookup_data(),
+        optimization_config=experiment.optimization_config,
+        fit_tracking_metrics=False,
+        generator=BoTorchGenerator(
+            surrogate_spec=SurrogateSpec(model_configs=[config], metric_to_model_configs={metric: [config]})
+        ),
+        transforms=list(transforms),
+    )
 
 
 def adapter_model(adapter: TorchAdapter) -> Model:

@@ -51,15 +51,10 @@ from ax.core.objective import Objective
 from ax.core.optimization_config import OptimizationConfig
 from ax.core.parameter import ParameterType, RangeParameter
 from ax.core.search_space import SearchSpace
-from ax.generators.torch.botorch_modular.generator import BoTorchGenerator
-from ax.generators.torch.botorch_modular.surrogate import ModelConfig, SurrogateSpec
 from ax.utils.common.constants import Keys
 from botorch.models import PairwiseGP
-from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
-from botorch.models.transforms.input import Normalize
 
-from botorch_pkpbo import PriorInformedPairwiseGP
-from botorch_pkpbo.ax_space import best_asked_arm, simulated_model_options
+from botorch_pkpbo.ax_space import best_asked_arm, preference_adapter, simulated_model_options
 from botorch_pkpbo.prior_data import PriorData, grid, select_pairs
 
 NAMES = ("theta0", "theta1", "theta2")
@@ -109,36 +104,16 @@ def ask_passenger(experiment: Experiment, thetas: np.ndarray) -> None:
 
 def adapter(experiment: Experiment, prior: PriorData | None) -> TorchAdapter:
     r"""Ax's adapter with ``PriorInformedPairwiseGP`` (``prior`` given) or ``PairwiseGP``."""
-    options = (
-        {}
-        if prior is None
-        else simulated_model_options(
-            experiment,
-            [dict(zip(NAMES, map(float, theta))) for theta in prior.datapoints],
-            prior.comparisons,
-            transforms=Cont_X_trans,
-            beta=10.0,
-        )
-    )
-    config = ModelConfig(
-        botorch_model_class=PairwiseGP if prior is None else PriorInformedPairwiseGP,
-        mll_class=PairwiseLaplaceMarginalLogLikelihood,
-        model_options=options,
-        input_transform_classes=[Normalize],
-        input_transform_options={"Normalize": {"d": len(NAMES), "bounds": None, "indices": None}},
-    )
-    return TorchAdapter(
-        experiment=experiment,
-        search_space=experiment.search_space,
-        data=experiment.lookup_data(),
-        optimization_config=experiment.optimization_config,
-        fit_tracking_metrics=False,
-        # per metric: Ax falls back to PairwiseGP for a preference metric without one
-        generator=BoTorchGenerator(
-            surrogate_spec=SurrogateSpec(model_configs=[config], metric_to_model_configs={PREFERENCE: [config]})
-        ),
+    if prior is None:
+        return preference_adapter(experiment, {}, transforms=Cont_X_trans, model_class=PairwiseGP)
+    options = simulated_model_options(
+        experiment,
+        [dict(zip(NAMES, map(float, theta))) for theta in prior.datapoints],
+        prior.comparisons,
         transforms=Cont_X_trans,
+        beta=10.0,
     )
+    return preference_adapter(experiment, options, transforms=Cont_X_trans)
 
 
 def next_thetas(model_adapter: TorchAdapter) -> np.ndarray:

@@ -21,11 +21,7 @@ from ax.core.objective import Objective  # noqa: E402
 from ax.core.optimization_config import OptimizationConfig  # noqa: E402
 from ax.core.parameter import ParameterType, RangeParameter  # noqa: E402
 from ax.core.search_space import SearchSpace  # noqa: E402
-from ax.generators.torch.botorch_modular.generator import BoTorchGenerator  # noqa: E402
-from ax.generators.torch.botorch_modular.surrogate import ModelConfig, SurrogateSpec  # noqa: E402
 from ax.utils.common.constants import Keys  # noqa: E402
-from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood  # noqa: E402
-from botorch.models.transforms.input import Normalize  # noqa: E402
 
 from botorch_pkpbo import PriorInformedPairwiseGP  # noqa: E402
 from botorch_pkpbo.ax_space import (  # noqa: E402
@@ -33,6 +29,7 @@ from botorch_pkpbo.ax_space import (  # noqa: E402
     best_asked_arm,
     best_predicted_parameters,
     from_model_space,
+    preference_adapter,
     simulated_model_options,
     to_model_space,
     transforms_on_space,
@@ -94,26 +91,9 @@ def dm_comparisons(points: list[dict[str, float]]) -> torch.Tensor:
 
 
 def fitted_adapter(experiment: Experiment, options: dict, bounds: torch.Tensor | None = None) -> TorchAdapter:
-    config = ModelConfig(
-        botorch_model_class=PriorInformedPairwiseGP,
-        mll_class=PairwiseLaplaceMarginalLogLikelihood,
-        model_options=options,
-        input_transform_classes=[Normalize],
-        input_transform_options={"Normalize": {"d": len(NAMES), "bounds": bounds, "indices": None}},
-    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return TorchAdapter(
-            experiment=experiment,
-            search_space=experiment.search_space,
-            data=experiment.lookup_data(),
-            optimization_config=experiment.optimization_config,
-            fit_tracking_metrics=False,
-            generator=BoTorchGenerator(
-                surrogate_spec=SurrogateSpec(model_configs=[config], metric_to_model_configs={PREFERENCE: [config]})
-            ),
-            transforms=Cont_X_trans,
-        )
+        return preference_adapter(experiment, options, transforms=Cont_X_trans, normalize_bounds=bounds)
 
 
 @pytest.fixture(scope="module")

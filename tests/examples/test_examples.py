@@ -4,6 +4,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from botorch_pkpbo import PriorInformedPairwiseGP
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -67,7 +69,7 @@ def test_ax_builds_our_model_with_the_simulated_comparisons_and_generates_a_pair
     ex.ask_passenger(experiment, thetas)
     model_adapter = ex.adapter(experiment, prior)
     (model,) = model_adapter.generator.surrogate.model.models
-    assert isinstance(model, ex.PriorInformedPairwiseGP)
+    assert isinstance(model, PriorInformedPairwiseGP)
     assert int(model.simulated.sum()) == len(prior.comparisons) and int((~model.simulated).sum()) == 1
     winner, loser = model.comparisons[~model.simulated][0]
     preferred = thetas[int(ex.utility(thetas[1]) > ex.utility(thetas[0]))]

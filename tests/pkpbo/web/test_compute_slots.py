@@ -26,7 +26,9 @@ def test_no_more_than_the_slots_compute_at_once():
     assert most[0] == 2 and running[0] == 0
 
 
-def test_a_waiting_pending_pair_goes_before_a_guess_queued_earlier():
+def order_served(waiters: list[tuple[str, bool]]) -> list[str]:
+    r"""The order in which ``(name, urgent)`` waiters, queued one after another behind a
+    holder of the only slot, get it once the holder lets go."""
     slots, order = ComputeSlots(1), []
     held, release = threading.Event(), threading.Event()
 
@@ -39,19 +41,26 @@ def test_a_waiting_pending_pair_goes_before_a_guess_queued_earlier():
         with slots.slot(urgent=urgent):
             order.append(name)
 
-    first = threading.Thread(target=holder)
-    first.start()
+    threads = [threading.Thread(target=holder)]
+    threads[0].start()
     held.wait()
-    guess = threading.Thread(target=waiter, args=("guess", False))
-    guess.start()
-    time.sleep(0.05)  # the guess waits first
-    pending = threading.Thread(target=waiter, args=("pending", True))
-    pending.start()
-    time.sleep(0.05)
+    for name, urgent in waiters:
+        threads.append(threading.Thread(target=waiter, args=(name, urgent)))
+        threads[-1].start()
+        time.sleep(0.03)  # each queues after the one before
     release.set()
-    for thread in (first, guess, pending):
+    for thread in threads:
         thread.join(timeout=10)
-    assert order == ["pending", "guess"]
+    return order
+
+
+def test_a_waiting_pending_pair_goes_before_a_guess_queued_earlier():
+    assert order_served([("guess", False), ("pending", True)]) == ["pending", "guess"]
+
+
+def test_pending_pairs_take_their_turns_in_the_order_they_asked():
+    names = ["P001", "P002", "P003", "P004"]
+    assert order_served([(name, True) for name in names]) == names
 
 
 def test_a_slot_is_freed_when_the_work_fails():
@@ -66,30 +75,3 @@ def test_a_slot_is_freed_when_the_work_fails():
 def test_at_least_one_slot():
     with pytest.raises(ValueError, match="at least 1"):
         ComputeSlots(0)
-
-
-def test_pending_pairs_take_their_turns_in_the_order_they_asked():
-    slots, order = ComputeSlots(1), []
-    held, release = threading.Event(), threading.Event()
-
-    def holder():
-        with slots.slot():
-            held.set()
-            release.wait()
-
-    def waiter(name):
-        with slots.slot(urgent=True):
-            order.append(name)
-
-    first = threading.Thread(target=holder)
-    first.start()
-    held.wait()
-    waiters = []
-    for name in ("P001", "P002", "P003", "P004"):
-        waiters.append(threading.Thread(target=waiter, args=(name,)))
-        waiters[-1].start()
-        time.sleep(0.03)  # each asks after the one before
-    release.set()
-    for thread in (first, *waiters):
-        thread.join(timeout=10)
-    assert order == ["P001", "P002", "P003", "P004"]
