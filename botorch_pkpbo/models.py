@@ -36,6 +36,7 @@ from gpytorch.priors import Prior
 from linear_operator.operators import RootLinearOperator
 from torch import Tensor
 
+from botorch_pkpbo.clamp import map_objective
 from botorch_pkpbo.comparisons import (  # noqa: F401 (merge_comparison_sets: part of this API)
     check_inside_input_box,
     extends_comparisons,
@@ -54,6 +55,7 @@ from botorch_pkpbo.laplace import (
     attach_implicit_gradient,
     default_xtol,
     find_map_utility,
+    map_search_factor,
 )
 from botorch_pkpbo.likelihoods import SplitPairwiseLikelihood, split_likelihood
 from botorch_pkpbo.utility_prior import UtilityPrior, utility_prior_state_error
@@ -288,17 +290,17 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         self.likelihood.utility_offset = offset  # with its gradient, for the evidence
         self.pred_cov_fac_need_update = True
         self.hlcov_eye = torch.empty(*f.shape[:-1], self.n, self.n)
-        # the utilities carry the exact implicit-function gradient (the MAP search is converged tightly)
+        # the exact implicit-function gradient of the root the (tightly converged) search found
+        clamped = map_objective(self.likelihood) is not self.likelihood
+        implicit = map_search_factor(self.likelihood, f, self.D, self.covar_chol.detach()) if clamped else factor
         self.utility = attach_implicit_gradient(
-            f, self._prior_mean(datapoints).expand_as(f), self.covar_chol, self.D, self.likelihood, factor
+            f, self._prior_mean(datapoints).expand_as(f), self.covar_chol, self.D, self.likelihood, implicit
         )
-        # W re-evaluated at the utilities carries the log det(I + K W) term's dependence on the
-        # hyperparameters through f, so the evidence gradient is exact (tested against finite differences).
+        # W at the utilities carries log det(I + K W)'s dependence on the hyperparameters through f
         self.likelihood_hess = self.likelihood.negative_log_hessian_sum(utility=self.utility, D=self.D)
 
     def _apply(self, fn: Any, *args: Any, **kwargs: Any) -> PriorInformedPairwiseGP:
-        # .to() / .double() / .float() move parameters and buffers; the posterior
-        # factors cached for predictions are plain attributes, so recompute them.
+        # .to() moves parameters and buffers; the cached posterior factors are plain attributes: recompute
         out = super()._apply(fn, *args, **kwargs)
         self.pred_cov_fac_need_update = True
         return out
