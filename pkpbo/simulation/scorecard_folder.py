@@ -36,7 +36,9 @@ def check_passenger(folder: Path, fingerprint: dict[str, object], trial: int | N
     The first runs of a case write ``passenger.json`` (the
     :func:`~pkpbo.simulation.setup.passenger_fingerprint`); later runs must match it. With
     distinct passengers (``trial`` given) the file holds one fingerprint per trial,
-    ``{"trial <k>": fingerprint}``, and each trial is checked against its own.
+    ``{"trial <k>": fingerprint}``, and each trial is checked against its own. A
+    fingerprint whose trial has no finished run yet (a scorecard stopped before its runs)
+    is replaced, so another machine can make those runs.
 
     Args:
         folder: A case's runs folder.
@@ -58,7 +60,7 @@ def check_passenger(folder: Path, fingerprint: dict[str, object], trial: int | N
             "these runs would not; start a fresh --output rather than mixing them."
         )
     stored = stored_all.get(key, {}) if key is not None else stored_all
-    if not stored:
+    if not stored or not _runs_of(folder, trial):  # a fingerprint no run was made with guards nothing
         folder.mkdir(parents=True, exist_ok=True)
         updated = fingerprint if key is None else {**stored_all, key: fingerprint}
         path.write_text(json.dumps(updated, indent=2, sort_keys=key is not None) + "\n")
@@ -70,6 +72,12 @@ def check_passenger(folder: Path, fingerprint: dict[str, object], trial: int | N
             f"the runs in {folder}{where} met another passenger than this cache's ({detail}); their regrets would "
             "not be comparable. Run with the cache those runs were made with, or move the runs away."
         )
+
+
+def _runs_of(folder: Path, trial: int | None) -> list[Path]:
+    r"""The finished runs in a case's runs folder (of ``trial`` only, if given)."""
+    runs = run_files(folder)
+    return runs if trial is None else [p for p in runs if p.name.split(".")[0].endswith(f"-trial{trial}")]
 
 
 #: The relative tolerance of a fingerprint's searched best utility: two searches of

@@ -157,10 +157,25 @@ def test_check_passenger_writes_the_first_fingerprint_then_refuses_another(tmp_p
     scorecard.check_passenger(folder, first)
     assert json.loads((folder / scorecard.PASSENGER_FILE).read_text()) == first
     scorecard.check_passenger(folder, dict(first))  # the same passenger again: accepted
+    scorecard.run_file(folder, "glisp", 0).write_text("")  # a run made with it
     other = passenger_fingerprint(_setup_with([-3.0, -2.5]))
     with pytest.raises(SystemExit, match="another passenger.*grid_utilities_sha256"):
         scorecard.check_passenger(folder, other)
     assert json.loads((folder / scorecard.PASSENGER_FILE).read_text()) == first  # nothing overwritten
+
+
+def test_check_passenger_replaces_a_fingerprint_no_run_was_made_with(tmp_path):
+    folder = tmp_path / "runs" / "loo-racing-noisy"
+    first = passenger_fingerprint(_setup_with([-3.0, -2.0]))
+    other = passenger_fingerprint(_setup_with([-3.0, -2.5]))  # the same person solved on another machine
+    scorecard.check_passenger(folder, first, trial=5)  # a scorecard stopped before trial 5's runs
+    scorecard.check_passenger(folder, other, trial=5)
+    assert json.loads((folder / scorecard.PASSENGER_FILE).read_text()) == {"trial 5": other}
+    scorecard.run_file(folder, "glisp", 15).write_text("")  # a run of trial 15 is no run of trial 5
+    scorecard.check_passenger(folder, first, trial=5)
+    scorecard.run_file(folder, "glisp", 5).write_text("")
+    with pytest.raises(SystemExit, match=r"\(trial 5\) met another passenger"):
+        scorecard.check_passenger(folder, other, trial=5)
 
 
 def test_check_passenger_accepts_a_search_that_ends_in_the_last_bits_only(tmp_path):
@@ -170,6 +185,7 @@ def test_check_passenger_accepts_a_search_that_ends_in_the_last_bits_only(tmp_pa
         return passenger_fingerprint(_setup_with([-3.0, -2.0], best_utility=best_utility))
 
     scorecard.check_passenger(folder, passenger(-298.6227943781714))
+    scorecard.run_file(folder, "glisp", 0).write_text("")
     scorecard.check_passenger(folder, passenger(-298.62279437817097))  # the same search, other last bits
     with pytest.raises(SystemExit, match="best_utility"):
         scorecard.check_passenger(folder, passenger(-298.6225))
@@ -213,6 +229,7 @@ def test_a_folder_of_distinct_passengers_checks_each_trial_against_its_own(tmp_p
     scorecard.check_passenger(folder, second, trial=1)  # another person, another trial: accepted
     scorecard.check_passenger(folder, dict(first), trial=0)
     assert json.loads((folder / scorecard.PASSENGER_FILE).read_text()) == {"trial 0": first, "trial 1": second}
+    scorecard.run_file(folder, "glisp", 1).write_text("")
     with pytest.raises(SystemExit, match=r"\(trial 1\) met another passenger"):
         scorecard.check_passenger(folder, first, trial=1)
     with pytest.raises(SystemExit, match="met one passenger per trial, these runs would not"):
