@@ -6,7 +6,10 @@ the geometric mean of those ratios. Its 90% interval is a bootstrap over passeng
 each replicate draws, in every case, the case's trials with replacement (one draw for
 all methods, as every method of a trial meets the same passenger, and for all cases of
 one style, as trial ``k`` of each meets person ``k`` of the style) and recomputes the
-medians, the ratios and their geometric mean.
+medians, the ratios and their geometric mean. The best baseline of a case is the one of
+lowest median over all its passengers, in every replicate too: the lowest of several
+resampled medians is biased low, which put the ratio's replicates above the ratio itself
+(0.654 outside its interval [0.676, 1.26] on the built-in course, 5 passengers).
 
 A regret below :data:`REGRET_FLOOR_SHARE` of the case's
 ``uncomfortable_regret_threshold`` (the regret of the median grid ride) counts as that
@@ -53,12 +56,12 @@ def _case_ratios(
         return None
     floor = _floor(case)
     table = np.maximum(np.array([[values[m][t] for t in shared] for m in (method, *others)]), floor)
+    best = 1 + int(np.argmin(np.median(table[1:], axis=1)))  # the case's best baseline, on all its passengers
     if draws is None:
-        medians = np.median(table, axis=1, keepdims=True)
-    else:
-        positions = draws[:, : len(shared)] % len(shared)
-        medians = np.median(table[:, positions], axis=2)
-    return medians[0] / medians[1:].min(axis=0)
+        return np.array([np.median(table[0]) / np.median(table[best])])
+    positions = draws[:, : len(shared)] % len(shared)
+    medians = np.median(table[:, positions], axis=2)
+    return medians[0] / medians[best]
 
 
 def geometric_mean_ratio(

@@ -167,7 +167,8 @@ def ratio_lines(cases: list[dict], iterations: int) -> list[str]:
         "\n## Recommendation regret over the best baseline's\n",
         "Per case the method's median recommendation regret over the lowest median of standard_pbo, glisp and "
         "pibo_pbo (a baseline: of the other two); the geometric mean over the cases of the group, [90% bootstrap "
-        "interval over passengers]. Below 1: better than the best baseline of each case.\n",
+        "interval over passengers, each replicate against the same baseline]. Below 1: better than the best "
+        "baseline of each case.\n",
         "| cases | method | " + " | ".join(f"@{i}" for i in budgets) + " | cases |",
         "|---|---|" + "---|" * (len(budgets) + 1),
     ]

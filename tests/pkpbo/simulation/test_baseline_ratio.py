@@ -77,3 +77,13 @@ def test_the_table_reports_interior_and_extreme_passengers_apart():
     assert rows[("interior passengers", "ours")]["ratio"] == pytest.approx(0.25)
     assert rows[("extreme passengers and the misleading prior", "ours")]["cases"] == 2
     assert rows[("all cases", "ours")]["ratio"] == pytest.approx((0.25 * 4 * 4) ** (1 / 3))
+
+
+def test_every_replicate_measures_against_the_baseline_best_on_all_passengers():
+    # glisp's median ties standard PBO's, but a resample of its alternating regrets often
+    # has the lower median: taking the lowest per replicate would raise the ratio to 2
+    spread = [5.0, 15.0] * 4
+    one = case("brisk", {"ours": [10.0] * 8, "standard_pbo": [10.0] * 8, "glisp": spread})
+    result = geometric_mean_ratio([one], "ours", 10, replicates=500)
+    assert result["ratio"] == pytest.approx(1.0)
+    assert result["ci"] == [pytest.approx(1.0), pytest.approx(1.0)]
