@@ -120,26 +120,6 @@ def find_map_utility(
         return (f, B_chol) if return_factor else f
 
 
-def map_search_factor(likelihood: PairwiseLikelihood, f: Tensor, D: Tensor, covar_chol: Tensor) -> Tensor:
-    r"""The Cholesky factor of ``B = I + L^T W L`` with the curvature of the objective the
-    MAP search finds the root of (:func:`~botorch_pkpbo.clamp.map_objective`): the exact
-    Jacobian of that root's condition, which :func:`attach_implicit_gradient` needs.
-    Where BoTorch's clamp applies, its curvature is zero beyond the clamp, while the
-    likelihood's own ``W`` (the posterior's, and the evidence's value) is not.
-
-    Args:
-        likelihood: The pairwise likelihood.
-        f: ``batch_shape x n`` MAP utilities.
-        D: ``batch_shape x m x n`` comparison matrix.
-        covar_chol: Cholesky factor ``L`` of the prior covariance.
-
-    Returns:
-        The ``batch_shape x n x n`` factor.
-    """
-    eye = torch.eye(f.shape[-1], dtype=f.dtype, device=f.device)
-    return _b_factor(map_objective(likelihood), f, D, covar_chol, eye)
-
-
 def _b_factor(likelihood: PairwiseLikelihood, f: Tensor, D: Tensor, covar_chol: Tensor, eye: Tensor) -> Tensor:
     r"""The Cholesky factor of ``B = I + L^T W L`` at ``f``."""
     B = eye + whitened_likelihood_hessian(likelihood, f, D, covar_chol)
@@ -170,9 +150,8 @@ def attach_implicit_gradient(
         covar_chol: Cholesky factor ``L`` of ``K``, with its graph.
         D: ``batch_shape x m x n`` comparison matrix.
         likelihood: The pairwise likelihood, with its parameters' graph.
-        factor: Cholesky factor of ``B = I + L^T W L`` at ``utility`` with the MAP
-            search's curvature (:func:`map_search_factor`; :func:`find_map_utility`'s
-            factor where the likelihood is its own search objective).
+        factor: Cholesky factor of ``B = I + L^T W L`` at ``utility``
+            (:func:`find_map_utility`'s).
 
     Returns:
         A ``batch_shape x n`` tensor equal to ``utility`` up to the MAP's tolerance.

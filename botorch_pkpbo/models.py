@@ -55,7 +55,6 @@ from botorch_pkpbo.laplace import (
     attach_implicit_gradient,
     default_xtol,
     find_map_utility,
-    map_search_factor,
 )
 from botorch_pkpbo.likelihoods import SplitPairwiseLikelihood, split_likelihood
 from botorch_pkpbo.utility_prior import UtilityPrior, utility_prior_state_error
@@ -290,11 +289,12 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         self.likelihood.utility_offset = offset  # with its gradient, for the evidence
         self.pred_cov_fac_need_update = True
         self.hlcov_eye = torch.empty(*f.shape[:-1], self.n, self.n)
-        # the exact implicit-function gradient of the root the (tightly converged) search found
-        clamped = map_objective(self.likelihood) is not self.likelihood
-        implicit = map_search_factor(self.likelihood, f, self.D, self.covar_chol.detach()) if clamped else factor
+        if map_objective(self.likelihood) is not self.likelihood:
+            # BoTorch's clamp: PairwiseGP's own gradient (two Newton steps), so a fit walks PairwiseGP's path
+            self.utility = self._util_newton_updates(dp=datapoints, x0=f.clone().requires_grad_(True), max_iter=2)
+            return
         self.utility = attach_implicit_gradient(
-            f, self._prior_mean(datapoints).expand_as(f), self.covar_chol, self.D, self.likelihood, implicit
+            f, self._prior_mean(datapoints).expand_as(f), self.covar_chol, self.D, self.likelihood, factor
         )
         # W at the utilities carries log det(I + K W)'s dependence on the hyperparameters through f
         self.likelihood_hess = self.likelihood.negative_log_hessian_sum(utility=self.utility, D=self.D)

@@ -111,31 +111,28 @@ def test_map_search_returns_the_factor_of_its_last_step():
     torch.testing.assert_close(factor @ factor.T, B, rtol=1e-7, atol=1e-7)
 
 
-def test_evidence_gradient_matches_finite_differences_where_botorchs_clamp_binds():
+def test_evidence_value_and_gradient_are_pairwise_gps_where_botorchs_clamp_binds():
+    # BoTorch's gradient there is not the clamped evidence's derivative; a fit with the exact
+    # one ended elsewhere, and seeded loops did worse than PairwiseGP's own run-to-run spread
     g = torch.Generator().manual_seed(1)
     X = torch.rand(30, 5, generator=g, dtype=torch.float64)
     pairs = torch.randint(0, 30, (20, 2), generator=g)
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
     value = -(X - 0.5).square().sum(-1)
     C = torch.where((value[pairs[:, 0]] >= value[pairs[:, 1]]).unsqueeze(-1), pairs, pairs.flip(-1))
-    model = PriorInformedPairwiseGP(X, C)  # no prior knowledge: BoTorch's clamp
-    with torch.no_grad():
-        model.covar_module.outputscale = torch.tensor(40.0, dtype=torch.float64)
-    model.set_train_data(X, C, update_model=True)
+    results = []
+    for model in (PriorInformedPairwiseGP(X, C), PairwiseGP(X, C)):  # no prior knowledge: BoTorch's clamp
+        with torch.no_grad():
+            model.covar_module.outputscale = torch.tensor(40.0, dtype=torch.float64)
+        model.set_train_data(X, C, update_model=True)
+        model.zero_grad()
+        results.append(
+            (evidence(model, backward=True), {n: p.grad.clone() for n, p in named_raw_parameters(model).items()})
+        )
     z = (model.D @ model.utility.detach().unsqueeze(-1)).abs() / 2**0.5
-    assert model.likelihood.clamps() and bool((z > 3).any())  # the clamp binds
-    params = named_raw_parameters(model)
-    model.zero_grad()
-    evidence(model, backward=True)
-    h = 1e-6
-    for name, p in params.items():
-        for k in range(p.numel()):
-            values = []
-            for sign in (1.0, -1.0):
-                with torch.no_grad():
-                    p.view(-1)[k] += sign * h
-                values.append(evidence(model))
-                with torch.no_grad():
-                    p.view(-1)[k] -= sign * h
-            numeric = (values[0] - values[1]) / (2 * h)
-            assert p.grad.view(-1)[k].item() == pytest.approx(numeric, rel=1e-5, abs=1e-7), name
+    assert bool((z > 3).any())  # the clamp binds
+    (ours, our_grads), (theirs, their_grads) = results
+    assert ours == pytest.approx(theirs, rel=1e-9)
+    assert our_grads.keys() == their_grads.keys()
+    for name in their_grads:
+        torch.testing.assert_close(our_grads[name], their_grads[name], rtol=1e-6, atol=1e-9, msg=name)
