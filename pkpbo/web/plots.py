@@ -41,12 +41,14 @@ def _svg(figure: Figure, tight: bool = True) -> bytes:
     return stream.getvalue()
 
 
-def _plot(size: tuple[float, float], series: Sequence[Series], draw: Callable[[Axes], None]) -> bytes:
-    r"""``draw`` on the axes of a new figure as SVG, or "no ride yet" without series."""
+def _plot(
+    size: tuple[float, float], series: Sequence[object], draw: Callable[[Axes], None], empty: str = "no ride yet"
+) -> bytes:
+    r"""``draw`` on the axes of a new figure as SVG, or ``empty`` without series."""
     with _DRAWING:
         figure = Figure(figsize=size)
         if not series:
-            figure.text(0.5, 0.5, "no ride yet", ha="center", va="center", color="#666")
+            figure.text(0.5, 0.5, empty, ha="center", va="center", color="#666")
             return _svg(figure, tight=False)
         draw(figure.add_subplot())
         return _svg(figure)
@@ -93,3 +95,34 @@ def gg_plot(series: Sequence[Series], title: str) -> bytes:
         axes.legend(loc="upper right", fontsize=7, markerscale=3)
 
     return _plot((3.6, 3.6), series, draw)
+
+
+def recommendations_plot(
+    recommended: Sequence[tuple[str, Sequence[float]]], bounds: Sequence[Sequence[float]]
+) -> bytes:
+    r"""Every passenger's recommended ``theta`` at a glance: one line per passenger across
+    the cost weights' exponents (``w_i = 10^theta_i``), on the box ``bounds``.
+
+    Args:
+        recommended: ``(passenger, theta)`` of each passenger with a recommendation.
+        bounds: ``2 x d`` lower and upper bounds of ``theta``.
+
+    Returns:
+        SVG bytes ("no recommendation yet" without passengers).
+    """
+
+    def draw(axes: Axes) -> None:
+        dims = range(1, len(bounds[0]) + 1)
+        for k, (passenger, theta) in enumerate(recommended):
+            axes.plot(dims, theta, marker="o", ms=3, lw=1.2, color=f"C{k % 10}", label=passenger)
+        axes.set(
+            xticks=list(dims),
+            xticklabels=[f"theta_{i}" for i in dims],
+            ylim=(min(bounds[0]), max(bounds[1])),
+            ylabel="recommended theta (w = 10^theta)",
+            title="recommended style of each passenger",
+        )
+        axes.grid(alpha=0.3)
+        axes.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
+
+    return _plot((7.2, 3.0), recommended, draw, empty="no recommendation yet")

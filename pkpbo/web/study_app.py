@@ -33,7 +33,9 @@ from pkpbo.participant_study import ENGINEER, ID_PREFIX, PASSENGERS, overview_ro
 from pkpbo.web.app import LOOPBACK_NAMES, create_app, static_page
 from pkpbo.web.compute_slots import ComputeSlots
 from pkpbo.web.owner import SessionOwner
+from pkpbo.web.plots import recommendations_plot
 from pkpbo.web.security import ASGIApp, Scope, SecurityMiddleware, TokenMiddleware, send_plain
+from planner import DEFAULT_THETA_BOUNDS
 
 #: Where passengers' pages live: ``/p/<id>/``.
 PASSENGER_ROOT = "/p/"
@@ -111,9 +113,17 @@ def overview_app(folder: Path, token: str, allowed_hosts: Iterable[str]) -> Star
             row["engineer_page"] = f"{PASSENGER_ROOT}{row['passenger']}/engineer?token={tokens[row['passenger']]}"
         return JSONResponse({"study": folder.name, "passengers": rows})
 
+    async def recommendations(request: Request) -> Response:
+        rows = await run_in_threadpool(overview_rows, folder)
+        known = [(row["passenger"], row["recommended"]) for row in rows if row["recommended"] is not None]
+        # every passenger of a study has the planner's default box (participant_study.add_passenger)
+        svg = await run_in_threadpool(recommendations_plot, known, DEFAULT_THETA_BOUNDS.tolist())
+        return Response(svg, media_type="image/svg+xml", headers={"Cache-Control": "no-store"})
+
     page = static_page
     routes = [
         Route("/", page("study.html")),
+        Route("/plots/recommendations.svg", recommendations),
         Route("/study.js", page("study.js", "text/javascript")),
         Route("/favicon.svg", page("favicon.svg", "image/svg+xml")),
         Route("/favicon.ico", page("favicon.svg", "image/svg+xml")),

@@ -1,5 +1,7 @@
 "use strict";
-// The engineer's overview of a study: one row per passenger, refreshed every 3 s.
+// The engineer's overview of a study: one row per passenger, refreshed every 3 s; the plot of
+// their recommendations redrawn when an answer or a passenger arrived.
+let plotted = "";
 function cell(row, text, cls) {
   const td = document.createElement(row.tagName === "THEAD" ? "th" : "td");
   td.textContent = text; if (cls) td.className = cls; row.appendChild(td); return td;
@@ -19,6 +21,11 @@ async function refresh() {
   document.getElementById("study").textContent = s.study;
   const answers = s.passengers.reduce((n, p) => n + p.answers, 0);
   status.textContent = `${s.passengers.length} passenger(s), ${answers} answer(s) in all.`; status.className = "";
+  const seen = s.passengers.map((p) => `${p.passenger}:${p.answers}:${p.recommended}`).join(";");
+  if (seen !== plotted) {
+    plotted = seen;
+    document.getElementById("recommendations").src = `plots/recommendations.svg?seen=${Date.now()}`;
+  }
   const table = document.getElementById("passengers");
   table.replaceChildren();
   const head = document.createElement("tr");

@@ -328,6 +328,9 @@ def test_in_a_study_each_passengers_page_answers_for_that_passenger_only(browser
         overview.wait_for_selector("#passengers td")
         text = overview.inner_text("#passengers")
         assert "P001" in text and "P002" in text
+        overview.wait_for_function("() => document.getElementById('recommendations').naturalWidth > 0")  # the plot
+        plot_right = overview.evaluate("() => document.getElementById('recommendations').getBoundingClientRect().right")
+        assert plot_right <= 1280
         assert overview.evaluate("() => document.documentElement.scrollWidth") <= 1280
         screenshot(overview, tmp_path, "study-overview.png")
     finally:

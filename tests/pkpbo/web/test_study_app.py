@@ -68,6 +68,16 @@ def test_the_overview_lists_every_passenger_with_their_links(served_study):
     assert "content-security-policy" in page.headers
 
 
+def test_the_overview_plots_the_recommendations_for_the_engineer_only(served_study):
+    _, client, tokens = served_study
+    reply = client.get("/plots/recommendations.svg", headers=bearer(tokens["engineer"]))
+    assert reply.status_code == 200 and reply.headers["content-type"].startswith("image/svg+xml")
+    assert "no recommendation yet" in reply.text  # nobody has answered
+    assert client.get("/plots/recommendations.svg", headers=bearer(tokens["P001"])).status_code == 401
+    page = client.get("/", headers=bearer(tokens["engineer"]))
+    assert 'id="recommendations"' in page.text
+
+
 def test_the_link_sets_a_cookie_for_that_passengers_path_only(served_study):
     _, client, tokens = served_study
     opened = client.get(f"/p/P001/?token={tokens['P001']}", follow_redirects=False)
