@@ -1,16 +1,18 @@
 r"""Is the swap neutral without prior knowledge? One BoTorch preference loop, run with
 BoTorch's ``PairwiseGP`` and with ``PriorInformedPairwiseGP`` (no simulated comparisons,
-no utility prior), on the same seeds.
+no utility prior), on the same seeds; and with ``PairwiseGP`` again under another NumPy
+seed, which moves only the first point of its MAP search (its own run-to-run spread).
 
 The loop is a BoTorch user's: a tilted Branin utility on ``[0, 1]^2`` (higher is
 better), two random first points and one noise-free answer, then ``--answers`` - 1
 EUBO pairs (``AnalyticExpectedUtilityOfBestOption``, ``optimize_acqf`` with 4 restarts
-x 64 raw samples, seeded), each model fitted by ``fit_gpytorch_mll``. After every answer
-the recommendation is the asked point of highest posterior mean; its regret, the fitted
-outputscale and whether the two loops still ask the same pairs are recorded per seed.
+x 64 raw samples, seeded), each model fitted by ``fit_gpytorch_mll``. NumPy is seeded
+per run too, as ``PairwiseGP`` starts each MAP search from NumPy noise. After every
+answer the recommendation is the asked point of highest posterior mean; its regret, the
+fitted outputscale and whether the loops still ask the same pairs are recorded per seed.
 Writes ``benchmarks/results/bench_no_prior_swap.json``.
 
-Run: ``python benchmarks/bench_no_prior_swap.py`` (about a minute per model and 10 seeds
+Run: ``python benchmarks/bench_no_prior_swap.py`` (about a minute per arm and 10 seeds
 on one core).
 """
 
@@ -23,6 +25,7 @@ import os
 import warnings
 from pathlib import Path
 
+import numpy as np
 import torch
 from botorch.acquisition.preference import AnalyticExpectedUtilityOfBestOption
 from botorch.fit import fit_gpytorch_mll
@@ -33,10 +36,18 @@ from tqdm import tqdm
 from botorch_pkpbo.models import PriorInformedPairwiseGP
 
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_no_prior_swap.json"
-MODELS = {"PairwiseGP": PairwiseGP, "PriorInformedPairwiseGP": PriorInformedPairwiseGP}
+#: Each arm: the model class and the offset of the NumPy seed of ``PairwiseGP``'s MAP search, whose
+#: first point of every fit is the answers' win counts plus NumPy noise (``np.random``, unseeded).
+ARMS = {
+    "PairwiseGP": (PairwiseGP, 0),
+    "PairwiseGP, other NumPy seed": (PairwiseGP, 10_000),
+    "PriorInformedPairwiseGP": (PriorInformedPairwiseGP, 0),
+}
 BOUNDS = torch.tensor([[0.0, 0.0], [1.0, 1.0]], dtype=torch.float64)
 #: Final regrets closer than this (relative) count as equal: the fits' own tolerance.
 REGRET_TOLERANCE = 1e-6
+#: Bootstrap replicates (over seeds) of the geometric-mean ratio's interval.
+BOOTSTRAP_REPLICATES = 2000
 
 
 def tilted_branin(x: torch.Tensor) -> torch.Tensor:
@@ -79,9 +90,10 @@ def fitted(model_class, X: torch.Tensor, C: torch.Tensor):
     return model
 
 
-def run(model_class, seed: int, answers: int, best: float) -> dict[str, list[float]]:
+def run(model_class, seed: int, answers: int, best: float, numpy_offset: int = 0) -> dict[str, list[float]]:
     r"""One loop: regret of the recommendation and the outputscale after every answer."""
     torch.manual_seed(seed)
+    np.random.seed(seed + numpy_offset)
     X = torch.rand(2, 2, dtype=torch.float64)
     C = torch.tensor([answer(X, 0, 1)])
     regrets, scales, pairs = [], [], []
@@ -113,6 +125,25 @@ def first_parting(a: list[list[float]], b: list[list[float]], tolerance: float =
     return None
 
 
+def compared(runs: list[dict], reference: list[dict], seeds: int) -> dict[str, object]:
+    r"""Final regrets of ``runs`` against ``reference`` over the first ``seeds`` seeds: how many
+    are worse, better (relative difference beyond :data:`REGRET_TOLERANCE`) and their
+    geometric-mean ratio with a bootstrap 90% interval over seeds, and after which answer
+    each seed's loops part."""
+    final = [(o["regret"][-1], t["regret"][-1]) for o, t in zip(runs[:seeds], reference[:seeds])]
+    log_ratios = np.log([o / t for o, t in final])
+    replicates = np.random.default_rng(0).choice(log_ratios, size=(BOOTSTRAP_REPLICATES, len(final)))
+    return {
+        "seeds": seeds,
+        "seeds_worse": sum(o > t + REGRET_TOLERANCE * (1.0 + t) for o, t in final),
+        "seeds_better": sum(o < t - REGRET_TOLERANCE * (1.0 + t) for o, t in final),
+        "geometric_mean_ratio": math.exp(sum(math.log(o / t) for o, t in final) / len(final)),
+        "geometric_mean_ratio_90ci": np.exp(np.quantile(replicates.mean(axis=1), [0.05, 0.95])).tolist(),
+        "largest_ratio": max(o / t for o, t in final),
+        "first_parting_answer": [first_parting(o["pairs"], t["pairs"]) for o, t in zip(runs, reference)][:seeds],
+    }
+
+
 def main() -> None:
     warnings.filterwarnings("ignore", module="linear_operator")  # jitter notices of both models' fits
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -123,26 +154,28 @@ def main() -> None:
     torch.set_num_threads(1)  # PairwiseGP fits are far slower with more threads on 2 cores
     best = optimum()
     runs = {
-        name: [run(cls, seed, args.answers, best) for seed in tqdm(range(args.seeds), desc=name)]
-        for name, cls in MODELS.items()
+        name: [run(cls, seed, args.answers, best, offset) for seed in tqdm(range(args.seeds), desc=name)]
+        for name, (cls, offset) in ARMS.items()
     }
-    ours, theirs = runs["PriorInformedPairwiseGP"], runs["PairwiseGP"]
-    final = [(o["regret"][-1], t["regret"][-1]) for o, t in zip(ours, theirs)]
+    reference, firsts = runs["PairwiseGP"], sorted({min(10, args.seeds), args.seeds})
+    against_pairwise_gp = {
+        name: {f"first {n} seeds": compared(runs[name], reference, n) for n in firsts}
+        for name in ARMS
+        if name != "PairwiseGP"
+    }
     result = {
         "utility": "tilted Branin on [0, 1]^2, noise-free answers",
         "answers": args.answers,
         "seeds": args.seeds,
         "optimum": best,
         "load_average_1min_at_start": os.getloadavg()[0],
-        "final_regret": {"PriorInformedPairwiseGP": [o for o, _ in final], "PairwiseGP": [t for _, t in final]},
-        "seeds_worse": sum(o > t + REGRET_TOLERANCE * (1.0 + t) for o, t in final),
-        "seeds_better": sum(o < t - REGRET_TOLERANCE * (1.0 + t) for o, t in final),
-        "first_parting_answer": [first_parting(o["pairs"], t["pairs"]) for o, t in zip(ours, theirs)],
+        "final_regret": {name: [r["regret"][-1] for r in rs] for name, rs in runs.items()},
+        "against_PairwiseGP": against_pairwise_gp,
         "last_outputscale": {name: [r["outputscale"][-1] for r in rs] for name, rs in runs.items()},
         "runs": runs,
     }
     args.output.write_text(json.dumps(result, indent=1) + "\n")
-    summary = {k: v for k, v in result.items() if k != "runs"}
+    summary = {k: v for k, v in result.items() if k not in ("runs", "final_regret", "last_outputscale")}
     print(json.dumps(summary, indent=1))
 
 
