@@ -273,6 +273,7 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         prior_mean = prior_mean.expand(*self.batch_shape, self.n)
         offset = self._utility_offset(datapoints)
         self.likelihood.utility_offset = None if offset is None else offset.detach()
+        clamps = map_objective(self.likelihood) is not self.likelihood  # BoTorch's clamp, no prior knowledge
         f, factor = find_map_utility(
             x0=self._warm_start(prior_mean),
             prior_mean=prior_mean,
@@ -289,8 +290,7 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         self.likelihood.utility_offset = offset  # with its gradient, for the evidence
         self.pred_cov_fac_need_update = True
         self.hlcov_eye = torch.empty(*f.shape[:-1], self.n, self.n)
-        if map_objective(self.likelihood) is not self.likelihood:
-            # BoTorch's clamp: PairwiseGP's own gradient (two Newton steps), so a fit walks PairwiseGP's path
+        if clamps:  # PairwiseGP's own gradient (two Newton steps), so that a fit walks PairwiseGP's path
             self.utility = self._util_newton_updates(dp=datapoints, x0=f.clone().requires_grad_(True), max_iter=2)
             return
         self.utility = attach_implicit_gradient(
