@@ -229,7 +229,7 @@ def answers_table(folder: Path) -> pd.DataFrame:
         store, config = open_session_store(path)
         try:
             rows = _answered(store.all_rows())
-            after = [cache.recommendation_after(store, config, k) for k in range(1, len(rows) + 1)]
+            after = cache.learning_curve(store, config)
         finally:
             store.close()
         if rows and after[-1] is None:

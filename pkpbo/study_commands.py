@@ -55,10 +55,9 @@ def cmd_study_add(args) -> int:
     if args.host is None:
         print(f"  page: {page} on `pkpbo serve {args.folder}` (its own token)")
     else:
-        from pkpbo.web.app import is_loopback, print_qr_code, served_names
+        from pkpbo.web.app import base_url, is_loopback, print_qr_code, served_names
 
-        _, shown = served_names(args.host)
-        address = f"http://{f'[{shown}]' if ':' in shown else shown}:{args.port}{page}"
+        address = base_url(served_names(args.host)[1], args.port) + page
         print(f"  page: {address} once `pkpbo serve {args.folder} --host {args.host} --port {args.port}` runs")
         if not is_loopback(args.host):
             print_qr_code(address)

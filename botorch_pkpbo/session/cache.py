@@ -59,10 +59,19 @@ def after_answers(answers: int) -> str:
 def recommendation_after(store: SessionStore, config: dict[str, Any], answers: int) -> list[float] | None:
     r"""The recommended theta the session computed after its first ``answers`` active
     answers (as they are now: an undone answer's entry no longer matches), or ``None``."""
-    rows = store.active_rows(answered=True)[:answers]
-    if len(rows) < answers:
-        return None
-    value = read_entry(store, after_answers(answers), answers_fingerprint(rows, config))
+    rows = store.active_rows(answered=True)
+    return _kept_after(store, config, rows[:answers]) if len(rows) >= answers else None
+
+
+def learning_curve(store: SessionStore, config: dict[str, Any]) -> list[list[float] | None]:
+    r""":func:`recommendation_after` for 1, 2, ... answers up to the session's last, its
+    answers read once."""
+    rows = store.active_rows(answered=True)
+    return [_kept_after(store, config, rows[:answers]) for answers in range(1, len(rows) + 1)]
+
+
+def _kept_after(store: SessionStore, config: dict[str, Any], rows: list) -> list[float] | None:
+    value = read_entry(store, after_answers(len(rows)), answers_fingerprint(rows, config))
     return None if value is None or value.get("theta") is None else list(value["theta"])
 
 

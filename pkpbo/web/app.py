@@ -260,6 +260,12 @@ def served_names(host: str) -> tuple[list[str], str]:
     return [*names, host], host
 
 
+def base_url(shown: str, port: int) -> str:
+    r"""``http://<shown>:<port>`` for the printed name of :func:`served_names` (an IPv6
+    address in brackets)."""
+    return f"http://{f'[{shown}]' if ':' in shown else shown}:{port}"
+
+
 def print_qr_code(url: str) -> None:
     r"""The URL as a QR code in the terminal, for a phone's camera (if ``segno`` is installed)."""
     try:
@@ -289,12 +295,9 @@ def serve(
     owner = SessionOwner(path, precompute=precompute)
     try:
         suffix = f"?token={token}" if token else ""
-        display = f"[{shown}]" if ":" in shown else shown
-        passenger = f"http://{display}:{port}/{suffix}"
-        print(
-            f"serving {path}: passenger page {passenger} , engineer page http://{display}:{port}/engineer{suffix}",
-            flush=True,
-        )
+        base = base_url(shown, port)
+        passenger = f"{base}/{suffix}"
+        print(f"serving {path}: passenger page {passenger} , engineer page {base}/engineer{suffix}", flush=True)
         if not is_loopback(host):
             print_qr_code(passenger)
             print(f"token: {token} (API clients send Authorization: Bearer {token})", flush=True)

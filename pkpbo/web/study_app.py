@@ -224,13 +224,12 @@ def serve_study(
     (:data:`COMPUTE_SLOTS` if ``None``)."""
     import uvicorn
 
-    from pkpbo.web.app import check_port_free, served_names
+    from pkpbo.web.app import base_url, check_port_free, served_names
 
     check_port_free(host, port)
     names, shown = served_names(host)
     app = StudyApp(folder, names, shared_slot_owners(precompute, COMPUTE_SLOTS if slots is None else slots))
-    display = f"[{shown}]" if ":" in shown else shown
-    base = f"http://{display}:{port}"
+    base = base_url(shown, port)
     try:
         print(f"serving study {folder}:", flush=True)
         for line in study_addresses(folder, base):
