@@ -148,10 +148,11 @@ _SETUPS: dict[str, StudySetup] = {}
 SETUPS_KEPT = 32
 
 
-def cached_setup(config: StudyConfig, cache: Path) -> StudySetup:
-    r"""The study setup of ``config``, built once per process (a worker's runs share it)."""
-    key = json.dumps(asdict(config), sort_keys=True)
-    setup = _SETUPS.pop(key, None) or build_setup(config, workers=1, cache=cache)
+def cached_setup(config: StudyConfig, cache: Path, best_utility: float | None = None) -> StudySetup:
+    r"""The study setup of ``config``, built once per process (a worker's runs share it);
+    ``best_utility`` as in :func:`~pkpbo.simulation.setup.build_setup`."""
+    key = json.dumps({**asdict(config), "known_best_utility": best_utility}, sort_keys=True)
+    setup = _SETUPS.pop(key, None) or build_setup(config, workers=1, cache=cache, best_utility=best_utility)
     _SETUPS[key] = setup  # the most recently used last
     while len(_SETUPS) > SETUPS_KEPT:
         _SETUPS.pop(next(iter(_SETUPS)))

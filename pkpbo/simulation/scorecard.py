@@ -66,6 +66,8 @@ from pkpbo.simulation.scorecard_folder import (  # noqa: F401 (check_base_config
     judged_method,
     keep_passengers,
     record_runs_commit,
+    recorded_optimum,
+    recorded_passenger,
     restore_passengers,
     run_file,
     run_files,
@@ -202,10 +204,13 @@ def summarize_case(
 
     Each trial's regret is measured against the optimum of the passenger it met (with
     distinct passengers, :attr:`StudyConfig.individual_passengers`, each trial's own):
-    the searched one, or the best ride any run of the folder asked of that passenger
+    the one the runs were made against (:func:`recorded_passenger`; searched where the
+    folder recorded none), or the best ride any run of the folder asked of that passenger
     where it is better (:func:`with_yardstick`; the entry's ``optimum_beaten`` names them).
+    ``grid_differs_from_runs`` names the trials whose fingerprint here is not the runs'.
     """
-    paths = run_files(folder / "runs" / case.name)
+    case_runs = folder / "runs" / case.name
+    paths = run_files(case_runs)
     if not paths:
         return None
     raw = pd.concat([pd.read_csv(p) for p in paths], ignore_index=True)
@@ -213,7 +218,10 @@ def summarize_case(
     if raw.empty:
         return None
     asked = best_rides_asked(folder) if best_asked is None else best_asked
-    searched = {int(t): cached_setup(config.for_trial(int(t)), cache) for t in sorted(raw.trial.unique())}
+    each = config.individual_passengers
+    met = {t: recorded_passenger(case_runs, t if each else None) for t in map(int, sorted(raw.trial.unique()))}
+    searched = {t: cached_setup(config.for_trial(t), cache, recorded_optimum(m)) for t, m in met.items()}
+    fingerprints = {t: passenger_fingerprint(setup) for t, setup in searched.items()}
     setups = {t: with_yardstick(setup, asked) for t, setup in searched.items()}
     runs = pd.concat(
         [report.add_regret(raw[raw.trial == t], setup.best_utility)[0] for t, setup in setups.items()],
@@ -264,7 +272,8 @@ def summarize_case(
         "dm_styles": list(case.dm_styles),
         "noise": case.noise,
         "distinct_passengers": bool(config.individual_passengers),
-        "passengers": {str(t): passenger_fingerprint(setup) for t, setup in searched.items()},
+        "passengers": {str(t): fingerprint for t, fingerprint in fingerprints.items()},
+        "grid_differs_from_runs": [t for t, m in met.items() if m and m != fingerprints[t]],
         "noise_std": float(np.median([setup.passenger.noise_std for setup in setups.values()])),
         "best_utility": float(np.median([setup.best_utility for setup in setups.values()])),
         "best_utilities": [float(setup.best_utility) for setup in setups.values()],

@@ -14,6 +14,7 @@ import operator
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
+from typing import cast
 
 import pandas as pd
 
@@ -72,6 +73,29 @@ def check_passenger(folder: Path, fingerprint: dict[str, object], trial: int | N
             f"the runs in {folder}{where} met another passenger than this cache's ({detail}); their regrets would "
             "not be comparable. Run with the cache those runs were made with, or move the runs away."
         )
+
+
+def recorded_passenger(folder: Path, trial: int | None = None) -> dict[str, object] | None:
+    r"""The fingerprint of the passenger a case's runs met (of ``trial``, for a folder of
+    distinct passengers), as :func:`check_passenger` recorded it before those runs;
+    ``None`` where no finished run met it.
+
+    Its ``best_utility`` is the optimum the runs were made against: a summary on another
+    machine measures them by it rather than searching the passenger's optimum again
+    (minutes per passenger, landing up to 5e-7 (relative) away).
+    """
+    path = folder / PASSENGER_FILE
+    if not path.exists() or not _runs_of(folder, trial):
+        return None
+    stored = json.loads(path.read_text())
+    if trial is not None:
+        return stored.get(f"trial {trial}")
+    return None if any(k.startswith("trial ") for k in stored) else stored
+
+
+def recorded_optimum(fingerprint: dict[str, object] | None) -> float | None:
+    r"""The ``best_utility`` of a :func:`recorded_passenger` fingerprint (``None`` without one)."""
+    return None if fingerprint is None else float(cast(float, fingerprint["best_utility"]))
 
 
 def _runs_of(folder: Path, trial: int | None) -> list[Path]:

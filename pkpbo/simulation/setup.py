@@ -129,12 +129,28 @@ class StudySetup:
 
 
 def build_setup(
-    config: StudyConfig, workers: int | None = None, cache: Path = DEFAULT_CACHE, executor: Executor | None = None
+    config: StudyConfig,
+    workers: int | None = None,
+    cache: Path = DEFAULT_CACHE,
+    executor: Executor | None = None,
+    best_utility: float | None = None,
 ) -> StudySetup:
     r"""Build (or load from ``cache``) everything but the PBO runs.
 
     The trajectory bank is built on ``executor`` (e.g. a Dask cluster's), or else on a
     local pool of ``workers`` processes.
+
+    Args:
+        config: The study.
+        workers: Local processes that solve the bank (without ``executor``).
+        cache: The cache folder.
+        executor: Where the bank is solved (e.g. a Dask cluster).
+        best_utility: The passenger's optimum where it is known (the one a folder's runs
+            were measured with, :func:`~pkpbo.simulation.scorecard_folder.recorded_optimum`);
+            ``None`` searches it (:func:`best_achievable_utility`).
+
+    Returns:
+        The setup.
     """
     check_styles([config.passenger_style, *config.dm_styles])
     spec, space = config.planner_spec, config.space
@@ -162,8 +178,12 @@ def build_setup(
     dm_u = np.where(np.isfinite(dm_u), dm_u, dm.failed_utility)
     n_pairs = 3 ** len(space.free)
     prior = PriorData.from_pairs(points, dm_u, select_pairs(dm_u, n_pairs, config.pair_strategy))
-    best = best_achievable_utility(
-        config, space, points, np.where(np.isfinite(grid_u), grid_u, worst), passenger, cache, bank.key
+    best = (
+        best_achievable_utility(
+            config, space, points, np.where(np.isfinite(grid_u), grid_u, worst), passenger, cache, bank.key
+        )
+        if best_utility is None
+        else best_utility
     )
     threshold = best - float(np.median(grid_u))  # regret of the median grid (random-like) theta
     return StudySetup(

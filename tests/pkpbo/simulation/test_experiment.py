@@ -237,3 +237,18 @@ def test_git_commit_says_when_the_code_that_ran_is_not_the_commit(monkeypatch, s
 
     monkeypatch.setattr(experiment.subprocess, "run", git)
     assert experiment.git_commit() == commit
+
+
+def test_a_known_optimum_is_taken_instead_of_searched(tiny_study, monkeypatch):
+    import numpy as np
+
+    from pkpbo.simulation import setup as setup_module
+
+    def no_search(*args, **kwargs):
+        raise AssertionError("searched an optimum that was given")
+
+    _, cache, _ = tiny_study
+    monkeypatch.setattr(setup_module, "best_achievable_utility", no_search)
+    known = setup_module.build_setup(TINY, workers=1, cache=cache, best_utility=12.5)
+    assert known.best_utility == 12.5
+    assert known.uncomfortable_threshold == pytest.approx(12.5 - float(np.median(known.grid_utilities)))

@@ -347,3 +347,50 @@ def test_a_ride_that_beats_the_searched_optimum_becomes_that_passengers_yardstic
         "Searched optima beaten by a ride a run asked (those passengers are measured against it): "
         "racing~1 (-899.14 searched, -896.4 asked).\n"
     ]
+
+
+def test_the_recorded_passenger_is_the_one_a_finished_run_met(tmp_path):
+    folder = tmp_path / "runs" / "loo-brisk-none"
+    first, second = (passenger_fingerprint(_setup_with([-3.0, u])) for u in (-2.0, -2.5))
+    scorecard.check_passenger(folder, first, trial=0)
+    scorecard.check_passenger(folder, second, trial=1)
+    assert scorecard_folder.recorded_passenger(folder, 0) is None  # no run met it yet
+    scorecard.run_file(folder, "glisp", 0).write_text("")
+    assert scorecard_folder.recorded_passenger(folder, 0) == first
+    assert scorecard_folder.recorded_passenger(folder, 1) is None
+    assert scorecard_folder.recorded_passenger(folder) is None  # a folder of distinct passengers
+    assert scorecard_folder.recorded_optimum(first) == first["best_utility"] == -1.0
+    assert scorecard_folder.recorded_optimum(None) is None
+    one = tmp_path / "runs" / "loo-brisk-noisy"
+    scorecard.check_passenger(one, second)
+    scorecard.run_file(one, "glisp", 3).write_text("")
+    assert scorecard_folder.recorded_passenger(one) == second
+    assert scorecard_folder.recorded_passenger(one, 3) is None
+
+
+def test_a_summary_measures_each_trial_against_the_optimum_its_runs_recorded(tmp_path, monkeypatch):
+    config = StudyConfig(passenger_style="brisk", individual_passengers=True, trials=2)
+    case = next(c for c in cases() if c.name == "loo-brisk-none")
+    folder = tmp_path / "runs" / case.name
+    recorded = passenger_fingerprint(_setup_with([-3.0, -2.0], best_utility=-1.25))
+    scorecard.check_passenger(folder, recorded, trial=0)
+    for trial in (0, 1):  # trial 1's runs predate the fingerprints: its optimum is searched
+        table = pd.DataFrame({"method": "glisp", "trial": [trial], "utility": [-2.0]})
+        scorecard_folder.write_atomically(table, scorecard.run_file(folder, "glisp", trial))
+    built = []
+
+    class Stop(Exception):
+        pass
+
+    def setup_of(config, cache, best_utility=None):
+        built.append((config.passenger_individual, best_utility))
+        return None
+
+    def stop(setup):
+        raise Stop
+
+    monkeypatch.setattr(scorecard, "cached_setup", setup_of)
+    monkeypatch.setattr(scorecard, "passenger_fingerprint", stop)
+    with pytest.raises(Stop):
+        scorecard.summarize_case(case, config, tmp_path, tmp_path / "cache", best_asked={})
+    assert built == [(0, -1.25), (1, None)]
