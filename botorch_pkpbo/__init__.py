@@ -41,6 +41,7 @@ _EXPORTS = {
     "PAIR_POLICIES": "botorch_pkpbo.policies",
     "PairPolicy": "botorch_pkpbo.policies",
     "RECOMMENDATION_RULES": "botorch_pkpbo.recommendation",
+    "ComparisonSet": "botorch_pkpbo.comparisons",
     "PriorData": "botorch_pkpbo.prior_data",
     "build_prior": "botorch_pkpbo.prior_data",
     "grid": "botorch_pkpbo.prior_data",

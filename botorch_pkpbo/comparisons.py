@@ -2,10 +2,60 @@ r"""Comparison data of two decision makers as one data set for a preference GP."
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy.typing as npt
 import torch
 from torch import Tensor
 
 from botorch_pkpbo.validation import check_comparisons, check_datapoints
+
+
+@dataclass(frozen=True)
+class ComparisonSet:
+    r"""One decision maker's comparisons, without utilities: e.g. an earlier passenger's
+    answers, a source of :class:`~botorch_pkpbo.fitting.ModelBuilder` beside the virtual DM.
+
+    Attributes:
+        datapoints: ``n x d`` float64 rides (or any points of theta).
+        comparisons: ``m x 2`` long indices into ``datapoints``, winner first.
+    """
+
+    datapoints: Tensor
+    comparisons: Tensor
+
+    def __post_init__(self) -> None:
+        check_datapoints(self.datapoints, "datapoints")
+        if self.datapoints.ndim != 2:
+            raise ValueError(f"datapoints must be n x d, got shape {tuple(self.datapoints.shape)}.")
+        object.__setattr__(
+            self, "comparisons", check_comparisons(self.comparisons, self.datapoints.shape[-2], torch.Size())
+        )
+
+    @classmethod
+    def from_rides(cls, winners: Sequence[npt.ArrayLike], losers: Sequence[npt.ArrayLike], d: int) -> ComparisonSet:
+        r"""The comparisons of answered pairs of rides, ``winners[k]`` preferred to ``losers[k]``.
+
+        Args:
+            winners: ``m`` rides preferred, each ``d`` values of theta.
+            losers: The ``m`` rides they were preferred to.
+            d: The dimension of theta (the set may be empty).
+
+        Returns:
+            ``2 m`` datapoints (winners, then losers) and ``m`` comparisons.
+        """
+        if len(winners) != len(losers):
+            raise ValueError(f"{len(winners)} winners for {len(losers)} losers: give one of each per answer.")
+        rides = [torch.as_tensor(x, dtype=torch.float64).reshape(-1) for x in (*winners, *losers)]
+        datapoints = torch.stack(rides) if rides else torch.empty(0, d, dtype=torch.float64)
+        m = len(winners)
+        return cls(datapoints, torch.stack([torch.arange(m), torch.arange(m) + m], dim=-1))
+
+    @property
+    def dim(self) -> int:
+        r"""The dimension ``d`` of theta."""
+        return int(self.datapoints.shape[-1])
 
 
 def merge_comparison_sets(

@@ -6,6 +6,12 @@ prior-informed :class:`~botorch_pkpbo.models.PriorInformedPairwiseGP`
 [Theiner2025prior]_ and the *answers model* (the same kernel on the passenger's
 comparisons alone). :meth:`ModelBuilder.select` returns the model a loop uses with
 the answers model it fitted on the way, as a value: nothing is set behind the caller.
+
+With ``model_selection="rank"`` a builder may hold further *sources* beside the virtual
+DM, e.g. the answers of a study's earlier passengers
+(:class:`~botorch_pkpbo.comparisons.ComparisonSet`): each enters a model of its own, its comparisons at the DM's
+``beta`` with the passenger's answers, and every model is weighed by how well it
+predicts the passenger's held-out answers (:mod:`botorch_pkpbo.rank_weights`).
 """
 
 from __future__ import annotations
@@ -14,7 +20,8 @@ import copy
 import logging
 import math
 import warnings
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 
 import torch
 from botorch.exceptions.errors import ModelFittingError
@@ -27,6 +34,7 @@ from botorch.models.transforms.input import Normalize
 from gpytorch.kernels import ScaleKernel
 from gpytorch.priors import LogNormalPrior
 
+from botorch_pkpbo.comparisons import ComparisonSet
 from botorch_pkpbo.laplace import laplace_log_evidence
 from botorch_pkpbo.likelihoods import SplitLogitLikelihood, SplitPairwiseLikelihood, SplitProbitLikelihood
 from botorch_pkpbo.model_average import BETA_GRID, PairwiseModelAverage, beta_weights
@@ -52,6 +60,8 @@ class FittedModels:
         answers_model: The answers model, if the selection fitted it (else ``None``).
         prior_model: The prior-informed model, if one was fitted (else ``None``).
         log_evidence_gain: ``log p(D | prior) - log p(D)``, if the selection computed it.
+        weights: With ``"rank"``, each model's rank weight by name: ``"prior"`` (the
+            virtual DM), every source's name, ``"answers"``.
     """
 
     model: PairwiseGP | PairwiseModelAverage
@@ -59,6 +69,35 @@ class FittedModels:
     answers_model: PairwiseGP | None = None
     prior_model: PriorInformedPairwiseGP | None = None
     log_evidence_gain: float | None = None
+    weights: dict[str, float] = field(default_factory=dict)
+
+
+def checked_sources(
+    sources: Mapping[str, ComparisonSet], settings: PBOSettings, prior: PriorData | None
+) -> dict[str, ComparisonSet]:
+    r"""``sources`` as a dict, after checking that a builder of ``settings`` and ``prior`` can weigh them.
+
+    Raises:
+        ValueError: Naming what is missing (a prior, ``model_selection="rank"``) or wrong
+            (a source's type or dimension, a name of the DM's or the answers model's).
+    """
+    if not sources:
+        return {}
+    if prior is None or settings.model_selection != "rank":
+        got = "no prior" if prior is None else f"model_selection={settings.model_selection!r}"
+        raise ValueError(
+            "sources are weighed beside the virtual DM by the answers: they need a prior and "
+            f"model_selection='rank' (e.g. PBOSettings.for_method('pk_pbo_rank', ...)), got {got}."
+        )
+    taken = {"prior", "answers"} & set(sources)
+    if taken:
+        raise ValueError(f"source names {sorted(taken)} are the DM's and the answers model's; rename them.")
+    for name, source in sources.items():
+        if not isinstance(source, ComparisonSet):
+            raise ValueError(f"source {name!r} must be a ComparisonSet, got {type(source).__name__}.")
+        if source.dim != settings.dim:
+            raise ValueError(f"source {name!r} has d={source.dim} but the bounds have d={settings.dim}.")
+    return dict(sources)
 
 
 def fit_model(model: PairwiseGP) -> PairwiseGP:
@@ -90,10 +129,15 @@ class ModelBuilder:
     Args:
         settings: The loop's settings.
         prior: The virtual decision maker's data; ``None`` for standard PBO.
+        sources: Further prior data by name (e.g. earlier passengers' answers), each
+            weighed beside the DM by ``model_selection="rank"``.
     """
 
-    def __init__(self, settings: PBOSettings, prior: PriorData | None = None) -> None:
+    def __init__(
+        self, settings: PBOSettings, prior: PriorData | None = None, sources: Mapping[str, ComparisonSet] | None = None
+    ) -> None:
         self.settings, self.prior = settings, prior
+        self.sources = checked_sources(sources or {}, settings, prior)
         self.bounds = torch.as_tensor(settings.bounds_array)
         self.d = settings.dim
         self._utility_prior_template: UtilityPrior | None = None
@@ -202,8 +246,9 @@ class ModelBuilder:
     def rank_weighted(
         self, X: torch.Tensor, C: torch.Tensor, prior_model: PriorInformedPairwiseGP, answers_model: PairwiseGP
     ) -> FittedModels:
-        r"""The prior-informed and the answers model, combined by how well each predicts
-        the passenger's held-out answers (:mod:`botorch_pkpbo.rank_weights`).
+        r"""The prior-informed model, one model per source (:attr:`sources`) and the
+        answers model, combined by how well each predicts the passenger's held-out
+        answers (:mod:`botorch_pkpbo.rank_weights`).
 
         Args:
             X: ``n x d`` rides the passenger judged.
@@ -213,24 +258,54 @@ class ModelBuilder:
             answers_model: The fitted model of the answers alone.
 
         Returns:
-            The :class:`~botorch_pkpbo.model_average.PairwiseModelAverage` of the two
-            (``name="rank"``; a weight 0 model left out), and the log odds of the prior
-            model's weight as ``log_evidence_gain``.
+            The :class:`~botorch_pkpbo.model_average.PairwiseModelAverage` of the models
+            (``name="rank"``; a weight 0 model left out), the log odds of the prior
+            model's weight as ``log_evidence_gain`` and every model's ``weights``.
         """
         beta = prior_model.likelihood.beta.item()
+        names = ["prior", *self.sources, "answers"]
         builders = [
             lambda others: self._at_kernel(prior_model, X, others, beta=beta),
+            *(self._source_builder(prior_model, source, X, beta) for source in self.sources.values()),
             lambda others: self._at_kernel(answers_model, X, others, beta=None),
         ]
         weights = held_out_rank_weights(builders, X, C, seed=self.settings.seed)
-        models: list[PairwiseGP] = [prior_model, answers_model]
-        kept = [i for i in range(2) if weights[i] > 0]
-        average = PairwiseModelAverage([models[i] for i in kept], weights[kept], [[beta, math.inf][i] for i in kept])
+        kept = [i for i in range(len(builders)) if weights[i] > 0]
+        models = {
+            i: prior_model if i == 0 else answers_model if i == len(builders) - 1 else builders[i](C) for i in kept
+        }
+        labels = [beta] * (len(builders) - 1) + [math.inf]
+        average = PairwiseModelAverage([models[i] for i in kept], weights[kept], [labels[i] for i in kept])
         w_prior = min(max(float(weights[0]), 1e-12), 1 - 1e-12)
-        logger.info("rank weight of the prior %.3f after %d comparisons", w_prior, len(C))
+        logger.info("rank weights %s after %d comparisons", dict(zip(names, weights.tolist())), len(C))
         return FittedModels(
-            average, "rank", answers_model, prior_model=prior_model, log_evidence_gain=math.log(w_prior / (1 - w_prior))
+            average,
+            "rank",
+            answers_model,
+            prior_model=prior_model,
+            log_evidence_gain=math.log(w_prior / (1 - w_prior)),
+            weights=dict(zip(names, weights.tolist(), strict=True)),
         )
+
+    def _source_builder(
+        self, template: PriorInformedPairwiseGP, source: ComparisonSet, X: torch.Tensor, beta: float
+    ) -> Callable[[torch.Tensor], PriorInformedPairwiseGP]:
+        r"""``comparisons -> model`` of a source: its comparisons at ``beta`` with the given
+        answers, at ``template``'s kernel (not fitted), without the DM's utility prior."""
+
+        def build(C: torch.Tensor) -> PriorInformedPairwiseGP:
+            return PriorInformedPairwiseGP.from_comparison_sets(
+                X,
+                C,
+                source.datapoints,
+                source.comparisons,
+                beta=beta,
+                likelihood=self.likelihood(),
+                input_transform=self._transform(),
+                covar_module=copy.deepcopy(template.covar_module),
+            )
+
+        return build
 
     def _at_kernel(
         self, template: PriorInformedPairwiseGP, X: torch.Tensor, C: torch.Tensor, beta: float | None

@@ -22,7 +22,7 @@ import contextlib
 import copy
 import logging
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any, cast
 
 import numpy as np
@@ -33,6 +33,7 @@ from botorch.models import PairwiseGP
 from botorch.models.model import Model
 
 from botorch_pkpbo.acquisition import ThetaPrior, pair_eubo
+from botorch_pkpbo.comparisons import ComparisonSet
 from botorch_pkpbo.fitting import ModelBuilder
 from botorch_pkpbo.model_average import PairwiseModelAverage
 from botorch_pkpbo.names import WINNERS
@@ -80,6 +81,9 @@ class PBOLoop:
     Args:
         settings: The loop's settings (bounds, beta, seed, ...).
         prior: The virtual decision maker's comparisons; ``None`` for standard PBO.
+        sources: Further comparisons by name (e.g. a study's earlier passengers'
+            answers), each weighed beside the DM by the passenger's held-out answers;
+            they need ``model_selection="rank"`` (:class:`~botorch_pkpbo.fitting.ModelBuilder`).
 
     Example:
         >>> loop = PBOLoop(PBOSettings(bounds=((0.0, 0.0), (1.0, 1.0))))
@@ -87,7 +91,9 @@ class PBOLoop:
         >>> loop.tell("b")
     """
 
-    def __init__(self, settings: PBOSettings, prior: PriorData | None = None) -> None:
+    def __init__(
+        self, settings: PBOSettings, prior: PriorData | None = None, sources: Mapping[str, ComparisonSet] | None = None
+    ) -> None:
         if not isinstance(settings, PBOSettings):
             raise LoopError(f"settings must be a PBOSettings, got {type(settings).__name__}.")
         self.settings = settings
@@ -101,7 +107,11 @@ class PBOLoop:
                 "pass prior=None for standard PBO."
             )
         self.prior = prior
-        self._builder = ModelBuilder(settings, prior)
+        try:
+            self._builder = ModelBuilder(settings, prior, sources)
+        except ValueError as exc:
+            raise LoopError(str(exc)) from exc
+        self.sources = self._builder.sources
         self._policy = pair_policy(settings)
         self.X = torch.empty(0, self.d, dtype=torch.float64)
         self.C = torch.empty(0, 2, dtype=torch.long)
@@ -119,6 +129,8 @@ class PBOLoop:
         self._answers_model: PairwiseGP | None = None
         self._prior_model: PairwiseGP | None = None
         self._log_evidence_gain: float | None = None
+        #: Each model's rank weight at the last fit (``model_selection="rank"``), by name.
+        self.rank_weights: dict[str, float] = {}
         self._agrees: bool | None = None
         self._recommended: dict[str, tuple[Array, float]] = {}  # rule -> (theta, value)
 
@@ -323,6 +335,7 @@ class PBOLoop:
                 fitted = self._builder.select(self.X, self.C, self.beta, self._agreement_for_selection())
             self._model, self.selected_model = fitted.model, fitted.name
             self._prior_model, self._log_evidence_gain = fitted.prior_model, fitted.log_evidence_gain
+            self.rank_weights = dict(fitted.weights)
             if fitted.answers_model is not None:
                 self._answers_model = fitted.answers_model
         return self._model

@@ -12,8 +12,16 @@ one tidy table of every answer (CSV and Parquet).
 ``pkpbo serve STUDY`` serves every passenger's page and the engineer's overview from one
 server (:mod:`pkpbo.web.study_app`); each passenger has their own token
 (``tokens.json``, readable by its owner only), so one passenger's page can neither read
-nor answer another's. Not here yet: earlier passengers as sources of a new passenger's
-model.
+nor answer another's.
+
+A study created with ``--earlier-passengers`` (``earlier_passengers`` in ``study.json``)
+gives each new passenger's model, beside the virtual DM, the answers of every passenger
+added before: :func:`add_passenger` stores them in the new session as named sources
+(:class:`~botorch_pkpbo.comparisons.ComparisonSet`), and the rank-weighted method
+weighs each by the new passenger's own held-out answers
+(:meth:`~botorch_pkpbo.fitting.ModelBuilder.rank_weighted`), so a passenger unlike
+everyone before is not pulled toward them. The snapshot is taken when the passenger is
+added: answers given later by others do not change a session already under way.
 """
 
 from __future__ import annotations
@@ -28,6 +36,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from botorch_pkpbo.comparisons import ComparisonSet
 from botorch_pkpbo.session import cache
 from botorch_pkpbo.session.recorder import SessionError, check_prior_file, file_sha256, open_session_store
 
@@ -43,7 +52,9 @@ class StudyError(ValueError):
     r"""A study folder that is missing, not a study, or refuses what was asked."""
 
 
-def create_study(folder: Path, prior: Path, method: str, seed: int, planner: dict[str, Any]) -> dict[str, Any]:
+def create_study(
+    folder: Path, prior: Path, method: str, seed: int, planner: dict[str, Any], earlier_passengers: bool = False
+) -> dict[str, Any]:
     r"""Create the study folder with its configuration and a copy of ``prior``.
 
     Args:
@@ -52,10 +63,14 @@ def create_study(folder: Path, prior: Path, method: str, seed: int, planner: dic
         method: The method of every passenger's session.
         seed: The study's seed; passenger ``k`` gets ``seed + k``.
         planner: The planner's settings the rides are planned with (``PlannerSpec.asdict()``).
+        earlier_passengers: Give each new passenger the earlier passengers' answers as
+            sources beside the DM (``method`` must weigh sources: ``model_selection="rank"``).
 
     Returns:
         The configuration written to ``study.json``.
     """
+    if earlier_passengers:
+        _check_weighs_sources(method)
     if folder.exists():
         raise StudyError(f"{folder} exists already: a new study needs a new folder.")
     if not prior.is_file():
@@ -68,6 +83,7 @@ def create_study(folder: Path, prior: Path, method: str, seed: int, planner: dic
         "planner": planner,
         "prior_source": str(prior),
         "prior_sha256": file_sha256(folder / PRIOR_FILE),
+        "earlier_passengers": earlier_passengers,
     }
     (folder / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
     return config
@@ -111,7 +127,8 @@ def add_passenger(folder: Path) -> tuple[str, Path]:
         metadata = {"planner": config["planner"], "method": config["method"], "study_passenger": passenger}
         try:
             prior = folder / PRIOR_FILE if settings.uses_prior() else None  # a baseline study keeps the prior unread
-            PreferenceSession.create(path, prior=prior, settings=settings, metadata=metadata).close()
+            sources = earlier_sources(folder) if config.get("earlier_passengers") else None
+            PreferenceSession.create(path, prior=prior, settings=settings, metadata=metadata, sources=sources).close()
         except (StoreError, SessionError) as exc:
             if path.exists():  # another engineer took this id first
                 number += 1
@@ -119,6 +136,35 @@ def add_passenger(folder: Path) -> tuple[str, Path]:
             raise StudyError(f"cannot add a passenger to {folder}: {exc}") from exc
         study_tokens(folder)  # their page's token
         return passenger, path
+
+
+def earlier_sources(folder: Path) -> dict[str, ComparisonSet]:
+    r"""Every passenger's decided answers so far, by id, as comparisons (winner first;
+    ties and undone answers left out; passengers without one left out), for a new
+    passenger's model (:func:`add_passenger`)."""
+    sources = {}
+    for path in passenger_files(folder):
+        store, _ = open_session_store(path)
+        try:
+            decided = [(a, b, winner) for _, _, a, b, winner, _, _ in _answered(store.all_rows()) if winner != "none"]
+        finally:
+            store.close()
+        if decided:
+            winners = [a if winner == "a" else b for a, b, winner in decided]
+            losers = [b if winner == "a" else a for a, b, winner in decided]
+            sources[path.stem] = ComparisonSet.from_rides(winners, losers, d=len(winners[0]))
+    return sources
+
+
+def _check_weighs_sources(method: str) -> None:
+    from botorch_pkpbo.settings import PBOSettings
+    from planner import DEFAULT_THETA_BOUNDS
+
+    if PBOSettings.for_method(method, DEFAULT_THETA_BOUNDS).model_selection != "rank":
+        raise StudyError(
+            f"earlier passengers are weighed beside the DM by a rank-weighted method (pk_pbo_rank, pk_pbo_trust); "
+            f"{method} does not weigh sources."
+        )
 
 
 def study_tokens(folder: Path) -> dict[str, str]:

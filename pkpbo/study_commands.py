@@ -38,7 +38,7 @@ def cmd_study_new(args) -> int:
     from pkpbo.pipeline import PlannerSpec
 
     spec = PlannerSpec.from_user(args.track, args.step)  # fail now, not at the first ride
-    create_study(args.folder, args.prior, args.method, args.seed, spec.asdict())
+    create_study(args.folder, args.prior, args.method, args.seed, spec.asdict(), args.earlier_passengers)
     print(
         f"created study {args.folder} ({args.method}, prior copied to {args.folder / 'prior.npz'}); "
         f"next: pkpbo study add {args.folder}"
@@ -88,6 +88,12 @@ def add_study_commands(sub, command: Callable, group: Callable) -> None:
     p.add_argument("--prior", type=Path, required=True, help="prior file from `pkpbo prior build` (copied in)")
     p.add_argument("--method", type=session_method, default=DEFAULT_METHOD, help=METHOD_HELP)
     p.add_argument("--seed", type=int, default=0, help="the study's seed; passenger k's sessions use seed + k")
+    p.add_argument(
+        "--earlier-passengers",
+        action="store_true",
+        help="each new passenger's model also weighs the answers of the passengers added before "
+        "(needs a rank-weighted --method: pk_pbo_rank, pk_pbo_trust)",
+    )
     add_ride_options(p)
     p = command(
         study, "add", cmd_study_add, "add a passenger (an anonymous id and a session)", "pkpbo study add drivers"

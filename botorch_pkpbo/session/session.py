@@ -14,13 +14,16 @@ The configuration stored with a session holds its :class:`~botorch_pkpbo.setting
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
+import torch
 
+from botorch_pkpbo.comparisons import ComparisonSet
 from botorch_pkpbo.loop import LoopError, PBOLoop
 from botorch_pkpbo.prior_data import PriorData
 from botorch_pkpbo.session import cache
@@ -59,7 +62,7 @@ class PreferenceSession:
         self.path, self._store, self.config, self.prior = store.path, store, config, prior
         self.settings = PBOSettings.from_dict(config["settings"])
         self.bounds = self.settings.bounds_array
-        self._loop = PBOLoop(self.settings, prior)
+        self._loop = PBOLoop(self.settings, prior, sources=stored_sources(config))
         self._take_cached_interpolation()
         self._replay()
 
@@ -72,6 +75,7 @@ class PreferenceSession:
         prior: str | Path | None = None,
         settings: PBOSettings | None = None,
         metadata: dict[str, Any] | None = None,
+        sources: Mapping[str, ComparisonSet] | None = None,
         **options: Any,
     ) -> PreferenceSession:
         r"""Create a new session file.
@@ -84,6 +88,9 @@ class PreferenceSession:
             settings: The loop's settings; built from ``bounds`` and ``options`` if
                 not given.
             metadata: Free-form JSON-serializable data (e.g. the planner's settings).
+            sources: Comparisons by name weighed beside the prior (e.g. a study's
+                earlier passengers' answers, :class:`~botorch_pkpbo.loop.PBOLoop`),
+                stored in the session's configuration.
             **options: :class:`~botorch_pkpbo.settings.PBOSettings` fields (``beta``,
                 ``seed``, ``learn_beta``, ``num_restarts``, ``raw_samples``, ...).
 
@@ -117,9 +124,13 @@ class PreferenceSession:
             "library_version": __version__,
             "created_at": now(),
             "metadata": metadata or {},
+            "sources": {
+                name: {"datapoints": source.datapoints.tolist(), "comparisons": source.comparisons.tolist()}
+                for name, source in (sources or {}).items()
+            },
         }
         try:
-            PBOLoop(settings, prior=prior_data)  # validates before anything is written
+            PBOLoop(settings, prior=prior_data, sources=stored_sources(config))  # validates before anything is written
         except LoopError as exc:
             raise SessionError(str(exc)) from exc
         try:
@@ -343,6 +354,19 @@ class PreferenceSession:
     def pending_id(self) -> int | None:
         r"""The file's row id of the pending pair (stable across reopening), if any."""
         return self._pending_id
+
+
+def stored_sources(config: dict[str, Any]) -> dict[str, ComparisonSet]:
+    r"""The sources a session's configuration stores (none in a session without them)."""
+    stored = config.get("sources") or {}
+    d = len(config["settings"]["bounds"][0])
+    return {
+        name: ComparisonSet(
+            torch.tensor(source["datapoints"], dtype=torch.float64).reshape(-1, d),
+            torch.tensor(source["comparisons"], dtype=torch.long).reshape(-1, 2),
+        )
+        for name, source in stored.items()
+    }
 
 
 def _load_prior(path: Path) -> PriorData:

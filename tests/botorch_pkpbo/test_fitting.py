@@ -77,7 +77,7 @@ def test_selection_is_a_value_with_no_state_behind_it():
     assert isinstance(first, FittedModels) and first.model is not second.model
     torch.testing.assert_close(first.model.utility, second.model.utility)
     answer_independent = {"_utility_prior_template", "_interpolation"}  # of the prior data alone
-    assert vars(builder).keys() == {"settings", "prior", "bounds", "d", *answer_independent}
+    assert vars(builder).keys() == {"settings", "prior", "sources", "bounds", "d", *answer_independent}
 
 
 def test_the_prior_mean_alone_needs_no_answer():
@@ -117,3 +117,76 @@ def test_other_selections_ignore_the_agreement():
         disagreeing = builder.select(X, C, beta=10.0, prior_agrees=False)
         assert agreeing.name == disagreeing.name
         torch.testing.assert_close(agreeing.model.utility, disagreeing.model.utility)
+
+
+def source_of(n: int, seed: int, sign: float = 1.0):
+    from botorch_pkpbo.comparisons import ComparisonSet
+
+    rng = np.random.default_rng(seed)
+    pairs = [(rng.random(2), rng.random(2)) for _ in range(n)]
+    ordered = [(a, b) if sign * utility(a) >= sign * utility(b) else (b, a) for a, b in pairs]
+    return ComparisonSet.from_rides([w for w, _ in ordered], [lo for _, lo in ordered], d=2)
+
+
+def test_sources_are_weighed_beside_the_dm_by_the_passengers_answers():
+    X, C = answers(8)
+    sources = {"unlike": source_of(12, seed=5, sign=-1.0), "like": source_of(12, seed=6)}
+    builder = ModelBuilder(settings(model_selection="rank"), prior(-1.0), sources)
+    fitted = builder.select(X, C, beta=10.0)
+    assert list(fitted.weights) == ["prior", "unlike", "like", "answers"]
+    assert sum(fitted.weights.values()) == pytest.approx(1.0)
+    assert fitted.weights["like"] > max(fitted.weights["prior"], fitted.weights["unlike"])
+    kept = [name for name, w in fitted.weights.items() if w > 0]
+    assert len(fitted.model.components) == len(kept)
+    assert fitted.model.model_weights.tolist() == pytest.approx([fitted.weights[name] for name in kept])
+    alone = ModelBuilder(settings(model_selection="rank"), prior(-1.0)).select(X, C, beta=10.0)
+    assert list(alone.weights) == ["prior", "answers"]  # no source: the two models of before
+
+
+def test_a_source_model_holds_its_comparisons_at_the_dms_beta_with_the_answers():
+    X, C = answers(3)
+    source = source_of(5, seed=1)
+    builder = ModelBuilder(settings(model_selection="rank"), prior(), {"P001": source})
+    template = builder.prior_model(X, C, beta=10.0)
+    model = builder._source_builder(template, source, X, beta=10.0)(C)
+    assert int(model.simulated.sum()) == 5 and int((~model.simulated).sum()) == 3
+    assert model.likelihood.beta.item() == pytest.approx(10.0) and model.utility_prior is None
+
+
+@pytest.mark.parametrize(
+    "changes, match",
+    [
+        ({"model_selection": "evidence"}, "model_selection='rank'"),
+        ({"prior": None}, "a prior"),
+        ({"name": "prior"}, "are the DM's and the answers model's"),
+        ({"source": "not comparisons"}, "must be a ComparisonSet"),
+        ({"d": 3}, "has d=3 but the bounds have d=2"),
+    ],
+)
+def test_sources_the_builder_cannot_weigh_are_refused_by_name(changes, match):
+    from botorch_pkpbo.comparisons import ComparisonSet
+
+    source = changes.get("source", source_of(3, seed=0))
+    if "d" in changes:
+        source = ComparisonSet(torch.rand(4, changes["d"], dtype=torch.float64), torch.tensor([[0, 1], [2, 3]]))
+    with pytest.raises(ValueError, match=match):
+        ModelBuilder(
+            settings(model_selection=changes.get("model_selection", "rank")),
+            changes.get("prior", prior()),
+            {changes.get("name", "P001"): source},
+        )
+
+
+def test_a_comparison_set_of_rides_puts_each_winner_first():
+    from botorch_pkpbo.comparisons import ComparisonSet
+
+    rides = ComparisonSet.from_rides([[0.1, 0.2], [0.5, 0.5]], [[0.9, 0.9], [0.0, 1.0]], d=2)
+    assert rides.datapoints[rides.comparisons[:, 0]].tolist() == [[0.1, 0.2], [0.5, 0.5]]
+    assert rides.datapoints[rides.comparisons[:, 1]].tolist() == [[0.9, 0.9], [0.0, 1.0]]
+    assert ComparisonSet.from_rides([], [], d=3).datapoints.shape == (0, 3)
+    with pytest.raises(ValueError, match="2 winners for 1 losers"):
+        ComparisonSet.from_rides([[0.1, 0.2], [0.5, 0.5]], [[0.9, 0.9]], d=2)
+    with pytest.raises(ValueError, match="n x d"):
+        ComparisonSet(torch.rand(2, 2, 2, dtype=torch.float64), torch.tensor([[0, 1]]))
+    with pytest.raises(IndexError, match="indices must lie in"):
+        ComparisonSet(torch.rand(2, 2, dtype=torch.float64), torch.tensor([[0, 5]]))

@@ -614,3 +614,29 @@ def test_a_disagreement_beta_weakens_the_prior_instead_of_dropping_it():
     assert loop.diagnostics()["beta"] == pytest.approx(100.0)
     with pytest.raises(SettingsError, match="disagreement_beta"):
         PBOSettings(bounds=BOUNDS, disagreement_beta=-1.0)
+
+
+def test_a_loop_weighs_earlier_passengers_beside_the_dm():
+    from botorch_pkpbo.comparisons import ComparisonSet
+
+    rng = np.random.default_rng(3)
+    rides = [(rng.random(2), rng.random(2)) for _ in range(8)]
+    weights = {}
+    for sign in (1.0, -1.0):  # an earlier passenger like this one, and one opposite
+        ordered = [(a, b) if sign * utility(a) >= sign * utility(b) else (b, a) for a, b in rides]
+        earlier = ComparisonSet.from_rides([w for w, _ in ordered], [lo for _, lo in ordered], d=2)
+        loop = PBOLoop(
+            PBOSettings.for_method("pk_pbo_rank", BOUNDS, num_restarts=2, raw_samples=32),
+            quadratic_prior(sign=-1.0),
+            sources={"P001": earlier},
+        )
+        assert loop.rank_weights == {}  # nothing fitted yet
+        for _ in range(6):
+            loop.tell(answer(loop.ask()))
+        loop.model()
+        assert list(loop.rank_weights) == ["prior", "P001", "answers"]
+        assert sum(loop.rank_weights.values()) == pytest.approx(1.0)
+        weights[sign] = loop.rank_weights["P001"]
+    assert weights[1.0] > weights[-1.0]
+    with pytest.raises(LoopError, match="model_selection='rank'"):
+        PBOLoop(settings(), small_prior(), sources={"P001": earlier})

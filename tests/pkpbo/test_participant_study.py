@@ -90,3 +90,36 @@ def test_study_add_prints_the_page_with_its_token(tmp_path, prior, capsys):
     printed = capsys.readouterr().out
     assert f"/p/P003/?token={participant_study.study_tokens(folder)['P003']}" in printed
     assert len(printed.splitlines()) > 10
+
+
+def test_a_study_with_earlier_passengers_gives_each_new_one_the_answers_before(tmp_path, prior, capsys):
+    folder = tmp_path / "drivers"
+    command = ["study", "new", str(folder), "--prior", str(prior), "--method", "pk_pbo_rank", "--earlier-passengers"]
+    assert main(command) == 0
+    assert participant_study.study_config(folder)["earlier_passengers"] is True
+    main(["study", "add", str(folder)])
+    first = participant_study.passenger_files(folder)[0]
+    with PreferenceSession.open(first) as session:
+        assert session._loop.sources == {}  # nobody before the first
+        pairs = []
+        for winner in ("a", "b", "none"):
+            pairs.append(session.ask())
+            session.tell(winner)
+    main(["study", "add", str(folder)])
+    second = participant_study.passenger_files(folder)[1]
+    with PreferenceSession.open(second) as session:  # stored in the session: reopening keeps them
+        source = session._loop.sources["P001"]
+        assert list(session._loop.sources) == ["P001"] and len(source.comparisons) == 2  # the tie left out
+        np.testing.assert_allclose(source.datapoints[source.comparisons[0]].numpy(), np.stack(pairs[0]))
+        np.testing.assert_allclose(source.datapoints[source.comparisons[1]].numpy(), np.stack(pairs[1][::-1]))
+        session.ask()
+        session.tell("a")
+        session.ask()
+        assert list(session._loop.rank_weights) == ["prior", "P001", "answers"]
+
+
+def test_earlier_passengers_need_a_method_that_weighs_sources(tmp_path, prior):
+    folder = tmp_path / "drivers"
+    with pytest.raises(participant_study.StudyError, match="pk_pbo_checked does not weigh sources"):
+        participant_study.create_study(folder, prior, "pk_pbo_checked", 0, {}, earlier_passengers=True)
+    assert not folder.exists()
