@@ -150,7 +150,9 @@ def check_inside_input_box(
         return
     lower, upper = bounds[0].to(datapoints), bounds[1].to(datapoints)
     slack = 1e-9 * (upper - lower).abs().clamp_min(1.0)
-    outside = ((datapoints < lower - slack) | (datapoints > upper + slack)).any(dim=-1)
+    indices = getattr(input_transform, "indices", None)  # a transform of some columns only
+    columns = datapoints if indices is None else datapoints[..., indices]
+    outside = ((columns < lower - slack) | (columns > upper + slack)).any(dim=-1)
     points = torch.unique(comparisons[simulated.to(comparisons.device)].long().flatten())
     bad = points[outside[points]]
     if bad.numel():
