@@ -35,6 +35,7 @@ from gpytorch.kernels import ScaleKernel
 from gpytorch.priors import LogNormalPrior
 
 from botorch_pkpbo.comparisons import ComparisonSet
+from botorch_pkpbo.discrepancy import PassengerUtility, discrepancy_model
 from botorch_pkpbo.laplace import laplace_log_evidence
 from botorch_pkpbo.likelihoods import SplitLogitLikelihood, SplitPairwiseLikelihood, SplitProbitLikelihood
 from botorch_pkpbo.model_average import BETA_GRID, PairwiseModelAverage, beta_weights
@@ -56,7 +57,8 @@ class FittedModels:
         name: ``"prior"`` (prior-informed), ``"plain"``, ``"weakened"`` (prior-informed
             with ``disagreement_beta``), ``"average"`` (a
             :class:`~botorch_pkpbo.model_average.PairwiseModelAverage` over ``beta``) or
-            ``"rank"`` (one of the prior-informed and the answers model, rank-weighted).
+            ``"rank"`` (one of the prior-informed and the answers model, rank-weighted) or
+            ``"discrepancy"`` (the passenger's utility of the DM as a low-fidelity source).
         answers_model: The answers model, if the selection fitted it (else ``None``).
         prior_model: The prior-informed model, if one was fitted (else ``None``).
         log_evidence_gain: ``log p(D | prior) - log p(D)``, if the selection computed it.
@@ -64,10 +66,10 @@ class FittedModels:
             virtual DM), every source's name, ``"answers"``.
     """
 
-    model: PairwiseGP | PairwiseModelAverage
+    model: PairwiseGP | PairwiseModelAverage | PassengerUtility
     name: str
     answers_model: PairwiseGP | None = None
-    prior_model: PriorInformedPairwiseGP | None = None
+    prior_model: PriorInformedPairwiseGP | PassengerUtility | None = None
     log_evidence_gain: float | None = None
     weights: dict[str, float] = field(default_factory=dict)
 
@@ -190,6 +192,9 @@ class ModelBuilder:
             return FittedModels(
                 fit_model(PairwiseGP(X, C, likelihood=self.likelihood(), input_transform=self._transform())), "plain"
             )
+        if self.settings.model_selection == "discrepancy":
+            utility = self.discrepancy_model(X, C, beta)
+            return FittedModels(utility, "discrepancy", prior_model=utility)
         model = self.prior_model(X, C, beta)
         if self.settings.model_selection == "none" or len(C) == 0:
             return FittedModels(model, "prior", prior_model=model)
@@ -327,9 +332,45 @@ class ModelBuilder:
             X, C, prior.datapoints, prior.comparisons, beta=beta, **kwargs
         )
 
-    def log_evidence_gain(self, prior_model: PriorInformedPairwiseGP, answers_model: PairwiseGP) -> float:
+    def log_evidence_gain(
+        self, prior_model: PriorInformedPairwiseGP | PassengerUtility, answers_model: PairwiseGP
+    ) -> float:
         r"""``log p(D | prior) - log p(D)``: how much the prior explains the passenger's answers."""
-        return self.evidence_given_prior(prior_model) - float(laplace_log_evidence(answers_model))
+        given = (
+            self.evidence_given_dm(prior_model)
+            if isinstance(prior_model, PassengerUtility)
+            else self.evidence_given_prior(prior_model)
+        )
+        return given - float(laplace_log_evidence(answers_model))
+
+    def discrepancy_model(self, X: torch.Tensor, C: torch.Tensor, beta: float) -> PassengerUtility:
+        r"""The passenger's utility of the fitted joint model of the DM's comparisons
+        (observing ``g``) and the answers (observing ``rho g + delta``), :mod:`botorch_pkpbo.discrepancy`."""
+        prior = self._known_prior()
+        joint = discrepancy_model(
+            X,
+            C,
+            ComparisonSet(prior.datapoints, prior.comparisons),
+            self.bounds,
+            beta=beta,
+            likelihood=self.likelihood(),
+        )
+        return PassengerUtility(fit_model(joint))
+
+    def evidence_given_dm(self, utility: PassengerUtility) -> float:
+        r"""``log p(D | D_sim)`` of a discrepancy model: ``log p(D, D_sim) - log p(D_sim)`` at
+        the joint fit's hyperparameters (the DM's comparisons alone observe ``g`` alone)."""
+        joint, prior = utility.joint, self._known_prior()
+        dm_only = discrepancy_model(
+            torch.empty(0, self.d, dtype=torch.float64),
+            torch.empty(0, 2, dtype=torch.long),
+            ComparisonSet(prior.datapoints, prior.comparisons),
+            self.bounds,
+            covar_module=copy.deepcopy(joint.covar_module),
+            beta=joint.likelihood.beta.item(),
+            likelihood=self.likelihood(),
+        )
+        return float(laplace_log_evidence(joint)) - float(laplace_log_evidence(dm_only))
 
     def answers_model(self, X: torch.Tensor, C: torch.Tensor) -> PriorInformedPairwiseGP:
         r"""The passenger's comparisons alone, with the prior-informed model's kernel (fitted)."""

@@ -34,8 +34,10 @@ from botorch.models.model import Model
 
 from botorch_pkpbo.acquisition import ThetaPrior, pair_eubo
 from botorch_pkpbo.comparisons import ComparisonSet
+from botorch_pkpbo.discrepancy import PassengerUtility
 from botorch_pkpbo.fitting import ModelBuilder
 from botorch_pkpbo.model_average import PairwiseModelAverage
+from botorch_pkpbo.models import PriorInformedPairwiseGP
 from botorch_pkpbo.names import WINNERS
 from botorch_pkpbo.policies import PairContext, pair_policy
 from botorch_pkpbo.prior_agreement import prior_agrees
@@ -127,7 +129,7 @@ class PBOLoop:
         r"""Forget everything fitted to the data: the one place the caches are reset."""
         self._model: Model | None = None
         self._answers_model: PairwiseGP | None = None
-        self._prior_model: PairwiseGP | None = None
+        self._prior_model: PriorInformedPairwiseGP | PassengerUtility | None = None
         self._log_evidence_gain: float | None = None
         #: Each model's rank weight at the last fit (``model_selection="rank"``), by name.
         self.rank_weights: dict[str, float] = {}
@@ -366,7 +368,7 @@ class PBOLoop:
         r"""The check ``model_selection="agreement"`` gates the evidence selection by (not computed otherwise)."""
         return self.settings.model_selection != "agreement" or self.prior_agrees()
 
-    def _prior_informed_model(self) -> PairwiseGP:
+    def _prior_informed_model(self) -> Model:
         self.model()
         if self._prior_model is None:
             raise LoopError("this loop has no prior-informed model.")

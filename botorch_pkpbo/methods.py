@@ -53,6 +53,11 @@ _RANK: dict[str, Any] = {
     "recommendation": "asked",
 }
 
+#: ``pk_pbo_discrepancy``: ``pk_pbo_rank``'s pairs and recommendation on the model of the
+#: DM as a low-fidelity source (:mod:`botorch_pkpbo.discrepancy`), whose comparisons
+#: observe the DM's utility itself (``beta`` 1).
+_DISCREPANCY: dict[str, Any] = {**_RANK, "model_selection": "discrepancy", "prior_mean": False, "beta": 1.0}
+
 #: The method the library, the CLI and the scorecard's goals use when none is named.
 DEFAULT_METHOD = "pk_pbo_checked"
 
@@ -113,6 +118,7 @@ METHODS: dict[str, dict[str, Any]] = {
     "pk_pbo_agree_open_answers": {**_CHECKED, "acquisition": "eubo_keep_agree_answers"},
     "pk_pbo_rank": dict(_RANK),
     "pk_pbo_trust": {**_RANK, "acquisition": "eubo_trust_region"},
+    "pk_pbo_discrepancy": dict(_DISCREPANCY),
     "pk_pbo_incumbent_first": dict(_INCUMBENT_FIRST),
     "pk_pbo_refine": {**_INCUMBENT_FIRST, "acquisition": "eubo_refine", "recommendation": "asked"},
     "pk_pbo_refine10": {**_INCUMBENT_FIRST, "acquisition": "eubo_refine", "recommendation": "asked", "refine_from": 10},
@@ -186,6 +192,7 @@ METHOD_SUMMARIES: dict[str, str] = {
     "pk_pbo_agree_open_answers": "pk_pbo_checked, its challengers after answers 1 and 2 by the answers model",
     "pk_pbo_rank": "prior and answers models weighted by how well each predicts the held-out answers (RGPE)",
     "pk_pbo_trust": "pk_pbo_rank, its challengers in a trust region around the kept ride (TuRBO's rule)",
+    "pk_pbo_discrepancy": "the DM as a low-fidelity source: the passenger's utility rho g + delta (Kennedy-O'Hagan)",
     "pk_pbo_incumbent_first": "the DM's best ride against EUBO's challenger first, then EUBO pairs",
     "pk_pbo_refine": "every 2nd pair a challenger near the incumbent; recommends a ride asked",
     "pk_pbo_refine10": "pk_pbo_refine with its refinement pairs from answer 10",

@@ -46,7 +46,7 @@ ACQUISITIONS: tuple[str, ...] = get_args(Acquisition)
 PIBO_ACQUISITIONS: tuple[str, ...] = ("eubo_incumbent", "eubo_keep_agree_pibo", "eubo_keep_agree_mix")
 
 #: Whether the prior-informed model is checked against the plain one after each answer.
-ModelSelection = Literal["none", "evidence", "average", "agreement", "rank"]
+ModelSelection = Literal["none", "evidence", "average", "agreement", "rank", "discrepancy"]
 MODEL_SELECTIONS: tuple[str, ...] = get_args(ModelSelection)
 
 #: How the recommended ``theta`` is chosen (``PBOSettings.recommendation``).

@@ -58,7 +58,7 @@ class RecommendationContext:
     model: Callable[[], Model]
     answers_model: Callable[[], PairwiseGP]
     prior_weight: Callable[[], float]
-    prior_model: Callable[[], PairwiseGP]
+    prior_model: Callable[[], Model]
     seeded: Callable[[], AbstractContextManager[None]]
     num_restarts: int = 8
     raw_samples: int = 256

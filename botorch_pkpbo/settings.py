@@ -109,6 +109,9 @@ class PBOSettings:
             ``"rank"``: the prior-informed and the plain model combined, each weighted
             by how often it predicts the passenger's held-out answers best
             (:mod:`botorch_pkpbo.rank_weights`);
+            ``"discrepancy"``: the DM as a low-fidelity source, the passenger's utility
+            ``rho g + delta`` with the DM's comparisons observing ``g`` alone
+            (:mod:`botorch_pkpbo.discrepancy`);
             ``"none"``: always the prior-informed model.
         outputscale_prior: The kernel's outputscale prior, a key of
             :data:`~botorch_pkpbo.kernels.OUTPUTSCALE_PRIORS` (``"moderate"``, the
@@ -226,7 +229,12 @@ class PBOSettings:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise SettingsError(f"{name} must be a finite number >= 0, got {value!r}.")
-        if self.model_selection in ("average", "rank") and not self.simulated_comparisons:
+        if self.model_selection == "discrepancy" and self.prior_mean:
+            raise SettingsError(
+                "model_selection='discrepancy' carries the DM over through rho g, not a prior mean: "
+                "set prior_mean=False."
+            )
+        if self.model_selection in ("average", "rank", "discrepancy") and not self.simulated_comparisons:
             raise SettingsError(
                 f"model_selection={self.model_selection!r} weighs the simulated comparisons: it needs "
                 "simulated_comparisons=True."

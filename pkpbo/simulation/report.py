@@ -49,6 +49,7 @@ COLORS = {
     "pk_pbo_agree_open_answers": "yellowgreen",
     "pk_pbo_rank": "crimson",
     "pk_pbo_trust": "mediumblue",
+    "pk_pbo_discrepancy": "darkmagenta",
     "pk_pbo_incumbent_first": "tab:pink",
     "pk_pbo_refine": "gold",
     "pk_pbo_refine10": "goldenrod",

@@ -94,3 +94,36 @@ def test_a_model_without_the_discrepancy_kernel_is_refused():
     with pytest.raises(TypeError, match="ScaleKernel around a DiscrepancyKernel"):
         PassengerUtility(PriorInformedPairwiseGP(X, torch.tensor([[0, 1], [2, 3]])))
     assert isinstance(discrepancy_covar_module(2).base_kernel, DiscrepancyKernel)
+
+
+def test_a_loop_on_the_discrepancy_model_asks_recommends_and_reports():
+    from botorch_pkpbo import PBOLoop, PBOSettings, PriorData, grid, select_pairs
+    from botorch_pkpbo.recommendation import RECOMMENDATION_RULES
+
+    bounds = ((0.0, 0.0), (1.0, 1.0))
+    points = grid(np.array(bounds), 4)
+    prior = PriorData.from_pairs(
+        points, g(torch.as_tensor(points)).numpy(), select_pairs(g(torch.as_tensor(points)).numpy(), 9)
+    )
+    loop = PBOLoop(PBOSettings.for_method("pk_pbo_discrepancy", bounds, num_restarts=2, raw_samples=32), prior)
+    for _ in range(3):
+        a, b = loop.ask()
+        loop.tell("a" if g(torch.as_tensor(a)) >= g(torch.as_tensor(b)) else "b")
+    assert isinstance(loop.model(), PassengerUtility) and loop.selected_model == "discrepancy"
+    for rule in RECOMMENDATION_RULES:
+        theta, value = loop.recommend(rule)
+        assert np.all((theta >= 0) & (theta <= 1)) and np.isfinite(value)
+    assert 0.0 < loop.prior_weight() < 1.0
+    loop.ask()
+    assert loop.diagnostics()["selected_model"] == "discrepancy" and loop.diagnostics()["beta"] == 1.0
+
+
+@pytest.mark.parametrize(
+    "fields, match", [({"prior_mean": True}, "prior_mean=False"), ({"simulated_comparisons": False}, "simulated")]
+)
+def test_the_discrepancy_model_needs_the_dms_comparisons_and_no_prior_mean(fields, match):
+    from botorch_pkpbo import PBOSettings
+    from botorch_pkpbo.settings import SettingsError
+
+    with pytest.raises(SettingsError, match=match):
+        PBOSettings.for_method("pk_pbo_discrepancy", ((0.0,), (1.0,)), **fields)
