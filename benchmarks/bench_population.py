@@ -208,6 +208,9 @@ def summarize(course: str, out: Path, orders: int, seed: int) -> dict[str, Any]:
                     "dm_only_default": default["regret"][answers],
                     "dm_only_rank": math.nan if rank is None else rank["regret"][answers],
                     "ratio_to_default": _ratio(record["regret"][answers], default["regret"][answers], floor),
+                    "ratio_to_rank": math.nan
+                    if rank is None
+                    else _ratio(record["regret"][answers], rank["regret"][answers], floor),
                     "weight_of_earlier": sum(
                         w for n, w in record["rank_weights"].items() if n not in ("prior", "answers")
                     ),
@@ -220,20 +223,31 @@ def summarize(course: str, out: Path, orders: int, seed: int) -> dict[str, Any]:
         by_position[str(answers)] = {
             str(k): {
                 key: float(np.median([r[key] for r in at if r["position"] == k]))
-                for key in ("regret", "dm_only_default", "dm_only_rank", "ratio_to_default", "weight_of_earlier")
+                for key in (
+                    "regret",
+                    "dm_only_default",
+                    "dm_only_rank",
+                    "ratio_to_default",
+                    "ratio_to_rank",
+                    "weight_of_earlier",
+                )
             }
             for k in sorted({r["position"] for r in at})
         }
     from_fifth = {
-        str(answers): _median_and_orders(
-            [r["ratio_to_default"] for r in random_rows if r["answers"] == answers and r["position"] >= 5]
-        )
-        for answers in REPORTED
+        reference: {
+            str(answers): _median_and_orders(
+                [r[reference] for r in random_rows if r["answers"] == answers and r["position"] >= 5]
+            )
+            for answers in REPORTED
+        }
+        for reference in ("ratio_to_default", "ratio_to_rank")
     }
-    extreme: dict[str, dict[str, float]] = {}
+    extreme: dict[str, dict[str, dict[str, float]]] = {}
     for r in rows:
         if r["order"] == "after-interior" and r["passenger"].split("~")[0] not in INTERIOR:
-            extreme.setdefault(r["passenger"], {})[str(r["answers"])] = r["ratio_to_default"]
+            for reference in ("ratio_to_default", "ratio_to_rank"):
+                extreme.setdefault(reference, {}).setdefault(r["passenger"], {})[str(r["answers"])] = r[reference]
     wall = {arm: float(np.median([r["wall_time_s"] for r in single[arm].values()])) for arm in single}
     wall["population_rank"] = float(np.median([r["wall_time_s"] for r in population_runs]))
     return {
@@ -244,8 +258,8 @@ def summarize(course: str, out: Path, orders: int, seed: int) -> dict[str, Any]:
         "answers": ANSWERS,
         "runs": {"population_rank": len(population_runs), **{arm: len(single[arm]) for arm in single}},
         "median_by_position": by_position,
-        "from_fifth_passenger_ratio_to_default": from_fifth,
-        "extreme_after_interior_ratio_to_default": extreme,
+        "from_fifth_passenger": from_fifth,
+        "extreme_after_interior": extreme,
         "wall_time_per_run_median_s": wall,
         "command": f"python benchmarks/bench_population.py --course {course} --orders {orders} --seed {seed}",
     }
@@ -262,22 +276,33 @@ def _median_and_orders(values: list[float]) -> dict[str, float]:
 
 
 def figure(summary: dict[str, Any], path: Path) -> None:
-    r"""The k-th passenger's median regret after 3, 5 and 10 answers against k, per arm."""
-    fig, axes = plt.subplots(1, len(REPORTED), figsize=(4 * len(REPORTED), 3.4), sharey=False)
-    for ax, answers in zip(axes, REPORTED):
+    r"""The k-th passenger's median regret after 3, 5 and 10 answers against k, per arm
+    (top), and the median ratio of ``population_rank``'s to each DM-only arm's (bottom)."""
+    fig, axes = plt.subplots(2, len(REPORTED), figsize=(4 * len(REPORTED), 6.4), sharex=True)
+    for column, answers in enumerate(REPORTED):
         at = summary["median_by_position"][str(answers)]
         ks = [int(k) for k in at]
+        top, bottom = axes[0, column], axes[1, column]
         for key, label, style in (
             ("regret", "with earlier passengers (pk_pbo_rank)", "o-"),
             ("dm_only_default", f"DM only ({DEFAULT_METHOD})", "s--"),
             ("dm_only_rank", "DM only (pk_pbo_rank)", "^:"),
         ):
-            ax.plot(ks, [max(at[str(k)][key], 1e-3) for k in ks], style, label=label)
-        ax.set_yscale("log")
-        ax.set_xlabel("k (the passenger's place in the study)")
-        ax.set_title(f"after {answers} answers")
-    axes[0].set_ylabel("recommendation regret (median over orders)")
-    axes[0].legend(fontsize=7)
+            top.plot(ks, [max(at[str(k)][key], 1e-3) for k in ks], style, label=label)
+        for key, label, style in (
+            ("ratio_to_default", f"over DM only ({DEFAULT_METHOD})", "s--"),
+            ("ratio_to_rank", "over DM only (pk_pbo_rank)", "^:"),
+        ):
+            bottom.plot(ks, [at[str(k)][key] for k in ks], style, label=label)
+        bottom.axhline(0.5, color="grey", lw=0.8, ls="-.", label="goal from k = 5 (3 and 5 answers)")
+        top.set_yscale("log")
+        bottom.set_yscale("log")
+        top.set_title(f"after {answers} answers")
+        bottom.set_xlabel("k (the passenger's place in the study)")
+    axes[0, 0].set_ylabel("recommendation regret\n(median over orders)")
+    axes[1, 0].set_ylabel("regret with earlier passengers\nover DM only (median ratio)")
+    axes[0, 0].legend(fontsize=7)
+    axes[1, 0].legend(fontsize=7)
     fig.suptitle(f"{summary['course']}: {len(summary['passengers'])} passengers, {summary['orders']} random orders")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
@@ -294,6 +319,7 @@ def main() -> None:
     parser.add_argument(
         "--output", type=Path, default=None, help="default benchmarks/results/bench_population/<course>"
     )
+    parser.add_argument("--summarize-only", action="store_true", help="rewrite the summary from the runs there")
     args = parser.parse_args()
     out = args.output or ROOT / "results" / "bench_population" / args.course
     people = population(args.course)
@@ -304,6 +330,8 @@ def main() -> None:
     ]
     for label, (sequence, prefix) in sequences(args.course, args.orders, args.seed).items():
         jobs.append((args.course, "population_rank", label, sequence, prefix, out, args.cache))
+    if args.summarize_only:
+        jobs = []
     with ProcessPoolExecutor(args.workers, mp_context=get_context("spawn")) as pool:
         futures = [pool.submit(run_sequence, *job) for job in jobs]
         for future in tqdm(futures, desc=f"population {args.course}: sequences"):
@@ -311,8 +339,7 @@ def main() -> None:
     summary = summarize(args.course, out, args.orders, args.seed)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     figure(summary, out / "population.png")
-    print(json.dumps(summary["from_fifth_passenger_ratio_to_default"], indent=2))
-    print(json.dumps(summary["extreme_after_interior_ratio_to_default"], indent=2))
+    print(json.dumps({k: summary[k] for k in ("from_fifth_passenger", "extreme_after_interior")}, indent=2))
 
 
 if __name__ == "__main__":
