@@ -87,7 +87,15 @@ def test_fit_with_a_learned_beta_and_a_utility_prior():
     assert 1.0 < float(fitted.likelihood.beta) and torch.isfinite(fitted.likelihood.beta)
 
 
-@pytest.mark.parametrize("method", [m for m, v in METHODS.items() if v.get("simulated_comparisons", True)])
+# the discrepancy model carries the DM over through rho g and refuses a prior mean by name (test_discrepancy.py)
+@pytest.mark.parametrize(
+    "method",
+    [
+        m
+        for m, v in METHODS.items()
+        if v.get("simulated_comparisons", True) and v.get("model_selection") != "discrepancy"
+    ],
+)
 def test_every_named_method_with_the_prior_mean_asks_and_answers(method):
     points = grid(BOUNDS, 5)
     dm = -((points - 0.3) ** 2).sum(1)
