@@ -50,7 +50,7 @@ from pkpbo.simulation import report
 from pkpbo.simulation.executor import StudyExecutor
 from pkpbo.simulation.options import experiment_parser
 from pkpbo.simulation.runs import PBO_METHODS, run_glisp, run_pbo
-from pkpbo.simulation.setup import StudyConfig, StudySetup, build_setup
+from pkpbo.simulation.setup import Array, StudyConfig, StudySetup, build_setup, grid_hash
 from planner.bank import temporary_beside
 
 DEFAULT_RESULTS = Path("results")
@@ -148,11 +148,16 @@ _SETUPS: dict[str, StudySetup] = {}
 SETUPS_KEPT = 32
 
 
-def cached_setup(config: StudyConfig, cache: Path, best_utility: float | None = None) -> StudySetup:
+def cached_setup(
+    config: StudyConfig, cache: Path, best_utility: float | None = None, grid_utilities: Array | None = None
+) -> StudySetup:
     r"""The study setup of ``config``, built once per process (a worker's runs share it);
-    ``best_utility`` as in :func:`~pkpbo.simulation.setup.build_setup`."""
-    key = json.dumps({**asdict(config), "known_best_utility": best_utility}, sort_keys=True)
-    setup = _SETUPS.pop(key, None) or build_setup(config, workers=1, cache=cache, best_utility=best_utility)
+    ``best_utility`` and ``grid_utilities`` as in :func:`~pkpbo.simulation.setup.build_setup`."""
+    known = None if grid_utilities is None else grid_hash(grid_utilities)
+    key = json.dumps({**asdict(config), "known_best_utility": best_utility, "known_grid": known}, sort_keys=True)
+    setup = _SETUPS.pop(key, None) or build_setup(
+        config, workers=1, cache=cache, best_utility=best_utility, grid_utilities=grid_utilities
+    )
     _SETUPS[key] = setup  # the most recently used last
     while len(_SETUPS) > SETUPS_KEPT:
         _SETUPS.pop(next(iter(_SETUPS)))

@@ -24,8 +24,7 @@ deletes those methods' runs and runs them again with the current code (the other
 methods' runs are kept, and keep their commits).
 
 Run: ``pkpbo scorecard`` (``--trials``, ``--iterations``, ``--track FILE`` for any
-TUMFTM-format centreline, ``--cases`` for a subset of the cases, ``--output``,
-``--cache``).
+TUMFTM-format centreline, ``--cases`` for a subset of the cases, ``--output``, ``--cache``).
 """
 
 from __future__ import annotations
@@ -66,6 +65,7 @@ from pkpbo.simulation.scorecard_folder import (  # noqa: F401 (check_base_config
     judged_method,
     keep_passengers,
     record_runs_commit,
+    recorded_grid,
     recorded_optimum,
     recorded_passenger,
     restore_passengers,
@@ -207,20 +207,20 @@ def summarize_case(
     the one the runs were made against (:func:`recorded_passenger`; searched where the
     folder recorded none), or the best ride any run of the folder asked of that passenger
     where it is better (:func:`with_yardstick`; the entry's ``optimum_beaten`` names them).
+    Thresholds come from the runs' machine's grid utilities (:func:`recorded_grid`);
     ``grid_differs_from_runs`` names the trials whose fingerprint here is not the runs'.
     """
     case_runs = folder / "runs" / case.name
-    paths = run_files(case_runs)
-    if not paths:
+    if not (paths := run_files(case_runs)):
         return None
     raw = pd.concat([pd.read_csv(p) for p in paths], ignore_index=True)
     raw = raw[raw.trial < config.trials]  # trials 0..trials-1, as the runs: a folder may hold more
     if raw.empty:
         return None
-    asked = best_rides_asked(folder) if best_asked is None else best_asked
-    each = config.individual_passengers
+    asked, each = best_rides_asked(folder) if best_asked is None else best_asked, config.individual_passengers
     met = {t: recorded_passenger(case_runs, t if each else None) for t in map(int, sorted(raw.trial.unique()))}
-    searched = {t: cached_setup(config.for_trial(t), cache, recorded_optimum(m)) for t, m in met.items()}
+    grids = {t: recorded_grid(folder, config.for_trial(t).passenger_name, m) for t, m in met.items()}
+    searched = {t: cached_setup(config.for_trial(t), cache, recorded_optimum(m), grids[t]) for t, m in met.items()}
     fingerprints = {t: passenger_fingerprint(setup) for t, setup in searched.items()}
     setups = {t: with_yardstick(setup, asked) for t, setup in searched.items()}
     runs = pd.concat(

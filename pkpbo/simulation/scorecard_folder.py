@@ -16,13 +16,14 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import cast
 
+import numpy as np
 import pandas as pd
 
 from botorch_pkpbo.methods import DEFAULT_METHOD, canonical_method
 from pkpbo.simulation.experiment import git_commit, write_atomically
 from pkpbo.simulation.options import KNOWN_METHODS
 from pkpbo.simulation.scorecard_report import JUDGED_BEFORE_THE_KEY
-from pkpbo.simulation.setup import StudyConfig
+from pkpbo.simulation.setup import StudyConfig, grid_hash
 from planner.bank import temporary_beside
 
 METHODS = KNOWN_METHODS
@@ -91,6 +92,26 @@ def recorded_passenger(folder: Path, trial: int | None = None) -> dict[str, obje
     if trial is not None:
         return stored.get(f"trial {trial}")
     return None if any(k.startswith("trial ") for k in stored) else stored
+
+
+def recorded_grid(folder: Path, passenger: str, fingerprint: dict[str, object] | None) -> np.ndarray | None:
+    r"""The grid utilities of the runs' machine that match a recorded fingerprint, from
+    the folder's kept passengers (``passengers/grid_u-<passenger>-*.npy``); ``None`` where
+    none does. Another machine can fit another driver model from the same person's laps
+    (grid utilities up to 69% apart, measured): the runs' thresholds come from theirs.
+
+    Args:
+        folder: A scorecard folder.
+        passenger: The passenger's name (``brisk~3``).
+        fingerprint: The trial's :func:`recorded_passenger` fingerprint.
+    """
+    if fingerprint is None:
+        return None
+    for path in sorted((folder / PASSENGERS_FOLDER).glob(f"grid_u-{passenger}-*.npy")):
+        grid = np.load(path)
+        if grid_hash(grid) == fingerprint.get("grid_utilities_sha256"):
+            return grid
+    return None
 
 
 def recorded_optimum(fingerprint: dict[str, object] | None) -> float | None:

@@ -134,6 +134,7 @@ def build_setup(
     cache: Path = DEFAULT_CACHE,
     executor: Executor | None = None,
     best_utility: float | None = None,
+    grid_utilities: Array | None = None,
 ) -> StudySetup:
     r"""Build (or load from ``cache``) everything but the PBO runs.
 
@@ -148,6 +149,10 @@ def build_setup(
         best_utility: The passenger's optimum where it is known (the one a folder's runs
             were measured with, :func:`~pkpbo.simulation.scorecard_folder.recorded_optimum`);
             ``None`` searches it (:func:`best_achievable_utility`).
+        grid_utilities: The passenger's grid utilities where they are known (those of
+            the machine a folder's runs were made on,
+            :func:`~pkpbo.simulation.scorecard_folder.recorded_grid`); ``None`` computes them.
+            They set the noise, the uncomfortable threshold and the fingerprint.
 
     Returns:
         The setup.
@@ -159,6 +164,7 @@ def build_setup(
     dm_model = _dm_model(track, config.track, config.seed, tuple(config.dm_styles))
     bank, points = grid_bank(spec, space, config.points_per_dim, cache, workers=workers, executor=executor, track=track)
     passenger_model, probe, grid_u = passenger_on_grid(config, laps, bank, points, cache)
+    grid_u = grid_u if grid_utilities is None else np.asarray(grid_utilities, dtype=np.float64)
     fn = probe.trajectory_fn
     grid_key = _grid_key(config, bank)
     worst = float(np.min(grid_u[np.isfinite(grid_u)]))
@@ -263,13 +269,18 @@ def passenger_fingerprint(setup: StudySetup) -> dict[str, object]:
     Returns:
         A JSON-serializable dict; equal dicts mean the same passenger.
     """
-    grid = np.nan_to_num(np.asarray(setup.grid_utilities, dtype=np.float64), nan=0.0, posinf=1e300, neginf=-1e300)
     return {
         "passenger": setup.config.passenger_name,
         "track": setup.config.track,
         "best_utility": float(setup.best_utility),
-        "grid_utilities_sha256": hashlib.sha256(np.round(grid, 6).tobytes()).hexdigest()[:16],
+        "grid_utilities_sha256": grid_hash(setup.grid_utilities),
     }
+
+
+def grid_hash(grid_utilities: npt.ArrayLike) -> str:
+    r"""The fingerprint's hash of a passenger's grid utilities (rounded to 6 decimals)."""
+    grid = np.nan_to_num(np.asarray(grid_utilities, dtype=np.float64), nan=0.0, posinf=1e300, neginf=-1e300)
+    return hashlib.sha256(np.round(grid, 6).tobytes()).hexdigest()[:16]
 
 
 def cached_utilities(decision_maker: VirtualDecisionMaker, points: Array, path: Path) -> Array:

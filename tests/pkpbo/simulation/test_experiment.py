@@ -252,3 +252,7 @@ def test_a_known_optimum_is_taken_instead_of_searched(tiny_study, monkeypatch):
     known = setup_module.build_setup(TINY, workers=1, cache=cache, best_utility=12.5)
     assert known.best_utility == 12.5
     assert known.uncomfortable_threshold == pytest.approx(12.5 - float(np.median(known.grid_utilities)))
+    grid = known.grid_utilities - 1.0  # another machine's grid of the passenger
+    theirs = setup_module.build_setup(TINY, workers=1, cache=cache, best_utility=12.5, grid_utilities=grid)
+    np.testing.assert_array_equal(theirs.grid_utilities, grid)
+    assert theirs.uncomfortable_threshold == pytest.approx(known.uncomfortable_threshold + 1.0)

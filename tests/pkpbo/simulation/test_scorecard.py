@@ -374,6 +374,9 @@ def test_a_summary_measures_each_trial_against_the_optimum_its_runs_recorded(tmp
     folder = tmp_path / "runs" / case.name
     recorded = passenger_fingerprint(_setup_with([-3.0, -2.0], best_utility=-1.25))
     scorecard.check_passenger(folder, recorded, trial=0)
+    kept = tmp_path / scorecard_folder.PASSENGERS_FOLDER
+    kept.mkdir()
+    np.save(kept / "grid_u-brisk~0-k-otherlap.npy", np.array([-3.0, -2.0]))  # the runs' machine's grid
     for trial in (0, 1):  # trial 1's runs predate the fingerprints: its optimum is searched
         table = pd.DataFrame({"method": "glisp", "trial": [trial], "utility": [-2.0]})
         scorecard_folder.write_atomically(table, scorecard.run_file(folder, "glisp", trial))
@@ -382,8 +385,10 @@ def test_a_summary_measures_each_trial_against_the_optimum_its_runs_recorded(tmp
     class Stop(Exception):
         pass
 
-    def setup_of(config, cache, best_utility=None):
-        built.append((config.passenger_individual, best_utility))
+    def setup_of(config, cache, best_utility=None, grid_utilities=None):
+        built.append(
+            (config.passenger_individual, best_utility, None if grid_utilities is None else list(grid_utilities))
+        )
         return None
 
     def stop(setup):
@@ -393,4 +398,17 @@ def test_a_summary_measures_each_trial_against_the_optimum_its_runs_recorded(tmp
     monkeypatch.setattr(scorecard, "passenger_fingerprint", stop)
     with pytest.raises(Stop):
         scorecard.summarize_case(case, config, tmp_path, tmp_path / "cache", best_asked={})
-    assert built == [(0, -1.25), (1, None)]
+    assert built == [(0, -1.25, [-3.0, -2.0]), (1, None, None)]
+
+
+def test_the_recorded_grid_is_the_kept_one_whose_hash_the_runs_recorded(tmp_path):
+    kept = tmp_path / scorecard_folder.PASSENGERS_FOLDER
+    kept.mkdir()
+    np.save(kept / "grid_u-brisk~1-k-machine_a.npy", np.array([-3.0, -2.0]))
+    np.save(kept / "grid_u-brisk~1-k-machine_b.npy", np.array([-3.0, -2.5]))
+    np.save(kept / "grid_u-brisk~12-k-machine_a.npy", np.array([-3.0, -2.5]))
+    runs_met = passenger_fingerprint(_setup_with([-3.0, -2.5]))
+    np.testing.assert_array_equal(scorecard_folder.recorded_grid(tmp_path, "brisk~1", runs_met), [-3.0, -2.5])
+    other = passenger_fingerprint(_setup_with([-3.0, -2.25]))
+    assert scorecard_folder.recorded_grid(tmp_path, "brisk~1", other) is None
+    assert scorecard_folder.recorded_grid(tmp_path, "brisk~1", None) is None
