@@ -16,10 +16,11 @@ The DM-only arms do not depend on the order (a noise-free passenger, a seeded lo
 run per passenger. ``population_rank`` runs every passenger of ``--orders`` random orders,
 and of the *extreme-after-interior* sequences: the interior passengers (smooth, brisk,
 sporty) first, then one extreme passenger (relaxed or racing), for each extreme one.
-Regret is the passenger's optimum (the one the scorecard's runs recorded in
-``passenger.json``, searched where none is) minus the utility of the recommendation
-after 3, 5 and 10 answers; ratios floor regrets at a thousandth of the passenger's
-uncomfortable threshold, as the scorecard does.
+Regret is the passenger's optimum on this machine (the one the scorecard's runs recorded
+in ``passenger.json`` where this machine's passenger is theirs, else searched here;
+``yardsticks.json``) minus the utility of the recommendation after 3, 5 and 10 answers;
+ratios floor regrets at a thousandth of the passenger's uncomfortable threshold, as the
+scorecard does.
 
 Every run is kept as JSON under ``--output`` (a run is made once: an interrupted
 benchmark resumes); the summary and the figure are rewritten from them:
@@ -58,7 +59,7 @@ from pkpbo.simulation.experiment import cached_setup  # noqa: E402
 from pkpbo.simulation.runs import reset_passenger  # noqa: E402
 from pkpbo.simulation.scorecard import cases  # noqa: E402
 from pkpbo.simulation.scorecard_folder import recorded_optimum, recorded_passenger  # noqa: E402
-from pkpbo.simulation.setup import StudyConfig  # noqa: E402
+from pkpbo.simulation.setup import StudyConfig, passenger_fingerprint  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent
 #: Per course: the track, the scorecard folder whose passengers are met, the styles and trials.
@@ -96,12 +97,33 @@ def population(course: str) -> list[Passenger]:
 
 
 def setup_of(course: str, passenger: Passenger, cache: Path):
-    r"""The passenger's study setup, measured against the optimum its scorecard runs recorded."""
+    r"""The passenger's study setup: measured against the optimum the scorecard's runs
+    recorded where this machine's passenger is theirs (the same grid utilities), else
+    against this machine's own searched optimum (another machine can fit another driver
+    model from the same person's laps)."""
     case = next(c for c in cases() if c.name == f"loo-{passenger.style}-none")
     base = StudyConfig(track=COURSES[course]["track"], iterations=ANSWERS, individual_passengers=True)
     config = case.config(base).for_trial(passenger.trial)
     folder = ROOT / "results" / "scorecard_distinct" / course / "runs" / case.name
-    return cached_setup(config, cache, recorded_optimum(recorded_passenger(folder, passenger.trial)))
+    recorded = recorded_passenger(folder, passenger.trial)
+    setup = cached_setup(config, cache, recorded_optimum(recorded))
+    if (
+        recorded is not None
+        and passenger_fingerprint(setup)["grid_utilities_sha256"] != recorded["grid_utilities_sha256"]
+    ):
+        setup = cached_setup(config, cache)  # this machine's passenger: its own optimum
+    return setup
+
+
+def yardsticks(course: str, out: Path, cache: Path) -> dict[str, float]:
+    r"""Each passenger's optimum on this machine (:func:`setup_of`), kept in ``yardsticks.json``."""
+    path = out / "yardsticks.json"
+    known = json.loads(path.read_text()) if path.exists() else {}
+    for passenger in population(course):
+        if passenger.name not in known:
+            known[passenger.name] = float(setup_of(course, passenger, cache).best_utility)
+            path.write_text(json.dumps(known, indent=2) + "\n")
+    return known
 
 
 def run(setup, trial: int, method: str, sources: dict[str, ComparisonSet]) -> dict[str, Any]:
@@ -127,6 +149,7 @@ def run(setup, trial: int, method: str, sources: dict[str, ComparisonSet]) -> di
         "losers": losers,
         "rank_weights": loop.rank_weights,
         "uncomfortable_threshold": float(setup.uncomfortable_threshold),
+        "best_utility": float(setup.best_utility),
         "wall_time_s": time.perf_counter() - start,
     }
 
@@ -180,16 +203,31 @@ def _ratio(regret: float, reference: float, floor: float) -> float:
     return max(regret, floor) / max(reference, floor)
 
 
-def summarize(course: str, out: Path, orders: int, seed: int) -> dict[str, Any]:
-    r"""Medians over orders of the k-th passenger's regret and its ratio to the DM-only arms."""
+def _measured(record: dict[str, Any], course: str, sticks: dict[str, float]) -> dict[str, Any]:
+    r"""``record`` with its regrets against the passenger's optimum on this machine
+    (``sticks``): a run kept without its ``best_utility`` was measured against the one
+    the scorecard's runs recorded."""
+    used = record.get("best_utility")
+    if used is None:
+        style, trial = record["passenger"].split("~")
+        folder = ROOT / "results" / "scorecard_distinct" / course / "runs" / f"loo-{style}-none"
+        used = recorded_optimum(recorded_passenger(folder, int(trial)))
+    shift = sticks[record["passenger"]] - float(used)
+    return {**record, "regret": [r + shift for r in record["regret"]]}
+
+
+def summarize(course: str, out: Path, orders: int, seed: int, sticks: dict[str, float]) -> dict[str, Any]:
+    r"""Medians over orders of the k-th passenger's regret and its ratio to the DM-only arms,
+    every regret against the passenger's optimum on this machine (``sticks``)."""
+
+    def read(paths: list[Path]) -> list[dict[str, Any]]:
+        return [_measured(json.loads(p.read_text()), course, sticks) for p in paths]
+
     single = {
-        arm: {
-            r["passenger"]: r
-            for r in (json.loads(p.read_text()) for p in sorted((out / "runs" / arm).glob("single-*.json")))
-        }
+        arm: {r["passenger"]: r for r in read(sorted((out / "runs" / arm).glob("single-*.json")))}
         for arm in ("dm_only_default", "dm_only_rank")
     }
-    population_runs = [json.loads(p.read_text()) for p in sorted((out / "runs" / "population_rank").glob("*.json"))]
+    population_runs = read(sorted((out / "runs" / "population_rank").glob("*.json")))
     rows = []
     for record in population_runs:
         name = record["passenger"]
@@ -257,6 +295,7 @@ def summarize(course: str, out: Path, orders: int, seed: int) -> dict[str, Any]:
         "seed": seed,
         "answers": ANSWERS,
         "runs": {"population_rank": len(population_runs), **{arm: len(single[arm]) for arm in single}},
+        "optimum_here": sticks,
         "median_by_position": by_position,
         "from_fifth_passenger": from_fifth,
         "extreme_after_interior": extreme,
@@ -336,7 +375,7 @@ def main() -> None:
         futures = [pool.submit(run_sequence, *job) for job in jobs]
         for future in tqdm(futures, desc=f"population {args.course}: sequences"):
             future.result()
-    summary = summarize(args.course, out, args.orders, args.seed)
+    summary = summarize(args.course, out, args.orders, args.seed, yardsticks(args.course, out, Path(args.cache)))
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     figure(summary, out / "population.png")
     print(json.dumps({k: summary[k] for k in ("from_fifth_passenger", "extreme_after_interior")}, indent=2))
