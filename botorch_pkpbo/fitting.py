@@ -60,7 +60,8 @@ class FittedModels:
             ``"rank"`` (one of the prior-informed and the answers model, rank-weighted) or
             ``"discrepancy"`` (the passenger's utility of the DM as a low-fidelity source).
         answers_model: The answers model, if the selection fitted it (else ``None``).
-        prior_model: The prior-informed model, if one was fitted (else ``None``).
+        prior_model: The prior-informed model, if one was fitted (with ``"discrepancy"``
+            the passenger's utility of the joint model; else ``None``).
         log_evidence_gain: ``log p(D | prior) - log p(D)``, if the selection computed it.
         weights: With ``"rank"``, each model's rank weight by name: ``"prior"`` (the
             virtual DM), every source's name, ``"answers"``.
@@ -131,8 +132,9 @@ class ModelBuilder:
     Args:
         settings: The loop's settings.
         prior: The virtual decision maker's data; ``None`` for standard PBO.
-        sources: Further prior data by name (e.g. earlier passengers' answers), each
-            weighed beside the DM by ``model_selection="rank"``.
+        sources: Further comparisons by name (e.g. earlier passengers' answers,
+            :class:`~botorch_pkpbo.comparisons.ComparisonSet`), each weighed beside the DM
+            by ``model_selection="rank"`` (:func:`checked_sources`).
     """
 
     def __init__(
