@@ -12,7 +12,7 @@ baseline (regrets floored at a thousandth of the case's uncomfortable threshold)
 screen of 2 passengers decides nothing; it says whether the full scorecard is worth its
 hours.
 
-Writes ``benchmarks/results/screen_<method>_<folder name>.json``.
+Writes ``benchmarks/results/screen_<method>_<folder name>_trials<trials>.json``.
 
 Run: ``python benchmarks/screen_candidate.py --method pk_pbo_discrepancy --folder
 benchmarks/results/scorecard_distinct/handling --trials 6,7`` (``--workers 2``).
@@ -133,7 +133,7 @@ def main() -> None:
         futures = [pool.submit(screen_trial, *job) for job in jobs]
         results = [f.result() for f in tqdm(futures, desc=f"screen {args.method}")]
     summary = {**summarize(args.method, folder, results), "answers": args.answers, "runs": results}
-    out = ROOT / "results" / f"screen_{args.method}_{folder.name}.json"
+    out = ROOT / "results" / f"screen_{args.method}_{folder.name}_trials{'-'.join(map(str, trials))}.json"
     out.write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary["geometric_mean_over_best_baseline"], indent=2), "skipped:", summary["skipped"])
 
