@@ -33,6 +33,7 @@ Run: ``python benchmarks/bench_population.py --course handling`` (and ``--course
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -104,8 +105,7 @@ def setup_of(course: str, passenger: Passenger, cache: Path):
     case = next(c for c in cases() if c.name == f"loo-{passenger.style}-none")
     base = StudyConfig(track=COURSES[course]["track"], iterations=ANSWERS, individual_passengers=True)
     config = case.config(base).for_trial(passenger.trial)
-    folder = ROOT / "results" / "scorecard_distinct" / course / "runs" / case.name
-    recorded = recorded_passenger(folder, passenger.trial)
+    recorded = _recorded(course, passenger.style, passenger.trial)
     setup = cached_setup(config, cache, recorded_optimum(recorded))
     if (
         recorded is not None
@@ -113,6 +113,13 @@ def setup_of(course: str, passenger: Passenger, cache: Path):
     ):
         setup = cached_setup(config, cache)  # this machine's passenger: its own optimum
     return setup
+
+
+@functools.cache
+def _recorded(course: str, style: str, trial: int) -> dict[str, object] | None:
+    r"""The passenger of the scorecard's case ``loo-<style>-none`` its runs of ``trial`` recorded."""
+    folder = ROOT / "results" / "scorecard_distinct" / course / "runs" / f"loo-{style}-none"
+    return recorded_passenger(folder, trial)
 
 
 def yardsticks(course: str, out: Path, cache: Path) -> dict[str, float]:
@@ -210,8 +217,7 @@ def _measured(record: dict[str, Any], course: str, sticks: dict[str, float]) -> 
     used = record.get("best_utility")
     if used is None:
         style, trial = record["passenger"].split("~")
-        folder = ROOT / "results" / "scorecard_distinct" / course / "runs" / f"loo-{style}-none"
-        used = recorded_optimum(recorded_passenger(folder, int(trial)))
+        used = recorded_optimum(_recorded(course, style, int(trial)))
     shift = sticks[record["passenger"]] - float(used)
     return {**record, "regret": [r + shift for r in record["regret"]]}
 
