@@ -198,8 +198,6 @@ class ModelBuilder:
             utility = self.discrepancy_model(X, C, beta)
             return FittedModels(utility, "discrepancy", prior_model=utility)
         model = self.prior_model(X, C, beta)
-        if self.settings.model_selection == "rank" and self.sources and len(C) == 0:
-            return self.rank_weighted(X, C, model, None)  # the sources share the first pair
         if self.settings.model_selection == "none" or len(C) == 0:
             return FittedModels(model, "prior", prior_model=model)
         if self.settings.model_selection == "average":
@@ -223,7 +221,7 @@ class ModelBuilder:
 
         Args:
             X: ``n x d`` rides the passenger judged.
-            C: ``m x 2`` comparisons (winner first) into ``X`` (none: the sources share the weight).
+            C: ``m x 2`` comparisons (winner first) into ``X``, ``m >= 1``.
             prior_model: The fitted prior-informed model; its kernel is every model's.
 
         Returns:
@@ -253,11 +251,7 @@ class ModelBuilder:
         return FittedModels(average, "average", prior_model=prior_model, log_evidence_gain=gain)
 
     def rank_weighted(
-        self,
-        X: torch.Tensor,
-        C: torch.Tensor,
-        prior_model: PriorInformedPairwiseGP,
-        answers_model: PairwiseGP | None,
+        self, X: torch.Tensor, C: torch.Tensor, prior_model: PriorInformedPairwiseGP, answers_model: PairwiseGP
     ) -> FittedModels:
         r"""The prior-informed model, one model per source (:attr:`sources`) and the
         answers model, combined by how well each predicts the passenger's held-out
@@ -265,11 +259,10 @@ class ModelBuilder:
 
         Args:
             X: ``n x d`` rides the passenger judged.
-            C: ``m x 2`` comparisons (winner first) into ``X`` (none: the sources share the weight).
-            prior_model: The fitted prior-informed model (the first source; the sources
-                share their ties, :func:`~botorch_pkpbo.rank_weights.rank_weights`).
-            answers_model: The fitted model of the answers alone (``None`` without
-                answers, where it takes no weight).
+            C: ``m x 2`` comparisons (winner first) into ``X``, ``m >= 1``.
+            prior_model: The fitted prior-informed model (the source, listed first: it
+                takes the ties).
+            answers_model: The fitted model of the answers alone.
 
         Returns:
             The :class:`~botorch_pkpbo.model_average.PairwiseModelAverage` of the models
@@ -281,9 +274,7 @@ class ModelBuilder:
         builders = [
             lambda others: self._at_kernel(prior_model, X, others, beta=beta),
             *(self._source_builder(prior_model, source, X, beta) for source in self.sources.values()),
-            lambda others: self._at_kernel(
-                answers_model if answers_model is not None else prior_model, X, others, beta=None
-            ),
+            lambda others: self._at_kernel(answers_model, X, others, beta=None),
         ]
         weights = held_out_rank_weights(builders, X, C, seed=self.settings.seed)
         kept = [i for i in range(len(builders)) if weights[i] > 0]

@@ -9,11 +9,9 @@ other answers (its kernel fixed, so a held-out answer cannot tune it) gives the
 posterior of the utility difference ``f(winner_k) - f(loser_k)``, and a sample that
 puts the loser first misranks it. A model's *ranking loss* in a joint sample is the
 number of answers it misranks; the weight of a model is the share of samples in which
-its loss is the lowest. A sample in which several sources tie is shared by them
-equally (the virtual DM is one source among the earlier passengers, not above them); a
-tie between sources and the answers model (listed last) goes to the sources, so the
-prior is trusted until the answers rank better without it, and with no answer at all
-the sources share every weight.
+its loss is the lowest. Ties go to the model listed first (the sources before the
+answers model), so the prior is trusted until the answers rank better without it, and
+with no answer at all it is trusted alone.
 
 The weights need no threshold and no noise model of their own: a noisy passenger's
 wrong answers count against every model alike. They combine the models in a
@@ -100,10 +98,8 @@ def rank_weights(losses: Sequence[Tensor]) -> Tensor:
     r"""Each model's share of samples in which its ranking loss is the lowest.
 
     Args:
-        losses: ``K`` tensors of ``S`` ranking losses, one per model, the same samples:
-            the sources first, the answers model last (with ``K >= 2``). A sample in
-            which several sources have the lowest loss is shared by them equally; the
-            answers model takes a sample only where its loss is lower than every source's.
+        losses: ``K`` tensors of ``S`` ranking losses, one per model, the same samples;
+            on a tie the model listed first takes the sample.
 
     Returns:
         ``K`` weights, non-negative, summing to 1.
@@ -113,13 +109,8 @@ def rank_weights(losses: Sequence[Tensor]) -> Tensor:
     table = torch.stack([torch.as_tensor(loss, dtype=torch.float64) for loss in losses])
     if table.ndim != 2 or table.shape[1] == 0:
         raise ValueError(f"losses must be K tensors of S > 0 samples, got shape {tuple(table.shape)}.")
-    if len(losses) == 1:
-        return torch.ones(1, dtype=torch.float64)
-    lowest = table == table.min(dim=0).values
-    sources_lowest = lowest[:-1].to(torch.float64)
-    tied_sources = sources_lowest.sum(dim=0)
-    shares = torch.cat([sources_lowest / tied_sources.clamp_min(1.0), (tied_sources == 0).to(torch.float64)[None]])
-    return shares.sum(dim=1) / table.shape[1]
+    winners = table.argmin(dim=0)  # the first of the lowest: ties to the model listed first
+    return torch.bincount(winners, minlength=len(losses)).to(torch.float64) / table.shape[1]
 
 
 def held_out_rank_weights(
@@ -135,8 +126,8 @@ def held_out_rank_weights(
         models_given: ``K`` builders ``comparisons -> model`` (the sources first, the
             answers model last).
         datapoints: ``n x d`` rides.
-        comparisons: ``m x 2`` answers (winner first); with none the sources share
-            every weight equally.
+        comparisons: ``m x 2`` answers (winner first); with none every weight goes to
+            the first model.
         num_samples: Joint samples of the held-out predictions.
         seed: Seed of the samples (common to every model).
 
@@ -144,7 +135,7 @@ def held_out_rank_weights(
         ``K`` weights summing to 1.
     """
     if len(comparisons) == 0:
-        return rank_weights([torch.zeros(1)] * len(models_given))
+        return torch.nn.functional.one_hot(torch.tensor(0), len(models_given)).to(torch.float64)
     generator = torch.Generator().manual_seed(seed)
     normals = torch.randn(num_samples, len(comparisons), generator=generator, dtype=torch.float64)
     losses = [

@@ -631,8 +631,6 @@ def test_a_loop_weighs_earlier_passengers_beside_the_dm():
             sources={"P001": earlier},
         )
         assert loop.rank_weights == {}  # nothing fitted yet
-        loop.ask()
-        assert loop.rank_weights == {"prior": 0.5, "P001": 0.5, "answers": 0.0}  # the first pair: sources alike
         for _ in range(6):
             loop.tell(answer(loop.ask()))
         loop.model()

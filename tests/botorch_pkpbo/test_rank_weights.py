@@ -68,34 +68,10 @@ def test_held_out_differences_are_the_closed_form_difference_without_that_answer
     assert given == [[[3, 2]], [[0, 1]]]  # each answer predicted by the model of the other
 
 
-def test_with_no_answer_the_sources_share_every_weight():
+def test_with_no_answer_the_first_model_takes_every_weight():
     X = torch.rand(3, 2, dtype=torch.float64)
-    no_answer = torch.empty(0, 2, dtype=torch.long)
-    assert held_out_rank_weights([lambda c: None, lambda c: None], X, no_answer).tolist() == [1.0, 0.0]
-    three = held_out_rank_weights([lambda c: None] * 3, X, no_answer)
-    assert three.tolist() == [0.5, 0.5, 0.0]  # the DM and one earlier passenger, the answers model last
-
-
-def test_sources_share_their_ties_and_the_answers_model_must_beat_every_source():
-    tied = rank_weights([torch.zeros(4), torch.zeros(4), torch.zeros(4), torch.zeros(4)])
-    assert torch.allclose(tied, torch.tensor([1 / 3, 1 / 3, 1 / 3, 0.0], dtype=torch.float64))
-    # sample 0: sources 0 and 1 tie; sample 1: source 1 alone; sample 2: answers alone; sample 3: source 0 ties answers
-    losses = [
-        torch.tensor([1.0, 2.0, 2.0, 0.0]),
-        torch.tensor([1.0, 0.0, 2.0, 1.0]),
-        torch.tensor([1.0, 1.0, 0.0, 0.0]),
-    ]
-    assert rank_weights(losses).tolist() == [0.375, 0.375, 0.25]
-    assert rank_weights([torch.tensor([3.0, 0.0])]).tolist() == [1.0]
-
-
-def test_with_one_source_the_shared_ties_are_the_source_first_rule():
-    generator = torch.Generator().manual_seed(0)
-    for _ in range(20):
-        source, answers = torch.randint(0, 3, (2, 64), generator=generator).to(torch.float64)
-        first_of_lowest = torch.stack([source, answers]).argmin(dim=0)
-        expected = torch.bincount(first_of_lowest, minlength=2).to(torch.float64) / 64
-        assert torch.equal(rank_weights([source, answers]), expected)
+    weights = held_out_rank_weights([lambda c: None, lambda c: None], X, torch.empty(0, 2, dtype=torch.long))
+    assert weights.tolist() == [1.0, 0.0]
 
 
 def test_held_out_rank_weights_prefer_the_model_that_predicts_the_answers():
