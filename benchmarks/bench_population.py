@@ -167,13 +167,20 @@ def _source(record: dict[str, Any]) -> ComparisonSet:
 
 
 def run_sequence(
-    course: str, arm: str, label: str, sequence: list[Passenger], prefix: int | None, out: Path, cache: str
+    course: str,
+    arm: str,
+    label: str,
+    sequence: list[Passenger],
+    prefix: int | None,
+    out: Path,
+    cache: str,
+    method: str | None = None,
 ) -> list[str]:
     r"""The runs of one sequence, each after the ones before it (kept as JSON, made once).
 
     With ``population_rank`` a passenger's sources are the answers of every run before
     it, or of the first ``prefix`` runs only where ``prefix`` is given (each extreme
-    passenger after the same interior ones)."""
+    passenger after the same interior ones). ``method`` replaces the arm's method (:data:`ARMS`)."""
     torch.set_num_threads(1)  # PairwiseGP fits were far slower with more threads on 2 cores
     warnings.filterwarnings("ignore")
     done: list[Path] = []
@@ -183,7 +190,7 @@ def run_sequence(
             before = done if prefix is None else done[: min(position, prefix)]
             earlier = [json.loads(p.read_text()) for p in before] if arm == "population_rank" else []
             sources = {record["passenger"]: _source(record) for record in earlier}
-            record = run(setup_of(course, passenger, Path(cache)), passenger.trial, ARMS[arm], sources)
+            record = run(setup_of(course, passenger, Path(cache)), passenger.trial, method or ARMS[arm], sources)
             record.update({"order": label, "position": position})
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_suffix(f".{os.getpid()}.tmp")
@@ -292,6 +299,7 @@ def summarize(course: str, out: Path, orders: int, seed: int, sticks: dict[str, 
         if r["order"] == "after-interior" and r["passenger"].split("~")[0] not in INTERIOR:
             for reference in ("ratio_to_default", "ratio_to_rank"):
                 extreme.setdefault(reference, {}).setdefault(r["passenger"], {})[str(r["answers"])] = r[reference]
+    methods = sorted({r["method"] for r in population_runs})
     wall = {arm: float(np.median([r["wall_time_s"] for r in single[arm].values()])) for arm in single}
     wall["population_rank"] = float(np.median([r["wall_time_s"] for r in population_runs]))
     return {
@@ -306,7 +314,9 @@ def summarize(course: str, out: Path, orders: int, seed: int, sticks: dict[str, 
         "from_fifth_passenger": from_fifth,
         "extreme_after_interior": extreme,
         "wall_time_per_run_median_s": wall,
-        "command": f"python benchmarks/bench_population.py --course {course} --orders {orders} --seed {seed}",
+        "population_method": methods[0] if len(methods) == 1 else methods,
+        "command": f"python benchmarks/bench_population.py --course {course} --orders {orders} --seed {seed}"
+        + ("" if methods == [ARMS["population_rank"]] else f" --method {methods[0]}"),
     }
 
 
@@ -364,6 +374,9 @@ def main() -> None:
     parser.add_argument(
         "--output", type=Path, default=None, help="default benchmarks/results/bench_population/<course>"
     )
+    parser.add_argument(
+        "--method", default=ARMS["population_rank"], help="the method of the arm with the earlier passengers"
+    )
     parser.add_argument("--summarize-only", action="store_true", help="rewrite the summary from the runs there")
     args = parser.parse_args()
     out = args.output or ROOT / "results" / "bench_population" / args.course
@@ -374,7 +387,7 @@ def main() -> None:
         for p in people
     ]
     for label, (sequence, prefix) in sequences(args.course, args.orders, args.seed).items():
-        jobs.append((args.course, "population_rank", label, sequence, prefix, out, args.cache))
+        jobs.append((args.course, "population_rank", label, sequence, prefix, out, args.cache, args.method))
     if args.summarize_only:
         jobs = []
     with ProcessPoolExecutor(args.workers, mp_context=get_context("spawn")) as pool:

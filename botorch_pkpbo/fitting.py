@@ -146,6 +146,7 @@ class ModelBuilder:
         self.d = settings.dim
         self._utility_prior_template: UtilityPrior | None = None
         self._interpolation: dict | None = None
+        self._source_bests: torch.Tensor | None = None
 
     def utility_prior_template(self) -> UtilityPrior:
         r"""The virtual DM's interpolated utilities (solved once per builder, or given by
@@ -373,6 +374,24 @@ class ModelBuilder:
             likelihood=self.likelihood(),
         )
         return float(laplace_log_evidence(joint)) - float(laplace_log_evidence(dm_only))
+
+    def source_best_rides(self) -> torch.Tensor:
+        r"""Each source's best ride: the ride it judged of highest posterior mean under the
+        model of its comparisons alone (:meth:`answers_model`'s), as the recommendation
+        ``"asked"`` gives a passenger; computed once per builder.
+
+        Returns:
+            ``k x d`` rides, one per source in :attr:`sources`' order (``0 x d`` without).
+        """
+        if self._source_bests is None:
+            bests = [torch.empty(0, self.d, dtype=torch.float64)]
+            for source in self.sources.values():
+                model = self.answers_model(source.datapoints, source.comparisons)
+                with torch.no_grad():
+                    mean = model.posterior(source.datapoints).mean.reshape(-1)  # type: ignore[attr-defined]
+                bests.append(source.datapoints[mean.argmax()].reshape(1, -1))
+            self._source_bests = torch.cat(bests)
+        return self._source_bests
 
     def answers_model(self, X: torch.Tensor, C: torch.Tensor) -> PriorInformedPairwiseGP:
         r"""The passenger's comparisons alone, with the prior-informed model's kernel (fitted)."""

@@ -139,7 +139,6 @@ class PBOLoop:
     def _step_seed(self, offset: int) -> int:
         return self.settings.seed * _SEED_STRIDE + offset + self.n_answers
 
-    # ---------------------------------------------------------------- ask/tell
     def ask(self) -> tuple[Array, Array]:
         r"""The pending pair, or the next one (EUBO, or random for a first standard pair)."""
         if self.pending is None and (speculated := self._speculated.get(self.state_key())) is not None:
@@ -266,6 +265,8 @@ class PBOLoop:
             recommended=lambda rule: torch.as_tensor(self.recommend(rule)[0]),
             seed=s.seed,
             comparisons=self.C,
+            rides=self.X,
+            source_bests=self._builder.source_best_rides if self._builder.sources else None,
         )
 
     def _acquire(self) -> torch.Tensor:
@@ -324,7 +325,6 @@ class PBOLoop:
         if pending is not None:
             self.pending = (np.asarray(pending[0], dtype=np.float64), np.asarray(pending[1], dtype=np.float64))
 
-    # ------------------------------------------------------------------ model
     def model(self) -> Model:
         r"""The model fitted to the prior and all comparisons so far (cached): a
         ``PairwiseGP`` (or subclass), or a

@@ -40,6 +40,7 @@ Acquisition = Literal[
     "eubo_keep_agree_sobol",
     "eubo_keep_agree_answers",
     "eubo_trust_region",
+    "eubo_population",
 ]
 ACQUISITIONS: tuple[str, ...] = get_args(Acquisition)
 #: The acquisitions whose challenger piBO's ``prior_exponent`` may weight.

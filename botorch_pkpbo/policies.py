@@ -12,117 +12,23 @@ and its tests.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
-from contextlib import AbstractContextManager
-from dataclasses import Field, dataclass, field, fields, is_dataclass
+from dataclasses import Field, dataclass, fields, is_dataclass
 from typing import Any, ClassVar
 
 import torch
-from botorch.models import PairwiseGP
-from botorch.models.model import Model
+from botorch.acquisition.preference import AnalyticExpectedUtilityOfBestOption
 from botorch.utils.sampling import draw_sobol_samples
 from torch import Tensor
 
 from botorch_pkpbo.acquisition import (
-    ThetaPrior,
+    DISTINCT_ATOL,
     challenger_half_width,
-    next_pair,
-    next_pair_against_incumbent,
     prior_guided_exponent,
     refine_half_width,
     trust_region,
 )
+from botorch_pkpbo.pair_context import PairContext
 from botorch_pkpbo.settings import PBOSettings
-
-
-@dataclass
-class PairContext:
-    r"""What a policy may use to choose the pair after ``n_answers`` answers.
-
-    Attributes:
-        bounds: ``2 x d`` box of ``theta``.
-        n_comparisons: The passenger's comparisons so far (answers "none" add none).
-        n_answers: The answers so far.
-        has_prior: Whether the loop holds the virtual DM's data.
-        model: The selected model (fitted on first call, then cached by the loop).
-        answers_model: The model of the passenger's comparisons alone.
-        incumbent: The recommended ``theta`` (``d``), the DM's best grid point before
-            any answer.
-        theta_prior: piBO's belief over ``theta``.
-        seeded: A context manager that seeds the acquisition's optimization.
-        generator: Draws a replacement ride when EUBO's two rides collapse.
-        num_restarts: ``optimize_acqf`` restarts.
-        raw_samples: ``optimize_acqf`` raw samples.
-        prior_agrees: Whether the passenger's answers agree with the virtual DM
-            (:func:`~botorch_pkpbo.prior_agreement.prior_agrees`; ``False`` without a prior).
-        recommended: The ``theta`` (``d``) a recommendation rule gives now, by the rule's
-            name (the loop's cached :meth:`~botorch_pkpbo.loop.PBOLoop.recommend`), for a
-            policy that asks a recommendation; ``None``: no policy may.
-        seed: The loop's seed, for draws that stay the same after every answer.
-        comparisons: ``m x 2`` comparisons so far (winner first), the ``k``-th between
-            rides ``2k`` (ride A) and ``2k + 1`` (ride B) of the judged rides.
-    """
-
-    bounds: Tensor
-    n_comparisons: int
-    n_answers: int
-    has_prior: bool
-    model: Callable[[], Model]
-    answers_model: Callable[[], PairwiseGP]
-    incumbent: Callable[[], Tensor]
-    theta_prior: Callable[[], ThetaPrior]
-    seeded: Callable[[], AbstractContextManager[None]]
-    generator: torch.Generator
-    num_restarts: int = 8
-    raw_samples: int = 256
-    prior_agrees: Callable[[], bool] = lambda: False
-    recommended: Callable[[str], Tensor] | None = None
-    seed: int = 0
-    comparisons: Tensor = field(default_factory=lambda: torch.empty(0, 2, dtype=torch.long))
-
-    def challenger_won(self) -> list[bool]:
-        r"""Per comparison, whether ride B (the challenger of an incumbent pair) won."""
-        rides_b = 2 * torch.arange(len(self.comparisons)) + 1
-        return (self.comparisons[:, 0] == rides_b).tolist()
-
-    def eubo_pair(self, model: Model) -> Tensor:
-        r"""Both rides by EUBO (``q = 2``) under ``model``: ``2 x d``."""
-        with self.seeded():
-            return next_pair(model, self.bounds, self.num_restarts, self.raw_samples, self.generator)
-
-    def incumbent_pair(
-        self,
-        model: Model,
-        prior: ThetaPrior | None = None,
-        prior_exponent: float = 1.0,
-        region: Tensor | None = None,
-    ) -> Tensor:
-        r"""The incumbent against EUBO's best challenger under ``model``: ``2 x d``."""
-        incumbent = self.incumbent()
-        with self.seeded():
-            return next_pair_against_incumbent(
-                model,
-                self.bounds,
-                incumbent,
-                self.num_restarts,
-                self.raw_samples,
-                self.generator,
-                prior=prior,
-                prior_exponent=prior_exponent,
-                region=region,
-            )
-
-    def recommended_pair(self, rule: str, min_distance: float) -> Tensor | None:
-        r"""The incumbent against the ride the rule ``rule`` recommends: ``2 x d``, or
-        ``None`` where that ride is within ``min_distance`` of the incumbent in every
-        coordinate (as a share of the box's width), a pair the passenger could not tell apart."""
-        if self.recommended is None:
-            raise ValueError(f"this context cannot give the {rule!r} recommendation a policy asks for.")
-        incumbent, challenger = self.incumbent(), self.recommended(rule).to(self.bounds)
-        width = self.bounds[1] - self.bounds[0]
-        if bool((((challenger - incumbent) / width).abs() < min_distance).all()):
-            return None
-        return torch.stack([incumbent, challenger])
 
 
 class PairPolicy(ABC):
@@ -471,6 +377,44 @@ class TrustRegionPair(PairPolicy):
         return context.incumbent_pair(context.model(), region=region)
 
 
+#: How many first pairs :class:`PopulationPair` gives to the earlier passengers' best rides.
+POPULATION_PAIRS = 3
+
+
+class PopulationPair(PairPolicy):
+    r"""The incumbent against a challenger, as :class:`IncumbentPair`, but in the first
+    :data:`POPULATION_PAIRS` pairs the challenger is one of the earlier passengers' best
+    rides (``PairContext.source_bests``), the one not yet asked with the highest EUBO
+    against the incumbent under the selected model: a passenger like an earlier one
+    meets that passenger's style within a few answers (as a population prior's first
+    suggestions do, Meta-PO). Without sources, or once every best ride was asked, it is
+    :class:`IncumbentPair`."""
+
+    name = "eubo_population"
+
+    def next_pair(self, context: PairContext) -> Tensor:
+        candidates = self._unasked_bests(context) if context.n_answers < POPULATION_PAIRS else None
+        if candidates is None or len(candidates) == 0:
+            return context.incumbent_pair(context.model())
+        incumbent = context.incumbent().to(candidates)
+        acqf = AnalyticExpectedUtilityOfBestOption(pref_model=context.model(), previous_winner=incumbent[None])
+        with torch.no_grad():
+            values = acqf(candidates.unsqueeze(-2))
+        return torch.stack([incumbent, candidates[int(values.argmax())]])
+
+    @staticmethod
+    def _unasked_bests(context: PairContext) -> Tensor | None:
+        r"""The sources' best rides at least ``DISTINCT_ATOL`` from every ride asked and the incumbent."""
+        if context.source_bests is None:
+            return None
+        bests = context.source_bests().to(context.bounds)
+        asked = [context.incumbent().to(bests).reshape(1, -1)]
+        if context.rides is not None and len(context.rides):
+            asked.append(context.rides.to(bests))
+        distance = torch.cdist(bests, torch.cat(asked), p=float("inf"))
+        return bests[(distance > DISTINCT_ATOL).all(dim=-1)]
+
+
 #: ``PBOSettings.acquisition`` -> its policy class.
 PAIR_POLICIES: dict[str, type[PairPolicy]] = {
     policy.name: policy
@@ -490,6 +434,7 @@ PAIR_POLICIES: dict[str, type[PairPolicy]] = {
         AgreementSobolPair,
         AgreementAnswersOpeningPair,
         TrustRegionPair,
+        PopulationPair,
     )
 }
 

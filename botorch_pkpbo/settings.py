@@ -136,7 +136,9 @@ class PBOSettings:
             how many of the first challengers the opening chooses. With
             ``"eubo_trust_region"`` every pair is the incumbent against EUBO's challenger
             within a region around it that grows on the challenger's wins and shrinks on
-            its losses (:func:`~botorch_pkpbo.acquisition.challenger_half_width`).
+            its losses (:func:`~botorch_pkpbo.acquisition.challenger_half_width`);
+            ``"eubo_population"``: ``"eubo_incumbent"``, but the first challengers are
+            the sources' best rides (:class:`~botorch_pkpbo.policies.PopulationPair`).
         recommendation: ``"box"``: the posterior-mean argmax over the box (the
             paper's); ``"asked"``: the posterior-mean argmax among the rides the
             passenger has judged, so the recommendation is a ride they know and moves

@@ -640,3 +640,29 @@ def test_a_loop_weighs_earlier_passengers_beside_the_dm():
     assert weights[1.0] > weights[-1.0]
     with pytest.raises(LoopError, match="model_selection='rank'"):
         PBOLoop(settings(), small_prior(), sources={"P001": earlier})
+
+
+def test_a_population_loop_first_challenges_with_the_earlier_passengers_best_rides():
+    from botorch_pkpbo.comparisons import ComparisonSet
+    from botorch_pkpbo.policies import POPULATION_PAIRS
+
+    rng = np.random.default_rng(5)
+    rides = [(rng.random(2), rng.random(2)) for _ in range(8)]
+    ordered = [(a, b) if utility(a) >= utility(b) else (b, a) for a, b in rides]  # a passenger like this one
+    earlier = ComparisonSet.from_rides([w for w, _ in ordered], [lo for _, lo in ordered], d=2)
+    never_beaten = {tuple(w) for w, _ in ordered} - {tuple(lo) for _, lo in ordered}
+    loop = PBOLoop(
+        PBOSettings.for_method("pk_pbo_population", BOUNDS, num_restarts=2, raw_samples=32),
+        quadratic_prior(sign=-1.0),  # a DM opposite to both
+        sources={"P001": earlier},
+    )
+    best = loop._builder.source_best_rides()
+    assert best.shape == (1, 2) and tuple(best[0].tolist()) in never_beaten
+    a, b = loop.ask()
+    np.testing.assert_allclose(b, best[0].numpy())  # the DM's best ride against the earlier passenger's
+    loop.tell(answer((a, b)))
+    for _ in range(POPULATION_PAIRS):
+        pair = loop.ask()
+        assert not np.allclose(pair[1], best[0].numpy())  # asked once only
+        loop.tell(answer(pair))
+    assert utility(loop.best()[0]) >= utility(best[0].numpy())

@@ -5,7 +5,7 @@ import pytest
 import torch
 from botorch.utils.sampling import draw_sobol_samples
 
-import botorch_pkpbo.policies as policies
+import botorch_pkpbo.pair_context as pair_context
 from botorch_pkpbo import PBOSettings
 from botorch_pkpbo.acquisition import prior_guided_exponent, refine_half_width, trust_region
 from botorch_pkpbo.names import ACQUISITIONS, Acquisition
@@ -25,6 +25,7 @@ from botorch_pkpbo.policies import (
     KeepHedgePair,
     KeepPair,
     PairContext,
+    PopulationPair,
     RefinePair,
     pair_policy,
 )
@@ -47,8 +48,8 @@ def calls(monkeypatch):
         made.append(("incumbent", model, kwargs))
         return torch.stack([incumbent, torch.ones(2, dtype=torch.float64)])
 
-    monkeypatch.setattr(policies, "next_pair", eubo)
-    monkeypatch.setattr(policies, "next_pair_against_incumbent", incumbent)
+    monkeypatch.setattr(pair_context, "next_pair", eubo)
+    monkeypatch.setattr(pair_context, "next_pair_against_incumbent", incumbent)
     return made
 
 
@@ -364,3 +365,23 @@ def test_trust_region_pair_seeks_the_challenger_in_the_region_the_answers_set(ca
     assert torch.equal(kwargs["region"], trust_region(INCUMBENT, bounds, challenger_half_width([False] * 3)))
     TrustRegionPair().next_pair(context(0))
     assert torch.equal(calls[1][2]["region"], trust_region(INCUMBENT, bounds, 0.2))
+
+
+def test_population_pair_asks_the_unasked_best_ride_of_highest_eubo_first(calls):
+    from botorch.models import PairwiseGP
+
+    from botorch_pkpbo.policies import POPULATION_PAIRS
+
+    X = torch.tensor([[0.1, 0.1], [0.9, 0.9], [0.5, 0.5]], dtype=torch.float64)
+    model = PairwiseGP(X, torch.tensor([[1, 2], [2, 0], [1, 0]]))  # 0.9 > 0.5 > 0.1
+    bests = torch.tensor([[0.12, 0.1], [0.88, 0.9], [0.7, 0.2]], dtype=torch.float64)
+    given = context(0)
+    given.model, given.source_bests = (lambda: model), (lambda: bests)
+    pair = PopulationPair().next_pair(given)
+    assert torch.equal(pair[0], INCUMBENT) and torch.equal(pair[1], bests[1]) and calls == []
+    given.rides = torch.stack([INCUMBENT, bests[1]])  # asked: the next best ride is another one
+    assert not torch.equal(PopulationPair().next_pair(given)[1], bests[1])
+    for late in (context(POPULATION_PAIRS), context(0)):  # answers enough, or no sources: EUBO's challenger
+        late.source_bests = (lambda: bests) if late.n_answers else None
+        assert torch.equal(PopulationPair().next_pair(late)[1], torch.ones(2, dtype=torch.float64))
+    assert [kind for kind, _, _ in calls] == ["incumbent", "incumbent"]
