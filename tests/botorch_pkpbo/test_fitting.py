@@ -76,7 +76,7 @@ def test_selection_is_a_value_with_no_state_behind_it():
     second = builder.select(X, C, beta=10.0)
     assert isinstance(first, FittedModels) and first.model is not second.model
     torch.testing.assert_close(first.model.utility, second.model.utility)
-    answer_independent = {"_utility_prior_template", "_interpolation"}  # of the prior data alone
+    answer_independent = {"_utility_prior_template", "_interpolation", "_source_bests"}  # of the prior and sources
     assert vars(builder).keys() == {"settings", "prior", "sources", "bounds", "d", *answer_independent}
 
 
