@@ -160,43 +160,6 @@ def attach_implicit_gradient(
     return utility - newton_direction(grad, covar_chol.detach(), factor)
 
 
-def attach_pairwise_gp_gradient(
-    utility: Tensor,
-    prior_mean: Tensor,
-    covar_chol: Tensor,
-    D: Tensor,
-    likelihood: PairwiseLikelihood,
-    factor: Tensor,
-) -> tuple[Tensor, Tensor]:
-    r"""The MAP utilities with ``PairwiseGP``'s gradient, and the ``W`` its evidence uses.
-
-    ``PairwiseGP`` fills in its gradient by two Newton steps from the root with the
-    likelihood's own curvature ``W`` (``_util_newton_updates``), and its evidence takes
-    ``W`` at the first step's result. Where BoTorch's clamp binds, that ``W`` is not the
-    clamped slope's derivative, so this gradient is not the evidence's; it is kept so
-    that a fit without prior knowledge walks ``PairwiseGP``'s path. Each step here is
-    :func:`attach_implicit_gradient`'s, the factor of ``B`` detached (it multiplies
-    ``grad S``, zero at the root), so two steps cost matrix-vector products where
-    ``PairwiseGP`` differentiates two solves with ``I + K W``.
-
-    Args:
-        utility: ``batch_shape x n`` MAP utilities (detached).
-        prior_mean: ``batch_shape x n`` prior mean, with its graph.
-        covar_chol: Cholesky factor ``L`` of ``K``, with its graph.
-        D: ``batch_shape x m x n`` comparison matrix.
-        likelihood: The pairwise likelihood (BoTorch's clamped slope and curvature).
-        factor: Cholesky factor of ``B = I + L^T W L`` at ``utility``, ``W`` the
-            likelihood's own curvature (:func:`find_map_utility`'s).
-
-    Returns:
-        The ``batch_shape x n`` utilities (equal to ``utility`` up to the MAP's
-        tolerance) and the ``batch_shape x n x n`` curvature ``W`` at the first step.
-    """
-    once = attach_implicit_gradient(utility, prior_mean, covar_chol, D, likelihood, factor)
-    hessian = likelihood.negative_log_hessian_sum(utility=once, D=D)
-    return attach_implicit_gradient(once, prior_mean, covar_chol, D, likelihood, factor), hessian
-
-
 def negative_log_posterior_gradient(
     utility: Tensor,
     prior_mean: Tensor,

@@ -53,7 +53,6 @@ from botorch_pkpbo.kernels import (  # noqa: F401 (OUTPUTSCALE_PRIORS, default_c
 from botorch_pkpbo.laplace import (
     LaplaceCovarianceLinearOperator,
     attach_implicit_gradient,
-    attach_pairwise_gp_gradient,
     default_xtol,
     find_map_utility,
 )
@@ -291,10 +290,8 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         self.likelihood.utility_offset = offset  # with its gradient, for the evidence
         self.pred_cov_fac_need_update = True
         self.hlcov_eye = torch.empty(*f.shape[:-1], self.n, self.n)
-        if clamps:  # PairwiseGP's own gradient, so that a fit walks PairwiseGP's path
-            self.utility, self.likelihood_hess = attach_pairwise_gp_gradient(
-                f, self._prior_mean(datapoints).expand_as(f), self.covar_chol, self.D, self.likelihood, factor
-            )
+        if clamps:  # PairwiseGP's own gradient (two Newton steps), so that a fit walks PairwiseGP's path
+            self.utility = self._util_newton_updates(dp=datapoints, x0=f.clone().requires_grad_(True), max_iter=2)
             return
         self.utility = attach_implicit_gradient(
             f, self._prior_mean(datapoints).expand_as(f), self.covar_chol, self.D, self.likelihood, factor
