@@ -316,8 +316,17 @@ def summarize(course: str, out: Path, orders: int, seed: int, sticks: dict[str, 
         "wall_time_per_run_median_s": wall,
         "population_method": methods[0] if len(methods) == 1 else methods,
         "command": f"python benchmarks/bench_population.py --course {course} --orders {orders} --seed {seed}"
-        + ("" if methods == [ARMS["population_rank"]] else f" --method {methods[0]}"),
+        + ("" if methods == [ARMS["population_rank"]] else f" --method {methods[0]}")
+        + ("" if out == ROOT / "results" / "bench_population" / course else f" --output {_relative(out)}"),
     }
+
+
+def _relative(path: Path) -> str:
+    r"""``path`` relative to the repository (as given where it lies outside)."""
+    try:
+        return str(path.resolve().relative_to(ROOT.parent))
+    except ValueError:
+        return str(path)
 
 
 def _median_and_orders(values: list[float]) -> dict[str, float]:
