@@ -171,7 +171,7 @@ def test_first_pair_contains_the_virtual_dms_best_grid_point(acquisition):
 
 
 def spy_on(monkeypatch, name):
-    import botorch_pkpbo.policies as loop_module
+    import botorch_pkpbo.pair_context as loop_module
 
     calls = []
     original = getattr(loop_module, name)
