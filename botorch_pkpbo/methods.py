@@ -61,6 +61,10 @@ _DISCREPANCY: dict[str, Any] = {**_RANK, "model_selection": "discrepancy", "prio
 #: The method the library, the CLI and the scorecard's goals use when none is named.
 DEFAULT_METHOD = "pk_pbo_checked"
 
+#: The method a study with earlier passengers as sources uses when none is named
+#: (``pkpbo study new --earlier-passengers``).
+POPULATION_METHOD = "pk_pbo_population"
+
 #: Named methods: field values over the settings' defaults.
 METHODS: dict[str, dict[str, Any]] = {
     "pk_pbo": {**_INCUMBENT_FIRST, "acquisition": "eubo_hedge", "hedge_from": 10},

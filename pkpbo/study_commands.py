@@ -8,7 +8,7 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
-from botorch_pkpbo.methods import DEFAULT_METHOD, METHOD_ALIASES, METHODS, PUBLIC_METHODS
+from botorch_pkpbo.methods import DEFAULT_METHOD, METHOD_ALIASES, METHODS, POPULATION_METHOD, PUBLIC_METHODS
 
 #: The public methods a session with a prior runs.
 PRIOR_METHODS = tuple(m for m in PUBLIC_METHODS if m in METHODS)
@@ -38,9 +38,10 @@ def cmd_study_new(args) -> int:
     from pkpbo.pipeline import PlannerSpec
 
     spec = PlannerSpec.from_user(args.track, args.step)  # fail now, not at the first ride
-    create_study(args.folder, args.prior, args.method, args.seed, spec.asdict(), args.earlier_passengers)
+    method = args.method or (POPULATION_METHOD if args.earlier_passengers else DEFAULT_METHOD)
+    create_study(args.folder, args.prior, method, args.seed, spec.asdict(), args.earlier_passengers)
     print(
-        f"created study {args.folder} ({args.method}, prior copied to {args.folder / 'prior.npz'}); "
+        f"created study {args.folder} ({method}, prior copied to {args.folder / 'prior.npz'}); "
         f"next: pkpbo study add {args.folder}"
     )
     return 0
@@ -86,13 +87,18 @@ def add_study_commands(sub, command: Callable, group: Callable) -> None:
     p = command(study, "new", cmd_study_new, "create a study folder", "pkpbo study new drivers --prior prior.npz")
     p.add_argument("folder", type=Path)
     p.add_argument("--prior", type=Path, required=True, help="prior file from `pkpbo prior build` (copied in)")
-    p.add_argument("--method", type=session_method, default=DEFAULT_METHOD, help=METHOD_HELP)
+    p.add_argument(
+        "--method",
+        type=session_method,
+        default=None,
+        help=f"{METHOD_HELP}; with --earlier-passengers the default is {POPULATION_METHOD}",
+    )
     p.add_argument("--seed", type=int, default=0, help="the study's seed; passenger k's sessions use seed + k")
     p.add_argument(
         "--earlier-passengers",
         action="store_true",
         help="each new passenger's model also weighs the answers of the passengers added before "
-        "(needs a rank-weighted --method: pk_pbo_rank, pk_pbo_trust)",
+        "(needs a rank-weighted --method: pk_pbo_population, the default then, pk_pbo_rank, pk_pbo_trust)",
     )
     add_ride_options(p)
     p = command(

@@ -94,9 +94,9 @@ def test_study_add_prints_the_page_with_its_token(tmp_path, prior, capsys):
 
 def test_a_study_with_earlier_passengers_gives_each_new_one_the_answers_before(tmp_path, prior, capsys):
     folder = tmp_path / "drivers"
-    command = ["study", "new", str(folder), "--prior", str(prior), "--method", "pk_pbo_rank", "--earlier-passengers"]
-    assert main(command) == 0
-    assert participant_study.study_config(folder)["earlier_passengers"] is True
+    assert main(["study", "new", str(folder), "--prior", str(prior), "--earlier-passengers"]) == 0
+    config = participant_study.study_config(folder)
+    assert config["earlier_passengers"] is True and config["method"] == "pk_pbo_population"
     main(["study", "add", str(folder)])
     first = participant_study.passenger_files(folder)[0]
     with PreferenceSession.open(first) as session:
@@ -112,7 +112,8 @@ def test_a_study_with_earlier_passengers_gives_each_new_one_the_answers_before(t
         assert list(session._loop.sources) == ["P001"] and len(source.comparisons) == 2  # the tie left out
         np.testing.assert_allclose(source.datapoints[source.comparisons[0]].numpy(), np.stack(pairs[0]))
         np.testing.assert_allclose(source.datapoints[source.comparisons[1]].numpy(), np.stack(pairs[1][::-1]))
-        session.ask()
+        first_pair = session.ask()  # the DM's best ride against P001's best one
+        np.testing.assert_allclose(first_pair[1], session._loop._builder.source_best_rides()[0].numpy())
         session.tell("a")
         session.ask()
         assert list(session._loop.rank_weights) == ["prior", "P001", "answers"]
