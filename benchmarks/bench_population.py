@@ -7,7 +7,7 @@ Three arms, the same passengers:
 
 * ``dm_only_default``: the default method (``pk_pbo_checked``) with the DM alone;
 * ``dm_only_rank``: the rank-weighted method (``pk_pbo_rank``) with the DM alone;
-* ``population_rank``: ``pk_pbo_rank`` with the DM and, as sources, the answers of every
+* ``population_rank``: ``pk_pbo_rank`` (or ``--method``) with the DM and, as sources, the answers of every
   passenger before it in the sequence (:class:`~botorch_pkpbo.comparisons.ComparisonSet`,
   weighed by the passenger's own held-out answers, as ``pkpbo study new
   --earlier-passengers`` does).
@@ -348,7 +348,7 @@ def figure(summary: dict[str, Any], path: Path) -> None:
         ks = [int(k) for k in at]
         top, bottom = axes[0, column], axes[1, column]
         for key, label, style in (
-            ("regret", "with earlier passengers (pk_pbo_rank)", "o-"),
+            ("regret", f"with earlier passengers ({summary.get('population_method', ARMS['population_rank'])})", "o-"),
             ("dm_only_default", f"DM only ({DEFAULT_METHOD})", "s--"),
             ("dm_only_rank", "DM only (pk_pbo_rank)", "^:"),
         ):
