@@ -348,7 +348,7 @@ def figure(summary: dict[str, Any], path: Path) -> None:
         ks = [int(k) for k in at]
         top, bottom = axes[0, column], axes[1, column]
         for key, label, style in (
-            ("regret", f"with earlier passengers ({summary.get('population_method', ARMS['population_rank'])})", "o-"),
+            ("regret", f"with earlier passengers ({summary['population_method']})", "o-"),
             ("dm_only_default", f"DM only ({DEFAULT_METHOD})", "s--"),
             ("dm_only_rank", "DM only (pk_pbo_rank)", "^:"),
         ):

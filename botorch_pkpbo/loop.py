@@ -266,7 +266,7 @@ class PBOLoop:
             seed=s.seed,
             comparisons=self.C,
             rides=self.X,
-            source_bests=self._builder.source_best_rides if self._builder.sources else None,
+            source_bests=self._builder.source_best_rides,
         )
 
     def _acquire(self) -> torch.Tensor:

@@ -46,8 +46,8 @@ class PairContext:
             rides ``2k`` (ride A) and ``2k + 1`` (ride B) of the judged rides.
         rides: ``2m x d`` rides judged so far (``None``: not given).
         source_bests: Each source's best ride beside the virtual DM's, ``k x d``
-            (:meth:`~botorch_pkpbo.fitting.ModelBuilder.source_best_rides`; ``None``: no
-            sources).
+            (:meth:`~botorch_pkpbo.fitting.ModelBuilder.source_best_rides`; ``0 x d``
+            without sources; ``None``: not given).
     """
 
     bounds: Tensor
