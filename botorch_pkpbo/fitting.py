@@ -40,7 +40,6 @@ from botorch_pkpbo.laplace import laplace_log_evidence
 from botorch_pkpbo.likelihoods import SplitLogitLikelihood, SplitPairwiseLikelihood, SplitProbitLikelihood
 from botorch_pkpbo.model_average import BETA_GRID, PairwiseModelAverage, beta_weights
 from botorch_pkpbo.models import PriorInformedPairwiseGP, default_covar_module
-from botorch_pkpbo.names import SOURCE_RIDE_ACQUISITIONS
 from botorch_pkpbo.prior_data import PriorData
 from botorch_pkpbo.rank_weights import held_out_rank_weights
 from botorch_pkpbo.settings import PBOSettings
@@ -79,9 +78,7 @@ class FittedModels:
 def checked_sources(
     sources: Mapping[str, ComparisonSet], settings: PBOSettings, prior: PriorData | None
 ) -> dict[str, ComparisonSet]:
-    r"""``sources`` as a dict, after checking that a builder of ``settings`` and ``prior`` can
-    weigh them (``model_selection="rank"``) or its pairs ask their best rides (an acquisition
-    in :data:`~botorch_pkpbo.names.SOURCE_RIDE_ACQUISITIONS`; the model does not weigh them).
+    r"""``sources`` as a dict, after checking that a builder of ``settings`` and ``prior`` can weigh them.
 
     Raises:
         ValueError: Naming what is missing (a prior, ``model_selection="rank"``) or wrong
@@ -89,13 +86,11 @@ def checked_sources(
     """
     if not sources:
         return {}
-    asks_their_rides = settings.acquisition in SOURCE_RIDE_ACQUISITIONS
-    if prior is None or not (settings.model_selection == "rank" or asks_their_rides):
+    if prior is None or settings.model_selection != "rank":
         got = "no prior" if prior is None else f"model_selection={settings.model_selection!r}"
         raise ValueError(
-            "sources are weighed beside the virtual DM by the answers, or asked as challengers: they need "
-            "a prior and model_selection='rank' (e.g. PBOSettings.for_method('pk_pbo_rank', ...)) or an "
-            f"acquisition in {SOURCE_RIDE_ACQUISITIONS}, got {got}."
+            "sources are weighed beside the virtual DM by the answers: they need a prior and "
+            f"model_selection='rank' (e.g. PBOSettings.for_method('pk_pbo_rank', ...)), got {got}."
         )
     taken = {"prior", "answers"} & set(sources)
     if taken:

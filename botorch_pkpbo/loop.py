@@ -84,8 +84,8 @@ class PBOLoop:
         settings: The loop's settings (bounds, beta, seed, ...).
         prior: The virtual decision maker's comparisons; ``None`` for standard PBO.
         sources: Further comparisons by name (e.g. a study's earlier passengers'
-            answers), weighed beside the DM by the answers or asked as challengers
-            (:func:`~botorch_pkpbo.fitting.checked_sources`).
+            answers), each weighed beside the DM by the passenger's held-out answers;
+            they need ``model_selection="rank"`` (:class:`~botorch_pkpbo.fitting.ModelBuilder`).
 
     Example:
         >>> loop = PBOLoop(PBOSettings(bounds=((0.0, 0.0), (1.0, 1.0))))

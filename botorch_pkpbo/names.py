@@ -41,14 +41,10 @@ Acquisition = Literal[
     "eubo_keep_agree_answers",
     "eubo_trust_region",
     "eubo_population",
-    "eubo_keep_agree_population",
 ]
 ACQUISITIONS: tuple[str, ...] = get_args(Acquisition)
 #: The acquisitions whose challenger piBO's ``prior_exponent`` may weight.
 PIBO_ACQUISITIONS: tuple[str, ...] = ("eubo_incumbent", "eubo_keep_agree_pibo", "eubo_keep_agree_mix")
-#: The acquisitions that ask the sources' best rides as challengers, so that a loop of any
-#: ``model_selection`` may be given sources (the model then does not weigh them).
-SOURCE_RIDE_ACQUISITIONS: tuple[str, ...] = ("eubo_keep_agree_population",)
 
 #: Whether the prior-informed model is checked against the plain one after each answer.
 ModelSelection = Literal["none", "evidence", "average", "agreement", "rank", "discrepancy"]

@@ -393,56 +393,26 @@ class PopulationPair(PairPolicy):
     name = "eubo_population"
 
     def next_pair(self, context: PairContext) -> Tensor:
-        pair = population_pair(context) if context.n_answers < POPULATION_PAIRS else None
-        return context.incumbent_pair(context.model()) if pair is None else pair
+        candidates = self._unasked_bests(context) if context.n_answers < POPULATION_PAIRS else None
+        if candidates is None or len(candidates) == 0:
+            return context.incumbent_pair(context.model())
+        incumbent = context.incumbent().to(candidates)
+        acqf = AnalyticExpectedUtilityOfBestOption(pref_model=context.model(), previous_winner=incumbent[None])
+        with torch.no_grad():
+            values = acqf(candidates.unsqueeze(-2))
+        return torch.stack([incumbent, candidates[int(values.argmax())]])
 
-
-@dataclass
-class AgreementPopulationPair(AgreementKeepPair):
-    r""":class:`AgreementKeepPair`, but while every earlier challenger was a source's best
-    ride that won, and for at most :data:`POPULATION_PAIRS` pairs, the challenger is
-    :class:`PopulationPair`'s (the unasked best ride of highest EUBO): the earlier
-    passengers say which rides to try, the virtual DM alone says how good the rest are,
-    and a passenger unlike them leaves their rides at the first that loses.
-
-    Args:
-        hedge_from: The number of answers from which on the answers model chooses every
-            second exploring pair.
-    """
-
-    name: ClassVar[str] = "eubo_keep_agree_population"
-
-    def next_pair(self, context: PairContext) -> Tensor:
-        if context.n_answers < POPULATION_PAIRS and all(context.challenger_won()):
-            pair = population_pair(context)
-            if pair is not None:
-                return pair
-        return super().next_pair(context)
-
-
-def population_pair(context: PairContext) -> Tensor | None:
-    r"""The incumbent against the sources' unasked best ride of highest EUBO under the
-    selected model: ``2 x d``, or ``None`` without sources or an unasked best ride."""
-    candidates = _unasked_bests(context)
-    if candidates is None or len(candidates) == 0:
-        return None
-    incumbent = context.incumbent().to(candidates)
-    acqf = AnalyticExpectedUtilityOfBestOption(pref_model=context.model(), previous_winner=incumbent[None])
-    with torch.no_grad():
-        values = acqf(candidates.unsqueeze(-2))
-    return torch.stack([incumbent, candidates[int(values.argmax())]])
-
-
-def _unasked_bests(context: PairContext) -> Tensor | None:
-    r"""The sources' best rides at least ``DISTINCT_ATOL`` from every ride asked and the incumbent."""
-    if context.source_bests is None:
-        return None
-    bests = context.source_bests().to(context.bounds)
-    asked = [context.incumbent().to(bests).reshape(1, -1)]
-    if context.rides is not None and len(context.rides):
-        asked.append(context.rides.to(bests))
-    distance = torch.cdist(bests, torch.cat(asked), p=float("inf"))
-    return bests[(distance > DISTINCT_ATOL).all(dim=-1)]
+    @staticmethod
+    def _unasked_bests(context: PairContext) -> Tensor | None:
+        r"""The sources' best rides at least ``DISTINCT_ATOL`` from every ride asked and the incumbent."""
+        if context.source_bests is None:
+            return None
+        bests = context.source_bests().to(context.bounds)
+        asked = [context.incumbent().to(bests).reshape(1, -1)]
+        if context.rides is not None and len(context.rides):
+            asked.append(context.rides.to(bests))
+        distance = torch.cdist(bests, torch.cat(asked), p=float("inf"))
+        return bests[(distance > DISTINCT_ATOL).all(dim=-1)]
 
 
 #: ``PBOSettings.acquisition`` -> its policy class.
@@ -465,7 +435,6 @@ PAIR_POLICIES: dict[str, type[PairPolicy]] = {
         AgreementAnswersOpeningPair,
         TrustRegionPair,
         PopulationPair,
-        AgreementPopulationPair,
     )
 }
 

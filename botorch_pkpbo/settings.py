@@ -138,10 +138,7 @@ class PBOSettings:
             within a region around it that grows on the challenger's wins and shrinks on
             its losses (:func:`~botorch_pkpbo.acquisition.challenger_half_width`);
             ``"eubo_population"``: ``"eubo_incumbent"``, but the first challengers are
-            the sources' best rides (:class:`~botorch_pkpbo.policies.PopulationPair`);
-            ``"eubo_keep_agree_population"``: ``"eubo_keep_agree"``, but the first
-            challengers are the sources' best rides while each wins
-            (:class:`~botorch_pkpbo.policies.AgreementPopulationPair`).
+            the sources' best rides (:class:`~botorch_pkpbo.policies.PopulationPair`).
         recommendation: ``"box"``: the posterior-mean argmax over the box (the
             paper's); ``"asked"``: the posterior-mean argmax among the rides the
             passenger has judged, so the recommendation is a ride they know and moves

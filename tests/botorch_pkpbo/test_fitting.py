@@ -177,18 +177,6 @@ def test_sources_the_builder_cannot_weigh_are_refused_by_name(changes, match):
         )
 
 
-def test_sources_are_taken_without_rank_weights_where_the_pairs_ask_their_best_rides():
-    builder = ModelBuilder(
-        settings(model_selection="agreement", acquisition="eubo_keep_agree_population"),
-        prior(),
-        {"P001": source_of(5, seed=0)},
-    )
-    X, C = answers(3)
-    fitted = builder.select(X, C, beta=10.0)
-    assert fitted.weights == {} and fitted.name in ("prior", "plain")
-    assert builder.source_best_rides().shape == (1, 2)
-
-
 def test_a_comparison_set_of_rides_puts_each_winner_first():
     from botorch_pkpbo.comparisons import ComparisonSet
 

@@ -666,26 +666,3 @@ def test_a_population_loop_first_challenges_with_the_earlier_passengers_best_rid
         assert not np.allclose(pair[1], best[0].numpy())  # asked once only
         loop.tell(answer(pair))
     assert utility(loop.best()[0]) >= utility(best[0].numpy())
-
-
-def test_a_checked_population_loop_asks_the_earlier_passengers_best_ride_without_weighing_it():
-    from botorch_pkpbo.comparisons import ComparisonSet
-
-    rng = np.random.default_rng(5)
-    rides = [(rng.random(2), rng.random(2)) for _ in range(8)]
-    ordered = [(a, b) if utility(a) >= utility(b) else (b, a) for a, b in rides]
-    earlier = ComparisonSet.from_rides([w for w, _ in ordered], [lo for _, lo in ordered], d=2)
-    loop = PBOLoop(
-        PBOSettings.for_method("pk_pbo_population_checked", BOUNDS, num_restarts=2, raw_samples=32),
-        quadratic_prior(sign=-1.0),
-        sources={"P001": earlier},
-    )
-    best = loop._builder.source_best_rides()
-    a, b = loop.ask()
-    np.testing.assert_allclose(b, best[0].numpy())
-    loop.tell(answer((a, b)))
-    loop.tell(answer(loop.ask()))
-    loop.model()
-    assert loop.rank_weights == {}  # the model is the default's: the DM alone, checked
-    with pytest.raises(LoopError, match="eubo_keep_agree_population"):
-        PBOLoop(PBOSettings.for_method("pk_pbo_checked", BOUNDS), quadratic_prior(), sources={"P001": earlier})

@@ -16,7 +16,6 @@ from botorch_pkpbo.policies import (
     AgreementKeepPair,
     AgreementMixPair,
     AgreementPiBOPair,
-    AgreementPopulationPair,
     AgreementSobolPair,
     AnswersChallenger,
     EUBOPair,
@@ -386,32 +385,3 @@ def test_population_pair_asks_the_unasked_best_ride_of_highest_eubo_first(calls)
         late.source_bests = (lambda: bests) if late.n_answers else None
         assert torch.equal(PopulationPair().next_pair(late)[1], torch.ones(2, dtype=torch.float64))
     assert [kind for kind, _, _ in calls] == ["incumbent", "incumbent"]
-
-
-def test_agreement_population_asks_the_best_rides_while_each_wins_then_agreement_keeps(calls):
-    from botorch.models import PairwiseGP
-
-    from botorch_pkpbo.policies import POPULATION_PAIRS
-
-    X = torch.tensor([[0.1, 0.1], [0.9, 0.9], [0.5, 0.5]], dtype=torch.float64)
-    model = PairwiseGP(X, torch.tensor([[1, 2], [2, 0], [1, 0]]))  # 0.9 > 0.5 > 0.1
-    bests = torch.tensor([[0.12, 0.1], [0.88, 0.9], [0.7, 0.2]], dtype=torch.float64)
-
-    def given(won=None, n=None, sources=True):
-        made = agreeing_context(0 if won is None else len(won), True)
-        made.model, made.source_bests = (lambda: model), (lambda: bests) if sources else None
-        if won is not None:
-            made.rides = torch.stack([INCUMBENT, bests[1]] * len(won))
-            made.comparisons = torch.tensor([[1, 0] if w else [0, 1] for w in won])
-        made.n_answers = made.n_answers if n is None else n
-        return made
-
-    policy = AgreementPopulationPair(hedge_from=10)
-    assert torch.equal(policy.next_pair(given())[1], bests[1]) and calls == []
-    second = policy.next_pair(given([True]))  # the best ride won: the next unasked one
-    assert torch.equal(second[0], INCUMBENT) and not torch.equal(second[1], bests[1]) and calls == []
-    for late in (given([False]), given([True] * POPULATION_PAIRS), given(sources=False)):
-        assert torch.equal(policy.next_pair(late)[1], torch.ones(2, dtype=torch.float64))  # AgreementKeepPair's
-    assert [(kind, model) for kind, model, _ in calls] == [("incumbent", model)] * 3
-    setting = PBOSettings(bounds=BOUNDS, acquisition="eubo_keep_agree_population", hedge_from=7)
-    assert pair_policy(setting) == AgreementPopulationPair(7)
