@@ -11,7 +11,8 @@ each from a fresh model (construction and ``fit_gpytorch_mll``):
 * ``ours_with_simulated``: ``PriorInformedPairwiseGP`` with those 300 comparisons
   flagged as simulated (``beta = 10``).
 
-Medians over ``--repeats`` runs (seeds 0, 1, ...); the ratios divide ours by
+Medians over ``--repeats`` runs (seeds 0, 1, ..., NumPy's seeded alike before every fit,
+as ``PairwiseGP`` starts its first MAP search from NumPy noise); the ratios divide ours by
 ``PairwiseGP``'s median at the same data, measured in the same run, with
 ``torch.set_num_threads(1)`` (more threads made ``PairwiseGP`` fits far slower on a
 2-core machine). Writes ``benchmarks/results/bench_fit.json`` and ``bench_fit.png``.
@@ -33,6 +34,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from bench_model import D, fit, utility  # noqa: E402
 from botorch.models import PairwiseGP  # noqa: E402
@@ -62,7 +64,8 @@ def with_simulated(X: torch.Tensor, C: torch.Tensor, seed: int) -> tuple[torch.T
     return X_all, C_all, torch.arange(len(C_all)) >= len(C)
 
 
-def seconds(build) -> float:
+def seconds(build, seed: int) -> float:
+    np.random.seed(seed)  # PairwiseGP's first MAP search starts from NumPy noise: the same in every arm
     start = time.perf_counter()
     fit(build())
     return time.perf_counter() - start
@@ -74,10 +77,12 @@ def one_repeat(n: int, m: int, seed: int) -> dict[str, float]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # optimizer warnings at the outputscale's bound, alike for both
         return {
-            "pairwisegp": seconds(lambda: PairwiseGP(X, C)),
-            "ours": seconds(lambda: PriorInformedPairwiseGP(X, C)),
-            "pairwisegp_with_simulated_rows": seconds(lambda: PairwiseGP(X_all, C_all)),
-            "ours_with_simulated": seconds(lambda: PriorInformedPairwiseGP(X_all, C_all, simulated=mask, beta=10.0)),
+            "pairwisegp": seconds(lambda: PairwiseGP(X, C), seed),
+            "ours": seconds(lambda: PriorInformedPairwiseGP(X, C), seed),
+            "pairwisegp_with_simulated_rows": seconds(lambda: PairwiseGP(X_all, C_all), seed),
+            "ours_with_simulated": seconds(
+                lambda: PriorInformedPairwiseGP(X_all, C_all, simulated=mask, beta=10.0), seed
+            ),
         }
 
 

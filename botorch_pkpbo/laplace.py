@@ -11,6 +11,9 @@ generator. The negative log posterior
 is strictly convex [Chu2005preference]_, so a Newton method with a backtracking
 (Armijo) line search converges from any start in a handful of steps, is
 deterministic, runs batched in torch, and can be warm-started from the previous fit.
+Where BoTorch's clamp applies (no prior knowledge), :func:`pairwise_gp_map_utility`
+searches as ``PairwiseGP`` does, from the same deterministic warm start, so that a
+hyperparameter fit takes ``PairwiseGP``'s path.
 
 .. [Chu2005preference]
     W. Chu and Z. Ghahramani. Preference learning with Gaussian processes.
@@ -20,12 +23,15 @@ deterministic, runs batched in torch, and can be warm-started from the previous 
 from __future__ import annotations
 
 import warnings
+from typing import cast
 
+import numpy as np
 import torch
 from botorch.exceptions.warnings import OptimizationWarning
 from botorch.models.likelihoods.pairwise import PairwiseLikelihood
 from botorch.models.pairwise_gp import PairwiseGP
 from linear_operator.operators import LinearOperator
+from scipy import optimize
 from torch import Tensor
 
 from botorch_pkpbo.clamp import map_objective
@@ -66,7 +72,7 @@ def find_map_utility(
     covar_chol: Tensor,
     D: Tensor,
     likelihood: PairwiseLikelihood,
-    xtol: float = 1e-9,
+    xtol: float | None = None,
     max_iter: int = 100,
     return_factor: bool = False,
 ) -> Tensor | tuple[Tensor, Tensor]:
@@ -85,7 +91,8 @@ def find_map_utility(
         covar_chol: Cholesky factor of ``covar``.
         D: ``batch_shape x m x n`` comparison matrix.
         likelihood: The pairwise likelihood (provides ``W`` and the gradient).
-        xtol: Stop once ``max |delta| <= xtol * (1 + max |f|)`` in every batch.
+        xtol: Stop once ``max |delta| <= xtol * (1 + max |f|)`` in every batch;
+            ``None``: :func:`default_xtol` of the utilities' dtype.
         max_iter: Maximum number of Newton steps.
         return_factor: Also return the Cholesky factor of ``B = I + L^T W L`` of
             the last step, for :func:`attach_implicit_gradient` and
@@ -96,6 +103,7 @@ def find_map_utility(
         the ``batch_shape x n x n`` factor.
     """
     searched = map_objective(likelihood)
+    xtol = default_xtol(x0.dtype) if xtol is None else xtol
     with torch.no_grad():
         f = x0.clone()
         eye = torch.eye(f.shape[-1], dtype=f.dtype, device=f.device)
@@ -118,6 +126,103 @@ def find_map_utility(
             stacklevel=3,
         )
         return (f, B_chol) if return_factor else f
+
+
+def fsolve_map_utility(
+    x0: Tensor,
+    prior_mean: Tensor,
+    covar_chol: Tensor,
+    covar_inv: Tensor,
+    D: Tensor,
+    likelihood: PairwiseLikelihood,
+    xtol: float = 1e-6,
+    maxfev: int = 100,
+) -> Tensor | None:
+    r"""``PairwiseGP``'s MAP search: MINPACK's hybrid method (``scipy.optimize.fsolve``) on
+    ``grad S(f) = 0`` with the Jacobian ``K^{-1} + W`` (the likelihood's own ``W``),
+    stopping at a relative step of ``xtol``.
+
+    Warm-started, it ends near its start wherever the start is within ``xtol``, so a
+    hyperparameter fit sees an evidence whose derivative is close to the gradient of
+    ``PairwiseGP``'s two Newton steps; the exact root moves with every hyperparameter,
+    and a fit meets a gradient that is not its evidence's derivative where BoTorch's
+    clamp binds (and needs more evaluations).
+
+    Args:
+        x0: ``n`` starting utilities (not batched).
+        prior_mean: ``n`` prior mean.
+        covar_chol: ``n x n`` Cholesky factor of the prior covariance ``K``.
+        covar_inv: ``n x n`` inverse ``K^{-1}``.
+        D: ``m x n`` comparison matrix.
+        likelihood: The pairwise likelihood (its slope and ``W``).
+        xtol: ``fsolve``'s relative tolerance (``PairwiseGP``'s default ``1e-6``).
+        maxfev: ``fsolve``'s largest number of gradient evaluations.
+
+    Returns:
+        The ``n`` utilities, or ``None`` where MINPACK reports no convergence or a
+        non-finite value (a caller then continues with :func:`find_map_utility`).
+    """
+
+    def gradient(f: np.ndarray) -> np.ndarray:
+        utility = torch.from_numpy(f).to(prior_mean)
+        return negative_log_posterior_gradient(utility, prior_mean, covar_chol, D, likelihood).cpu().numpy()
+
+    def jacobian(f: np.ndarray) -> np.ndarray:
+        return (covar_inv + likelihood.negative_log_hessian_sum(torch.from_numpy(f).to(prior_mean), D)).cpu().numpy()
+
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # MINPACK's trial steps may overflow; checked below
+        root, _, status, _ = optimize.fsolve(
+            gradient, x0.cpu().numpy(), fprime=jacobian, xtol=xtol, maxfev=maxfev, full_output=True
+        )
+    if status != 1 or not np.isfinite(root).all():
+        return None
+    return torch.from_numpy(root).to(x0)
+
+
+def pairwise_gp_map_utility(
+    previous: Tensor | None,
+    prior_mean: Tensor,
+    covar: Tensor,
+    covar_chol: Tensor,
+    covar_inv: Tensor,
+    D: Tensor,
+    likelihood: PairwiseLikelihood,
+    outputscale: Tensor | None = None,
+    xtol: float | None = None,
+    max_iter: int = 100,
+) -> Tensor:
+    r"""The MAP utilities as ``PairwiseGP`` finds them: from the previous MAP where it has
+    their shape, else from :func:`win_count_start`, by :func:`fsolve_map_utility`. Where
+    MINPACK does not converge, and for batched data, :func:`find_map_utility` searches from
+    there to the exact root, so a search never ends silently early.
+
+    Args:
+        previous: The last search's ``batch_shape x n`` utilities, or ``None``.
+        prior_mean: ``batch_shape x n`` prior mean.
+        covar: ``batch_shape x n x n`` prior covariance ``K``.
+        covar_chol: Cholesky factor of ``covar``.
+        covar_inv: ``K^{-1}``.
+        D: ``batch_shape x m x n`` comparison matrix.
+        likelihood: The pairwise likelihood.
+        outputscale: The kernel's outputscale, for :func:`win_count_start`.
+        xtol: ``fsolve``'s tolerance (``None``: ``PairwiseGP``'s ``1e-6``) and the damped
+            search's (``None``: :func:`default_xtol`).
+        max_iter: ``fsolve``'s ``maxfev`` and the damped search's steps.
+
+    Returns:
+        The ``batch_shape x n`` utilities (detached).
+    """
+    if isinstance(previous, Tensor) and previous.shape == prior_mean.shape:
+        start = previous.to(prior_mean)
+    else:
+        start = win_count_start(D, outputscale).expand_as(prior_mean).to(prior_mean)
+    found = None
+    if start.ndim == 1:
+        found = fsolve_map_utility(start, prior_mean, covar_chol, covar_inv, D, likelihood, xtol or 1e-6, max_iter)
+    if found is None:
+        return cast(Tensor, find_map_utility(start, prior_mean, covar, covar_chol, D, likelihood, xtol, max_iter))
+    return found
 
 
 def _b_factor(likelihood: PairwiseLikelihood, f: Tensor, D: Tensor, covar_chol: Tensor, eye: Tensor) -> Tensor:
@@ -193,16 +298,43 @@ class LaplaceCovarianceLinearOperator(LinearOperator):
     def __init__(self, covar_chol: Tensor, factor: Tensor) -> None:
         super().__init__(covar_chol, factor)
         self.covar_chol = covar_chol
-        self.factor = factor
+        self._factor: Tensor | None = factor
+
+    def b_factor(self) -> Tensor:
+        r"""The Cholesky factor of ``B = I + L^T W L``."""
+        return cast(Tensor, self._factor)
 
     def _matmul(self, rhs: Tensor) -> Tensor:
-        return self.covar_chol @ torch.cholesky_solve(self.covar_chol.transpose(-1, -2) @ rhs, self.factor)
+        return self.covar_chol @ torch.cholesky_solve(self.covar_chol.transpose(-1, -2) @ rhs, self.b_factor())
 
     def _size(self) -> torch.Size:
         return self.covar_chol.shape
 
     def _transpose_nonbatch(self) -> LaplaceCovarianceLinearOperator:
         return self
+
+
+class LazyLaplaceCovarianceLinearOperator(LaplaceCovarianceLinearOperator):
+    r""":class:`LaplaceCovarianceLinearOperator` of the likelihood Hessian ``W``, whose
+    factor of ``B = I + L^T W L`` is formed at the first product: a fit's evidence reads
+    only the training posterior's mean, and so never pays for it.
+
+    Args:
+        covar_chol: ``batch_shape x n x n`` Cholesky factor ``L`` of ``K``.
+        hessian: ``batch_shape x n x n`` likelihood Hessian ``W``.
+    """
+
+    def __init__(self, covar_chol: Tensor, hessian: Tensor) -> None:
+        LinearOperator.__init__(self, covar_chol, hessian)
+        self.covar_chol, self.hessian = covar_chol, hessian
+        self._factor = None
+
+    def b_factor(self) -> Tensor:
+        if self._factor is None:
+            L = self.covar_chol
+            B = torch.eye(L.shape[-1], dtype=L.dtype, device=L.device) + L.transpose(-1, -2) @ self.hessian @ L
+            self._factor = torch.linalg.cholesky(0.5 * (B + B.transpose(-1, -2)))
+        return self._factor
 
 
 def whitened_likelihood_hessian(
@@ -292,6 +424,34 @@ def laplace_log_evidence(model: PairwiseGP) -> Tensor:
         logdet = torch.linalg.slogdet(eye + curvature).logabsdet  # = log det(I + K W)
         log_lik = model.likelihood.log_p(utility=f, D=model.D).sum(-1)
         return log_lik - 0.5 * whitened.square().sum((-1, -2)) - 0.5 * logdet
+
+
+def warm_start(previous: Tensor | None, prior_mean: Tensor) -> Tensor:
+    r"""The MAP search's start: the previous MAP where it has the batch shape (its
+    utilities of the points it had), the prior mean elsewhere; ``batch_shape x n``."""
+    if not torch.is_tensor(previous) or previous.shape[:-1] != prior_mean.shape[:-1]:
+        return prior_mean.clone()
+    n_old = min(previous.shape[-1], prior_mean.shape[-1])
+    x0 = prior_mean.clone()
+    x0[..., :n_old] = previous[..., :n_old].to(x0)
+    return x0
+
+
+def win_count_start(D: Tensor, outputscale: Tensor | None) -> Tensor:
+    r"""``PairwiseGP``'s first start of a MAP search without its NumPy noise: each point's
+    wins less losses, standardized over the points, times the outputscale's root.
+
+    Args:
+        D: ``batch_shape x m x n`` comparison matrix.
+        outputscale: ``batch_shape`` outputscale of the kernel (``None``: 1, a kernel without one).
+
+    Returns:
+        ``batch_shape x n`` utilities.
+    """
+    wins = D.sum(dim=-2)
+    spread = wins.std(dim=-1, unbiased=False, keepdim=True).clamp(min=1e-6)
+    standardized = (wins - wins.mean(dim=-1, keepdim=True)) / spread
+    return standardized if outputscale is None else standardized * outputscale.detach().sqrt().unsqueeze(-1)
 
 
 def default_xtol(dtype: torch.dtype) -> float:

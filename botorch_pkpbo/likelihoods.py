@@ -228,6 +228,8 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
             raise ValueError(
                 f"The likelihood's simulated mask covers {self.simulated.shape[-1]} comparisons but D has {m} rows."
             )
+        if not bool(self.simulated.any()):  # beta scales nothing: skip its transform (a fit calls this often)
+            return one.expand(self.simulated.shape)
         beta = self.beta.to(reference)
         return torch.where(self.simulated.to(reference.device), beta, one)
 

@@ -52,9 +52,11 @@ from botorch_pkpbo.kernels import (  # noqa: F401 (OUTPUTSCALE_PRIORS, default_c
 )
 from botorch_pkpbo.laplace import (
     LaplaceCovarianceLinearOperator,
+    LazyLaplaceCovarianceLinearOperator,
     attach_implicit_gradient,
-    default_xtol,
     find_map_utility,
+    pairwise_gp_map_utility,
+    warm_start,
 )
 from botorch_pkpbo.likelihoods import SplitPairwiseLikelihood, split_likelihood
 from botorch_pkpbo.utility_prior import UtilityPrior, utility_prior_state_error
@@ -263,7 +265,8 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
 
     # ------------------------------------------------------------- MAP search
     def _update(self, datapoints: Tensor, **kwargs: Any) -> None:
-        r"""Recompute the covariance and the MAP utilities (damped Newton).
+        r"""Recompute the covariance and the MAP utilities (damped Newton; ``PairwiseGP``'s
+        search where BoTorch's clamp applies, :func:`~botorch_pkpbo.laplace.pairwise_gp_map_utility`).
 
         Args:
             datapoints: Transformed, consolidated ``batch_shape x n x d`` datapoints.
@@ -273,24 +276,23 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         prior_mean = prior_mean.expand(*self.batch_shape, self.n)
         offset = self._utility_offset(datapoints)
         self.likelihood.utility_offset = None if offset is None else offset.detach()
-        clamps = map_objective(self.likelihood) is not self.likelihood  # BoTorch's clamp, no prior knowledge
-        f, factor = find_map_utility(
-            x0=self._warm_start(prior_mean),
-            prior_mean=prior_mean,
-            covar=self.covar.detach(),
-            covar_chol=self.covar_chol.detach(),
-            D=self.D,
-            likelihood=self.likelihood,
-            xtol=default_xtol(datapoints.dtype) if self._xtol is None else self._xtol,
-            max_iter=100 if self._maxfev is None else self._maxfev,
-            return_factor=True,
-        )
-        self._x0 = f.clone()
-        self._map_factor = factor
+        max_iter = 100 if self._maxfev is None else self._maxfev
+        if map_objective(self.likelihood) is not self.likelihood:  # BoTorch's clamp: PairwiseGP's search
+            scale = getattr(self.covar_module, "outputscale", None)
+            covar, chol, inverse = self.covar.detach(), self.covar_chol.detach(), self.covar_inv.detach()
+            f = pairwise_gp_map_utility(
+                self._x0, prior_mean, covar, chol, inverse, self.D, self.likelihood, scale, self._xtol, max_iter
+            )
+            factor = None
+        else:
+            covar, chol, x0 = self.covar.detach(), self.covar_chol.detach(), warm_start(self._x0, prior_mean)
+            found = find_map_utility(x0, prior_mean, covar, chol, self.D, self.likelihood, self._xtol, max_iter, True)
+            f, factor = cast(tuple[Tensor, Tensor], found)
+        self._x0, self._map_factor = f.clone(), factor
         self.likelihood.utility_offset = offset  # with its gradient, for the evidence
         self.pred_cov_fac_need_update = True
         self.hlcov_eye = torch.empty(*f.shape[:-1], self.n, self.n)
-        if clamps:  # PairwiseGP's own gradient (two Newton steps), so that a fit walks PairwiseGP's path
+        if factor is None:  # PairwiseGP's own gradient (two Newton steps), so that a fit walks PairwiseGP's path
             self.utility = self._util_newton_updates(dp=datapoints, x0=f.clone().requires_grad_(True), max_iter=2)
             return
         self.utility = attach_implicit_gradient(
@@ -369,7 +371,12 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         if datapoints is not self.unconsolidated_datapoints:
             raise RuntimeError("Must train on training data")
         self.set_train_data(datapoints=datapoints, comparisons=self.unconsolidated_comparisons, update_model=True)
-        covariance = LaplaceCovarianceLinearOperator(self.covar_chol.detach(), self._map_factor)
+        chol = self.covar_chol.detach()
+        covariance = (
+            LazyLaplaceCovarianceLinearOperator(chol, self.likelihood_hess.detach())
+            if self._map_factor is None
+            else LaplaceCovarianceLinearOperator(chol, self._map_factor)
+        )
         return MultivariateNormal(mean=self.utility, covariance_matrix=covariance)
 
     def _set_transformed_inputs(self) -> None:
@@ -392,15 +399,6 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         if datapoints.ndim > 2:
             raise UnsupportedError("a utility prior is supported for non-batched models only.")
         return prior(datapoints)
-
-    def _warm_start(self, prior_mean: Tensor) -> Tensor:
-        previous = self._x0
-        if not torch.is_tensor(previous) or previous.shape[:-1] != prior_mean.shape[:-1]:
-            return prior_mean.clone()
-        n_old = min(previous.shape[-1], self.n)
-        x0 = prior_mean.clone()
-        x0[..., :n_old] = previous[..., :n_old].to(x0)
-        return x0
 
     # ------------------------------------------------------- BoTorch interface
     def custom_fit(self, mll: Any, **kwargs: Any) -> Any:

@@ -7,7 +7,15 @@ from botorch.models.likelihoods.pairwise import PairwiseProbitLikelihood
 from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
 
 from botorch_pkpbo import PriorInformedPairwiseGP
-from botorch_pkpbo.laplace import LaplaceCovarianceLinearOperator, find_map_utility, whitened_likelihood_hessian
+from botorch_pkpbo.laplace import (
+    LaplaceCovarianceLinearOperator,
+    find_map_utility,
+    fsolve_map_utility,
+    negative_log_posterior_gradient,
+    pairwise_gp_map_utility,
+    whitened_likelihood_hessian,
+    win_count_start,
+)
 
 
 def comparison_model(n: int, m: int, seed: int = 0) -> PriorInformedPairwiseGP:
@@ -136,3 +144,87 @@ def test_evidence_value_and_gradient_are_pairwise_gps_where_botorchs_clamp_binds
     assert our_grads.keys() == their_grads.keys()
     for name in their_grads:
         torch.testing.assert_close(our_grads[name], their_grads[name], rtol=1e-6, atol=1e-9, msg=name)
+
+
+def clamped_data(seed: int) -> tuple[torch.Tensor, torch.Tensor]:
+    r"""30 points in 5-D, 20 noise-free comparisons (``benchmarks/bench_fit.py``'s smallest size)."""
+    g = torch.Generator().manual_seed(seed)
+    X = torch.rand(30, 5, generator=g, dtype=torch.float64)
+    pairs = torch.stack([torch.randperm(30, generator=g)[:2] for _ in range(20)])
+    value = -(X - 0.3).square().sum(-1)
+    return X, torch.where((value[pairs[:, 0]] >= value[pairs[:, 1]]).unsqueeze(-1), pairs, pairs.flip(-1))
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_a_fit_without_prior_knowledge_takes_pairwise_gps_evaluations(seed, monkeypatch):
+    # an exact MAP at every evaluation took 49 and 135 evaluations here where PairwiseGP took 30 and 24
+    import numpy as np
+    from botorch.fit import fit_gpytorch_mll
+    from botorch.optim.closures import core
+
+    counted, closure_call = [], core.ForwardBackwardClosure.__call__
+
+    def counting(self, *args, **kwargs):
+        counted[-1] += 1
+        return closure_call(self, *args, **kwargs)
+
+    monkeypatch.setattr(core.ForwardBackwardClosure, "__call__", counting)
+    X, C = clamped_data(seed)
+    for model_class in (PairwiseGP, PriorInformedPairwiseGP):
+        np.random.seed(seed)  # PairwiseGP's first MAP search starts from NumPy's generator
+        counted.append(0)
+        model = model_class(X, C)
+        fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
+    assert abs(counted[1] - counted[0]) <= 0.1 * counted[0] + 1  # equal here; MINPACK's path may move in the last bits
+
+
+def test_pairwise_gp_map_search_stops_as_fsolve_does_and_else_finds_the_exact_root():
+    X, C = clamped_data(2)
+    model = PriorInformedPairwiseGP(X, C)
+    D, L, covar, inverse = model.D, model.covar_chol.detach(), model.covar.detach(), model.covar_inv.detach()
+    start, prior_mean = torch.zeros(30, dtype=torch.float64), torch.zeros(30, dtype=torch.float64)
+    exact = find_map_utility(start, prior_mean, covar, L, D, model.likelihood)
+    found = fsolve_map_utility(start, prior_mean, L, inverse, D, model.likelihood)
+    assert found is not None and 0 < (found - exact).abs().max() < 1e-5
+    gradient = negative_log_posterior_gradient(found, prior_mean, L, D, model.likelihood)
+    assert gradient.abs().max() < 1e-4
+    searched = pairwise_gp_map_utility(start, prior_mean, covar, L, inverse, D, model.likelihood)
+    torch.testing.assert_close(searched, found, rtol=0, atol=0)  # from the previous MAP: fsolve's
+    assert fsolve_map_utility(start, prior_mean, L, inverse, D, model.likelihood, maxfev=1) is None
+    unconverged = pairwise_gp_map_utility(start, prior_mean, covar, L, inverse, D, model.likelihood, max_iter=1)
+    assert not torch.equal(unconverged, exact)  # one damped step: the caller's limit holds
+    fresh = pairwise_gp_map_utility(None, prior_mean, covar, L, inverse, D, model.likelihood, max_iter=1)
+    from_counts = find_map_utility(win_count_start(D, None), prior_mean, covar, L, D, model.likelihood, max_iter=1)
+    torch.testing.assert_close(fresh, from_counts)  # no previous MAP: PairwiseGP's start
+    batched = pairwise_gp_map_utility(
+        start.expand(2, 30),
+        prior_mean.expand(2, 30),
+        covar.expand(2, 30, 30),
+        L.expand(2, 30, 30),
+        inverse.expand(2, 30, 30),
+        D.expand(2, *D.shape),
+        model.likelihood,
+    )
+    torch.testing.assert_close(batched, exact.expand(2, 30), rtol=0, atol=1e-8)
+
+
+def test_the_lazy_training_covariance_is_the_laplace_covariance():
+    from botorch_pkpbo.laplace import LazyLaplaceCovarianceLinearOperator
+
+    X, C = clamped_data(0)
+    model = PriorInformedPairwiseGP(X, C)
+    L, W = model.covar_chol.detach(), model.likelihood_hess.detach()
+    lazy = LazyLaplaceCovarianceLinearOperator(L, W)
+    assert lazy._factor is None  # nothing formed until asked
+    expected = torch.linalg.inv(torch.cholesky_inverse(L) + W)
+    torch.testing.assert_close(lazy.to_dense(), expected, rtol=1e-8, atol=1e-10)
+    model.train()
+    covariance = model(model.unconsolidated_datapoints).lazy_covariance_matrix
+    assert isinstance(covariance, LazyLaplaceCovarianceLinearOperator)
+
+
+def test_the_first_start_is_pairwise_gps_standardized_win_counts_without_noise():
+    D = torch.tensor([[1.0, -1.0, 0.0], [1.0, 0.0, -1.0]], dtype=torch.float64)  # 0 beats 1 and 2
+    expected = torch.tensor([2.0, -1.0, -1.0], dtype=torch.float64) / 2.0**0.5 * 2.0
+    torch.testing.assert_close(win_count_start(D, torch.tensor(4.0, dtype=torch.float64)), expected)
+    torch.testing.assert_close(win_count_start(D, None), expected / 2.0)
