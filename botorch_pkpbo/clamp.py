@@ -18,6 +18,8 @@ from typing import TYPE_CHECKING, Any
 
 from torch import Tensor
 
+from botorch_pkpbo.comparison_matrix import pairwise_outer_sum
+
 if TYPE_CHECKING:
     from botorch_pkpbo.likelihoods import SplitPairwiseLikelihood
 
@@ -53,8 +55,6 @@ class ClampedMapObjective:
 
     def negative_log_hessian_sum(self, utility: Tensor, D: Tensor) -> Tensor:
         r"""``D^T diag(c) D`` of :meth:`comparison_curvature`, ``(batch_shape x) n x n``."""
-        from botorch_pkpbo.likelihoods import pairwise_outer_sum
-
         return pairwise_outer_sum(self.comparison_curvature(utility, D), D)
 
 

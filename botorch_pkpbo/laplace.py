@@ -35,7 +35,7 @@ from scipy import optimize
 from torch import Tensor
 
 from botorch_pkpbo.clamp import map_objective
-from botorch_pkpbo.likelihoods import comparison_indices
+from botorch_pkpbo.comparison_matrix import comparison_indices
 
 _ARMIJO = 1e-4
 _MAX_HALVINGS = 40

@@ -49,6 +49,7 @@ from gpytorch.constraints import GreaterThan, Interval, Positive
 from gpytorch.priors import LogNormalPrior, Prior
 from torch import Tensor
 
+from botorch_pkpbo.comparison_matrix import comparison_indices, pairwise_outer_sum  # noqa: F401 (re-exported)
 from botorch_pkpbo.copying import GraphFreeCopy
 from botorch_pkpbo.probit import inverse_mills_ratio, probit_curvature
 from botorch_pkpbo.validation import beta_state_error, clamp_state_text, mask_state_error
@@ -260,6 +261,8 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
         """
         if log:
             return self.log_p(utility, D)
+        if self.is_botorchs(D):
+            return super().p(utility=utility, D=D)  # type: ignore[safe-super]  # the link's class defines it
         z, _ = self._z_and_scale(utility, D)
         return self.link_cdf(self._clamped(z, derivative=False))
 
@@ -273,6 +276,8 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
         Returns:
             A ``(batch_shape x) m`` tensor.
         """
+        if self.is_botorchs(D):
+            return super().log_p(utility=utility, D=D)
         z, _ = self._z_and_scale(utility, D)
         return self.link_log_cdf(self._clamped(z, derivative=False))
 
@@ -286,6 +291,8 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
         Returns:
             A ``(batch_shape x) n`` tensor.
         """
+        if self.is_botorchs(D):
+            return super().negative_log_gradient_sum(utility=utility, D=D)
         z, scale = self._z_and_scale(utility, D)
         dz_du = 1.0 / (self.link_scale * scale)
         weight = -self.link_hazard(self._clamped(z, derivative=True)) * dz_du
@@ -301,7 +308,18 @@ class SplitPairwiseLikelihood(GraphFreeCopy, PairwiseLikelihood):
         Returns:
             A ``(batch_shape x) n x n`` positive semi-definite tensor.
         """
+        if self.is_botorchs(D):
+            return super().negative_log_hessian_sum(utility=utility, D=D)
         return pairwise_outer_sum(self.comparison_curvature(utility, D), D)
+
+    def is_botorchs(self, D: Tensor) -> bool:
+        r"""Whether this likelihood is BoTorch's on ``D``: its clamp applies, no prior-mean
+        offset, every comparison primary. Then :meth:`p`, :meth:`log_p` and the derivatives
+        are BoTorch's own computations (the same values, and ``PairwiseGP``'s gradient graph)."""
+        if not self.clamps() or self.utility_offset is not None:
+            return False
+        mask = self.simulated
+        return mask is None or (mask.shape[-1] == D.shape[-2] and not bool(mask.any()))
 
     def comparison_curvature(self, utility: Tensor, D: Tensor) -> Tensor:
         r"""Curvature ``c_l`` of ``-log F(z_l)`` along ``f_winner - f_loser``.
@@ -387,43 +405,6 @@ class SplitLogitLikelihood(SplitPairwiseLikelihood, PairwiseLogitLikelihood):
 
     def link_curvature(self, z: Tensor) -> Tensor:
         return torch.sigmoid(z) * torch.sigmoid(-z)
-
-
-def pairwise_outer_sum(weight: Tensor, D: Tensor) -> Tensor:
-    r"""``D^T diag(weight) D`` for a comparison matrix, in ``O(m + n^2)``.
-
-    Every row of ``D`` is ``e_i - e_j``, so its outer product touches only four
-    entries; scattering them avoids the dense ``m x n x n`` product (and its backward).
-
-    Args:
-        weight: A ``batch_shape x m`` tensor.
-        D: A ``batch_shape x m x n`` comparison matrix (one ``+1`` and one ``-1`` a row).
-
-    Returns:
-        A ``batch_shape x n x n`` tensor.
-    """
-    n = D.shape[-1]
-    winners, losers = comparison_indices(D)
-    batch_shape = torch.broadcast_shapes(weight.shape[:-1], D.shape[:-2])
-    weight = weight.expand(*batch_shape, weight.shape[-1])
-    winners = winners.expand(*batch_shape, winners.shape[-1])
-    losers = losers.expand(*batch_shape, losers.shape[-1])
-    index = torch.cat([winners * (n + 1), losers * (n + 1), winners * n + losers, losers * n + winners], dim=-1)
-    values = torch.cat([weight, weight, -weight, -weight], dim=-1)
-    flat = torch.zeros(*batch_shape, n * n, dtype=weight.dtype, device=weight.device)
-    return flat.scatter_add(-1, index, values).view(*batch_shape, n, n)
-
-
-def comparison_indices(D: Tensor) -> tuple[Tensor, Tensor]:
-    r"""Winner and loser index of every row of a comparison matrix.
-
-    Args:
-        D: A ``batch_shape x m x n`` comparison matrix (one ``+1`` and one ``-1`` a row).
-
-    Returns:
-        Two ``batch_shape x m`` long tensors.
-    """
-    return D.argmax(dim=-1), D.argmin(dim=-1)
 
 
 def _beta_param(module: SplitPairwiseLikelihood) -> Tensor:

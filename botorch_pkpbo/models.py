@@ -15,8 +15,10 @@ Differences from ``PairwiseGP`` beyond the likelihood:
 * a learned ``beta`` is fitted by the passenger's answers (:mod:`botorch_pkpbo.model_fit`);
 * the MAP utilities come from a deterministic damped Newton search
   (:func:`~botorch_pkpbo.laplace.find_map_utility`), warm-started from the previous
-  MAP (also across ``condition_on_observations``), instead of ``fsolve`` seeded by
-  NumPy's global generator, so a fit is repeatable after ``torch.manual_seed``.
+  MAP (also across ``condition_on_observations``); without prior knowledge from
+  ``PairwiseGP``'s own search started without its NumPy noise
+  (:func:`~botorch_pkpbo.laplace.pairwise_gp_map_utility`); either way a fit is
+  repeatable after ``torch.manual_seed``, where ``PairwiseGP``'s draws from NumPy's global generator.
 """
 
 from __future__ import annotations

@@ -157,7 +157,7 @@ def clamped_data(seed: int) -> tuple[torch.Tensor, torch.Tensor]:
 
 @pytest.mark.parametrize("seed", [3, 4])
 def test_a_fit_without_prior_knowledge_takes_pairwise_gps_evaluations(seed, monkeypatch):
-    # an exact MAP at every evaluation took 49 and 135 evaluations here where PairwiseGP took 30 and 24
+    # an exact MAP at every evaluation took 49 and 113 evaluations here where PairwiseGP took 30 and 24
     import numpy as np
     from botorch.fit import fit_gpytorch_mll
     from botorch.optim.closures import core
