@@ -20,7 +20,8 @@ are evaluated stably for any ``z`` (``log_ndtr`` and the inverse Mills ratio via
 ``erfcx``), so 243 confidently satisfied simulated comparisons keep informing the
 hyperparameters instead of saturating. Without prior knowledge the likelihood applies
 BoTorch's clamp by default, so it is BoTorch's likelihood exactly
-(``clamp`` of :class:`SplitPairwiseLikelihood` says which).
+(``clamp`` of :class:`SplitPairwiseLikelihood` says which), computed by BoTorch's own
+methods (:meth:`SplitPairwiseLikelihood.is_botorchs`).
 
 :class:`SplitLogitLikelihood` is the same split for BoTorch's logistic (Bradley-Terry)
 link, :class:`~botorch.models.likelihoods.pairwise.PairwiseLogitLikelihood`:
