@@ -12,8 +12,8 @@ is strictly convex [Chu2005preference]_, so a Newton method with a backtracking
 (Armijo) line search converges from any start in a handful of steps, is
 deterministic, runs batched in torch, and can be warm-started from the previous fit.
 Where BoTorch's clamp applies (no prior knowledge), :func:`pairwise_gp_map_utility`
-searches as ``PairwiseGP`` does, from the same deterministic warm start, so that a
-hyperparameter fit takes ``PairwiseGP``'s path.
+searches as ``PairwiseGP`` does (from its first start without the NumPy noise), so that
+a hyperparameter fit takes ``PairwiseGP``'s path.
 
 .. [Chu2005preference]
     W. Chu and Z. Ghahramani. Preference learning with Gaussian processes.
@@ -219,7 +219,9 @@ def pairwise_gp_map_utility(
         start = win_count_start(D, outputscale).expand_as(prior_mean).to(prior_mean)
     found = None
     if start.ndim == 1:
-        found = fsolve_map_utility(start, prior_mean, covar_chol, covar_inv, D, likelihood, xtol or 1e-6, max_iter)
+        found = fsolve_map_utility(
+            start, prior_mean, covar_chol, covar_inv, D, likelihood, 1e-6 if xtol is None else xtol, max_iter
+        )
     if found is None:
         return cast(Tensor, find_map_utility(start, prior_mean, covar, covar_chol, D, likelihood, xtol, max_iter))
     return found

@@ -203,3 +203,22 @@ def test_learned_beta_is_kept_above_one():
     with pytest.raises(ValueError, match="lower bound"):
         SplitProbitLikelihood(beta=0.8, learn_beta=True)
     assert SplitProbitLikelihood(beta=0.8).beta.item() == pytest.approx(0.8)  # fixed: any positive value
+
+
+@pytest.mark.parametrize(
+    "split, botorch_link",
+    [(SplitProbitLikelihood, PairwiseProbitLikelihood), (SplitLogitLikelihood, PairwiseLogitLikelihood)],
+)
+def test_without_prior_knowledge_the_split_computes_as_botorchs_likelihood(split, botorch_link):
+    g = torch.Generator().manual_seed(0)
+    utility = 4.0 * torch.randn(6, generator=g, dtype=torch.float64)  # beyond the clamp in places
+    D = torch.zeros(5, 6, dtype=torch.float64)
+    for row, (i, j) in enumerate([(0, 1), (2, 3), (4, 5), (1, 2), (5, 0)]):
+        D[row, i], D[row, j] = 1.0, -1.0
+    ours, theirs = split(), botorch_link()
+    ours.simulated = torch.zeros(5, dtype=torch.bool)
+    assert ours.is_botorchs(D)
+    for method in ("p", "log_p", "negative_log_gradient_sum", "negative_log_hessian_sum"):
+        assert torch.equal(getattr(ours, method)(utility, D), getattr(theirs, method)(utility, D)), method
+    ours.simulated = torch.tensor([False, True, False, False, False])
+    assert not ours.is_botorchs(D)  # a simulated comparison: the split's own, unclamped
