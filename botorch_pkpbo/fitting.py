@@ -165,10 +165,12 @@ class ModelBuilder:
 
     def interpolation(self) -> dict | None:
         r"""The template's solved interpolation (:meth:`UtilityPrior.interpolation_state
-        <botorch_pkpbo.utility_prior.UtilityPrior.interpolation_state>`), ``None`` until
-        it is built."""
+        <botorch_pkpbo.utility_prior.UtilityPrior.interpolation_state>`), or the one
+        :meth:`use_interpolation` gave before the template is built; ``None`` before either."""
         template = self._utility_prior_template
-        return None if template is None else template.interpolation_state()
+        if template is None:
+            return None if self._interpolation is None else dict(self._interpolation)
+        return template.interpolation_state()
 
     def use_interpolation(self, state: dict) -> None:
         r"""Build the template from an interpolation solved before for the same prior

@@ -11,18 +11,17 @@ selection in :mod:`botorch_pkpbo.fitting`, the pair policies in
 standard PBO. :class:`botorch_pkpbo.session.session.PreferenceSession` adds durable storage.
 
 Randomness is local to the loop: every fit and acquisition runs inside
-:func:`isolated_rng`, which seeds torch's and NumPy's generators from the loop's seed
+:func:`~botorch_pkpbo.rng.isolated_rng`, which seeds torch's and NumPy's generators from the loop's seed
 and the step, and restores the caller's generator states afterwards (BoTorch's
 ``PairwiseGP`` and ``optimize_acqf`` draw from the global generators).
 """
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import logging
 import math
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, cast
 
 import numpy as np
@@ -36,13 +35,15 @@ from botorch_pkpbo.acquisition import ThetaPrior, pair_eubo
 from botorch_pkpbo.comparisons import ComparisonSet
 from botorch_pkpbo.discrepancy import PassengerUtility
 from botorch_pkpbo.fitting import ModelBuilder
+from botorch_pkpbo.loop_phases import LoopPhases
 from botorch_pkpbo.model_average import PairwiseModelAverage
 from botorch_pkpbo.models import PriorInformedPairwiseGP
 from botorch_pkpbo.names import WINNERS
-from botorch_pkpbo.policies import PairContext, pair_policy
+from botorch_pkpbo.policies import PairContext, PairPolicy
 from botorch_pkpbo.prior_agreement import prior_agrees
 from botorch_pkpbo.prior_data import PriorData
 from botorch_pkpbo.recommendation import RECOMMENDATION_RULES, RecommendationContext
+from botorch_pkpbo.rng import isolated_rng
 from botorch_pkpbo.settings import PBOSettings
 
 Array = npt.NDArray[np.float64]
@@ -60,23 +61,6 @@ class LoopError(ValueError):
     r"""A call that does not fit the loop's state (nothing is changed)."""
 
 
-@contextlib.contextmanager
-def isolated_rng(seed: int) -> Iterator[None]:
-    r"""Seed torch's and NumPy's global generators, restore them on exit.
-
-    Args:
-        seed: The seed used inside the block.
-    """
-    numpy_state = np.random.get_state()
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)
-        np.random.seed(seed % 2**32)
-        try:
-            yield
-        finally:
-            np.random.set_state(numpy_state)
-
-
 class PBOLoop:
     r"""Ask for a pair, tell which ride won, repeat.
 
@@ -86,6 +70,7 @@ class PBOLoop:
         sources: Further comparisons by name (e.g. a study's earlier passengers'
             answers), each weighed beside the DM by the passenger's held-out answers;
             they need ``model_selection="rank"`` (:class:`~botorch_pkpbo.fitting.ModelBuilder`).
+            A ``handover_method`` changes method later (:mod:`botorch_pkpbo.loop_phases`).
 
     Example:
         >>> loop = PBOLoop(PBOSettings(bounds=((0.0, 0.0), (1.0, 1.0))))
@@ -110,11 +95,10 @@ class PBOLoop:
             )
         self.prior = prior
         try:
-            self._builder = ModelBuilder(settings, prior, sources)
+            self._phases = LoopPhases.of(settings, prior, sources)
         except ValueError as exc:
             raise LoopError(str(exc)) from exc
-        self.sources = self._builder.sources
-        self._policy = pair_policy(settings)
+        self.sources = self._phases.first.builder.sources
         self.X = torch.empty(0, self.d, dtype=torch.float64)
         self.C = torch.empty(0, 2, dtype=torch.long)
         self.pending: tuple[Array, Array] | None = None
@@ -136,6 +120,19 @@ class PBOLoop:
         self._agrees: bool | None = None
         self._recommended: dict[str, tuple[Array, float]] = {}  # rule -> (theta, value)
 
+    @property
+    def _now(self) -> PBOSettings:
+        r"""The settings of the method that runs now (the handover method's after ``handover_after`` answers)."""
+        return self._phases.at(self.n_answers).settings
+
+    @property
+    def _builder(self) -> ModelBuilder:
+        return self._phases.at(self.n_answers).builder
+
+    @property
+    def _policy(self) -> PairPolicy:
+        return self._phases.at(self.n_answers).policy
+
     def _step_seed(self, offset: int) -> int:
         return self.settings.seed * _SEED_STRIDE + offset + self.n_answers
 
@@ -149,7 +146,7 @@ class PBOLoop:
                     2, self.d, generator=torch.Generator().manual_seed(self.settings.seed), dtype=torch.float64
                 )
                 pair = self.bounds[0] + u * (self.bounds[1] - self.bounds[0])
-            elif not self.settings.model_uses_prior() and len(self.C) == 0:
+            elif not self._now.model_uses_prior() and len(self.C) == 0:
                 pair = self._first_pair_from_belief()
             else:
                 pair = self._acquire()
@@ -232,13 +229,13 @@ class PBOLoop:
         r"""The virtual DM's interpolated utilities as solved so far (``lengthscale``,
         ``weights``; ``None`` before they are needed): answer-independent, so a session
         keeps them between calls (:meth:`use_prior_interpolation`)."""
-        return None if self.prior is None else self._builder.interpolation()
+        return None if self.prior is None else self._phases.interpolation()
 
     def use_prior_interpolation(self, state: dict) -> None:
         r"""Take the interpolation :meth:`prior_interpolation` gave for the same prior data."""
         if self.prior is None:
             raise LoopError("a loop without prior data has no interpolation to take.")
-        self._builder.use_interpolation(state)
+        self._phases.use_interpolation(state)
 
     def theta_prior(self) -> ThetaPrior:
         r"""piBO's belief over ``theta`` from the virtual DM's utilities (see :class:`ThetaPrior`)."""
@@ -247,7 +244,7 @@ class PBOLoop:
         return ThetaPrior(self._builder.utility_prior_template(), self.bounds)
 
     def _pair_context(self) -> PairContext:
-        s = self.settings
+        s = self._now
         return PairContext(
             bounds=self.bounds,
             n_comparisons=len(self.C),
@@ -289,7 +286,10 @@ class PBOLoop:
         else:
             self.add_comparison(theta_a, theta_b, winner)
         self.pending = None
+        phase = self._phases.at(self.n_answers)
         self.n_answers += 1
+        if self._phases.at(self.n_answers) is not phase:  # a tie can end the first method's phase too
+            self._invalidate()
 
     def add_comparison(self, theta_a: npt.ArrayLike, theta_b: npt.ArrayLike, winner: str) -> None:
         r"""Append one primary comparison of ``theta_a`` and ``theta_b`` (``winner`` ``"a"`` or ``"b"``)."""
@@ -345,7 +345,7 @@ class PBOLoop:
     def prior_weight(self) -> float:
         r"""The posterior probability of the prior-informed model against the answers model,
         ``sigmoid(log p(D | prior) - log p(D))`` (0 without a prior model; cached)."""
-        if self.prior is None or not self.settings.model_uses_prior() or len(self.C) == 0:
+        if self.prior is None or not self._now.model_uses_prior() or len(self.C) == 0:
             return 0.0
         self.model()
         if self._log_evidence_gain is None:
@@ -360,13 +360,13 @@ class PBOLoop:
         if self.prior is None:
             return False
         if self._agrees is None:
-            lapse = self.settings.agreement_lapse
+            lapse = self._now.agreement_lapse
             self._agrees = len(self.C) == 0 or prior_agrees(self.theta_prior().log_prob, self.X, self.C, lapse=lapse)
         return self._agrees
 
     def _agreement_for_selection(self) -> bool:
         r"""The check ``model_selection="agreement"`` gates the evidence selection by (not computed otherwise)."""
-        return self.settings.model_selection != "agreement" or self.prior_agrees()
+        return self._now.model_selection != "agreement" or self.prior_agrees()
 
     def _prior_informed_model(self) -> Model:
         self.model()
@@ -377,7 +377,7 @@ class PBOLoop:
     @property
     def beta(self) -> float:
         r"""The simulated comparisons' ``beta`` for the current number of comparisons."""
-        s = self.settings
+        s = self._now
         growth = 1.0 + len(self.C) / s.beta_doubling_answers if s.beta_doubling_answers > 0 else 1.0
         return s.beta * growth
 
@@ -391,7 +391,7 @@ class PBOLoop:
         if len(self.C) == 0:
             raise LoopError("no comparisons yet: the answers model needs at least one answer.")
         if self._answers_model is None:
-            if self.prior is None or not self.settings.model_uses_prior():
+            if self.prior is None or not self._now.model_uses_prior():
                 self._answers_model = cast(PairwiseGP, self.model())  # BoTorch's, without a prior
             else:
                 self.model()  # with evidence selection, its fit makes the answers model too
@@ -403,7 +403,7 @@ class PBOLoop:
     def best(self) -> tuple[Array, float]:
         r"""The recommended ``theta`` and its posterior mean utility by the settings' rule
         (``settings.recommendation``, see :meth:`recommend`; cached)."""
-        return self.recommend(self.settings.recommendation)
+        return self.recommend(self._now.recommendation)
 
     def recommend(self, rule: str) -> tuple[Array, float]:
         r"""The ``theta`` a recommendation rule gives now, and its posterior mean utility.
@@ -427,7 +427,7 @@ class PBOLoop:
             if len(self.C) == 0 and self.prior is not None:
                 theta = torch.as_tensor(self.prior.grid[int(np.argmax(self.prior.utilities))]).reshape(1, -1)
                 value = float("nan")
-                if self.settings.model_uses_prior():
+                if self._now.model_uses_prior():
                     model = self.model()  # fitted outside no_grad: the fit needs gradients
                     with torch.no_grad():
                         value = float(PosteriorMean(model)(theta.unsqueeze(0)))

@@ -8,7 +8,7 @@ configuration embeds, so that the loop's options are declared once.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 import numpy as np
@@ -162,6 +162,13 @@ class PBOSettings:
             (Bradley-Terry, :class:`~botorch_pkpbo.likelihoods.SplitLogitLikelihood`;
             heavier tails, so an answer against the model costs less). Standard PBO
             uses BoTorch's likelihood of the same link.
+        handover_method: A method of :data:`METHODS` that takes the loop over once it
+            holds more than ``handover_after`` answers: its model, pairs and
+            recommendation (:mod:`botorch_pkpbo.loop_phases`; its entry's fields replace
+            these settings', the others such as bounds and seed stay); ``None``: one
+            method throughout.
+        handover_after: With ``handover_method``, the number of answers after which it
+            takes over (``0`` without one).
     """
 
     bounds: tuple[tuple[float, ...], tuple[float, ...]]
@@ -186,6 +193,8 @@ class PBOSettings:
     link: Link = "probit"
     agreement_lapse: float = 0.0
     disagreement_beta: float = 0.0
+    handover_method: str | None = None
+    handover_after: int = 0
 
     def __post_init__(self) -> None:
         bounds = np.asarray(self.bounds, dtype=np.float64)
@@ -245,6 +254,33 @@ class PBOSettings:
             raise SettingsError("beta_prior_scale must be positive.")
         if self.learn_beta and self.beta <= 1.0:
             raise SettingsError(f"a learned beta is constrained to beta > 1; start it above 1, got {self.beta}.")
+        self._check_handover()
+
+    def _check_handover(self) -> None:
+        after = self.handover_after
+        if isinstance(after, bool) or not isinstance(after, int) or after < 0:
+            raise SettingsError(f"handover_after must be a non-negative integer, got {after!r}.")
+        if self.handover_method is None:
+            if after:
+                raise SettingsError(f"handover_after={after} needs a handover_method (a key of METHODS).")
+            return
+        name = canonical_method(self.handover_method)
+        if name not in METHODS or METHODS[name].get("handover_method") is not None:
+            plain = sorted(k for k, v in METHODS.items() if v.get("handover_method") is None)
+            raise SettingsError(
+                f"handover_method must name a method of METHODS without a handover of its own, "
+                f"got {self.handover_method!r}; choose one of {plain}."
+            )
+        if after < 1:
+            raise SettingsError(f"handover_method={name!r} needs handover_after >= 1, got {after}.")
+
+    def handover_settings(self) -> PBOSettings | None:
+        r"""The settings once ``handover_method`` has taken over: its entry of
+        :data:`METHODS` over these settings (``None`` without a handover)."""
+        if self.handover_method is None:
+            return None
+        entry = METHODS[canonical_method(self.handover_method)]
+        return replace(self, **entry, handover_method=None, handover_after=0)
 
     @classmethod
     def for_method(cls, method: str, bounds: npt.ArrayLike, **overrides: Any) -> PBOSettings:
