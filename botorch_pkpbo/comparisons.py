@@ -9,7 +9,7 @@ import numpy.typing as npt
 import torch
 from torch import Tensor
 
-from botorch_pkpbo.validation import check_comparisons, check_datapoints
+from botorch_pkpbo.validation import check_comparisons, check_datapoints, check_simulated_mask
 
 
 @dataclass(frozen=True)
@@ -192,3 +192,47 @@ def with_simulated(
         inputs["datapoints"], inputs["comparisons"], simulated_datapoints, simulated_comparisons
     )
     return {**inputs, "datapoints": datapoints, "comparisons": comparisons, "simulated": mask}
+
+
+def resolved_mask(
+    current: Tensor | None,
+    simulated: Tensor | None,
+    old: tuple[Tensor | None, Tensor | None],
+    new: tuple[Tensor, Tensor],
+) -> Tensor:
+    r"""The simulated mask of a model's new data: ``simulated`` where given (checked), else
+    the current mask extended with primary comparisons where the new comparisons are the
+    old ones with new ones appended (what ``condition_on_observations`` gives).
+
+    Args:
+        current: The model's ``batch_shape x m_old`` mask, or ``None`` without one.
+        simulated: The caller's mask over the new comparisons, or ``None``.
+        old: The model's ``(datapoints, comparisons)`` before.
+        new: The new ``(datapoints, comparisons)``.
+
+    Returns:
+        The ``batch_shape x m`` mask.
+
+    Raises:
+        ValueError: Where the current mask cannot be carried over (fewer comparisons, or
+            simulated ones that are not kept in front); the message names ``simulated``.
+    """
+    comparisons = new[1]
+    m = comparisons.shape[-2]
+    if simulated is not None:
+        return torch.as_tensor(check_simulated_mask(simulated, m)).to(comparisons.device)
+    if current is None:
+        return torch.zeros(m, dtype=torch.bool, device=comparisons.device)
+    if current.shape[-1] > m:
+        raise ValueError(
+            f"{m} comparisons given but the model's simulated mask has "
+            f"{current.shape[-1]} entries; pass `simulated` explicitly."
+        )
+    if bool(current.any()) and not extends_comparisons(*old, *new):
+        raise ValueError(
+            f"this model holds {int(current.sum())} simulated comparisons and the new comparisons are not "
+            "its old ones with new ones appended (merge_comparison_sets puts new answers before the "
+            "simulated comparisons): pass simulated=<a bool mask over all the new comparisons>."
+        )
+    pad = torch.zeros(*current.shape[:-1], m - current.shape[-1], dtype=torch.bool, device=current.device)
+    return torch.cat([current, pad], dim=-1)

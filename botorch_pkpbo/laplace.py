@@ -216,7 +216,7 @@ def pairwise_gp_map_utility(
     if isinstance(previous, Tensor) and previous.shape == prior_mean.shape:
         start = previous.to(prior_mean)
     else:
-        start = win_count_start(D, outputscale).expand_as(prior_mean).to(prior_mean)
+        start = win_count_start(D, outputscale).to(prior_mean).expand_as(prior_mean)
     found = None
     if start.ndim == 1:
         found = fsolve_map_utility(
@@ -440,20 +440,25 @@ def warm_start(previous: Tensor | None, prior_mean: Tensor) -> Tensor:
 
 
 def win_count_start(D: Tensor, outputscale: Tensor | None) -> Tensor:
-    r"""``PairwiseGP``'s first start of a MAP search without its NumPy noise: each point's
-    wins less losses, standardized over the points, times the outputscale's root.
+    r"""``PairwiseGP``'s first start of a MAP search, in its own NumPy arithmetic: each
+    point's wins less losses, standardized over the points, plus ``0.05`` times a draw of
+    NumPy's global generator, times the outputscale's root (so that a fit after
+    ``np.random.seed`` starts where ``PairwiseGP``'s would, bit for bit).
 
     Args:
         D: ``batch_shape x m x n`` comparison matrix.
         outputscale: ``batch_shape`` outputscale of the kernel (``None``: 1, a kernel without one).
 
     Returns:
-        ``batch_shape x n`` utilities.
+        ``batch_shape x n`` utilities (float64, on the CPU).
     """
-    wins = D.sum(dim=-2)
-    spread = wins.std(dim=-1, unbiased=False, keepdim=True).clamp(min=1e-6)
-    standardized = (wins - wins.mean(dim=-1, keepdim=True)) / spread
-    return standardized if outputscale is None else standardized * outputscale.detach().sqrt().unsqueeze(-1)
+    size = (*D.shape[:-2], D.shape[-1])
+    wins = D.sum(dim=-2).detach().cpu().numpy()
+    spread = wins.std(axis=-1, keepdims=True).clip(min=1e-6)
+    start = (wins - wins.mean(axis=-1, keepdims=True)) / spread + 0.05 * np.random.standard_normal(size)
+    if outputscale is not None:
+        start = start * outputscale.sqrt().unsqueeze(-1).detach().cpu().numpy()
+    return torch.from_numpy(start)
 
 
 def default_xtol(dtype: torch.dtype) -> float:

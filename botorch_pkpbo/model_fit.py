@@ -189,5 +189,15 @@ def _log_evidence(model: PriorInformedPairwiseGP, beta: float, simulated_only: b
 
 
 def _refresh(model: PriorInformedPairwiseGP) -> None:
+    if model.computes_as_pairwise_gp() and _map_is_current(model):
+        return  # PairwiseGP's MAP, bit for bit: a search from it would move its last bits
     with torch.no_grad():
         model._update(model.transform_inputs(model.datapoints))
+
+
+def _map_is_current(model: PriorInformedPairwiseGP) -> bool:
+    r"""Whether the model's MAP utilities were searched at its present hyperparameters."""
+    from botorch_pkpbo.models import hyperparameter_values
+
+    searched_at = getattr(model, "_map_hyperparameters", None)
+    return searched_at is not None and torch.equal(searched_at, hyperparameter_values(model))

@@ -41,8 +41,8 @@ from torch import Tensor
 from botorch_pkpbo.clamp import map_objective
 from botorch_pkpbo.comparisons import (  # noqa: F401 (merge_comparison_sets: part of this API)
     check_inside_input_box,
-    extends_comparisons,
     merge_comparison_sets,
+    resolved_mask,
     with_simulated,
 )
 from botorch_pkpbo.copying import GraphFreeCopy
@@ -230,33 +230,14 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         if is_new_data:
             check_datapoints(datapoints)
             comparisons = check_comparisons(comparisons, datapoints.shape[-2], datapoints.shape[:-2])
-            self.likelihood.simulated = self._resolve_mask(simulated, comparisons, datapoints)
+            old = (self.unconsolidated_datapoints, self.unconsolidated_comparisons)
+            self.likelihood.simulated = resolved_mask(
+                self.likelihood.simulated, simulated, old, (datapoints, comparisons)
+            )
             self._check_consolidation(datapoints, comparisons)
         elif simulated is not None:
             self.likelihood.simulated = check_simulated_mask(simulated, comparisons.shape[-2])
         super().set_train_data(datapoints, comparisons, strict=strict, update_model=update_model)
-
-    def _resolve_mask(self, simulated: Tensor | None, comparisons: Tensor, datapoints: Tensor) -> Tensor:
-        m = comparisons.shape[-2]
-        if simulated is not None:
-            return torch.as_tensor(check_simulated_mask(simulated, m)).to(comparisons.device)
-        current = self.likelihood.simulated
-        if current is None:
-            return torch.zeros(m, dtype=torch.bool, device=comparisons.device)
-        if current.shape[-1] > m:
-            raise ValueError(
-                f"{m} comparisons given but the model's simulated mask has "
-                f"{current.shape[-1]} entries; pass `simulated` explicitly."
-            )
-        old = (self.unconsolidated_datapoints, self.unconsolidated_comparisons)
-        if bool(current.any()) and not extends_comparisons(*old, datapoints, comparisons):
-            raise ValueError(
-                f"this model holds {int(current.sum())} simulated comparisons and the new comparisons are not "
-                "its old ones with new ones appended (merge_comparison_sets puts new answers before the "
-                "simulated comparisons): pass simulated=<a bool mask over all the new comparisons>."
-            )
-        pad = torch.zeros(*current.shape[:-1], m - current.shape[-1], dtype=torch.bool, device=current.device)
-        return torch.cat([current, pad], dim=-1)
 
     def _check_consolidation(self, datapoints: Tensor, comparisons: Tensor) -> None:
         if datapoints.ndim > 2 or comparisons.ndim > 2:
@@ -291,6 +272,7 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
             found = find_map_utility(x0, prior_mean, covar, chol, self.D, self.likelihood, self._xtol, max_iter, True)
             f, factor = cast(tuple[Tensor, Tensor], found)
         self._x0, self._map_factor = f.clone(), factor
+        self._map_hyperparameters = hyperparameter_values(self)
         self.likelihood.utility_offset = offset  # with its gradient, for the evidence
         self.pred_cov_fac_need_update = True
         self.hlcov_eye = torch.empty(*f.shape[:-1], self.n, self.n)
@@ -339,6 +321,8 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         if self.training:
             return self._training_posterior(datapoints)
         check_datapoints(datapoints, "the posterior's X")  # else a NotPSDError of the jittered covariance
+        if self.computes_as_pairwise_gp():
+            return super().forward(datapoints)
         if settings.prior_mode.on() or self._has_no_data():
             prior = super().forward(datapoints)
             if self.utility_prior is None:
@@ -361,6 +345,14 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         scale = self.covar_module.outputscale.unsqueeze(-1).unsqueeze(-1).detach()
         root = _scaled_psd_safe_cholesky(matrix=covar, scale=scale, jitter=self._jitter)
         return MultivariateNormal(mean=mean, covariance_matrix=RootLinearOperator(root))
+
+    def computes_as_pairwise_gp(self) -> bool:
+        r"""Whether this model is ``PairwiseGP`` on its data: no utility prior, and a likelihood
+        that is BoTorch's (:meth:`~botorch_pkpbo.likelihoods.SplitPairwiseLikelihood.is_botorchs`).
+        Then the posterior is ``PairwiseGP``'s own computation, bit for bit."""
+        likelihood, D = self.likelihood, getattr(self, "D", None)
+        botorchs = isinstance(likelihood, SplitPairwiseLikelihood) and D is not None and likelihood.is_botorchs(D)
+        return self.utility_prior is None and botorchs
 
     def _training_posterior(self, datapoints: Tensor) -> MultivariateNormal:
         r"""``PairwiseGP``'s training-mode output: the MAP utilities (with the gradient
@@ -497,3 +489,8 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         """
         X, C, mask = merge_comparison_sets(datapoints, comparisons, simulated_datapoints, simulated_comparisons)
         return cls(X, C, simulated=mask, **kwargs)
+
+
+def hyperparameter_values(model: torch.nn.Module) -> Tensor:
+    r"""Every parameter of ``model``, flattened and detached: what a MAP search was made at."""
+    return torch.cat([p.detach().reshape(-1) for p in model.parameters()])

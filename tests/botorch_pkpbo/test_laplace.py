@@ -1,5 +1,6 @@
 import copy
 
+import numpy as np
 import pytest
 import torch
 from botorch.models import PairwiseGP
@@ -156,9 +157,9 @@ def clamped_data(seed: int) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 @pytest.mark.parametrize("seed", [3, 4])
-def test_a_fit_without_prior_knowledge_takes_pairwise_gps_evaluations(seed, monkeypatch):
+def test_a_fit_without_prior_knowledge_is_pairwise_gps_bit_for_bit(seed, monkeypatch):
     # an exact MAP at every evaluation took 49 and 113 evaluations here where PairwiseGP took 30 and 24
-    import numpy as np
+    from botorch.acquisition.preference import AnalyticExpectedUtilityOfBestOption
     from botorch.fit import fit_gpytorch_mll
     from botorch.optim.closures import core
 
@@ -170,12 +171,22 @@ def test_a_fit_without_prior_knowledge_takes_pairwise_gps_evaluations(seed, monk
 
     monkeypatch.setattr(core.ForwardBackwardClosure, "__call__", counting)
     X, C = clamped_data(seed)
+    test_points = torch.rand(4, 2, 5, dtype=torch.float64, generator=torch.Generator().manual_seed(seed))
+    fitted = []
     for model_class in (PairwiseGP, PriorInformedPairwiseGP):
         np.random.seed(seed)  # PairwiseGP's first MAP search starts from NumPy's generator
         counted.append(0)
         model = model_class(X, C)
         fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
-    assert abs(counted[1] - counted[0]) <= 0.1 * counted[0] + 1  # equal here; MINPACK's path may move in the last bits
+        with torch.no_grad():
+            posterior = model.posterior(test_points.reshape(-1, 5))
+            eubo = AnalyticExpectedUtilityOfBestOption(pref_model=model)(test_points)
+        parameters = {name: p.detach() for name, p in model.named_parameters() if "beta" not in name}
+        fitted.append((parameters, model.utility.detach(), posterior.mean, posterior.mvn.covariance_matrix, eubo))
+    assert counted[1] == counted[0]
+    (theirs, *their_values), (ours, *our_values) = fitted
+    assert theirs.keys() == ours.keys() and all(torch.equal(theirs[k], ours[k]) for k in theirs)
+    assert all(torch.equal(a, b) for a, b in zip(their_values, our_values, strict=True))
 
 
 def test_pairwise_gp_map_search_stops_as_fsolve_does_and_else_finds_the_exact_root():
@@ -193,7 +204,9 @@ def test_pairwise_gp_map_search_stops_as_fsolve_does_and_else_finds_the_exact_ro
     assert fsolve_map_utility(start, prior_mean, L, inverse, D, model.likelihood, maxfev=1) is None
     unconverged = pairwise_gp_map_utility(start, prior_mean, covar, L, inverse, D, model.likelihood, max_iter=1)
     assert not torch.equal(unconverged, exact)  # one damped step: the caller's limit holds
+    np.random.seed(7)
     fresh = pairwise_gp_map_utility(None, prior_mean, covar, L, inverse, D, model.likelihood, max_iter=1)
+    np.random.seed(7)
     from_counts = find_map_utility(win_count_start(D, None), prior_mean, covar, L, D, model.likelihood, max_iter=1)
     torch.testing.assert_close(fresh, from_counts)  # no previous MAP: PairwiseGP's start
     batched = pairwise_gp_map_utility(
@@ -223,8 +236,11 @@ def test_the_lazy_training_covariance_is_the_laplace_covariance():
     assert isinstance(covariance, LazyLaplaceCovarianceLinearOperator)
 
 
-def test_the_first_start_is_pairwise_gps_standardized_win_counts_without_noise():
+def test_the_first_start_is_pairwise_gps_standardized_win_counts_with_its_numpy_noise():
     D = torch.tensor([[1.0, -1.0, 0.0], [1.0, 0.0, -1.0]], dtype=torch.float64)  # 0 beats 1 and 2
-    expected = torch.tensor([2.0, -1.0, -1.0], dtype=torch.float64) / 2.0**0.5 * 2.0
-    torch.testing.assert_close(win_count_start(D, torch.tensor(4.0, dtype=torch.float64)), expected)
-    torch.testing.assert_close(win_count_start(D, None), expected / 2.0)
+    counts = torch.tensor([2.0, -1.0, -1.0], dtype=torch.float64) / 2.0**0.5
+    noise = torch.from_numpy(0.05 * np.random.RandomState(3).standard_normal(3))
+    np.random.seed(3)
+    torch.testing.assert_close(win_count_start(D, torch.tensor(4.0, dtype=torch.float64)), (counts + noise) * 2.0)
+    np.random.seed(3)
+    torch.testing.assert_close(win_count_start(D, None), counts + noise)
