@@ -12,8 +12,8 @@ is strictly convex [Chu2005preference]_, so a Newton method with a backtracking
 (Armijo) line search converges from any start in a handful of steps, is
 deterministic, runs batched in torch, and can be warm-started from the previous fit.
 Where BoTorch's clamp applies (no prior knowledge), :func:`pairwise_gp_map_utility`
-searches as ``PairwiseGP`` does (from its first start without the NumPy noise), so that
-a hyperparameter fit takes ``PairwiseGP``'s path.
+searches as ``PairwiseGP`` does (from its first start with its NumPy noise, keeping
+MINPACK's point), so that a hyperparameter fit takes ``PairwiseGP``'s path bit for bit.
 
 .. [Chu2005preference]
     W. Chu and Z. Ghahramani. Preference learning with Gaussian processes.
@@ -159,8 +159,9 @@ def fsolve_map_utility(
         maxfev: ``fsolve``'s largest number of gradient evaluations.
 
     Returns:
-        The ``n`` utilities, or ``None`` where MINPACK reports no convergence or a
-        non-finite value (a caller then continues with :func:`find_map_utility`).
+        The ``n`` utilities where MINPACK ends finite, converged or not (as ``PairwiseGP``
+        keeps them; :func:`distance_to_map` says how far), else ``None`` (a caller then
+        continues with :func:`find_map_utility`).
     """
 
     def gradient(f: np.ndarray) -> np.ndarray:
@@ -175,9 +176,23 @@ def fsolve_map_utility(
         root, _, status, _ = optimize.fsolve(
             gradient, x0.cpu().numpy(), fprime=jacobian, xtol=xtol, maxfev=maxfev, full_output=True
         )
-    if status != 1 or not np.isfinite(root).all():
+    if not np.isfinite(root).all():
         return None
     return torch.from_numpy(root).to(x0)
+
+
+def distance_to_map(
+    utility: Tensor, prior_mean: Tensor, covar_chol: Tensor, D: Tensor, likelihood: PairwiseLikelihood
+) -> Tensor:
+    r"""The largest entry of the Newton step from ``utility`` to the MAP (of the objective
+    :func:`find_map_utility` searches), relative to ``1 + max |f|``: ``batch_shape``."""
+    searched = map_objective(likelihood)
+    with torch.no_grad():
+        f = utility.detach()
+        eye = torch.eye(f.shape[-1], dtype=f.dtype, device=f.device)
+        grad = negative_log_posterior_gradient(f, prior_mean, covar_chol, D, searched)
+        step = newton_direction(grad, covar_chol, _b_factor(searched, f, D, covar_chol, eye))
+        return step.abs().amax(-1) / (1.0 + f.abs().amax(-1))
 
 
 def pairwise_gp_map_utility(
@@ -193,9 +208,10 @@ def pairwise_gp_map_utility(
     max_iter: int = 100,
 ) -> Tensor:
     r"""The MAP utilities as ``PairwiseGP`` finds them: from the previous MAP where it has
-    their shape, else from :func:`win_count_start`, by :func:`fsolve_map_utility`. Where
-    MINPACK does not converge, and for batched data, :func:`find_map_utility` searches from
-    there to the exact root, so a search never ends silently early.
+    their shape, else from :func:`win_count_start`, by :func:`fsolve_map_utility`, whose
+    point is kept converged or not, as ``PairwiseGP`` keeps it (a fit that ends away from
+    the MAP warns, :func:`~botorch_pkpbo.model_fit.custom_fit`). Where MINPACK ends
+    non-finite, and for batched data, :func:`find_map_utility` searches to the exact root.
 
     Args:
         previous: The last search's ``batch_shape x n`` utilities, or ``None``.

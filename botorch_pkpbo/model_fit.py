@@ -38,24 +38,28 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, cast
 from warnings import WarningMessage
 
 import torch
+from botorch.exceptions.warnings import OptimizationWarning
 from botorch.fit import DEFAULT_WARNING_HANDLER, _fit_fallback
 from gpytorch.mlls import MarginalLogLikelihood
 from gpytorch.priors import SmoothedBoxPrior
 from scipy.optimize import minimize_scalar
 from torch import Tensor
 
-from botorch_pkpbo.laplace import laplace_log_evidence
+from botorch_pkpbo.laplace import distance_to_map, laplace_log_evidence
 
 if TYPE_CHECKING:
     from botorch_pkpbo.models import PriorInformedPairwiseGP
 
 #: The largest ``beta`` searched: at 1000 the simulation no longer moves the posterior.
 BETA_UPPER = 1000.0
+#: A fitted model whose Newton step to the MAP exceeds this (relative to ``1 + max |f|``) warns.
+MAP_WARNING_RTOL = 1e-3
 
 
 def has_learned_beta(model: PriorInformedPairwiseGP) -> bool:
@@ -148,11 +152,17 @@ def wall_tolerant_warning_handler(covar_module: Any) -> Callable[[WarningMessage
 def custom_fit(model: PriorInformedPairwiseGP, mll: MarginalLogLikelihood, **kwargs: Any) -> MarginalLogLikelihood:
     r"""``fit_gpytorch_mll`` for a prior-informed model: BoTorch's fit, the outputscale wall
     accepted under a box prior, and with a learned ``beta`` the kernel first (``beta``
-    held) and then :func:`fit_beta_by_answers`."""
+    held) and then :func:`fit_beta_by_answers`. A model that computes as ``PairwiseGP``
+    (:meth:`~botorch_pkpbo.models.PriorInformedPairwiseGP.computes_as_pairwise_gp`) is
+    fitted as ``PairwiseGP`` is: BoTorch's retries after an abnormal line search, its MAP kept."""
+    learned = has_learned_beta(model)
+    if model.computes_as_pairwise_gp() and not learned:
+        mll = _fit_fallback(mll, **kwargs)
+        warn_if_away_from_map(model)
+        return mll
     boxed = isinstance(getattr(model.covar_module, "outputscale_prior", None), SmoothedBoxPrior)
     if boxed:
         kwargs.setdefault("warning_handler", wall_tolerant_warning_handler(model.covar_module))
-    learned = has_learned_beta(model)
     if learned:
         model.likelihood.raw_beta.requires_grad_(False)
     try:
@@ -165,6 +175,29 @@ def custom_fit(model: PriorInformedPairwiseGP, mll: MarginalLogLikelihood, **kwa
     elif boxed:  # a line search stopped at the wall last evaluated another point: the MAP of the result
         _refresh(model)
     return mll
+
+
+def warn_if_away_from_map(model: PriorInformedPairwiseGP, rtol: float = MAP_WARNING_RTOL) -> None:
+    r"""Warn where the fitted model's utilities are not its MAP: ``PairwiseGP``'s search keeps
+    MINPACK's point where it stops without converging (the Laplace approximation is then
+    taken away from the mode), and a model that computes as ``PairwiseGP`` keeps it too.
+
+    Args:
+        model: A fitted model.
+        rtol: The Newton step to the MAP, relative to ``1 + max |f|``, beyond which it warns.
+    """
+    transformed = model.transform_inputs(model.datapoints)
+    prior_mean = model._prior_mean(transformed).detach().expand_as(model.utility)
+    distance = distance_to_map(model.utility, prior_mean, model.covar_chol.detach(), model.D, model.likelihood)
+    if bool((distance > rtol).any()):
+        warnings.warn(
+            f"the fitted utilities are {distance.max().item():.2e} (relative) from the MAP: PairwiseGP's "
+            "MAP search (MINPACK's fsolve) stopped without converging, and this model, computing as "
+            "PairwiseGP, kept its point as PairwiseGP does. For the exact MAP build the likelihood with "
+            "clamp=False (SplitProbitLikelihood(clamp=False)).",
+            OptimizationWarning,
+            stacklevel=3,
+        )
 
 
 def _log_evidence(model: PriorInformedPairwiseGP, beta: float, simulated_only: bool) -> float:
@@ -189,15 +222,5 @@ def _log_evidence(model: PriorInformedPairwiseGP, beta: float, simulated_only: b
 
 
 def _refresh(model: PriorInformedPairwiseGP) -> None:
-    if model.computes_as_pairwise_gp() and _map_is_current(model):
-        return  # PairwiseGP's MAP, bit for bit: a search from it would move its last bits
     with torch.no_grad():
         model._update(model.transform_inputs(model.datapoints))
-
-
-def _map_is_current(model: PriorInformedPairwiseGP) -> bool:
-    r"""Whether the model's MAP utilities were searched at its present hyperparameters."""
-    from botorch_pkpbo.models import hyperparameter_values
-
-    searched_at = getattr(model, "_map_hyperparameters", None)
-    return searched_at is not None and torch.equal(searched_at, hyperparameter_values(model))

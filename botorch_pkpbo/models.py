@@ -272,7 +272,6 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
             found = find_map_utility(x0, prior_mean, covar, chol, self.D, self.likelihood, self._xtol, max_iter, True)
             f, factor = cast(tuple[Tensor, Tensor], found)
         self._x0, self._map_factor = f.clone(), factor
-        self._map_hyperparameters = hyperparameter_values(self)
         self.likelihood.utility_offset = offset  # with its gradient, for the evidence
         self.pred_cov_fac_need_update = True
         self.hlcov_eye = torch.empty(*f.shape[:-1], self.n, self.n)
@@ -489,8 +488,3 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
         """
         X, C, mask = merge_comparison_sets(datapoints, comparisons, simulated_datapoints, simulated_comparisons)
         return cls(X, C, simulated=mask, **kwargs)
-
-
-def hyperparameter_values(model: torch.nn.Module) -> Tensor:
-    r"""Every parameter of ``model``, flattened and detached: what a MAP search was made at."""
-    return torch.cat([p.detach().reshape(-1) for p in model.parameters()])

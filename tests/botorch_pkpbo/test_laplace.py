@@ -10,6 +10,7 @@ from botorch.models.pairwise_gp import PairwiseLaplaceMarginalLogLikelihood
 from botorch_pkpbo import PriorInformedPairwiseGP
 from botorch_pkpbo.laplace import (
     LaplaceCovarianceLinearOperator,
+    distance_to_map,
     find_map_utility,
     fsolve_map_utility,
     negative_log_posterior_gradient,
@@ -201,14 +202,16 @@ def test_pairwise_gp_map_search_stops_as_fsolve_does_and_else_finds_the_exact_ro
     assert gradient.abs().max() < 1e-4
     searched = pairwise_gp_map_utility(start, prior_mean, covar, L, inverse, D, model.likelihood)
     torch.testing.assert_close(searched, found, rtol=0, atol=0)  # from the previous MAP: fsolve's
-    assert fsolve_map_utility(start, prior_mean, L, inverse, D, model.likelihood, maxfev=1) is None
+    stopped = fsolve_map_utility(start, prior_mean, L, inverse, D, model.likelihood, maxfev=1)
+    assert stopped is not None and distance_to_map(stopped, prior_mean, L, D, model.likelihood) > 1e-3
     unconverged = pairwise_gp_map_utility(start, prior_mean, covar, L, inverse, D, model.likelihood, max_iter=1)
-    assert not torch.equal(unconverged, exact)  # one damped step: the caller's limit holds
+    torch.testing.assert_close(unconverged, stopped, rtol=0, atol=0)  # MINPACK's point kept, as PairwiseGP does
+    assert distance_to_map(exact, prior_mean, L, D, model.likelihood) < 1e-9
     np.random.seed(7)
     fresh = pairwise_gp_map_utility(None, prior_mean, covar, L, inverse, D, model.likelihood, max_iter=1)
     np.random.seed(7)
-    from_counts = find_map_utility(win_count_start(D, None), prior_mean, covar, L, D, model.likelihood, max_iter=1)
-    torch.testing.assert_close(fresh, from_counts)  # no previous MAP: PairwiseGP's start
+    from_counts = fsolve_map_utility(win_count_start(D, None), prior_mean, L, inverse, D, model.likelihood, maxfev=1)
+    torch.testing.assert_close(fresh, from_counts, rtol=0, atol=0)  # no previous MAP: PairwiseGP's start
     batched = pairwise_gp_map_utility(
         start.expand(2, 30),
         prior_mean.expand(2, 30),
@@ -244,3 +247,22 @@ def test_the_first_start_is_pairwise_gps_standardized_win_counts_with_its_numpy_
     torch.testing.assert_close(win_count_start(D, torch.tensor(4.0, dtype=torch.float64)), (counts + noise) * 2.0)
     np.random.seed(3)
     torch.testing.assert_close(win_count_start(D, None), counts + noise)
+
+
+def test_a_fit_that_ends_away_from_the_map_warns_and_one_at_the_map_does_not():
+    import warnings
+
+    from botorch.exceptions.warnings import OptimizationWarning
+    from botorch.fit import fit_gpytorch_mll
+
+    from botorch_pkpbo.model_fit import warn_if_away_from_map
+
+    X, C = clamped_data(3)
+    np.random.seed(3)
+    model = PriorInformedPairwiseGP(X, C)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", OptimizationWarning)  # the fit's MAP is a root: no warning
+        fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
+    model.utility = model.utility.detach() + 0.5 * torch.linspace(-1.0, 1.0, 30, dtype=torch.float64)
+    with pytest.warns(OptimizationWarning, match="from the MAP.*clamp=False"):
+        warn_if_away_from_map(model)
