@@ -63,7 +63,7 @@ DEFAULT_METHOD = "pk_pbo_checked"
 
 #: The method a study with earlier passengers as sources uses when none is named
 #: (``pkpbo study new --earlier-passengers``).
-POPULATION_METHOD = "pk_pbo_population"
+POPULATION_METHOD = "pk_pbo_population_handover"
 
 #: Named methods: field values over the settings' defaults.
 METHODS: dict[str, dict[str, Any]] = {

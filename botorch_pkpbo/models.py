@@ -13,12 +13,14 @@ Differences from ``PairwiseGP`` beyond the likelihood:
   the wrong length or dtype, and comparisons that duplicate consolidation would turn
   into ``(i, i)``); merging points that are close but not identical warns;
 * a learned ``beta`` is fitted by the passenger's answers (:mod:`botorch_pkpbo.model_fit`);
-* the MAP utilities come from a deterministic damped Newton search
+* with prior knowledge the MAP utilities come from a deterministic damped Newton search
   (:func:`~botorch_pkpbo.laplace.find_map_utility`), warm-started from the previous
-  MAP (also across ``condition_on_observations``); without prior knowledge from
-  ``PairwiseGP``'s own search started without its NumPy noise
-  (:func:`~botorch_pkpbo.laplace.pairwise_gp_map_utility`); either way a fit is
-  repeatable after ``torch.manual_seed``, where ``PairwiseGP``'s draws from NumPy's global generator.
+  MAP (also across ``condition_on_observations``), repeatable after ``torch.manual_seed``.
+
+Without prior knowledge (:meth:`PriorInformedPairwiseGP.computes_as_pairwise_gp`) the
+search, the fit and the posterior are ``PairwiseGP``'s own, bit for bit: its first start
+draws from NumPy's global generator, and a fit that ends away from the MAP warns
+(:func:`~botorch_pkpbo.model_fit.warn_if_away_from_map`).
 """
 
 from __future__ import annotations

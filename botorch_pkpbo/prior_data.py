@@ -274,16 +274,18 @@ def utilities_from_comparisons(grid_points: npt.NDArray, pairs: npt.NDArray) -> 
     from botorch.models.transforms.input import Normalize
 
     from botorch_pkpbo.models import PriorInformedPairwiseGP
+    from botorch_pkpbo.rng import isolated_rng
 
     points = torch.as_tensor(np.asarray(grid_points), dtype=torch.float64)
     used, inverse = np.unique(pairs, return_inverse=True)
     bounds = torch.stack([points.min(0).values, points.max(0).values])
-    model = PriorInformedPairwiseGP(
-        points[used],
-        torch.as_tensor(inverse.reshape(np.shape(pairs)), dtype=torch.long),
-        input_transform=Normalize(points.shape[-1], bounds=bounds),
-    )
-    fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
+    with isolated_rng(0):  # PairwiseGP's search draws from NumPy's generator: the same pairs, the same utilities
+        model = PriorInformedPairwiseGP(
+            points[used],
+            torch.as_tensor(inverse.reshape(np.shape(pairs)), dtype=torch.long),
+            input_transform=Normalize(points.shape[-1], bounds=bounds),
+        )
+        fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
     with torch.no_grad():
         mean = model.posterior(points).mean  # type: ignore[attr-defined]
         return mean.squeeze(-1).numpy().astype(np.float64)

@@ -163,7 +163,7 @@ def _check_weighs_sources(method: str) -> None:
     if PBOSettings.for_method(method, DEFAULT_THETA_BOUNDS).model_selection != "rank":
         raise StudyError(
             "earlier passengers are weighed beside the DM by a rank-weighted method "
-            f"(pk_pbo_population, pk_pbo_rank, pk_pbo_trust); "
+            f"(pk_pbo_population_handover, pk_pbo_population, pk_pbo_rank, pk_pbo_trust); "
             f"{method} does not weigh sources."
         )
 

@@ -98,7 +98,8 @@ def add_study_commands(sub, command: Callable, group: Callable) -> None:
         "--earlier-passengers",
         action="store_true",
         help="each new passenger's model also weighs the answers of the passengers added before "
-        "(needs a rank-weighted --method: pk_pbo_population, the default then, pk_pbo_rank, pk_pbo_trust)",
+        "(needs a rank-weighted --method: pk_pbo_population_handover, the default then, pk_pbo_population, "
+        "pk_pbo_rank, pk_pbo_trust)",
     )
     add_ride_options(p)
     p = command(

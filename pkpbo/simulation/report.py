@@ -51,6 +51,7 @@ COLORS = {
     "pk_pbo_trust": "mediumblue",
     "pk_pbo_discrepancy": "darkmagenta",
     "pk_pbo_population": "indigo",
+    "pk_pbo_population_handover": "slateblue",
     "pk_pbo_incumbent_first": "tab:pink",
     "pk_pbo_refine": "gold",
     "pk_pbo_refine10": "goldenrod",

@@ -140,3 +140,24 @@ def eubo_loop(cls, iterations: int = 6, noise: float = 0.5) -> torch.Tensor:
 def test_a_class_swap_reproduces_pairwise_gps_eubo_loop_pair_for_pair():
     theirs, ours = eubo_loop(PairwiseGP), eubo_loop(PriorInformedPairwiseGP)
     torch.testing.assert_close(ours, theirs, rtol=0, atol=1e-6)  # measured: within 2e-10 over 6 pairs
+
+
+def bench_loop():
+    r"""``benchmarks/bench_no_prior_swap.py``'s BoTorch user loop (tilted Branin, noise-free)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_no_prior_swap.py"
+    spec = importlib.util.spec_from_file_location("bench_no_prior_swap", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.run
+
+
+@pytest.mark.parametrize("seed", [2, 4])
+def test_a_class_swap_keeps_pairwise_gps_noise_free_loop_pair_for_pair(seed):
+    # before, the loops parted after answer 1 (seed 4: our first start without NumPy's noise)
+    # and after answer 9 (seed 2: our search went on where MINPACK stopped unconverged)
+    run = bench_loop()
+    theirs, ours = run(PairwiseGP, seed, 10, 0.0), run(PriorInformedPairwiseGP, seed, 10, 0.0)
+    assert ours["pairs"] == theirs["pairs"] and ours["regret"] == theirs["regret"]

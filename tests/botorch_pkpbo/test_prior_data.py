@@ -93,6 +93,8 @@ def test_comparisons_alone_give_estimated_utilities_that_say_so_and_survive_a_sa
         warnings.simplefilter("error")  # comparisons alone: no warning about utilities never given
         prior = PriorData.from_comparisons(points, pairs)
     assert prior.utilities_estimated and not PriorData.from_pairs(points, truth, pairs).utilities_estimated
+    np.random.seed(1)  # PairwiseGP's search draws from NumPy's generator: the estimate does not depend on it
+    np.testing.assert_array_equal(PriorData.from_comparisons(points, pairs).utilities, prior.utilities)
     assert np.argmax(prior.utilities) == np.argmax(truth)  # the DM's best ride is the comparisons' best
     won = prior.utilities[pairs[:, 0]] > prior.utilities[pairs[:, 1]]
     assert won.mean() >= 0.9

@@ -96,7 +96,7 @@ def test_a_study_with_earlier_passengers_gives_each_new_one_the_answers_before(t
     folder = tmp_path / "drivers"
     assert main(["study", "new", str(folder), "--prior", str(prior), "--earlier-passengers"]) == 0
     config = participant_study.study_config(folder)
-    assert config["earlier_passengers"] is True and config["method"] == "pk_pbo_population"
+    assert config["earlier_passengers"] is True and config["method"] == "pk_pbo_population_handover"
     main(["study", "add", str(folder)])
     first = participant_study.passenger_files(folder)[0]
     with PreferenceSession.open(first) as session:
