@@ -165,12 +165,10 @@ class ModelBuilder:
 
     def interpolation(self) -> dict | None:
         r"""The template's solved interpolation (:meth:`UtilityPrior.interpolation_state
-        <botorch_pkpbo.utility_prior.UtilityPrior.interpolation_state>`), or the one
-        :meth:`use_interpolation` gave before the template is built; ``None`` before either."""
+        <botorch_pkpbo.utility_prior.UtilityPrior.interpolation_state>`), ``None`` until
+        it is built."""
         template = self._utility_prior_template
-        if template is None:
-            return None if self._interpolation is None else dict(self._interpolation)
-        return template.interpolation_state()
+        return None if template is None else template.interpolation_state()
 
     def use_interpolation(self, state: dict) -> None:
         r"""Build the template from an interpolation solved before for the same prior

@@ -76,7 +76,7 @@ class LoopPhases:
         return self.handover
 
     def interpolation(self) -> dict | None:
-        r"""The virtual DM's interpolation as a phase's builder solved or was given it (``None`` before)."""
+        r"""The virtual DM's interpolation as a phase's builder built it (``None`` before)."""
         for phase in (self.first, self.handover):
             if phase is not None and (solved := phase.builder.interpolation()) is not None:
                 return solved
