@@ -264,7 +264,7 @@ class PBOSettings:
             if after:
                 raise SettingsError(f"handover_after={after} needs a handover_method (a key of METHODS).")
             return
-        name = canonical_method(self.handover_method)
+        name = canonical_method(self.handover_method) if isinstance(self.handover_method, str) else None
         if name not in METHODS or METHODS[name].get("handover_method") is not None:
             plain = sorted(k for k, v in METHODS.items() if v.get("handover_method") is None)
             raise SettingsError(

@@ -116,6 +116,7 @@ def test_the_named_handover_method_hands_over_to_the_default_after_5_answers():
         ({"handover_after": 3}, "needs a handover_method"),
         ({"handover_method": "pk_pbo_checked"}, "handover_after >= 1"),
         ({"handover_method": "pk_pbo_nonsense", "handover_after": 3}, "handover_method must name"),
+        ({"handover_method": 5, "handover_after": 3}, "handover_method must name"),
         ({"handover_method": "pk_pbo_population_handover", "handover_after": 3}, "without a handover of its own"),
         ({"handover_method": "pk_pbo_checked", "handover_after": -1}, "non-negative integer"),
         ({"handover_method": "pk_pbo_checked", "handover_after": True}, "non-negative integer"),
