@@ -173,9 +173,7 @@ def fsolve_map_utility(
 
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # MINPACK's trial steps may overflow; checked below
-        root, _, status, _ = optimize.fsolve(
-            gradient, x0.cpu().numpy(), fprime=jacobian, xtol=xtol, maxfev=maxfev, full_output=True
-        )
+        root = optimize.fsolve(gradient, x0.cpu().numpy(), fprime=jacobian, xtol=xtol, maxfev=maxfev)
     if not np.isfinite(root).all():
         return None
     return torch.from_numpy(root).to(x0)

@@ -297,9 +297,12 @@ class PriorInformedPairwiseGP(GraphFreeCopy, PairwiseGP):
 
         ``PairwiseGP.forward`` solves ``(W K + I) p = W k`` for every test batch (an
         ``n x n`` LU per batch element, e.g. 256 raw samples of ``optimize_acqf``);
-        with the factor cached a prediction costs two matrix products.
+        with the factor cached a prediction costs two matrix products. A model that
+        computes as ``PairwiseGP`` predicts by ``PairwiseGP.forward`` and caches nothing more.
         """
         super()._update_utility_derived_values()
+        if self.computes_as_pairwise_gp():
+            return
         transformed = self.transform_inputs(self.datapoints)
         centred = (self.utility.detach() - self._prior_mean(transformed)).unsqueeze(-1)
         self._posterior_weights = torch.cholesky_solve(centred, self.covar_chol.detach())
