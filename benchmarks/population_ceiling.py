@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 import torch
 from bench_population import (  # a sibling script
+    COURSES,
     INTERIOR,
     REGRET_FLOOR_SHARE,
     REPORTED,
@@ -119,7 +120,7 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--folder", type=Path, required=True, help="a bench_population.py output of one course")
-    parser.add_argument("--course", required=True, choices=("handling", "polar"))
+    parser.add_argument("--course", required=True, choices=sorted(COURSES))
     parser.add_argument("--cache", default="pkpbo-cache")
     args = parser.parse_args()
     torch.set_num_threads(1)
