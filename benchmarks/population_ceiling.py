@@ -8,7 +8,8 @@ interior ones, the ratio to the DM-only default's regret after 3, 5 and 10 answe
 * ``best_of_best_rides``: the best, for this passenger, of the virtual DM's best ride and
   the earlier passengers' best rides
   (:meth:`~botorch_pkpbo.fitting.ModelBuilder.source_best_rides`, as the run's builder
-  gives them): no method that asks only those rides beats it, in whatever order it asks;
+  gives them): no method that asks and recommends only those rides beats it, in
+  whatever order it asks them;
 * ``best_of_all_rides``: the best of the DM's best ride and every ride an earlier
   passenger rode.
 
