@@ -222,9 +222,21 @@ def _recommendation(path: Path, compute: bool = True) -> list[float] | None:
     return [float(v) for v in theta]
 
 
+def _weights(path: Path) -> dict[str, float] | None:
+    r"""The weights of the model behind the passenger's cached recommendation (``None``: none cached)."""
+    store, config = open_session_store(path)
+    try:
+        return cache.cached_weights(store, config)
+    finally:
+        store.close()
+
+
 def overview_rows(folder: Path, compute: bool = False) -> list[dict[str, Any]]:
-    r"""One dict per passenger: ``passenger``, ``answers``, ``pending`` and ``recommended``
-    (the theta, or ``None`` where none is known yet; computed only if ``compute``).
+    r"""One dict per passenger: ``passenger``, ``answers``, ``pending``, ``recommended``
+    (the theta, or ``None`` where none is known yet; computed only if ``compute``) and
+    ``weights``, the weights of the model behind it by name (``"prior"``, an earlier
+    passenger's id, ``"answers"``; ``{}`` where it weighs no sources, ``None`` where not
+    known; :func:`weights_text`).
 
     Raises:
         PriorMismatchError: The study's copy of the prior is missing or changed.
@@ -240,13 +252,37 @@ def overview_rows(folder: Path, compute: bool = False) -> list[dict[str, Any]]:
         pending = any(row[4] is None and not row[6] for row in answers)
         recommended = _recommendation(path, compute=compute)
         rows.append(
-            {"passenger": path.stem, "answers": len(_answered(answers)), "pending": pending, "recommended": recommended}
+            {
+                "passenger": path.stem,
+                "answers": len(_answered(answers)),
+                "pending": pending,
+                "recommended": recommended,
+                "weights": _weights(path) if recommended is not None else None,
+            }
         )
     return rows
 
 
+#: How :func:`weights_text` names the models that are no earlier passenger.
+WEIGHT_LABELS = {"prior": "DM", "answers": "own answers"}
+
+
+def weights_text(weights: dict[str, float] | None, answers: int) -> str:
+    r"""Whom a passenger's model follows: ``"DM 0.52, P001 0.31, own answers 0.17"`` (the
+    weights above 0.005, largest first); ``""`` before the first answer or where not known;
+    ``"no sources"`` where the model weighs none (a method without sources, or one that
+    handed over to such a method)."""
+    if weights is None or answers == 0:
+        return ""
+    shown = sorted(((w, name) for name, w in weights.items() if w >= 0.005), reverse=True)
+    if not shown:
+        return "no sources"
+    return ", ".join(f"{WEIGHT_LABELS.get(name, name)} {w:.2f}" for w, name in shown)
+
+
 def status_lines(folder: Path) -> list[str]:
-    r"""One line per passenger: answers, pending pair, recommended theta.
+    r"""One line per passenger: answers, pending pair, recommended theta and, in a study
+    with earlier passengers as sources, whom the model behind it weighs (:func:`weights_text`).
 
     Raises:
         PriorMismatchError: The study's copy of the prior is missing or changed.
@@ -257,9 +293,11 @@ def status_lines(folder: Path) -> list[str]:
     for row in rows:
         theta = row["recommended"]
         recommended = "none yet" if theta is None else str([round(v, 3) for v in theta])
+        weighs = weights_text(row["weights"], row["answers"]) if config.get("earlier_passengers") else ""
         lines.append(
             f"  {row['passenger']}: {row['answers']} answer(s), "
             f"{'a pair pending' if row['pending'] else 'no pair pending'}, recommended theta {recommended}"
+            + (f"; weighs {weighs}" if weighs else "")
         )
     return lines
 

@@ -7,8 +7,10 @@ what the previous one already knew:
 * the virtual DM's interpolated utilities (:class:`~botorch_pkpbo.utility_prior.UtilityPrior`:
   the leave-one-out choice of its lengthscale on the prior's whole grid and its weights),
   which depend on the prior file alone, keyed by its SHA-256 (:func:`prior_key`);
-* the recommended ``theta`` and its value, keyed by :func:`answers_fingerprint`: the
-  answers that are active (not undone), the settings and the prior's SHA-256.
+* the recommended ``theta``, its value and the weights of the model it came from
+  (:attr:`~botorch_pkpbo.loop.PBOLoop.rank_weights`, empty where the model weighs no
+  sources), keyed by :func:`answers_fingerprint`: the answers that are active (not
+  undone), the settings and the prior's SHA-256.
 
 Entries live in the store's ``meta`` table under ``cache:<name>`` as JSON, beside the
 answers but never mixed with them: a cache entry is only read when its key matches, and
@@ -118,3 +120,15 @@ def cached_recommendation(
     if value.get("theta") is None:
         raise SessionError(str(value["reason"]))
     return list(value["theta"]), float(value["value"])
+
+
+def cached_weights(store: SessionStore, config: dict[str, Any]) -> dict[str, float] | None:
+    r"""The weights of the model behind the recommendation cached for the session's
+    current answers: by name, ``"prior"`` (the virtual DM), each source (a study's earlier
+    passenger) and ``"answers"``; ``{}`` where that model weighs no sources; ``None``
+    where no recommendation is cached for these answers (or it was cached before weights
+    were kept)."""
+    value = read_entry(store, RECOMMENDATION, answers_fingerprint(store.active_rows(answered=True), config))
+    if value is None or value.get("theta") is None or "weights" not in value:
+        return None
+    return {str(name): float(weight) for name, weight in value["weights"].items()}

@@ -320,7 +320,7 @@ class PreferenceSession:
             except LoopError as exc:  # standard PBO before its first answer: kept as the reason
                 cache.write_entry(self._store, cache.RECOMMENDATION, fingerprint, {"theta": None, "reason": str(exc)})
                 return
-        kept = {"theta": np.asarray(theta).tolist(), "value": value}
+        kept = {"theta": np.asarray(theta).tolist(), "value": value, "weights": dict(self._loop.rank_weights)}
         cache.write_entry(self._store, cache.RECOMMENDATION, fingerprint, kept)
         cache.write_entry(self._store, cache.after_answers(len(self._held)), fingerprint, kept)
 

@@ -4,8 +4,9 @@ r"""``pkpbo serve STUDY``: every passenger's page and the engineer's overview fr
   ``/p/<id>/api/...`` their API: :func:`pkpbo.web.app.create_app` on their session,
   behind their own token (``tokens.json`` of the study). A passenger's token opens
   their own pages only: another passenger's answer 401, however it is sent.
-* ``/`` is the overview (every passenger's answers, pending pair, recommended style and
-  links to their pages), ``/api/study`` its JSON; both need the engineer's token.
+* ``/`` is the overview (every passenger's answers, pending pair, recommended style, in a
+  study with earlier passengers whom their model weighs, and links to their pages),
+  ``/api/study`` its JSON; both need the engineer's token.
 
 A passenger's session is opened (and its planning started) on the first request that
 carries their token, so a study of many passengers costs nothing for those not riding.
@@ -29,7 +30,15 @@ from starlette.responses import JSONResponse, Response
 from starlette.routing import Route
 
 from botorch_pkpbo.session import SessionError
-from pkpbo.participant_study import ENGINEER, ID_PREFIX, PASSENGERS, overview_rows, study_tokens
+from pkpbo.participant_study import (
+    ENGINEER,
+    ID_PREFIX,
+    PASSENGERS,
+    overview_rows,
+    study_config,
+    study_tokens,
+    weights_text,
+)
 from pkpbo.web.app import LOOPBACK_NAMES, create_app, static_page
 from pkpbo.web.compute_slots import ComputeSlots
 from pkpbo.web.owner import SessionOwner
@@ -111,7 +120,9 @@ def overview_app(folder: Path, token: str, allowed_hosts: Iterable[str]) -> Star
         for row in rows:
             row["page"] = f"{PASSENGER_ROOT}{row['passenger']}/?token={tokens[row['passenger']]}"
             row["engineer_page"] = f"{PASSENGER_ROOT}{row['passenger']}/engineer?token={tokens[row['passenger']]}"
-        return JSONResponse({"study": folder.name, "passengers": rows})
+            row["weighs"] = weights_text(row["weights"], row["answers"])
+        earlier = bool(study_config(folder).get("earlier_passengers"))
+        return JSONResponse({"study": folder.name, "earlier_passengers": earlier, "passengers": rows})
 
     async def recommendations(request: Request) -> Response:
         rows = await run_in_threadpool(overview_rows, folder)

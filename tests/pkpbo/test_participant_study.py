@@ -117,6 +117,45 @@ def test_a_study_with_earlier_passengers_gives_each_new_one_the_answers_before(t
         session.tell("a")
         session.ask()
         assert list(session._loop.rank_weights) == ["prior", "P001", "answers"]
+        weights = dict(session._loop.rank_weights)
+    assert main(["study", "status", str(folder)]) == 0
+    status = capsys.readouterr().out
+    rows = {row["passenger"]: row for row in participant_study.overview_rows(folder)}
+    assert rows["P002"]["weights"] == pytest.approx(weights)  # kept with the recommendation, read without a fit
+    assert sum(weights.values()) == pytest.approx(1.0)
+    assert f"P002: 1 answer(s), a pair pending, recommended theta {rounded(rows['P002'])}; weighs " in status
+    assert participant_study.weights_text(weights, 1) in status
+    assert "P001: 3 answer(s), no pair pending, recommended theta" in status
+    with PreferenceSession.open(second) as session:  # past the handover: the default's model, no sources
+        for winner in ("a", "b", "a", "b", "a"):
+            session.tell(winner)
+            session.ask()
+    assert participant_study.overview_rows(folder)[1]["weights"] == {}
+    assert main(["study", "status", str(folder)]) == 0
+    assert "P002: 6 answer(s), a pair pending, recommended theta" in (status := capsys.readouterr().out)
+    assert status.splitlines()[-1].endswith("; weighs no sources")
+
+
+def rounded(row):
+    return str([round(v, 3) for v in row["recommended"]])
+
+
+def test_weights_text_names_whom_a_model_follows_largest_first():
+    weights = {"prior": 0.25, "P001": 0.7, "P002": 0.001, "answers": 0.049}
+    assert participant_study.weights_text(weights, 2) == "P001 0.70, DM 0.25, own answers 0.05"
+    assert participant_study.weights_text({}, 6) == "no sources"  # e.g. handed over to the default
+    assert participant_study.weights_text(weights, 0) == ""  # before the first answer: the DM's best ride
+    assert participant_study.weights_text(None, 2) == ""  # not known: no recommendation kept
+
+
+def test_a_study_without_earlier_passengers_shows_no_weights(tmp_path, prior, capsys):
+    folder = tmp_path / "drivers"
+    participant_study.create_study(folder, prior, "pk_pbo_checked", 0, {})
+    participant_study.add_passenger(folder)
+    answer(participant_study.passenger_files(folder)[0], "a")
+    assert main(["study", "status", str(folder)]) == 0
+    assert "weighs" not in capsys.readouterr().out
+    assert participant_study.overview_rows(folder)[0]["weights"] == {}  # the default weighs no sources
 
 
 def test_earlier_passengers_need_a_method_that_weighs_sources(tmp_path, prior):

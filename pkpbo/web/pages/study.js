@@ -29,7 +29,9 @@ async function refresh() {
   const table = document.getElementById("passengers");
   table.replaceChildren();
   const head = document.createElement("tr");
-  ["passenger", "answers", "pending pair", "recommended theta", "pages"].forEach((h) => {
+  const columns = ["passenger", "answers", "pending pair", "recommended theta", "pages"];
+  if (s.earlier_passengers) columns.splice(4, 0, "weighs");
+  columns.forEach((h) => {
     const th = document.createElement("th"); th.textContent = h; head.appendChild(th);
   });
   table.appendChild(head);
@@ -39,6 +41,7 @@ async function refresh() {
     cell(tr, String(p.answers));
     cell(tr, p.pending ? "yes" : "no");
     cell(tr, p.recommended ? p.recommended.map((v) => v.toFixed(3)).join(", ") : "none yet");
+    if (s.earlier_passengers) cell(tr, p.weighs, "key");
     const pages = cell(tr, "", "key");
     link(pages, p.page, "passenger");
     link(pages, p.engineer_page, "engineer");

@@ -158,3 +158,22 @@ def test_each_asks_recommendation_is_kept_as_the_learning_curve(tmp_path, prior_
     session.tell("none")
     assert cache.recommendation_after(store, config, 3) is None
     session.close()
+
+
+def test_the_weights_of_the_model_are_kept_with_its_recommendation_for_those_answers(tmp_path, prior_file):
+    settings = PBOSettings.for_method("pk_pbo_rank", BOUNDS, seed=1, num_restarts=2, raw_samples=32)
+    session = PreferenceSession.create(tmp_path / "rank.pkpbo", prior=prior_file, settings=settings)
+    assert cache.cached_weights(session._store, session.config) is None  # nothing kept yet
+    for _ in range(2):
+        a, b = session.ask()
+        session.tell("a" if utility(a) >= utility(b) else "b")
+    session.ask()
+    kept = cache.cached_weights(session._store, session.config)
+    assert kept == session._loop.rank_weights and set(kept) == {"prior", "answers"}
+    assert sum(kept.values()) == pytest.approx(1.0)
+    session.undo()  # another set of answers: those weights are not theirs
+    assert cache.cached_weights(session._store, session.config) is None
+    session.close()
+    default = answered_session(tmp_path, prior_file)  # a model that weighs no sources
+    assert cache.cached_weights(default._store, default.config) == {}
+    default.close()

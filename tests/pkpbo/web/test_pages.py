@@ -336,3 +336,44 @@ def test_in_a_study_each_passengers_page_answers_for_that_passenger_only(browser
     finally:
         process.kill()
         process.wait()
+
+
+def test_a_population_studys_overview_shows_whom_each_model_weighs_within_1280_px(browser, study, tmp_path):
+    from botorch_pkpbo.session import PreferenceSession
+    from pkpbo import participant_study
+
+    folder = tmp_path / "population"
+    planner = participant_study.study_config(study)["planner"]
+    participant_study.create_study(folder, study / "prior.npz", "pk_pbo_population_handover", 0, planner, True)
+    for _ in range(2):
+        participant_study.add_passenger(folder)
+    with PreferenceSession.open(participant_study.passenger_files(folder)[0]) as session:
+        for winner in ("a", "b"):
+            session.ask()
+            session.tell(winner)
+        session.ask()
+        shown = participant_study.weights_text(session._loop.rank_weights, 2)
+    port = free_port()
+    process = start_server(folder, port)
+    try:
+        study_api = urllib.request.Request(
+            f"http://127.0.0.1:{port}/api/study", headers={"Authorization": f"Bearer {_engineer(folder)}"}
+        )
+        wait_for(lambda: _try(lambda: urllib.request.urlopen(study_api, timeout=30).status == 200))
+        overview = browser.new_page(viewport={"width": 1280, "height": 900})
+        overview.goto(f"http://127.0.0.1:{port}/?token={_engineer(folder)}")
+        overview.wait_for_selector("#passengers td")
+        headers = overview.locator("#passengers th").all_inner_texts()
+        assert headers == ["passenger", "answers", "pending pair", "recommended theta", "weighs", "pages"]
+        first = overview.locator("#passengers tr").nth(1).locator("td").all_inner_texts()
+        assert first[0] == "P001" and first[4] == shown and shown.startswith(("DM", "own answers"))
+        assert overview.evaluate("() => document.documentElement.scrollWidth") <= 1280
+    finally:
+        process.kill()
+        process.wait()
+
+
+def _engineer(folder):
+    from pkpbo.participant_study import study_tokens
+
+    return study_tokens(folder)["engineer"]

@@ -63,6 +63,7 @@ def test_the_overview_lists_every_passenger_with_their_links(served_study):
     assert [p["passenger"] for p in passengers] == ["P001", "P002"]
     assert passengers[1]["page"] == f"/p/P002/?token={tokens['P002']}"
     assert all(p["answers"] == 0 and p["recommended"] is None for p in passengers)
+    assert reply.json()["earlier_passengers"] is False  # the page shows no "weighs" column
     page = client.get("/", headers=bearer(tokens["engineer"]))
     assert page.status_code == 200 and 'src="study.js"' in page.text
     assert "content-security-policy" in page.headers
@@ -177,3 +178,33 @@ def test_a_session_served_elsewhere_answers_503_and_the_server_goes_on(served_st
     finally:
         elsewhere.close()
     assert client.get("/p/P002/api/state", headers=bearer(tokens["P002"])).status_code == 200  # opened now
+
+
+def test_the_overview_shows_whom_each_passengers_model_weighs_in_a_study_with_earlier_passengers(study, tmp_path):
+    from starlette.testclient import TestClient
+
+    from botorch_pkpbo.session import PreferenceSession
+    from pkpbo.web.study_app import StudyApp
+
+    folder = tmp_path / "population"
+    participant_study.create_study(folder, study / "prior.npz", "pk_pbo_population_handover", 0, {}, True)
+    participant_study.add_passenger(folder)
+    with PreferenceSession.open(participant_study.passenger_files(folder)[0]) as session:
+        for winner in ("a", "b"):
+            session.ask()
+            session.tell(winner)
+        session.ask()
+        weights = dict(session._loop.rank_weights)
+    participant_study.add_passenger(folder)  # no answer yet
+    app = StudyApp(folder)
+    try:
+        with TestClient(app, base_url=LOCAL) as client:
+            engineer = bearer(participant_study.study_tokens(folder)["engineer"])
+            reply = client.get("/api/study", headers=engineer).json()
+    finally:
+        app.close()
+    assert reply["earlier_passengers"] is True
+    first, second = reply["passengers"]
+    assert first["weights"] == weights and set(weights) == {"prior", "answers"}  # nobody before P001
+    assert first["weighs"] == participant_study.weights_text(weights, 2) and "DM" in first["weighs"]
+    assert second["weighs"] == ""  # before their first answer
