@@ -129,13 +129,6 @@ METHODS: dict[str, dict[str, Any]] = {
         "handover_method": DEFAULT_METHOD,
         "handover_after": 5,
     },
-    "pk_pbo_population_handover_early": {
-        **_RANK,
-        "acquisition": "eubo_population",
-        "handover_method": DEFAULT_METHOD,
-        "handover_after": 5,
-        "handover_once_sources_asked": True,
-    },
     "pk_pbo_discrepancy": dict(_DISCREPANCY),
     "pk_pbo_incumbent_first": dict(_INCUMBENT_FIRST),
     "pk_pbo_refine": {**_INCUMBENT_FIRST, "acquisition": "eubo_refine", "recommendation": "asked"},
@@ -212,8 +205,6 @@ METHOD_SUMMARIES: dict[str, str] = {
     "pk_pbo_trust": "pk_pbo_rank, its challengers in a trust region around the kept ride (TuRBO's rule)",
     "pk_pbo_population": "pk_pbo_rank, its first challengers the earlier passengers' best rides (sources)",
     "pk_pbo_population_handover": "pk_pbo_population for 5 answers, then the default's model, pairs and rule",
-    "pk_pbo_population_handover_early": "pk_pbo_population_handover, but where the earlier passengers offer fewer "
-    "than 3 distinct best rides the default takes over once they are asked",
     "pk_pbo_discrepancy": "the DM as a low-fidelity source: the passenger's utility rho g + delta (Kennedy-O'Hagan)",
     "pk_pbo_incumbent_first": "the DM's best ride against EUBO's challenger first, then EUBO pairs",
     "pk_pbo_refine": "every 2nd pair a challenger near the incumbent; recommends a ride asked",

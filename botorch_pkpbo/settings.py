@@ -169,10 +169,6 @@ class PBOSettings:
             method throughout.
         handover_after: With ``handover_method``, the number of answers after which it
             takes over (``0`` without one).
-        handover_once_sources_asked: With ``handover_method``, it takes over sooner where
-            the sources offer fewer distinct best rides than
-            :data:`~botorch_pkpbo.policies.POPULATION_PAIRS` (none of them the DM's best
-            ride): once those are asked (:func:`~botorch_pkpbo.loop_phases.first_phase_answers`).
     """
 
     bounds: tuple[tuple[float, ...], tuple[float, ...]]
@@ -199,7 +195,6 @@ class PBOSettings:
     disagreement_beta: float = 0.0
     handover_method: str | None = None
     handover_after: int = 0
-    handover_once_sources_asked: bool = False
 
     def __post_init__(self) -> None:
         bounds = np.asarray(self.bounds, dtype=np.float64)
@@ -268,8 +263,6 @@ class PBOSettings:
         if self.handover_method is None:
             if after:
                 raise SettingsError(f"handover_after={after} needs a handover_method (a key of METHODS).")
-            if self.handover_once_sources_asked:
-                raise SettingsError("handover_once_sources_asked needs a handover_method (a key of METHODS).")
             return
         name = canonical_method(self.handover_method) if isinstance(self.handover_method, str) else None
         if name not in METHODS or METHODS[name].get("handover_method") is not None:
@@ -287,7 +280,7 @@ class PBOSettings:
         if self.handover_method is None:
             return None
         entry = METHODS[canonical_method(self.handover_method)]
-        return replace(self, **entry, handover_method=None, handover_after=0, handover_once_sources_asked=False)
+        return replace(self, **entry, handover_method=None, handover_after=0)
 
     @classmethod
     def for_method(cls, method: str, bounds: npt.ArrayLike, **overrides: Any) -> PBOSettings:

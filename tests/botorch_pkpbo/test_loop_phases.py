@@ -1,10 +1,8 @@
 import numpy as np
 import pytest
-import torch
 
 from botorch_pkpbo import PBOLoop, PBOSettings, SettingsError
 from botorch_pkpbo.comparisons import ComparisonSet
-from botorch_pkpbo.loop_phases import offered_best_rides
 from botorch_pkpbo.methods import METHODS
 from tests.botorch_pkpbo.test_loop import BOUNDS, answer, quadratic_prior, utility
 
@@ -122,7 +120,6 @@ def test_the_named_handover_method_hands_over_to_the_default_after_5_answers():
         ({"handover_method": "pk_pbo_population_handover", "handover_after": 3}, "without a handover of its own"),
         ({"handover_method": "pk_pbo_checked", "handover_after": -1}, "non-negative integer"),
         ({"handover_method": "pk_pbo_checked", "handover_after": True}, "non-negative integer"),
-        ({"handover_once_sources_asked": True}, "handover_once_sources_asked needs a handover_method"),
     ],
 )
 def test_settings_refuse_a_handover_that_cannot_run(fields, match):
@@ -134,50 +131,3 @@ def test_every_named_handover_names_a_plain_method():
     for entry in METHODS.values():
         if entry.get("handover_method") is not None:
             assert METHODS[entry["handover_method"]].get("handover_method") is None
-
-
-def test_offered_best_rides_counts_each_distinct_ride_apart_from_the_dms_once():
-    dm = torch.tensor([0.5, 0.5], dtype=torch.float64)
-    bests = torch.tensor([[0.5, 0.5], [0.2, 0.1], [0.2 + 1e-4, 0.1], [0.9, 0.1], [0.5, 0.5 + 2e-3]])
-    assert offered_best_rides(bests.double(), dm) == 3  # the DM's own and a near-duplicate left out
-    assert offered_best_rides(bests.double(), None) == 4
-    assert offered_best_rides(torch.empty(0, 2, dtype=torch.float64), dm) == 0
-
-
-def early_loop(sources=None) -> PBOLoop:
-    settings = PBOSettings.for_method("pk_pbo_population_handover_early", BOUNDS, **FAST)
-    return PBOLoop(settings, quadratic_prior(optimum=0.4), sources=sources)
-
-
-def default_loop() -> PBOLoop:
-    return PBOLoop(PBOSettings.for_method("pk_pbo_checked", BOUNDS, **FAST), quadratic_prior(optimum=0.4))
-
-
-def test_without_a_source_to_offer_the_early_handover_is_the_default_from_the_first_pair():
-    loop, default = early_loop(), default_loop()
-    assert loop._phases.handover_after == -1
-    for _ in range(2):
-        pair, expected = loop.ask(), default.ask()
-        np.testing.assert_array_equal(np.stack(pair), np.stack(expected))
-        loop.tell(answer(pair))
-        default.tell(answer(expected))
-    np.testing.assert_array_equal(loop.best()[0], default.best()[0])
-
-
-def test_the_early_handover_asks_the_one_offered_best_ride_then_hands_over():
-    earlier = ComparisonSet.from_rides([np.array([0.45, 0.35])], [np.array([0.9, 0.9])], d=2)
-    loop = early_loop({"P001": earlier})
-    assert loop._phases.handover_after == 0  # one ride offered: the first pair is the sources'
-    first = loop.ask()
-    np.testing.assert_allclose(first[1], loop._builder.source_best_rides()[0].numpy())
-    loop.tell(answer(first))
-    default = default_loop()
-    default.restore([(first[0], first[1], answer(first))])
-    np.testing.assert_array_equal(np.stack(loop.ask()), np.stack(default.ask()))
-    np.testing.assert_array_equal(loop.best()[0], default.best()[0])
-    assert loop.rank_weights == {}
-    many = {
-        f"P{k:03d}": ComparisonSet.from_rides([np.array([0.1 * k, 0.2])], [np.array([0.9, 0.9])], d=2)
-        for k in (1, 2, 3)
-    }
-    assert early_loop(many)._phases.handover_after == 5  # 3 rides offered: the handover after 5 answers as before
