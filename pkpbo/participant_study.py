@@ -269,7 +269,7 @@ WEIGHT_LABELS = {"prior": "DM", "answers": "own answers"}
 
 def weights_text(weights: dict[str, float] | None, answers: int) -> str:
     r"""Whom a passenger's model follows: ``"DM 0.52, P001 0.31, own answers 0.17"`` (the
-    weights above 0.005, largest first); ``""`` before the first answer or where not known;
+    weights of at least 0.005, largest first); ``""`` before the first answer or where not known;
     ``"no sources"`` where the model weighs none (a method without sources, or one that
     handed over to such a method)."""
     if weights is None or answers == 0:

@@ -69,3 +69,21 @@ def study(tmp_path):
     participant_study.add_passenger(folder)
     participant_study.add_passenger(folder)
     return folder
+
+
+@pytest.fixture
+def population_study(study, tmp_path):
+    r"""``(folder, weights)``: a study with earlier passengers (``study``'s prior and planner):
+    P001 answered twice (``weights``, their model's rank weights), P002 not yet."""
+    folder = tmp_path / "population"
+    planner = participant_study.study_config(study)["planner"]
+    participant_study.create_study(folder, study / "prior.npz", "pk_pbo_population_handover", 0, planner, True)
+    participant_study.add_passenger(folder)
+    with PreferenceSession.open(participant_study.passenger_files(folder)[0]) as session:
+        for winner in ("a", "b"):
+            session.ask()
+            session.tell(winner)
+        session.ask()
+        weights = dict(session._loop.rank_weights)
+    participant_study.add_passenger(folder)
+    return folder, weights

@@ -338,21 +338,11 @@ def test_in_a_study_each_passengers_page_answers_for_that_passenger_only(browser
         process.wait()
 
 
-def test_a_population_studys_overview_shows_whom_each_model_weighs_within_1280_px(browser, study, tmp_path):
-    from botorch_pkpbo.session import PreferenceSession
+def test_a_population_studys_overview_shows_whom_each_model_weighs_within_1280_px(browser, population_study):
     from pkpbo import participant_study
 
-    folder = tmp_path / "population"
-    planner = participant_study.study_config(study)["planner"]
-    participant_study.create_study(folder, study / "prior.npz", "pk_pbo_population_handover", 0, planner, True)
-    for _ in range(2):
-        participant_study.add_passenger(folder)
-    with PreferenceSession.open(participant_study.passenger_files(folder)[0]) as session:
-        for winner in ("a", "b"):
-            session.ask()
-            session.tell(winner)
-        session.ask()
-        shown = participant_study.weights_text(session._loop.rank_weights, 2)
+    folder, weights = population_study
+    shown = participant_study.weights_text(weights, 2)
     port = free_port()
     process = start_server(folder, port)
     try:

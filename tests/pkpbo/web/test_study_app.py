@@ -180,22 +180,12 @@ def test_a_session_served_elsewhere_answers_503_and_the_server_goes_on(served_st
     assert client.get("/p/P002/api/state", headers=bearer(tokens["P002"])).status_code == 200  # opened now
 
 
-def test_the_overview_shows_whom_each_passengers_model_weighs_in_a_study_with_earlier_passengers(study, tmp_path):
+def test_the_overview_shows_whom_each_passengers_model_weighs_in_a_study_with_earlier_passengers(population_study):
     from starlette.testclient import TestClient
 
-    from botorch_pkpbo.session import PreferenceSession
     from pkpbo.web.study_app import StudyApp
 
-    folder = tmp_path / "population"
-    participant_study.create_study(folder, study / "prior.npz", "pk_pbo_population_handover", 0, {}, True)
-    participant_study.add_passenger(folder)
-    with PreferenceSession.open(participant_study.passenger_files(folder)[0]) as session:
-        for winner in ("a", "b"):
-            session.ask()
-            session.tell(winner)
-        session.ask()
-        weights = dict(session._loop.rank_weights)
-    participant_study.add_passenger(folder)  # no answer yet
+    folder, weights = population_study
     app = StudyApp(folder)
     try:
         with TestClient(app, base_url=LOCAL) as client:
