@@ -1,25 +1,14 @@
 r"""``benchmarks/population_ceiling.py``: which runs were a passenger's sources, and the ceilings."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
+from tests.benchmarks.conftest import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def ceiling():
-    sys.path.insert(0, str(BENCHMARKS))  # the script imports its sibling bench_population
-    try:
-        spec = importlib.util.spec_from_file_location("population_ceiling", BENCHMARKS / "population_ceiling.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(BENCHMARKS))
-    return module
+    return load_benchmark("population_ceiling")
 
 
 def run(order, position, passenger, winners=(), losers=(), regret0=10.0):

@@ -1,25 +1,14 @@
 r"""``benchmarks/population_intervals.py``: geometric means over runs, intervals over orders."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
+from tests.benchmarks.conftest import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def intervals():
-    sys.path.insert(0, str(BENCHMARKS))  # the script imports its siblings
-    try:
-        spec = importlib.util.spec_from_file_location("population_intervals", BENCHMARKS / "population_intervals.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(BENCHMARKS))
-    return module
+    return load_benchmark("population_intervals")
 
 
 def test_the_geometric_mean_pools_every_run_and_the_interval_draws_whole_orders(intervals):
