@@ -108,7 +108,8 @@ def main() -> None:
     if args.against is None:
         reference, against = _runs(args.folder, "dm_only_default", args.course, sticks), "dm_only_default"
     else:
-        reference, against = _runs(args.against, "population_rank", args.course, sticks), _relative(args.against)
+        their_sticks = json.loads((args.against / "yardsticks.json").read_text())  # each folder's own optima
+        reference, against = _runs(args.against, "population_rank", args.course, their_sticks), _relative(args.against)
         missing = sorted(set(runs) - set(reference))
         if missing:
             parser.error(f"{args.against} lacks runs of {args.folder}: {', '.join(missing[:3])} ...")
