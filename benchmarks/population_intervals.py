@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from bench_population import REGRET_FLOOR_SHARE, REPORTED, _measured, _ratio, _relative  # a sibling script
+from bench_population import COURSES, REGRET_FLOOR_SHARE, REPORTED, _measured, _ratio, _relative  # a sibling script
 from population_ceiling import counted
 
 #: Bootstrap replicates over orders.
@@ -99,7 +99,7 @@ def log_ratios(
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--folder", type=Path, required=True, help="a bench_population.py output of one course")
-    parser.add_argument("--course", required=True, choices=("handling", "polar"))
+    parser.add_argument("--course", required=True, choices=sorted(COURSES))
     parser.add_argument("--against", type=Path, help="another output of the same course, orders and seed")
     parser.add_argument("--write", action="store_true", help="keep the result in --folder (intervals*.json)")
     args = parser.parse_args()
@@ -123,7 +123,8 @@ def main() -> None:
         },
         "level": LEVEL,
         "command": f"python benchmarks/population_intervals.py --folder {_relative(args.folder)} --course {args.course}"
-        + ("" if args.against is None else f" --against {_relative(args.against)}"),
+        + ("" if args.against is None else f" --against {_relative(args.against)}")
+        + (" --write" if args.write else ""),
     }
     if args.write:
         name = "intervals.json" if args.against is None else f"intervals_against_{args.against.parent.name}.json"

@@ -198,37 +198,31 @@ def _answered(rows: list[tuple]) -> list[tuple]:
     return [row for row in rows if row[4] is not None and not row[6]]
 
 
-def _recommendation(path: Path, compute: bool = True) -> list[float] | None:
-    r"""The passenger's recommended theta: from the session's cache, else computed (and
-    kept) if ``compute``."""
+def _recommendation(path: Path, compute: bool = True) -> tuple[list[float] | None, dict[str, float] | None]:
+    r"""The passenger's recommended theta and the weights of the model behind it
+    (:func:`~botorch_pkpbo.session.cache.cached_weights`): from the session's cache (one
+    read of the file), else computed (and kept) if ``compute``; ``(None, None)`` where none
+    is known."""
     store, config = open_session_store(path)
     try:
-        cached = cache.cached_recommendation(store, config)
+        fingerprint = cache.answers_fingerprint(store.active_rows(answered=True), config)
+        cached = cache.cached_recommendation(store, config, fingerprint)
+        if cached is not None:
+            return list(cached[0]), cache.cached_weights(store, config, fingerprint)
     except SessionError:
-        return None
+        return None, None
     finally:
         store.close()
-    if cached is not None:
-        return list(cached[0])
     if not compute:
-        return None
+        return None, None
     from botorch_pkpbo.session import PreferenceSession
 
     try:
         with PreferenceSession.open(path) as session:
-            theta, _ = session.best()
+            theta, _ = session.best()  # kept in the file with its weights
     except SessionError:
-        return None
-    return [float(v) for v in theta]
-
-
-def _weights(path: Path) -> dict[str, float] | None:
-    r"""The weights of the model behind the passenger's cached recommendation (``None``: none cached)."""
-    store, config = open_session_store(path)
-    try:
-        return cache.cached_weights(store, config)
-    finally:
-        store.close()
+        return None, None
+    return [float(v) for v in theta], _recommendation(path, compute=False)[1]
 
 
 def overview_rows(folder: Path, compute: bool = False) -> list[dict[str, Any]]:
@@ -250,14 +244,14 @@ def overview_rows(folder: Path, compute: bool = False) -> list[dict[str, Any]]:
         finally:
             store.close()
         pending = any(row[4] is None and not row[6] for row in answers)
-        recommended = _recommendation(path, compute=compute)
+        recommended, weights = _recommendation(path, compute=compute)
         rows.append(
             {
                 "passenger": path.stem,
                 "answers": len(_answered(answers)),
                 "pending": pending,
                 "recommended": recommended,
-                "weights": _weights(path) if recommended is not None else None,
+                "weights": weights,
             }
         )
     return rows
@@ -318,7 +312,7 @@ def answers_table(folder: Path) -> pd.DataFrame:
         finally:
             store.close()
         if rows and after[-1] is None:
-            after[-1] = _recommendation(path)
+            after[-1] = _recommendation(path)[0]
         for number, ((_, asked, a, b, winner, answered_at, _), recommended) in enumerate(zip(rows, after), start=1):
             record: dict[str, Any] = {"passenger": path.stem, "answer": number}
             record.update({f"theta_a_{i}": float(v) for i, v in enumerate(a)})

@@ -122,13 +122,17 @@ def cached_recommendation(
     return list(value["theta"]), float(value["value"])
 
 
-def cached_weights(store: SessionStore, config: dict[str, Any]) -> dict[str, float] | None:
+def cached_weights(
+    store: SessionStore, config: dict[str, Any], fingerprint: str | None = None
+) -> dict[str, float] | None:
     r"""The weights of the model behind the recommendation cached for the session's
-    current answers: by name, ``"prior"`` (the virtual DM), each source (a study's earlier
-    passenger) and ``"answers"``; ``{}`` where that model weighs no sources; ``None``
-    where no recommendation is cached for these answers (or it was cached before weights
-    were kept)."""
-    value = read_entry(store, RECOMMENDATION, answers_fingerprint(store.active_rows(answered=True), config))
+    current answers (or for the answers of ``fingerprint``, :func:`answers_fingerprint`):
+    by name, ``"prior"`` (the virtual DM), each source (a study's earlier passenger) and
+    ``"answers"``; ``{}`` where that model weighs no sources; ``None`` where no
+    recommendation is cached for these answers (or it was cached before weights were
+    kept)."""
+    key = fingerprint or answers_fingerprint(store.active_rows(answered=True), config)
+    value = read_entry(store, RECOMMENDATION, key)
     if value is None or value.get("theta") is None or "weights" not in value:
         return None
     return {str(name): float(weight) for name, weight in value["weights"].items()}
